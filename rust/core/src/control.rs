@@ -1,0 +1,101 @@
+//! Virtual-constraint controller: feedback linearisation plus PD on `y = q_a - h_d(theta)`.
+//!
+//! Every joint-level law in the crate is written as an [`OutputTarget`]: "make
+//! `q_a'' - coupling * q1'' = accel`". The HZD law of the paper is one target
+//! ([`hzd_target`]); a reference governor supplies another. The torque that realises a target on the
+//! pinned dynamics is [`feedback_linearizing_torque`] (the paper's `u = -(LgLfh)^-1 (Lf^2 h + v)`).
+
+use nalgebra::{Matrix2, SMatrix, Vector2, Vector3};
+
+use crate::dynamics::{actuation_pinned, PinnedDynamics};
+use crate::error::BipedError;
+use crate::gait::Gait;
+
+/// Gains of the output PD loop `v = kp y + kd y'`, the same for both outputs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlParams {
+    /// Proportional gain [1/s^2] (default: 400, natural frequency 20 rad/s).
+    pub kp: f64,
+    /// Derivative gain [1/s] (default: 40, critical damping).
+    pub kd: f64,
+}
+
+impl Default for ControlParams {
+    fn default() -> Self {
+        Self { kp: 400.0, kd: 40.0 }
+    }
+}
+
+/// Joint-level goal: `q_a'' - coupling * q1'' = accel`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OutputTarget {
+    /// Coefficient of the unactuated acceleration `q1''` [rad/rad].
+    pub coupling: Vector2<f64>,
+    /// Right-hand side [rad/s^2].
+    pub accel: Vector2<f64>,
+}
+
+/// Output of the virtual constraints at a state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OutputError {
+    /// Phase `theta`.
+    pub theta: f64,
+    /// Phase velocity `theta'` [1/s].
+    pub theta_dot: f64,
+    /// `y = q_a - h_d(theta)` [rad].
+    pub y: Vector2<f64>,
+    /// `y' = q_a' - h_d'(theta) theta'` [rad/s].
+    pub y_dot: Vector2<f64>,
+}
+
+/// Evaluates the virtual-constraint outputs.
+pub fn output_error(gait: &Gait, q: &Vector3<f64>, qd: &Vector3<f64>) -> OutputError {
+    let theta = gait.phase(q[0]);
+    let theta_dot = qd[0] / gait.phase_span();
+    let h = gait.constraints(theta);
+    OutputError {
+        theta,
+        theta_dot,
+        y: Vector2::new(q[1] - h.value[0], q[2] - h.value[1]),
+        y_dot: Vector2::new(qd[1] - h.d1[0] * theta_dot, qd[2] - h.d1[1] * theta_dot),
+    }
+}
+
+/// The paper's HZD law: `y'' = -kp y - kd y'`, with `y'' = q_a'' - h_d' theta'' - h_d'' theta'^2`.
+pub fn hzd_target(gait: &Gait, gains: &ControlParams, q: &Vector3<f64>, qd: &Vector3<f64>) -> OutputTarget {
+    let out = output_error(gait, q, qd);
+    let h = gait.constraints(out.theta);
+    let span = gait.phase_span();
+    let td2 = out.theta_dot * out.theta_dot;
+    OutputTarget {
+        coupling: Vector2::new(h.d1[0], h.d1[1]) / span,
+        accel: Vector2::new(h.d2[0], h.d2[1]) * td2 - gains.kp * out.y - gains.kd * out.y_dot,
+    }
+}
+
+/// Hip torques that realise `target` exactly on the pinned dynamics with the extra generalized
+/// force `external` (the thrust, in pinned coordinates), before saturation [N m].
+pub fn feedback_linearizing_torque(
+    pinned: &PinnedDynamics,
+    external: &Vector3<f64>,
+    target: &OutputTarget,
+) -> Result<Vector2<f64>, BipedError> {
+    let lu = pinned.mass.lu();
+    let singular = BipedError::Singular { what: "pinned mass matrix" };
+    let free = lu.solve(&(external - pinned.bias)).ok_or(singular.clone())?;
+    let gain: SMatrix<f64, 3, 2> = lu.solve(&actuation_pinned()).ok_or(singular)?;
+    // Output map H_y = [-coupling, I]: q_a'' - coupling q1''.
+    let mut hy = SMatrix::<f64, 2, 3>::zeros();
+    hy[(0, 0)] = -target.coupling[0];
+    hy[(1, 0)] = -target.coupling[1];
+    hy[(0, 1)] = 1.0;
+    hy[(1, 2)] = 1.0;
+    let decoupling: Matrix2<f64> = hy * gain; // L_g L_f h
+    let inverse = decoupling.try_inverse().ok_or(BipedError::Singular { what: "decoupling matrix LgLfh" })?;
+    Ok(inverse * (target.accel - hy * free))
+}
+
+/// Saturates each torque to `[-limit, limit]`.
+pub fn saturate(u: &Vector2<f64>, limit: f64) -> Vector2<f64> {
+    u.map(|v| v.clamp(-limit, limit))
+}

@@ -1,0 +1,350 @@
+//! Kinematics and equations of motion `D(q) q'' + H(q, q') = B u + Q_thrust + J^T lambda`.
+//!
+//! All bodies are point masses, so every mass sits at `base + sum_k a_k (sin phi_k, cos phi_k)` with
+//! `phi = T q` the absolute link angles. The Lagrangian then gives closed forms (docs/MODEL.md,
+//! "Equations of motion"): `M_kj = mbar_kj cos(phi_k - phi_j)`, Coriolis `mbar_kj sin(phi_k - phi_j) phi_j'^2`,
+//! gravity `-g ma_k sin(phi_k)`. The floating model uses the hip as base (coordinates
+//! `q_e = (q1, q2, q3, x_hip, y_hip)`); the pinned single-support model is the same Lagrangian with
+//! the base at the fixed stance foot, i.e. the restriction of the floating model to `p_stance = const`.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
+
+use crate::model::BipedModel;
+
+/// Floating-model coordinates or velocities `(q1, q2, q3, x_hip, y_hip)`.
+pub type Vector5 = SVector<f64, 5>;
+/// 5x5 matrix of the floating model.
+pub type Matrix5 = SMatrix<f64, 5, 5>;
+/// Jacobian of a point with respect to the floating coordinates.
+pub type PointJacobian = SMatrix<f64, 2, 5>;
+
+/// `phi = T q`: absolute angles (stance leg, swing leg, torso) from relative coordinates.
+const T: Matrix3<f64> = Matrix3::new(1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0, 1.0);
+
+/// The two point feet, named by their role in the current gait step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Foot {
+    /// Foot of the stance leg (`q1`), `p1` in the paper.
+    Stance,
+    /// Foot of the swing leg (`q1 + q2`), `p2` in the paper; the rear foot during the DS window.
+    Swing,
+}
+
+/// Absolute angles `(phi_stance, phi_swing, phi_torso)` [rad].
+pub fn absolute_angles(q: &Vector3<f64>) -> Vector3<f64> {
+    T * q
+}
+
+/// Point masses written as `p_i = base + sum_k a[i][k] (sin phi_k, cos phi_k)`.
+struct MassLayout {
+    /// Hip, stance-leg, swing-leg and torso masses [kg].
+    m: [f64; 4],
+    a: [[f64; 3]; 4],
+}
+
+impl MassLayout {
+    /// Base at the hip.
+    fn floating(model: &BipedModel) -> Self {
+        let (lc, lt) = (model.leg_com, model.torso_com);
+        Self {
+            m: [model.hip_mass, model.leg_mass, model.leg_mass, model.torso_mass],
+            a: [[0.0, 0.0, 0.0], [-lc, 0.0, 0.0], [0.0, -lc, 0.0], [0.0, 0.0, lt]],
+        }
+    }
+
+    /// Base at the stance foot (hip = foot + l (sin q1, cos q1)).
+    fn pinned(model: &BipedModel) -> Self {
+        let (l, lc, lt) = (model.leg_length, model.leg_com, model.torso_com);
+        Self {
+            m: [model.hip_mass, model.leg_mass, model.leg_mass, model.torso_mass],
+            a: [[l, 0.0, 0.0], [l - lc, 0.0, 0.0], [l, -lc, 0.0], [l, 0.0, lt]],
+        }
+    }
+
+    /// `mbar_kj = sum_i m_i a_ik a_ij` and `ma_k = sum_i m_i a_ik`.
+    fn moments(&self) -> (Matrix3<f64>, Vector3<f64>) {
+        let mut mbar = Matrix3::zeros();
+        let mut ma = Vector3::zeros();
+        for i in 0..4 {
+            for k in 0..3 {
+                ma[k] += self.m[i] * self.a[i][k];
+                for j in 0..3 {
+                    mbar[(k, j)] += self.m[i] * self.a[i][k] * self.a[i][j];
+                }
+            }
+        }
+        (mbar, ma)
+    }
+}
+
+/// Sines and cosines of the absolute angles, computed once per evaluation.
+#[derive(Clone, Copy)]
+struct Trig {
+    s: [f64; 3],
+    c: [f64; 3],
+}
+
+impl Trig {
+    fn new(phi: &Vector3<f64>) -> Self {
+        let (s0, c0) = phi[0].sin_cos();
+        let (s1, c1) = phi[1].sin_cos();
+        let (s2, c2) = phi[2].sin_cos();
+        Self { s: [s0, s1, s2], c: [c0, c1, c2] }
+    }
+    /// `cos(phi_k - phi_j)`.
+    fn cos_diff(&self, k: usize, j: usize) -> f64 {
+        self.c[k] * self.c[j] + self.s[k] * self.s[j]
+    }
+    /// `sin(phi_k - phi_j)`.
+    fn sin_diff(&self, k: usize, j: usize) -> f64 {
+        self.s[k] * self.c[j] - self.c[k] * self.s[j]
+    }
+}
+
+/// Angle block of the dynamics in absolute-angle coordinates: (mass, Coriolis + gravity).
+fn angle_block(mbar: &Matrix3<f64>, ma: &Vector3<f64>, g: f64, tr: &Trig, dphi: &Vector3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+    let mut m = Matrix3::zeros();
+    let mut h = Vector3::zeros();
+    for k in 0..3 {
+        for j in 0..3 {
+            m[(k, j)] = mbar[(k, j)] * tr.cos_diff(k, j);
+            h[k] += mbar[(k, j)] * tr.sin_diff(k, j) * dphi[j] * dphi[j];
+        }
+        h[k] -= g * ma[k] * tr.s[k];
+    }
+    (m, h)
+}
+
+/// Mass matrix and bias forces (Coriolis, centrifugal, gravity) of a model.
+#[derive(Clone, Copy, Debug)]
+pub struct FloatingDynamics {
+    /// `D_e(q_e)`, symmetric positive definite.
+    pub mass: Matrix5,
+    /// `H_e(q_e, q_e')`.
+    pub bias: Vector5,
+}
+
+/// Pinned single-support model (stance foot fixed).
+#[derive(Clone, Copy, Debug)]
+pub struct PinnedDynamics {
+    /// `D_s(q)`.
+    pub mass: Matrix3<f64>,
+    /// `H_s(q, q')`.
+    pub bias: Vector3<f64>,
+}
+
+/// Floating (unpinned) model, coordinates `q_e = (q1, q2, q3, x_hip, y_hip)`.
+pub fn floating_dynamics(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> FloatingDynamics {
+    let q = qe.fixed_rows::<3>(0).into_owned();
+    let qd = qde.fixed_rows::<3>(0).into_owned();
+    let phi = T * q;
+    let dphi = T * qd;
+    let tr = Trig::new(&phi);
+    let (mbar, ma) = MassLayout::floating(model).moments();
+    let g = model.gravity;
+    let mt = model.total_mass();
+    let (m_aa, h_a) = angle_block(&mbar, &ma, g, &tr, &dphi);
+    // Coupling between angles and hip translation: d p_i / d phi_k . d p_i / d base.
+    let mut m_ab = SMatrix::<f64, 3, 2>::zeros();
+    let mut h_b = Vector2::new(0.0, mt * g);
+    for k in 0..3 {
+        m_ab[(k, 0)] = ma[k] * tr.c[k];
+        m_ab[(k, 1)] = -ma[k] * tr.s[k];
+        h_b[0] -= ma[k] * tr.s[k] * dphi[k] * dphi[k];
+        h_b[1] -= ma[k] * tr.c[k] * dphi[k] * dphi[k];
+    }
+    let tt = T.transpose();
+    let mut mass = Matrix5::zeros();
+    mass.fixed_view_mut::<3, 3>(0, 0).copy_from(&(tt * m_aa * T));
+    let coupling = tt * m_ab;
+    mass.fixed_view_mut::<3, 2>(0, 3).copy_from(&coupling);
+    mass.fixed_view_mut::<2, 3>(3, 0).copy_from(&coupling.transpose());
+    mass[(3, 3)] = mt;
+    mass[(4, 4)] = mt;
+    let mut bias = Vector5::zeros();
+    bias.fixed_rows_mut::<3>(0).copy_from(&(tt * h_a));
+    bias.fixed_rows_mut::<2>(3).copy_from(&h_b);
+    FloatingDynamics { mass, bias }
+}
+
+/// Pinned single-support model, coordinates `q = (q1, q2, q3)`.
+pub fn pinned_dynamics(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) -> PinnedDynamics {
+    let phi = T * q;
+    let dphi = T * qd;
+    let tr = Trig::new(&phi);
+    let (mbar, ma) = MassLayout::pinned(model).moments();
+    let (m, h) = angle_block(&mbar, &ma, model.gravity, &tr, &dphi);
+    let tt = T.transpose();
+    PinnedDynamics { mass: tt * m * T, bias: tt * h }
+}
+
+/// Actuation matrix of the floating model: hip torques act on `q2` and `q3`.
+pub fn actuation_floating() -> SMatrix<f64, 5, 2> {
+    let mut b = SMatrix::<f64, 5, 2>::zeros();
+    b[(1, 0)] = 1.0;
+    b[(2, 1)] = 1.0;
+    b
+}
+
+/// Actuation matrix of the pinned model.
+pub fn actuation_pinned() -> SMatrix<f64, 3, 2> {
+    SMatrix::<f64, 3, 2>::new(0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
+}
+
+/// Position of a foot from the floating coordinates [m].
+pub fn foot_position(model: &BipedModel, qe: &Vector5, foot: Foot) -> Vector2<f64> {
+    let phi = foot_angle(qe, foot);
+    Vector2::new(qe[3] - model.leg_length * phi.sin(), qe[4] - model.leg_length * phi.cos())
+}
+
+fn foot_angle(qe: &Vector5, foot: Foot) -> f64 {
+    match foot {
+        Foot::Stance => qe[0],
+        Foot::Swing => qe[0] + qe[1],
+    }
+}
+
+/// Jacobian `d p_foot / d q_e`.
+pub fn foot_jacobian(model: &BipedModel, qe: &Vector5, foot: Foot) -> PointJacobian {
+    let phi = foot_angle(qe, foot);
+    let (s, c) = phi.sin_cos();
+    let l = model.leg_length;
+    let mut j = PointJacobian::zeros();
+    let cols: &[usize] = match foot {
+        Foot::Stance => &[0],
+        Foot::Swing => &[0, 1],
+    };
+    for &col in cols {
+        j[(0, col)] = -l * c;
+        j[(1, col)] = l * s;
+    }
+    j[(0, 3)] = 1.0;
+    j[(1, 4)] = 1.0;
+    j
+}
+
+/// `J'(q_e) q_e'` of a foot: the foot acceleration when `q_e'' = 0`.
+pub fn foot_bias_acceleration(model: &BipedModel, qe: &Vector5, qde: &Vector5, foot: Foot) -> Vector2<f64> {
+    let (phi, dphi) = match foot {
+        Foot::Stance => (qe[0], qde[0]),
+        Foot::Swing => (qe[0] + qe[1], qde[0] + qde[1]),
+    };
+    let (s, c) = phi.sin_cos();
+    model.leg_length * dphi * dphi * Vector2::new(s, c)
+}
+
+/// Velocity of a foot [m/s].
+pub fn foot_velocity(model: &BipedModel, qe: &Vector5, qde: &Vector5, foot: Foot) -> Vector2<f64> {
+    foot_jacobian(model, qe, foot) * qde
+}
+
+/// Torso point mass position [m].
+pub fn torso_position(model: &BipedModel, qe: &Vector5) -> Vector2<f64> {
+    let phi = qe[0] + qe[1] + qe[2];
+    Vector2::new(qe[3] + model.torso_com * phi.sin(), qe[4] + model.torso_com * phi.cos())
+}
+
+/// Centre-of-mass position [m].
+pub fn com_position(model: &BipedModel, qe: &Vector5) -> Vector2<f64> {
+    let (_, ma) = MassLayout::floating(model).moments();
+    let phi = absolute_angles(&qe.fixed_rows::<3>(0).into_owned());
+    let mut p = Vector2::new(qe[3], qe[4]);
+    for k in 0..3 {
+        p += ma[k] / model.total_mass() * Vector2::new(phi[k].sin(), phi[k].cos());
+    }
+    p
+}
+
+/// Centre-of-mass acceleration for given floating accelerations [m/s^2].
+pub fn com_acceleration(model: &BipedModel, qe: &Vector5, qde: &Vector5, qdde: &Vector5) -> Vector2<f64> {
+    let (_, ma) = MassLayout::floating(model).moments();
+    let phi = absolute_angles(&qe.fixed_rows::<3>(0).into_owned());
+    let dphi = absolute_angles(&qde.fixed_rows::<3>(0).into_owned());
+    let ddphi = absolute_angles(&qdde.fixed_rows::<3>(0).into_owned());
+    let mut a = Vector2::new(qdde[3], qdde[4]);
+    for k in 0..3 {
+        let (s, c) = phi[k].sin_cos();
+        let w = ma[k] / model.total_mass();
+        a += w * (Vector2::new(c, -s) * ddphi[k] - Vector2::new(s, c) * dphi[k] * dphi[k]);
+    }
+    a
+}
+
+/// Kinetic and potential energy of the floating model [J]; potential is zero at `y = 0`.
+pub fn floating_energy(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> (f64, f64) {
+    let dynamics = floating_dynamics(model, qe, qde);
+    let kinetic = 0.5 * qde.dot(&(dynamics.mass * qde));
+    let potential = model.total_mass() * model.gravity * com_position(model, qe)[1];
+    (kinetic, potential)
+}
+
+/// Kinetic and potential energy of the pinned model, stance foot at `y = 0` [J].
+pub fn pinned_energy(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) -> (f64, f64) {
+    let dynamics = pinned_dynamics(model, q, qd);
+    let kinetic = 0.5 * qd.dot(&(dynamics.mass * qd));
+    let (_, ma) = MassLayout::pinned(model).moments();
+    let phi = T * q;
+    let potential = model.gravity * (0..3).map(|k| ma[k] * phi[k].cos()).sum::<f64>();
+    (kinetic, potential)
+}
+
+/// Floating coordinates and velocities of the pinned state with the stance foot at `(anchor_x, 0)`.
+pub fn pinned_to_floating(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>, anchor_x: f64) -> (Vector5, Vector5) {
+    let l = model.leg_length;
+    let (s, c) = q[0].sin_cos();
+    let qe = Vector5::new(q[0], q[1], q[2], anchor_x + l * s, l * c);
+    let qde = Vector5::new(qd[0], qd[1], qd[2], l * c * qd[0], -l * s * qd[0]);
+    (qe, qde)
+}
+
+/// Pinned generalized force `E^T Q_e`, with `E = d q_e / d q` on the pinned manifold.
+pub fn restrict_to_pinned(model: &BipedModel, q1: f64, generalized: &Vector5) -> Vector3<f64> {
+    let l = model.leg_length;
+    let (s, c) = q1.sin_cos();
+    Vector3::new(generalized[0] + l * (c * generalized[3] - s * generalized[4]), generalized[1], generalized[2])
+}
+
+/// Floating accelerations of the pinned motion: `q_e'' = E q'' + E' q'`.
+pub fn pinned_accel_to_floating(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> Vector5 {
+    let l = model.leg_length;
+    let (s, c) = q[0].sin_cos();
+    Vector5::new(
+        qdd[0],
+        qdd[1],
+        qdd[2],
+        l * (c * qdd[0] - s * qd[0] * qd[0]),
+        -l * (s * qdd[0] + c * qd[0] * qd[0]),
+    )
+}
+
+/// The net thrust acting on the robot: force and floating generalized force.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ThrustLoad {
+    /// Sum of the thruster forces in the world frame [N].
+    pub force: Vector2<f64>,
+    /// `sum_i J_i^T F_i` over the thruster mount points.
+    pub generalized: Vector5,
+}
+
+/// Thrust load of the given thruster magnitudes [N] (already saturated) at this configuration.
+pub fn thrust_load(model: &BipedModel, qe: &Vector5, thrust: &[f64]) -> ThrustLoad {
+    let phi_torso = qe[0] + qe[1] + qe[2];
+    let (s, c) = phi_torso.sin_cos();
+    let axis = Vector2::new(s, c);
+    let normal = Vector2::new(c, -s);
+    let mut load = ThrustLoad::default();
+    for (thruster, &magnitude) in model.thrusters.iter().zip(thrust) {
+        let (ds, dc) = thruster.direction.sin_cos();
+        let force = magnitude * (dc * axis + ds * normal);
+        // d r / d phi_torso for r = hip + axial * axis + lateral * normal.
+        let lever = thruster.mount_axial * normal - thruster.mount_normal * axis;
+        let q_torso = lever.dot(&force);
+        load.force += force;
+        load.generalized[0] += q_torso;
+        load.generalized[1] += q_torso;
+        load.generalized[2] += q_torso;
+        load.generalized[3] += force[0];
+        load.generalized[4] += force[1];
+    }
+    load
+}

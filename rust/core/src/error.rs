@@ -1,0 +1,26 @@
+//! Typed errors of the core. A failed gait (fall, slip, ...) is not an error: it is a
+//! [`TerminationReason`](crate::simulation::TerminationReason) in the outcome.
+
+/// Everything the core can refuse.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BipedError {
+    /// A model, gait or settings parameter is out of its domain.
+    #[error("invalid parameter `{name}`: {reason}")]
+    InvalidParameter { name: &'static str, reason: String },
+    /// A state, action or torque given to the simulator holds NaN or infinity.
+    #[error("non-finite {what}")]
+    NonFinite { what: &'static str },
+    /// An input has the wrong number of entries.
+    #[error("`{what}` has {got} entries, expected {expected}")]
+    WrongLength { what: &'static str, expected: usize, got: usize },
+    /// A linear system of the dynamics could not be solved (mass matrix or contact Schur complement
+    /// not positive definite): the state left the model's domain.
+    #[error("singular {what} at this state")]
+    Singular { what: &'static str },
+    /// A gait data file could not be read.
+    #[error("gait file: {0}")]
+    GaitFormat(String),
+    /// The call does not fit the state's phase (for example a DS interval outside the window).
+    #[error("wrong phase: {0}")]
+    WrongPhase(String),
+}

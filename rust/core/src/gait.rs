@@ -1,0 +1,309 @@
+//! The gait: virtual constraints `q_a = h_d(theta)` as Bezier polynomials in the normalised phase
+//! `theta = (q1 - q1_start) / (q1_end - q1_start)`, its design routine, and the nominal orbit
+//! (the zero dynamics through the gait's nominal start).
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::dynamics::pinned_dynamics;
+use crate::error::BipedError;
+use crate::model::BipedModel;
+
+/// Value and first two derivatives in `theta` of the two virtual constraints (q2, q3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConstraintEval {
+    /// `h_d(theta)` [rad].
+    pub value: [f64; 2],
+    /// `d h_d / d theta` [rad].
+    pub d1: [f64; 2],
+    /// `d^2 h_d / d theta^2` [rad].
+    pub d2: [f64; 2],
+}
+
+/// Parameters of the gait design routine [`GaitDesign::design`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GaitDesign {
+    /// Half the inter-leg angle at impact: `q1` runs from `-alpha` to `alpha` [rad] (default: 0.2).
+    pub step_half_angle: f64,
+    /// Absolute torso angle held all step, forward lean positive [rad] (default: -0.45, leaning back).
+    pub torso_lean: f64,
+    /// Bezier control-point height of the swing-leg bump that lifts the foot [rad] (default: 0.08).
+    pub swing_clearance: f64,
+    /// Bezier degree, at least 4 (default: 6).
+    pub degree: usize,
+    /// Stance-leg velocity `q1'` at `theta = 0` on the nominal orbit [rad/s] (default: 2.0).
+    pub nominal_stance_velocity: f64,
+}
+
+impl Default for GaitDesign {
+    fn default() -> Self {
+        Self { step_half_angle: 0.2, torso_lean: -0.45, swing_clearance: 0.08, degree: 6, nominal_stance_velocity: 2.0 }
+    }
+}
+
+impl GaitDesign {
+    /// Builds the virtual constraints.
+    ///
+    /// The swing leg mirrors the stance leg, `q2 = -2 q1`, plus a bump `-s(theta)` whose control
+    /// points are `(0, -c, ..., -c, 0, c, ..., c, 0)`: antisymmetric about mid-step, so the swing foot
+    /// is above ground in both halves, touches it only at mid-step (where both legs are vertical, an
+    /// unavoidable scuff of rigid equal legs) and comes down with negative vertical velocity at
+    /// `theta = 1`. The torso keeps the absolute angle `torso_lean`: `q3 = lean - q1 - q2`. With these,
+    /// the configuration at `theta = 1`, relabelled, is exactly the one at `theta = 0`.
+    pub fn design(&self) -> Result<Gait, BipedError> {
+        if self.degree < 4 {
+            return Err(BipedError::InvalidParameter { name: "degree", reason: "at least 4".into() });
+        }
+        let finite = [self.step_half_angle, self.torso_lean, self.swing_clearance, self.nominal_stance_velocity];
+        if finite.iter().any(|v| !v.is_finite()) || self.step_half_angle <= 0.0 || self.nominal_stance_velocity <= 0.0 {
+            return Err(BipedError::InvalidParameter {
+                name: "gait design",
+                reason: "step_half_angle and nominal_stance_velocity must be finite and > 0".into(),
+            });
+        }
+        let m = self.degree;
+        let a = self.step_half_angle;
+        let mut q2 = Vec::with_capacity(m + 1);
+        let mut q3 = Vec::with_capacity(m + 1);
+        for k in 0..=m {
+            let q1k = -a + 2.0 * a * k as f64 / m as f64; // control points of the linear q1(theta)
+            let bump = if k == 0 || k == m || 2 * k == m {
+                0.0
+            } else if 2 * k < m {
+                -self.swing_clearance
+            } else {
+                self.swing_clearance
+            };
+            let q2k = -2.0 * q1k - bump;
+            q2.push(q2k);
+            q3.push(self.torso_lean - q1k - q2k);
+        }
+        let gait = Gait {
+            name: "designed".into(),
+            q1_start: -a,
+            q1_end: a,
+            q2_coefficients: q2,
+            q3_coefficients: q3,
+            nominal_stance_velocity: self.nominal_stance_velocity,
+            design: Some(self.clone()),
+        };
+        gait.validate()?;
+        Ok(gait)
+    }
+}
+
+/// Virtual constraints and nominal speed of a gait (the data file the crate loads).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Gait {
+    /// Name of the gait.
+    pub name: String,
+    /// `q1` at the start of a step, `theta = 0` [rad].
+    pub q1_start: f64,
+    /// `q1` at the end of a step, `theta = 1` [rad].
+    pub q1_end: f64,
+    /// Bezier coefficients of `h_d` for `q2` [rad].
+    pub q2_coefficients: Vec<f64>,
+    /// Bezier coefficients of `h_d` for `q3` [rad].
+    pub q3_coefficients: Vec<f64>,
+    /// Stance-leg velocity `q1'` at `theta = 0` on the nominal orbit [rad/s].
+    pub nominal_stance_velocity: f64,
+    /// The design parameters that produced the gait, if it came from [`GaitDesign`].
+    #[serde(default)]
+    pub design: Option<GaitDesign>,
+}
+
+const DEFAULT_GAIT_JSON: &str = include_str!("../data/default_gait.json");
+
+impl Gait {
+    /// The default gait shipped in `rust/core/data/default_gait.json`.
+    pub fn default_gait() -> Self {
+        Self::from_json(DEFAULT_GAIT_JSON).expect("the shipped default gait file is valid")
+    }
+
+    /// Reads a gait from JSON text.
+    pub fn from_json(text: &str) -> Result<Self, BipedError> {
+        let gait: Gait = serde_json::from_str(text).map_err(|e| BipedError::GaitFormat(e.to_string()))?;
+        gait.validate()?;
+        Ok(gait)
+    }
+
+    /// Writes the gait as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a gait serialises")
+    }
+
+    /// Checks the gait's fields.
+    pub fn validate(&self) -> Result<(), BipedError> {
+        let bad = |reason: &str| Err(BipedError::GaitFormat(reason.to_string()));
+        if self.q2_coefficients.len() < 2 || self.q2_coefficients.len() != self.q3_coefficients.len() {
+            return bad("q2 and q3 need the same number (>= 2) of Bezier coefficients");
+        }
+        let values = [self.q1_start, self.q1_end, self.nominal_stance_velocity];
+        if values.iter().chain(&self.q2_coefficients).chain(&self.q3_coefficients).any(|v| !v.is_finite()) {
+            return bad("all gait numbers must be finite");
+        }
+        if self.q1_end <= self.q1_start {
+            return bad("q1_end must exceed q1_start (the phase must increase)");
+        }
+        if self.nominal_stance_velocity <= 0.0 {
+            return bad("nominal_stance_velocity must be > 0");
+        }
+        Ok(())
+    }
+
+    /// `q1_end - q1_start` [rad].
+    pub fn phase_span(&self) -> f64 {
+        self.q1_end - self.q1_start
+    }
+
+    /// Normalised phase of a stance-leg angle.
+    pub fn phase(&self, q1: f64) -> f64 {
+        (q1 - self.q1_start) / self.phase_span()
+    }
+
+    /// Evaluates `h_d` and its derivatives at `theta` (the polynomial extends past [0, 1]).
+    pub fn constraints(&self, theta: f64) -> ConstraintEval {
+        let (v2, d2a, d2b) = bezier(&self.q2_coefficients, theta);
+        let (v3, d3a, d3b) = bezier(&self.q3_coefficients, theta);
+        ConstraintEval { value: [v2, v3], d1: [d2a, d3a], d2: [d2b, d3b] }
+    }
+
+    /// The configuration on the constraint surface at phase `theta`.
+    pub fn configuration(&self, theta: f64) -> Vector3<f64> {
+        let h = self.constraints(theta);
+        Vector3::new(self.q1_start + theta * self.phase_span(), h.value[0], h.value[1])
+    }
+
+    /// The state on the zero-dynamics manifold at phase `theta` with stance velocity `q1_dot`.
+    pub fn state_on_manifold(&self, theta: f64, q1_dot: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let h = self.constraints(theta);
+        let theta_dot = q1_dot / self.phase_span();
+        (self.configuration(theta), Vector3::new(q1_dot, h.d1[0] * theta_dot, h.d1[1] * theta_dot))
+    }
+}
+
+/// Bezier polynomial value and first two derivatives at `s` (Bernstein form, degree `len - 1`).
+fn bezier(coeffs: &[f64], s: f64) -> (f64, f64, f64) {
+    let m = coeffs.len() - 1;
+    // de Casteljau-free Bernstein evaluation; degrees are small (< 12).
+    let bernstein = |n: usize, k: usize, s: f64| -> f64 { binomial(n, k) * s.powi(k as i32) * (1.0 - s).powi((n - k) as i32) };
+    let mut value = 0.0;
+    for (k, c) in coeffs.iter().enumerate() {
+        value += c * bernstein(m, k, s);
+    }
+    let mut d1 = 0.0;
+    for k in 0..m {
+        d1 += m as f64 * (coeffs[k + 1] - coeffs[k]) * bernstein(m - 1, k, s);
+    }
+    let mut d2 = 0.0;
+    if m >= 2 {
+        for k in 0..m - 1 {
+            d2 += (m * (m - 1)) as f64 * (coeffs[k + 2] - 2.0 * coeffs[k + 1] + coeffs[k]) * bernstein(m - 2, k, s);
+        }
+    }
+    (value, d1, d2)
+}
+
+fn binomial(n: usize, k: usize) -> f64 {
+    let mut r = 1.0;
+    for i in 0..k {
+        r = r * (n - i) as f64 / (i + 1) as f64;
+    }
+    r
+}
+
+/// The nominal orbit in single support: the zero dynamics (the robot held exactly on the
+/// virtual constraints, no thrust) through `(theta = 0, q1' = nominal_stance_velocity)`, tabulated
+/// on a uniform grid in `theta`. `d(theta'^2 / 2) / d theta` follows from the unactuated row of the
+/// pinned dynamics; see docs/MODEL.md, "Nominal orbit".
+#[derive(Clone, Debug, PartialEq)]
+pub struct NominalOrbit {
+    theta_min: f64,
+    step: f64,
+    /// `q1'` at each grid point [rad/s]; NaN where the zero dynamics would have stopped.
+    stance_velocity: Vec<f64>,
+    /// Time from `theta = 0` to `theta = 1` along the orbit [s] (`inf` if it stalls).
+    pub step_period: f64,
+}
+
+impl NominalOrbit {
+    const THETA_MIN: f64 = -0.25;
+    const THETA_MAX: f64 = 1.25;
+    const CELLS: usize = 600;
+
+    /// Integrates the zero dynamics of `gait` on `model`.
+    pub fn new(model: &BipedModel, gait: &Gait) -> Self {
+        let step = (Self::THETA_MAX - Self::THETA_MIN) / Self::CELLS as f64;
+        let zero_index = (-Self::THETA_MIN / step).round() as usize;
+        let mut z = vec![f64::NAN; Self::CELLS + 1];
+        let theta_dot0 = gait.nominal_stance_velocity / gait.phase_span();
+        z[zero_index] = 0.5 * theta_dot0 * theta_dot0;
+        let theta_at = |i: usize| Self::THETA_MIN + i as f64 * step;
+        for i in zero_index..Self::CELLS {
+            z[i + 1] = rk4_scalar(|t, z| zero_dynamics_slope(model, gait, t, z), theta_at(i), z[i], step);
+            if !(z[i + 1] > 0.0) {
+                z[i + 1] = f64::NAN;
+                break;
+            }
+        }
+        for i in (1..=zero_index).rev() {
+            z[i - 1] = rk4_scalar(|t, z| zero_dynamics_slope(model, gait, t, z), theta_at(i), z[i], -step);
+            if !(z[i - 1] > 0.0) {
+                z[i - 1] = f64::NAN;
+                break;
+            }
+        }
+        let span = gait.phase_span();
+        let stance_velocity: Vec<f64> = z.iter().map(|&z| span * (2.0 * z).sqrt()).collect();
+        // Step period: integral of d theta / theta' over [0, 1] by the trapezoid rule.
+        let end_index = ((1.0 - Self::THETA_MIN) / step).round() as usize;
+        let mut period = 0.0;
+        for i in zero_index..end_index {
+            let a = span / stance_velocity[i];
+            let b = span / stance_velocity[i + 1];
+            period += 0.5 * (a + b) * step;
+        }
+        Self { theta_min: Self::THETA_MIN, step, stance_velocity, step_period: if period.is_finite() { period } else { f64::INFINITY } }
+    }
+
+    /// `q1'` of the nominal orbit at phase `theta` [rad/s] (linear interpolation; NaN outside the
+    /// table or where the orbit stalls).
+    pub fn stance_velocity(&self, theta: f64) -> f64 {
+        let x = (theta - self.theta_min) / self.step;
+        if !(x >= 0.0) || x > (self.stance_velocity.len() - 1) as f64 {
+            return f64::NAN;
+        }
+        let i = (x.floor() as usize).min(self.stance_velocity.len() - 2);
+        let f = x - i as f64;
+        (1.0 - f) * self.stance_velocity[i] + f * self.stance_velocity[i + 1]
+    }
+
+    /// Whether the orbit reaches `theta = 1` with positive phase velocity.
+    pub fn reaches_impact(&self) -> bool {
+        self.stance_velocity(1.0).is_finite() && self.step_period.is_finite()
+    }
+}
+
+/// `dz/d theta` with `z = theta'^2 / 2` on the zero-dynamics manifold.
+fn zero_dynamics_slope(model: &BipedModel, gait: &Gait, theta: f64, z: f64) -> f64 {
+    let h = gait.constraints(theta);
+    let q = gait.configuration(theta);
+    let v = Vector3::new(gait.phase_span(), h.d1[0], h.d1[1]); // q' = v theta'
+    let dv = Vector3::new(0.0, h.d2[0], h.d2[1]); // q'' = v theta'' + dv theta'^2
+    let at_rest = pinned_dynamics(model, &q, &Vector3::zeros());
+    let moving = pinned_dynamics(model, &q, &v);
+    let gravity = at_rest.bias[0];
+    let coriolis = moving.bias[0] - gravity; // quadratic in theta'
+    let d0 = at_rest.mass.row(0);
+    let inertia = (d0 * v)[0];
+    let quadratic = (d0 * dv)[0] + coriolis;
+    -(quadratic * 2.0 * z + gravity) / inertia
+}
+
+fn rk4_scalar(f: impl Fn(f64, f64) -> f64, t: f64, y: f64, h: f64) -> f64 {
+    let k1 = f(t, y);
+    let k2 = f(t + 0.5 * h, y + 0.5 * h * k1);
+    let k3 = f(t + 0.5 * h, y + 0.5 * h * k2);
+    let k4 = f(t + h, y + h * k3);
+    y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+}

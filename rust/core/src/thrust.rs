@@ -1,0 +1,138 @@
+//! Thrust laws for the DS window: what a policy does, as a Rust trait, plus the simple baselines.
+
+use crate::error::BipedError;
+use crate::simulation::{ds_interval, Biped, BipedState, DsAction, Phase};
+
+/// Chooses the thrust of each thruster [N] for the coming DS control interval.
+pub trait ThrustLaw {
+    /// Writes one thrust per thruster into `out` (saturated later by the simulator).
+    fn window_thrust(&mut self, sys: &Biped, state: &BipedState, out: &mut [f64]) -> Result<(), BipedError>;
+}
+
+/// Thrusters off: the robot must fail within a few steps (this is a thruster-assisted gait).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ZeroThrust;
+
+impl ThrustLaw for ZeroThrust {
+    fn window_thrust(&mut self, _: &Biped, _: &BipedState, out: &mut [f64]) -> Result<(), BipedError> {
+        out.fill(0.0);
+        Ok(())
+    }
+}
+
+/// The same thrust in every interval of every window.
+#[derive(Clone, Debug)]
+pub struct ConstantThrust(pub Vec<f64>);
+
+impl ThrustLaw for ConstantThrust {
+    fn window_thrust(&mut self, _: &Biped, _: &BipedState, out: &mut [f64]) -> Result<(), BipedError> {
+        if out.len() != self.0.len() {
+            return Err(BipedError::WrongLength { what: "constant thrust", expected: out.len(), got: self.0.len() });
+        }
+        out.copy_from_slice(&self.0);
+        Ok(())
+    }
+}
+
+/// The default DS thrust law: at the start of each window, one thrust level `s` in `[0, 1]` of every
+/// thruster's maximum, held for the whole window, chosen by root finding so that the stance-leg
+/// velocity at the end of the window equals the nominal orbit's at the phase reached:
+/// `q1'(t_end; s) = q1'_nominal(theta(t_end; s))`. If no level reaches it, the nearest end of the
+/// range is used; a trial window that fails (slip, lift-off) counts as "too much thrust".
+#[derive(Clone, Debug)]
+pub struct VelocityRecoveryThrust {
+    /// Bracket width at which the root finding stops (fraction of the maximum) (default: 1e-4).
+    pub tolerance: f64,
+    /// Most bisection/regula-falsi iterations (default: 40).
+    pub max_iterations: u32,
+    /// The level chosen for the current window, keyed by (gait step, window start time).
+    chosen: Option<(u32, u64, f64)>,
+}
+
+impl Default for VelocityRecoveryThrust {
+    fn default() -> Self {
+        Self { tolerance: 1e-4, max_iterations: 40, chosen: None }
+    }
+}
+
+impl VelocityRecoveryThrust {
+    /// Velocity error at the window end for thrust level `s` (positive: too fast, or a failed trial).
+    fn window_error(sys: &Biped, state: &BipedState, s: f64) -> Result<f64, BipedError> {
+        let thrust: Vec<f64> = sys.model.thrusters.iter().map(|t| s * t.max_thrust).collect();
+        let mut current = state.clone();
+        while let Phase::Window { .. } = current.phase {
+            let out = ds_interval(sys, &current, &DsAction { thrust: &thrust, hip_torque: None }, None)?;
+            if out.termination.is_some() {
+                return Ok(f64::INFINITY);
+            }
+            current = out.state;
+        }
+        let theta = sys.gait.phase(current.qe[0]);
+        let target = sys.orbit().stance_velocity(theta);
+        if !target.is_finite() {
+            return Ok(f64::NEG_INFINITY);
+        }
+        Ok(current.qde[0] - target)
+    }
+
+    /// The thrust level for a window starting at `state`.
+    pub fn level(&self, sys: &Biped, state: &BipedState) -> Result<f64, BipedError> {
+        let e0 = Self::window_error(sys, state, 0.0)?;
+        if e0 >= 0.0 {
+            return Ok(0.0);
+        }
+        let e1 = Self::window_error(sys, state, 1.0)?;
+        if e1 <= 0.0 {
+            return Ok(1.0);
+        }
+        let (mut a, mut ea, mut b, mut eb) = (0.0, e0, 1.0, e1);
+        for _ in 0..self.max_iterations {
+            if b - a <= self.tolerance {
+                break;
+            }
+            // Regula falsi while both ends are finite, bisection otherwise.
+            let mut s = if ea.is_finite() && eb.is_finite() { (a * eb - b * ea) / (eb - ea) } else { 0.5 * (a + b) };
+            if !(s > a + 0.1 * self.tolerance && s < b - 0.1 * self.tolerance) {
+                s = 0.5 * (a + b);
+            }
+            let e = Self::window_error(sys, state, s)?;
+            if e > 0.0 {
+                b = s;
+                eb = e;
+                if ea.is_finite() {
+                    ea *= 0.5;
+                }
+            } else {
+                a = s;
+                ea = e;
+                if eb.is_finite() {
+                    eb *= 0.5;
+                }
+            }
+        }
+        Ok(0.5 * (a + b))
+    }
+}
+
+impl ThrustLaw for VelocityRecoveryThrust {
+    fn window_thrust(&mut self, sys: &Biped, state: &BipedState, out: &mut [f64]) -> Result<(), BipedError> {
+        let Phase::Window { interval } = state.phase else {
+            out.fill(0.0);
+            return Ok(());
+        };
+        let window_start = state.time - interval as f64 * sys.settings.ds_interval;
+        let key = (state.gait_steps, (window_start * 1e9).round() as u64);
+        let level = match self.chosen {
+            Some((step, start, level)) if (step, start) == key => level,
+            _ => {
+                let level = self.level(sys, state)?;
+                self.chosen = Some((key.0, key.1, level));
+                level
+            }
+        };
+        for (o, t) in out.iter_mut().zip(&sys.model.thrusters) {
+            *o = level * t.max_thrust;
+        }
+        Ok(())
+    }
+}
