@@ -67,9 +67,13 @@ impl MassLayout {
         let mut ma = Vector3::zeros();
         for i in 0..4 {
             for k in 0..3 {
-                ma[k] += self.m[i] * self.a[i][k];
+                let mik = self.m[i] * self.a[i][k];
+                if mik == 0.0 {
+                    continue; // most layout entries are zero
+                }
+                ma[k] += mik;
                 for j in 0..3 {
-                    mbar[(k, j)] += self.m[i] * self.a[i][k] * self.a[i][j];
+                    mbar[(k, j)] += mik * self.a[i][j];
                 }
             }
         }
@@ -99,6 +103,26 @@ impl Trig {
     fn sin_diff(&self, k: usize, j: usize) -> f64 {
         self.s[k] * self.c[j] - self.c[k] * self.s[j]
     }
+}
+
+/// `T^T M T` for the all-ones lower-triangular `T`: `(T^T M T)_ij = sum_{k>=i, l>=j} M_kl`, two
+/// passes of suffix sums instead of two matrix products (this is in the inner loop).
+fn suffix_congruence(m: &Matrix3<f64>) -> Matrix3<f64> {
+    let mut r = *m;
+    for k in 0..3 {
+        r[(k, 1)] += r[(k, 2)];
+        r[(k, 0)] += r[(k, 1)];
+    }
+    for j in 0..3 {
+        r[(1, j)] += r[(2, j)];
+        r[(0, j)] += r[(1, j)];
+    }
+    r
+}
+
+/// `T^T v`: suffix sums.
+fn suffix_sum(v: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(v[0] + v[1] + v[2], v[1] + v[2], v[2])
 }
 
 /// Angle block of the dynamics in absolute-angle coordinates: (mass, Coriolis + gravity).
@@ -153,16 +177,18 @@ pub fn floating_dynamics(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> Flo
         h_b[0] -= ma[k] * tr.s[k] * dphi[k] * dphi[k];
         h_b[1] -= ma[k] * tr.c[k] * dphi[k] * dphi[k];
     }
-    let tt = T.transpose();
     let mut mass = Matrix5::zeros();
-    mass.fixed_view_mut::<3, 3>(0, 0).copy_from(&(tt * m_aa * T));
-    let coupling = tt * m_ab;
+    mass.fixed_view_mut::<3, 3>(0, 0).copy_from(&suffix_congruence(&m_aa));
+    let coupling = SMatrix::<f64, 3, 2>::from_columns(&[
+        suffix_sum(&m_ab.column(0).into_owned()),
+        suffix_sum(&m_ab.column(1).into_owned()),
+    ]);
     mass.fixed_view_mut::<3, 2>(0, 3).copy_from(&coupling);
     mass.fixed_view_mut::<2, 3>(3, 0).copy_from(&coupling.transpose());
     mass[(3, 3)] = mt;
     mass[(4, 4)] = mt;
     let mut bias = Vector5::zeros();
-    bias.fixed_rows_mut::<3>(0).copy_from(&(tt * h_a));
+    bias.fixed_rows_mut::<3>(0).copy_from(&suffix_sum(&h_a));
     bias.fixed_rows_mut::<2>(3).copy_from(&h_b);
     FloatingDynamics { mass, bias }
 }
@@ -174,8 +200,7 @@ pub fn pinned_dynamics(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) 
     let tr = Trig::new(&phi);
     let (mbar, ma) = MassLayout::pinned(model).moments();
     let (m, h) = angle_block(&mbar, &ma, model.gravity, &tr, &dphi);
-    let tt = T.transpose();
-    PinnedDynamics { mass: tt * m * T, bias: tt * h }
+    PinnedDynamics { mass: suffix_congruence(&m), bias: suffix_sum(&h) }
 }
 
 /// Actuation matrix of the floating model: hip torques act on `q2` and `q3`.
@@ -347,4 +372,18 @@ pub fn thrust_load(model: &BipedModel, qe: &Vector5, thrust: &[f64]) -> ThrustLo
         load.generalized[4] += force[1];
     }
     load
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The suffix-sum shortcut is the congruence with `T` it replaces.
+    #[test]
+    fn suffix_sums_equal_the_products_with_t() {
+        let m = Matrix3::new(1.0, 2.0, 3.0, 2.0, 5.0, -1.0, 3.0, -1.0, 7.0);
+        assert!((suffix_congruence(&m) - T.transpose() * m * T).amax() < 1e-15);
+        let v = Vector3::new(0.3, -2.0, 1.5);
+        assert!((suffix_sum(&v) - T.transpose() * v).amax() < 1e-15);
+    }
 }

@@ -29,7 +29,7 @@ pub struct GaitDesign {
     pub torso_lean: f64,
     /// Bezier control-point height of the swing-leg bump that lifts the foot [rad] (default: 0.08).
     pub swing_clearance: f64,
-    /// Bezier degree, at least 4 (default: 6).
+    /// Bezier degree, 4 to [`MAX_BEZIER_DEGREE`] (default: 6).
     pub degree: usize,
     /// Stance-leg velocity `q1'` at `theta = 0` on the nominal orbit [rad/s] (default: 2.0).
     pub nominal_stance_velocity: f64,
@@ -51,8 +51,8 @@ impl GaitDesign {
     /// `theta = 1`. The torso keeps the absolute angle `torso_lean`: `q3 = lean - q1 - q2`. With these,
     /// the configuration at `theta = 1`, relabelled, is exactly the one at `theta = 0`.
     pub fn design(&self) -> Result<Gait, BipedError> {
-        if self.degree < 4 {
-            return Err(BipedError::InvalidParameter { name: "degree", reason: "at least 4".into() });
+        if self.degree < 4 || self.degree > MAX_BEZIER_DEGREE {
+            return Err(BipedError::InvalidParameter { name: "degree", reason: format!("from 4 to {MAX_BEZIER_DEGREE}") });
         }
         let finite = [self.step_half_angle, self.torso_lean, self.swing_clearance, self.nominal_stance_velocity];
         if finite.iter().any(|v| !v.is_finite()) || self.step_half_angle <= 0.0 || self.nominal_stance_velocity <= 0.0 {
@@ -135,8 +135,9 @@ impl Gait {
     /// Checks the gait's fields.
     pub fn validate(&self) -> Result<(), BipedError> {
         let bad = |reason: &str| Err(BipedError::GaitFormat(reason.to_string()));
-        if self.q2_coefficients.len() < 2 || self.q2_coefficients.len() != self.q3_coefficients.len() {
-            return bad("q2 and q3 need the same number (>= 2) of Bezier coefficients");
+        let n = self.q2_coefficients.len();
+        if n < 2 || n > MAX_BEZIER_DEGREE + 1 || n != self.q3_coefficients.len() {
+            return bad("q2 and q3 need the same number (2 to 17) of Bezier coefficients");
         }
         let values = [self.q1_start, self.q1_end, self.nominal_stance_velocity];
         if values.iter().chain(&self.q2_coefficients).chain(&self.q3_coefficients).any(|v| !v.is_finite()) {
@@ -182,34 +183,50 @@ impl Gait {
     }
 }
 
-/// Bezier polynomial value and first two derivatives at `s` (Bernstein form, degree `len - 1`).
+/// Largest Bezier degree the evaluator supports.
+pub const MAX_BEZIER_DEGREE: usize = 16;
+
+/// Binomial coefficients `C(n, k)` for `n <= MAX_BEZIER_DEGREE`, built at compile time.
+const BINOMIAL: [[f64; MAX_BEZIER_DEGREE + 1]; MAX_BEZIER_DEGREE + 1] = {
+    let mut table = [[0.0; MAX_BEZIER_DEGREE + 1]; MAX_BEZIER_DEGREE + 1];
+    let mut n = 0;
+    while n <= MAX_BEZIER_DEGREE {
+        table[n][0] = 1.0;
+        let mut k = 1;
+        while k <= n {
+            table[n][k] = table[n - 1][k - 1] + if k < n { table[n - 1][k] } else { 0.0 };
+            k += 1;
+        }
+        n += 1;
+    }
+    table
+};
+
+/// Bezier polynomial value and first two derivatives at `s` (Bernstein form, degree `len - 1`),
+/// from one table of powers and the binomial table: this sits in the controller's inner loop.
 fn bezier(coeffs: &[f64], s: f64) -> (f64, f64, f64) {
     let m = coeffs.len() - 1;
-    // de Casteljau-free Bernstein evaluation; degrees are small (< 12).
-    let bernstein = |n: usize, k: usize, s: f64| -> f64 { binomial(n, k) * s.powi(k as i32) * (1.0 - s).powi((n - k) as i32) };
+    let mut pow_s = [1.0; MAX_BEZIER_DEGREE + 1];
+    let mut pow_r = [1.0; MAX_BEZIER_DEGREE + 1];
+    for k in 1..=m {
+        pow_s[k] = pow_s[k - 1] * s;
+        pow_r[k] = pow_r[k - 1] * (1.0 - s);
+    }
+    // Bernstein basis of degree n at k: C(n, k) s^k (1-s)^(n-k).
+    let basis = |n: usize, k: usize| BINOMIAL[n][k] * pow_s[k] * pow_r[n - k];
     let mut value = 0.0;
     for (k, c) in coeffs.iter().enumerate() {
-        value += c * bernstein(m, k, s);
+        value += c * basis(m, k);
     }
     let mut d1 = 0.0;
     for k in 0..m {
-        d1 += m as f64 * (coeffs[k + 1] - coeffs[k]) * bernstein(m - 1, k, s);
+        d1 += (coeffs[k + 1] - coeffs[k]) * basis(m - 1, k);
     }
     let mut d2 = 0.0;
-    if m >= 2 {
-        for k in 0..m - 1 {
-            d2 += (m * (m - 1)) as f64 * (coeffs[k + 2] - 2.0 * coeffs[k + 1] + coeffs[k]) * bernstein(m - 2, k, s);
-        }
+    for k in 0..m.saturating_sub(1) {
+        d2 += (coeffs[k + 2] - 2.0 * coeffs[k + 1] + coeffs[k]) * basis(m - 2, k);
     }
-    (value, d1, d2)
-}
-
-fn binomial(n: usize, k: usize) -> f64 {
-    let mut r = 1.0;
-    for i in 0..k {
-        r = r * (n - i) as f64 / (i + 1) as f64;
-    }
-    r
+    (value, m as f64 * d1, (m * m.saturating_sub(1)) as f64 * d2)
 }
 
 /// The nominal orbit in single support: the zero dynamics (the robot held exactly on the
@@ -306,4 +323,36 @@ fn rk4_scalar(f: impl Fn(f64, f64) -> f64, t: f64, y: f64, h: f64) -> f64 {
     let k3 = f(t + 0.5 * h, y + 0.5 * h * k2);
     let k4 = f(t + h, y + h * k3);
     y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The derivatives of the fast evaluator match central differences of its value.
+    #[test]
+    fn bezier_derivatives_match_finite_differences() {
+        let c = [0.3, -0.2, 0.5, 0.1, -0.4, 0.25, 0.0, 0.7];
+        for &s in &[-0.1, 0.0, 0.13, 0.5, 0.87, 1.0, 1.1] {
+            let (_, d1, d2) = bezier(&c, s);
+            let e = 1e-5;
+            let (vp, d1p, _) = bezier(&c, s + e);
+            let (vm, d1m, _) = bezier(&c, s - e);
+            assert!((d1 - (vp - vm) / (2.0 * e)).abs() < 1e-7, "d1 at {s}");
+            assert!((d2 - (d1p - d1m) / (2.0 * e)).abs() < 1e-6, "d2 at {s}");
+        }
+    }
+
+    /// Endpoint interpolation, and a linear control polygon gives a straight line.
+    #[test]
+    fn bezier_endpoints_and_linear_precision() {
+        let c = [0.3, -0.2, 0.5, 0.1, -0.4];
+        assert!((bezier(&c, 0.0).0 - 0.3).abs() < 1e-15);
+        assert!((bezier(&c, 1.0).0 + 0.4).abs() < 1e-15);
+        let line: Vec<f64> = (0..=6).map(|k| 1.0 + 2.0 * k as f64 / 6.0).collect();
+        for &s in &[0.0, 0.2, 0.77, 1.0] {
+            let (v, d1, d2) = bezier(&line, s);
+            assert!((v - (1.0 + 2.0 * s)).abs() < 1e-14 && (d1 - 2.0).abs() < 1e-13 && d2.abs() < 1e-12);
+        }
+    }
 }

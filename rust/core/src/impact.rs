@@ -1,9 +1,13 @@
 //! Inelastic foot impacts (Hurmuzlu and Marghitu) with a unilateral check, and the leg relabelling.
 //!
 //! When the swing foot lands while the stance foot is on the ground, the two-point impact
-//! `[D -J^T; J 0] [q'+; Lambda] = [D q'-; 0]` with both feet in `J` is tried first. If it needs a
-//! pulling normal impulse at the foot that was already down, that foot separates instead and the
-//! single-contact impact (landing foot only) applies. See docs/MODEL.md, "Impact".
+//! `[D -J^T; J 0] [q'+; Lambda] = [D q'-; 0]` with both feet in `J` is tried first. It holds if
+//! both normal impulses push. Otherwise the foot that was already down separates and the
+//! single-contact impact (landing foot only) applies, which holds if the landing impulse pushes and
+//! the released foot does not move into the ground. These are the complementarity conditions of an
+//! inelastic impact with sticking feet; when neither law meets them the outcome is flagged
+//! inconsistent (it happens far from any gait) and the simulator ends the rollout as `numerical`.
+//! See docs/MODEL.md §5.
 
 use nalgebra::{Cholesky, Const, SMatrix, SVector, Vector3};
 
@@ -32,12 +36,18 @@ pub struct ImpactOutcome {
     pub landing_impulse: GroundForce,
     /// Impulse on the stance foot [N s]: zero in the single-contact case.
     pub other_impulse: GroundForce,
-    /// Normal impulse the rejected two-point impact would have needed at the stance foot [N s]
+    /// Normal impulse the rejected two-point impact would have applied at the stance foot [N s]
     /// (negative: pulling); `None` when the two-point impact was admissible.
     pub rejected_pull: Option<f64>,
     /// Both applied impulses lie inside the friction cone.
     pub in_friction_cone: bool,
+    /// The applied law meets the unilateral conditions (pushing normal impulses, released foot not
+    /// moving into the ground).
+    pub consistent: bool,
 }
+
+/// Slack on the released foot's normal velocity in the consistency check [m/s].
+const RELEASE_VELOCITY_TOLERANCE: f64 = 1e-9;
 
 fn impulse<const N: usize>(
     chol: &Cholesky<f64, nalgebra::U5>,
@@ -62,7 +72,7 @@ pub fn swing_foot_impact(model: &BipedModel, qe: &Vector5, qde_pre: &Vector5) ->
     let mu = model.friction;
     let both = SMatrix::<f64, 4, 5>::from_rows(&[j1.row(0), j1.row(1), j2.row(0), j2.row(1)]);
     let (qde_post, lambda) = impulse(&chol, &both, qde_pre)?;
-    if lambda[1] >= 0.0 {
+    if lambda[1] >= 0.0 && lambda[3] >= 0.0 {
         let other = GroundForce { tangential: lambda[0], normal: lambda[1] };
         let landing = GroundForce { tangential: lambda[2], normal: lambda[3] };
         return Ok(ImpactOutcome {
@@ -72,10 +82,12 @@ pub fn swing_foot_impact(model: &BipedModel, qe: &Vector5, qde_pre: &Vector5) ->
             other_impulse: other,
             rejected_pull: None,
             in_friction_cone: landing.in_cone(mu) && other.in_cone(mu),
+            consistent: true,
         });
     }
     let (qde_post, lambda_single) = impulse(&chol, &j2, qde_pre)?;
     let landing = GroundForce { tangential: lambda_single[0], normal: lambda_single[1] };
+    let released_velocity = (j1 * qde_post)[1];
     Ok(ImpactOutcome {
         kind: ImpactKind::SingleContact,
         qde_post,
@@ -83,6 +95,7 @@ pub fn swing_foot_impact(model: &BipedModel, qe: &Vector5, qde_pre: &Vector5) ->
         other_impulse: GroundForce::default(),
         rejected_pull: Some(lambda[1]),
         in_friction_cone: landing.in_cone(mu),
+        consistent: landing.normal >= 0.0 && released_velocity >= -RELEASE_VELOCITY_TOLERANCE,
     })
 }
 

@@ -12,6 +12,18 @@ pub fn rk4_step<const N: usize>(
     mut f: impl FnMut(&SVector<f64, N>) -> Result<SVector<f64, N>, BipedError>,
 ) -> Result<SVector<f64, N>, BipedError> {
     let k1 = f(x)?;
+    rk4_step_with_slope(x, &k1, h, f)
+}
+
+/// [`rk4_step`] with the slope at `x` already known (the simulator has it from the guard
+/// evaluation at the end of the previous step), saving one of the four evaluations.
+pub fn rk4_step_with_slope<const N: usize>(
+    x: &SVector<f64, N>,
+    k1: &SVector<f64, N>,
+    h: f64,
+    mut f: impl FnMut(&SVector<f64, N>) -> Result<SVector<f64, N>, BipedError>,
+) -> Result<SVector<f64, N>, BipedError> {
+    let k1 = *k1;
     let k2 = f(&(x + 0.5 * h * k1))?;
     let k3 = f(&(x + 0.5 * h * k2))?;
     let k4 = f(&(x + h * k3))?;
