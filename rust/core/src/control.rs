@@ -9,7 +9,7 @@ use nalgebra::{Matrix2, SMatrix, Vector2, Vector3};
 
 use crate::dynamics::{actuation_pinned, PinnedDynamics};
 use crate::error::BipedError;
-use crate::gait::Gait;
+use crate::gait::{ConstraintEval, Gait};
 
 /// Gains of the output PD loop `v = kp y + kd y'`, the same for both outputs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,26 +50,69 @@ pub struct OutputError {
 
 /// Evaluates the virtual-constraint outputs.
 pub fn output_error(gait: &Gait, q: &Vector3<f64>, qd: &Vector3<f64>) -> OutputError {
+    output_with_constraints(gait, q, qd).0
+}
+
+/// The outputs together with the constraint evaluation they used (the controller needs both;
+/// evaluating the Bezier polynomials once is worth it in the inner loop).
+fn output_with_constraints(gait: &Gait, q: &Vector3<f64>, qd: &Vector3<f64>) -> (OutputError, ConstraintEval) {
     let theta = gait.phase(q[0]);
     let theta_dot = qd[0] / gait.phase_span();
     let h = gait.constraints(theta);
-    OutputError {
+    let out = OutputError {
         theta,
         theta_dot,
         y: Vector2::new(q[1] - h.value[0], q[2] - h.value[1]),
         y_dot: Vector2::new(qd[1] - h.d1[0] * theta_dot, qd[2] - h.d1[1] * theta_dot),
-    }
+    };
+    (out, h)
 }
 
 /// The paper's HZD law: `y'' = -kp y - kd y'`, with `y'' = q_a'' - h_d' theta'' - h_d'' theta'^2`.
 pub fn hzd_target(gait: &Gait, gains: &ControlParams, q: &Vector3<f64>, qd: &Vector3<f64>) -> OutputTarget {
-    let out = output_error(gait, q, qd);
-    let h = gait.constraints(out.theta);
+    let (out, h) = output_with_constraints(gait, q, qd);
     let span = gait.phase_span();
     let td2 = out.theta_dot * out.theta_dot;
     OutputTarget {
         coupling: Vector2::new(h.d1[0], h.d1[1]) / span,
         accel: Vector2::new(h.d2[0], h.d2[1]) * td2 - gains.kp * out.y - gains.kd * out.y_dot,
+    }
+}
+
+/// The pinned dynamics solved for the accelerations as an affine function of the hip torques:
+/// `q'' = free + gain u`, with `free = D^-1 (external - H)` and `gain = D^-1 B` (one Cholesky
+/// factorisation, shared by the controller and the integrator).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PinnedResponse {
+    /// Accelerations with zero torque [rad/s^2].
+    pub free: Vector3<f64>,
+    /// Acceleration per unit torque [rad/s^2 / N m].
+    pub gain: SMatrix<f64, 3, 2>,
+}
+
+impl PinnedResponse {
+    /// Solves `pinned` with the extra generalized force `external` (the thrust, pinned coordinates).
+    pub fn new(pinned: &PinnedDynamics, external: &Vector3<f64>) -> Result<Self, BipedError> {
+        let chol = pinned.mass.cholesky().ok_or(BipedError::Singular { what: "pinned mass matrix" })?;
+        Ok(Self { free: chol.solve(&(external - pinned.bias)), gain: chol.solve(&actuation_pinned()) })
+    }
+
+    /// Accelerations under the torques `u`.
+    pub fn accel(&self, u: &Vector2<f64>) -> Vector3<f64> {
+        self.free + self.gain * u
+    }
+
+    /// Hip torques that realise `target` exactly, before saturation [N m].
+    pub fn torque_for(&self, target: &OutputTarget) -> Result<Vector2<f64>, BipedError> {
+        // Output map H_y = [-coupling, I]: q_a'' - coupling q1''.
+        let mut hy = SMatrix::<f64, 2, 3>::zeros();
+        hy[(0, 0)] = -target.coupling[0];
+        hy[(1, 0)] = -target.coupling[1];
+        hy[(0, 1)] = 1.0;
+        hy[(1, 2)] = 1.0;
+        let decoupling: Matrix2<f64> = hy * self.gain; // L_g L_f h
+        let inverse = decoupling.try_inverse().ok_or(BipedError::Singular { what: "decoupling matrix LgLfh" })?;
+        Ok(inverse * (target.accel - hy * self.free))
     }
 }
 
@@ -80,19 +123,7 @@ pub fn feedback_linearizing_torque(
     external: &Vector3<f64>,
     target: &OutputTarget,
 ) -> Result<Vector2<f64>, BipedError> {
-    let lu = pinned.mass.lu();
-    let singular = BipedError::Singular { what: "pinned mass matrix" };
-    let free = lu.solve(&(external - pinned.bias)).ok_or(singular.clone())?;
-    let gain: SMatrix<f64, 3, 2> = lu.solve(&actuation_pinned()).ok_or(singular)?;
-    // Output map H_y = [-coupling, I]: q_a'' - coupling q1''.
-    let mut hy = SMatrix::<f64, 2, 3>::zeros();
-    hy[(0, 0)] = -target.coupling[0];
-    hy[(1, 0)] = -target.coupling[1];
-    hy[(0, 1)] = 1.0;
-    hy[(1, 2)] = 1.0;
-    let decoupling: Matrix2<f64> = hy * gain; // L_g L_f h
-    let inverse = decoupling.try_inverse().ok_or(BipedError::Singular { what: "decoupling matrix LgLfh" })?;
-    Ok(inverse * (target.accel - hy * free))
+    PinnedResponse::new(pinned, external)?.torque_for(target)
 }
 
 /// Saturates each torque to `[-limit, limit]`.

@@ -10,25 +10,27 @@
 use nalgebra::{SVector, Vector2, Vector3};
 
 use crate::contact::{constrained_dynamics, Anchors, ContactForces, ContactState, GroundForce};
-use crate::control::{feedback_linearizing_torque, hzd_target, saturate, ControlParams};
+use crate::control::{hzd_target, output_error, saturate, ControlParams, PinnedResponse};
 use crate::dynamics::{
     actuation_floating, com_acceleration, foot_position, foot_velocity, pinned_accel_to_floating, pinned_dynamics,
     pinned_to_floating, restrict_to_pinned, thrust_load, Foot, Vector5,
 };
 use crate::error::BipedError;
 use crate::gait::{Gait, NominalOrbit};
+use crate::governor::{self, GovernorEval, GovernorParams, GovernorSample};
 use crate::impact::{relabel, swing_foot_impact, ImpactKind, ImpactOutcome};
-use crate::integrate::{locate_event, rk4_step};
+use crate::integrate::{locate_event, rk4_step_with_slope};
 use crate::model::BipedModel;
 use crate::thrust::ThrustLaw;
 
-type Vector6 = SVector<f64, 6>;
+type Vector8 = SVector<f64, 8>;
 type Vector10 = SVector<f64, 10>;
 
 /// Numerical and timing settings of the hybrid simulator.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimSettings {
-    /// Runge-Kutta step in single support [s] (default: 1e-3).
+    /// Runge-Kutta step in single support [s] (default: 2e-3; the step-size study in docs/MODEL.md §7
+    /// puts its impact-time error at 2e-9 s).
     pub ss_step: f64,
     /// Length of one DS control interval, the env's step [s] (default: 2e-3).
     pub ds_interval: f64,
@@ -53,7 +55,7 @@ pub struct SimSettings {
 impl Default for SimSettings {
     fn default() -> Self {
         Self {
-            ss_step: 1e-3,
+            ss_step: 2e-3,
             ds_interval: 2e-3,
             ds_substeps: 4,
             window_intervals: 10,
@@ -111,6 +113,9 @@ pub struct Biped {
     pub control: ControlParams,
     /// Integration and timing settings.
     pub settings: SimSettings,
+    /// Explicit reference governor of the single-support controller (default: on,
+    /// [`GovernorParams::default`]).
+    pub governor: GovernorParams,
     orbit: NominalOrbit,
 }
 
@@ -133,7 +138,14 @@ impl Biped {
             }
         }
         let orbit = NominalOrbit::new(&model, &gait);
-        Ok(Self { model, gait, control, settings, orbit })
+        Ok(Self { model, gait, control, settings, governor: GovernorParams::default(), orbit })
+    }
+
+    /// The same system with the governor parameters `governor` (validated).
+    pub fn with_governor(mut self, governor: GovernorParams) -> Result<Self, BipedError> {
+        governor.validate()?;
+        self.governor = governor;
+        Ok(self)
     }
 
     /// The nominal orbit (zero dynamics through the gait's nominal start).
@@ -146,7 +158,8 @@ impl Biped {
     pub fn state_on_manifold(&self, theta: f64, q1_dot: f64) -> BipedState {
         let (q, qd) = self.gait.state_on_manifold(theta, q1_dot);
         let (qe, qde) = pinned_to_floating(&self.model, &q, &qd, 0.0);
-        BipedState { qe, qde, stance_anchor: 0.0, rear_anchor: None, phase: Phase::SingleSupport, time: 0.0, gait_steps: 0 }
+        let governor = governor::initial_reference(&self.governor, &self.gait, &q, &qd);
+        BipedState { qe, qde, stance_anchor: 0.0, rear_anchor: None, phase: Phase::SingleSupport, time: 0.0, gait_steps: 0, governor }
     }
 
     /// The nominal start of a step: the nominal orbit just before impact (`theta = 1`), through the
@@ -193,6 +206,10 @@ pub struct BipedState {
     pub time: f64,
     /// Completed gait steps (impacts of the swing foot).
     pub gait_steps: u32,
+    /// Governed velocity reference `w` of `(q2, q3)` [rad/s]: integrated in single support, reset
+    /// at the start of each single support to [`governor::initial_reference`]; carried unchanged
+    /// through the DS window (where the plain controller runs).
+    pub governor: Vector2<f64>,
 }
 
 impl BipedState {
@@ -212,7 +229,8 @@ impl BipedState {
         let ok = self.qe.iter().chain(self.qde.iter()).all(|v| v.is_finite())
             && self.stance_anchor.is_finite()
             && self.time.is_finite()
-            && self.rear_anchor.map_or(true, f64::is_finite);
+            && self.rear_anchor.map_or(true, f64::is_finite)
+            && self.governor.iter().all(|v| v.is_finite());
         if ok {
             Ok(())
         } else {
@@ -232,7 +250,8 @@ pub enum TerminationReason {
     Slip,
     /// The phase stopped advancing (`q1' <= 0`) or the step took too long.
     Stalled,
-    /// The state left the model's domain (singular dynamics, non-finite numbers).
+    /// The state left the model's domain: singular dynamics, non-finite numbers, or an impact that
+    /// no admissible impact law resolves.
     Numerical,
 }
 
@@ -308,10 +327,58 @@ pub struct SsOutcome {
     pub peak_torque: f64,
     /// Largest unsaturated (commanded) hip torque magnitude [N m].
     pub peak_commanded_torque: f64,
+    /// Largest output error `max |q_a - h_d(theta)|` over the phase [rad].
+    pub peak_output_error: f64,
+    /// Governor figures of the phase (absent when the governor is off).
+    pub governor: Option<GovernorSummary>,
     /// Smallest stance friction margin [N].
     pub min_friction_margin: f64,
     /// Step length, landing foot minus stance foot [m].
     pub step_length: f64,
+}
+
+/// Governor figures of one single-support phase, over its integration steps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GovernorSummary {
+    /// Largest `V - Gamma` [rad^2/s^2] (`<= 0` while the governor stays feasible).
+    pub max_lyapunov_excess: f64,
+    /// Smallest threshold `Gamma` [rad^2/s^2].
+    pub min_gamma: f64,
+    /// Largest `|w - d h_d / dt|` [rad/s].
+    pub max_reference_gap: f64,
+    /// Smallest value of each constraint row, in the order of [`governor::CONSTRAINT_NAMES`].
+    pub min_margins: [f64; governor::N_CONSTRAINTS],
+    /// `w` at the end of the phase [rad/s].
+    pub final_reference: Vector2<f64>,
+    /// Evaluated points (the start and every integration step's end).
+    pub samples: u64,
+    /// Of those, the points with `V <= Gamma`.
+    pub feasible_samples: u64,
+}
+
+impl GovernorSummary {
+    fn new() -> Self {
+        Self {
+            max_lyapunov_excess: f64::NEG_INFINITY,
+            min_gamma: f64::INFINITY,
+            max_reference_gap: 0.0,
+            min_margins: [f64::INFINITY; governor::N_CONSTRAINTS],
+            final_reference: Vector2::zeros(),
+            samples: 0,
+            feasible_samples: 0,
+        }
+    }
+    fn add(&mut self, w: &Vector2<f64>, ev: &GovernorEval) {
+        self.max_lyapunov_excess = self.max_lyapunov_excess.max(ev.lyapunov - ev.gamma);
+        self.min_gamma = self.min_gamma.min(ev.gamma);
+        self.max_reference_gap = self.max_reference_gap.max((w - ev.reference).amax());
+        for (m, v) in self.min_margins.iter_mut().zip(&ev.margins) {
+            *m = m.min(*v);
+        }
+        self.final_reference = *w;
+        self.samples += 1;
+        self.feasible_samples += u64::from(ev.lyapunov <= ev.gamma);
+    }
 }
 
 /// Phase tag of a trajectory sample.
@@ -344,6 +411,9 @@ pub struct Sample {
     pub forces: ContactForces,
     /// x of the stance foot [m].
     pub stance_anchor: f64,
+    /// Governor state and figures (`w`, `Gamma`, `V`, constraint margins); single-support samples
+    /// with the governor on only.
+    pub governor: Option<GovernorSample>,
 }
 
 /// Kind of a recorded event.
@@ -382,7 +452,16 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    fn push(&mut self, state: &BipedState, phase: PhaseTag, torque: Vector2<f64>, thrust_force: Vector2<f64>, forces: ContactForces) {
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        state: &BipedState,
+        phase: PhaseTag,
+        torque: Vector2<f64>,
+        thrust_force: Vector2<f64>,
+        forces: ContactForces,
+        governor: Option<GovernorSample>,
+    ) {
         self.samples.push(Sample {
             time: state.time,
             phase,
@@ -393,6 +472,7 @@ impl Trajectory {
             thrust_force,
             forces,
             stance_anchor: state.stance_anchor,
+            governor,
         });
     }
     fn event(&mut self, state: &BipedState, kind: EventKind) {
@@ -424,7 +504,7 @@ fn window_rhs(
             let pinned = pinned_dynamics(model, &q, &qd);
             let external = restrict_to_pinned(model, qe[0], &load.generalized);
             let target = hzd_target(&sys.gait, &sys.control, &q, &qd);
-            saturate(&feedback_linearizing_torque(&pinned, &external, &target)?, model.torque_limit)
+            saturate(&PinnedResponse::new(&pinned, &external)?.torque_for(&target)?, model.torque_limit)
         }
     };
     let generalized = actuation_floating() * torque + load.generalized;
@@ -438,6 +518,8 @@ fn window_rhs(
 /// Guards checked along a window substep.
 #[derive(Clone, Copy, Debug)]
 struct WindowProbe {
+    /// Right-hand side at the probed state (the next RK4 step's first slope).
+    derivative: Vector10,
     forces: ContactForces,
     torque: Vector2<f64>,
     rear_height: f64,
@@ -453,10 +535,11 @@ fn window_probe(
     contacts: ContactState,
     anchors: &Anchors,
 ) -> Result<WindowProbe, BipedError> {
-    let (_, forces, torque) = window_rhs(sys, x, thrust, hip_torque, contacts, anchors)?;
+    let (derivative, forces, torque) = window_rhs(sys, x, thrust, hip_torque, contacts, anchors)?;
     let qe: Vector5 = x.fixed_rows::<5>(0).into_owned();
     let qde: Vector5 = x.fixed_rows::<5>(5).into_owned();
     Ok(WindowProbe {
+        derivative,
         forces,
         torque,
         rear_height: foot_position(&sys.model, &qe, Foot::Swing)[1],
@@ -469,8 +552,8 @@ fn window_probe(
 enum WindowEvent {
     StanceLiftoff,
     StanceSlip,
-    RearLiftoff,
-    RearSlip,
+    /// The rear foot lets go: its normal force reached zero or it left the friction cone.
+    RearRelease,
     RearTouchdown,
     Fall,
 }
@@ -482,8 +565,10 @@ fn window_guard(event: WindowEvent, p: &WindowProbe, mu: f64, min_hip: f64) -> f
     match event {
         WindowEvent::StanceLiftoff => stance.normal,
         WindowEvent::StanceSlip => stance.friction_margin(mu),
-        WindowEvent::RearLiftoff => rear.normal,
-        WindowEvent::RearSlip => rear.friction_margin(mu),
+        // As lambda_N -> 0 the cone closes, so an unloading rear foot leaves the cone first. Without a
+        // sliding-contact model a rear foot outside the cone is released: it is unloading, not
+        // holding the robot (docs/MODEL.md §6).
+        WindowEvent::RearRelease => rear.normal.min(rear.friction_margin(mu)),
         WindowEvent::RearTouchdown => p.rear_height,
         WindowEvent::Fall => p.hip_height - min_hip,
     }
@@ -492,8 +577,7 @@ fn window_guard(event: WindowEvent, p: &WindowProbe, mu: f64, min_hip: f64) -> f
 fn active_window_events(contacts: ContactState) -> &'static [WindowEvent] {
     use WindowEvent::*;
     if contacts.swing {
-        // A slip is checked before the lift-off: with lambda_N -> 0 the cone closes first.
-        &[StanceLiftoff, StanceSlip, RearSlip, RearLiftoff, Fall]
+        &[StanceLiftoff, StanceSlip, RearRelease, Fall]
     } else {
         &[StanceLiftoff, StanceSlip, RearTouchdown, Fall]
     }
@@ -513,6 +597,19 @@ fn validate_window_input(sys: &Biped, state: &BipedState, action: &DsAction) -> 
         }
     }
     Ok(())
+}
+
+/// Ground forces and hip torques of the window dynamics at `state` under `action`, at that
+/// instant: the right-hand side [`ds_interval`] integrates (the NMPC linearises it).
+pub fn window_forces(sys: &Biped, state: &BipedState, action: &DsAction) -> Result<(ContactForces, Vector2<f64>), BipedError> {
+    validate_window_input(sys, state, action)?;
+    let thrust: Vec<f64> = sys.model.thrusters.iter().zip(action.thrust).map(|(t, &v)| t.saturate(v)).collect();
+    let mut x = Vector10::zeros();
+    x.fixed_rows_mut::<5>(0).copy_from(&state.qe);
+    x.fixed_rows_mut::<5>(5).copy_from(&state.qde);
+    let anchors = Anchors { stance: state.stance_anchor, swing: state.rear_anchor.unwrap_or(0.0) };
+    let (_, forces, torque) = window_rhs(sys, &x, &thrust, action.hip_torque, state.contacts(), &anchors)?;
+    Ok((forces, torque))
 }
 
 /// One DS control interval: thrust (and optionally hip torques) held for `settings.ds_interval`,
@@ -575,8 +672,9 @@ pub fn ds_interval(
             let mut x_end = x;
             let mut probe_end = probe;
             if fired.is_none() {
+                let slope = probe.derivative;
                 let advance = |tau: f64| {
-                    rk4_step(&x, tau, |y| window_rhs(sys, y, &thrust, action.hip_torque, contacts, &anchors).map(|r| r.0))
+                    rk4_step_with_slope(&x, &slope, tau, |y| window_rhs(sys, y, &thrust, action.hip_torque, contacts, &anchors).map(|r| r.0))
                 };
                 let stepped = advance(remaining).and_then(|xe| Ok((xe, window_probe(sys, &xe, &thrust, action.hip_torque, contacts, &anchors)?)));
                 match stepped {
@@ -622,11 +720,11 @@ pub fn ds_interval(
             min_normal = min_normal.min(probe.forces.stance.map_or(f64::INFINITY, |f| f.normal));
             finish(&mut next, &x, contacts, &anchors);
             if let Some(r) = recorder.as_deref_mut() {
-                r.push(&next, PhaseTag::Window, probe.torque, thrust_force(&x), probe.forces);
+                r.push(&next, PhaseTag::Window, probe.torque, thrust_force(&x), probe.forces, None);
             }
             let Some((event, _)) = fired else { break };
             match event {
-                WindowEvent::StanceLiftoff | WindowEvent::StanceSlip | WindowEvent::RearSlip | WindowEvent::Fall => {
+                WindowEvent::StanceLiftoff | WindowEvent::StanceSlip | WindowEvent::Fall => {
                     let reason = match event {
                         WindowEvent::StanceLiftoff => TerminationReason::StanceLiftoff,
                         WindowEvent::Fall => TerminationReason::Fall,
@@ -637,7 +735,7 @@ pub fn ds_interval(
                     out.min_stance_normal = min_normal;
                     return Ok(out);
                 }
-                WindowEvent::RearLiftoff => {
+                WindowEvent::RearRelease => {
                     contacts.swing = false;
                     events.rear_liftoff = true;
                     if let Some(r) = recorder.as_deref_mut() {
@@ -660,10 +758,12 @@ pub fn ds_interval(
                     if let Some(r) = recorder.as_deref_mut() {
                         r.event(&next, EventKind::RearTouchdown(impact));
                     }
-                    if impact.kind == ImpactKind::SingleContact {
-                        // Landing on the rear foot would pull the stance foot off the ground.
+                    if impact.kind == ImpactKind::SingleContact || !impact.consistent {
+                        // Landing on the rear foot would pull the stance foot off the ground (or no
+                        // impact law is admissible).
+                        let reason = if impact.consistent { TerminationReason::StanceLiftoff } else { TerminationReason::Numerical };
                         finish(&mut next, &x, contacts, &anchors);
-                        return Ok(terminated(next, probe.forces, probe.torque, thrust, events, rear_impact, TerminationReason::StanceLiftoff, &mut recorder));
+                        return Ok(terminated(next, probe.forces, probe.torque, thrust, events, rear_impact, reason, &mut recorder));
                     }
                     x.fixed_rows_mut::<5>(5).copy_from(&impact.qde_post);
                     contacts.swing = true;
@@ -742,20 +842,38 @@ fn terminated(
 // ---------------------------------------------------------------------------------------------
 // Single support
 
-/// Pinned closed-loop right-hand side; returns the derivative and the applied/commanded torques.
-fn ss_rhs(sys: &Biped, x: &Vector6) -> Result<(Vector6, Vector3<f64>, Vector2<f64>, Vector2<f64>), BipedError> {
+/// `(x', q'', applied torque, commanded torque, governor figures)` of [`ss_rhs`].
+type SsRhs = (Vector8, Vector3<f64>, Vector2<f64>, Vector2<f64>, Option<GovernorEval>);
+
+/// Closed-loop single-support right-hand side on `x = (q, q', w)`: the derivative, `q''`, the
+/// applied and commanded torques, and the governor's figures when it is on. With the governor off,
+/// the plain HZD law with saturation and `w' = 0` (the `(q, q')` part is then exactly the
+/// ungoverned simulator's).
+fn ss_rhs(sys: &Biped, x: &Vector8) -> Result<SsRhs, BipedError> {
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
     let pinned = pinned_dynamics(&sys.model, &q, &qd);
-    let target = hzd_target(&sys.gait, &sys.control, &q, &qd);
-    let commanded = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &target)?;
-    let torque = saturate(&commanded, sys.model.torque_limit);
-    let generalized = Vector3::new(0.0, torque[0], torque[1]);
-    let qdd = pinned.mass.cholesky().ok_or(BipedError::Singular { what: "pinned mass matrix" })?.solve(&(generalized - pinned.bias));
-    let mut dx = Vector6::zeros();
+    let (torque, commanded, qdd, eval) = if sys.governor.enabled {
+        let w = Vector2::new(x[6], x[7]);
+        let ev = governor::evaluate(&sys.governor, &sys.control, &sys.gait, sys.model.torque_limit, &pinned, &q, &qd, &w)?;
+        let torque = saturate(&ev.torque, sys.model.torque_limit);
+        let chol = pinned.mass.cholesky().ok_or(BipedError::Singular { what: "pinned mass matrix" })?;
+        let qdd = chol.solve(&(Vector3::new(0.0, torque[0], torque[1]) - pinned.bias));
+        (torque, ev.torque, qdd, Some(ev))
+    } else {
+        let response = PinnedResponse::new(&pinned, &Vector3::zeros())?;
+        let commanded = response.torque_for(&hzd_target(&sys.gait, &sys.control, &q, &qd))?;
+        let torque = saturate(&commanded, sys.model.torque_limit);
+        (torque, commanded, response.accel(&torque), None)
+    };
+    let mut dx = Vector8::zeros();
     dx.fixed_rows_mut::<3>(0).copy_from(&qd);
     dx.fixed_rows_mut::<3>(3).copy_from(&qdd);
-    Ok((dx, qdd, torque, commanded))
+    if let Some(ev) = &eval {
+        dx[6] = ev.w_dot[0];
+        dx[7] = ev.w_dot[1];
+    }
+    Ok((dx, qdd, torque, commanded, eval))
 }
 
 /// Stance-foot ground force of a pinned motion, from Newton's law on the centre of mass (exactly
@@ -769,6 +887,8 @@ fn pinned_ground_force(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>, 
 
 #[derive(Clone, Copy, Debug)]
 struct SsProbe {
+    /// Right-hand side at the probed state (the next RK4 step's first slope).
+    derivative: Vector8,
     force: GroundForce,
     torque: Vector2<f64>,
     commanded: Vector2<f64>,
@@ -778,15 +898,18 @@ struct SsProbe {
     hip_height: f64,
     theta: f64,
     q1_dot: f64,
+    output_error: f64,
+    governor: Option<GovernorEval>,
 }
 
-fn ss_probe(sys: &Biped, x: &Vector6) -> Result<SsProbe, BipedError> {
-    let (_, qdd, torque, commanded) = ss_rhs(sys, x)?;
+fn ss_probe(sys: &Biped, x: &Vector8) -> Result<SsProbe, BipedError> {
+    let (derivative, qdd, torque, commanded, governor) = ss_rhs(sys, x)?;
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
     let (qe, qde) = pinned_to_floating(&sys.model, &q, &qd, 0.0);
     let swing = foot_position(&sys.model, &qe, Foot::Swing);
     Ok(SsProbe {
+        derivative,
         force: pinned_ground_force(&sys.model, &q, &qd, &qdd),
         torque,
         commanded,
@@ -796,6 +919,8 @@ fn ss_probe(sys: &Biped, x: &Vector6) -> Result<SsProbe, BipedError> {
         hip_height: qe[4],
         theta: sys.gait.phase(q[0]),
         q1_dot: qd[0],
+        output_error: governor.map_or_else(|| output_error(&sys.gait, &q, &qd).y.amax(), |g| g.y.amax()),
+        governor,
     })
 }
 
@@ -853,14 +978,19 @@ pub fn single_support(sys: &Biped, state: &BipedState, mut recorder: Option<&mut
     }
     let model = &sys.model;
     let anchor = state.stance_anchor;
-    let mut x = Vector6::new(state.qe[0], state.qe[1], state.qe[2], state.qde[0], state.qde[1], state.qde[2]);
+    sys.governor.validate()?;
+    // The governor state restarts with each single support (see `governor::initial_reference`).
+    let w0 = governor::initial_reference(&sys.governor, &sys.gait, &state.q(), &state.qd());
+    let mut x = Vector8::from_column_slice(&[state.qe[0], state.qe[1], state.qe[2], state.qde[0], state.qde[1], state.qde[2], w0[0], w0[1]]);
     let mut current = state.clone();
     current.rear_anchor = None;
-    let sync = |current: &mut BipedState, x: &Vector6, time: f64| {
+    current.governor = w0;
+    let sync = |current: &mut BipedState, x: &Vector8, time: f64| {
         let (qe, qde) = pinned_to_floating(model, &Vector3::new(x[0], x[1], x[2]), &Vector3::new(x[3], x[4], x[5]), anchor);
         current.qe = qe;
         current.qde = qde;
         current.time = time;
+        current.governor = Vector2::new(x[6], x[7]);
     };
     let mut outcome = SsOutcome {
         state: state.clone(),
@@ -869,6 +999,8 @@ pub fn single_support(sys: &Biped, state: &BipedState, mut recorder: Option<&mut
         duration: 0.0,
         peak_torque: 0.0,
         peak_commanded_torque: 0.0,
+        peak_output_error: 0.0,
+        governor: if sys.governor.enabled { Some(GovernorSummary::new()) } else { None },
         min_friction_margin: f64::INFINITY,
         step_length: 0.0,
     };
@@ -876,7 +1008,8 @@ pub fn single_support(sys: &Biped, state: &BipedState, mut recorder: Option<&mut
     let h = sys.settings.ss_step;
     let record = |rec: &mut Option<&mut Trajectory>, current: &BipedState, p: &SsProbe| {
         if let Some(r) = rec.as_deref_mut() {
-            r.push(current, PhaseTag::SingleSupport, p.torque, Vector2::zeros(), ContactForces { stance: Some(p.force), swing: None });
+            let governor = p.governor.map(|eval| GovernorSample { w: current.governor, eval });
+            r.push(current, PhaseTag::SingleSupport, p.torque, Vector2::zeros(), ContactForces { stance: Some(p.force), swing: None }, governor);
         }
     };
     let mut probe = match ss_probe(sys, &x) {
@@ -885,11 +1018,26 @@ pub fn single_support(sys: &Biped, state: &BipedState, mut recorder: Option<&mut
         Err(e) => return Err(e),
     };
     sync(&mut current, &x, start);
+    // The torque and friction extremes are taken over the steps' end points (as before the
+    // governor existed); the output error and the governor figures include the start.
+    let summarize = |outcome: &mut SsOutcome, current: &BipedState, probe: &SsProbe, step_end: bool| {
+        if step_end {
+            outcome.peak_torque = outcome.peak_torque.max(probe.torque.amax());
+            outcome.peak_commanded_torque = outcome.peak_commanded_torque.max(probe.commanded.amax());
+            outcome.min_friction_margin = outcome.min_friction_margin.min(probe.force.friction_margin(model.friction));
+        }
+        outcome.peak_output_error = outcome.peak_output_error.max(probe.output_error);
+        if let (Some(summary), Some(ev)) = (outcome.governor.as_mut(), probe.governor.as_ref()) {
+            summary.add(&current.governor, ev);
+        }
+    };
+    summarize(&mut outcome, &current, &probe, false);
     record(&mut recorder, &current, &probe);
     let max_steps = (sys.settings.max_step_duration / h).ceil() as u64;
     let mut armed = arms_touchdown(&probe, &sys.settings);
     for k in 0..max_steps {
-        let advance = |tau: f64| rk4_step(&x, tau, |y| ss_rhs(sys, y).map(|r| r.0));
+        let slope = probe.derivative;
+        let advance = |tau: f64| rk4_step_with_slope(&x, &slope, tau, |y| ss_rhs(sys, y).map(|r| r.0));
         let stepped = advance(h).and_then(|xe| Ok((xe, ss_probe(sys, &xe)?)));
         let (x_end, probe_end) = match stepped {
             Ok((xe, pe)) if xe.iter().all(|v| v.is_finite()) => (xe, pe),
@@ -920,15 +1068,21 @@ pub fn single_support(sys: &Biped, state: &BipedState, mut recorder: Option<&mut
         probe = probe_next;
         armed |= arms_touchdown(&probe, &sys.settings);
         sync(&mut current, &x, time);
-        outcome.peak_torque = outcome.peak_torque.max(probe.torque.amax());
-        outcome.peak_commanded_torque = outcome.peak_commanded_torque.max(probe.commanded.amax());
-        outcome.min_friction_margin = outcome.min_friction_margin.min(probe.force.friction_margin(model.friction));
+        summarize(&mut outcome, &current, &probe, true);
         record(&mut recorder, &current, &probe);
         outcome.duration = time - start;
         match fired {
             None => continue,
             Some((SsEvent::Touchdown, _)) => {
                 let (post, impact) = match apply_swing_impact(model, &current) {
+                    // No admissible impact law: outside the model's domain.
+                    Ok((_, impact)) if !impact.consistent => {
+                        if let Some(r) = recorder.as_deref_mut() {
+                            r.event(&current, EventKind::SwingTouchdown(impact));
+                        }
+                        outcome.impact = Some(impact);
+                        return Ok(ss_terminated(outcome, current, TerminationReason::Numerical, &mut recorder));
+                    }
                     Ok(r) => r,
                     Err(BipedError::Singular { .. }) => return Ok(ss_terminated(outcome, current, TerminationReason::Numerical, &mut recorder)),
                     Err(e) => return Err(e),

@@ -1,0 +1,49 @@
+//! The paper's Fig. 9 comparison: generous, moderate and conservative hip-torque limits, each run
+//! 10 gait steps from the same seeded perturbed start under the default DS thrust law
+//! (`VelocityRecoveryThrust`), with the explicit reference governor on and, for comparison, with
+//! plain saturation.
+//!
+//! `cargo run --release --example erg_scenarios -- [seed] [scale]` (defaults: seed 0, scale 0.5 rad/s).
+
+use thruster_biped_core::governor::{scenario_start, preset_system, run_scenario, TorqueLimitPreset};
+use thruster_biped_core::simulation::PhaseTag;
+use thruster_biped_core::{simulate, Biped, VelocityRecoveryThrust};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let seed: u64 = args.get(1).map_or(0, |s| s.parse().expect("seed"));
+    let scale: f64 = args.get(2).map_or(0.5, |s| s.parse().expect("scale [rad/s]"));
+    let steps = 10;
+    let base = Biped::default();
+    println!("10 steps from scenario_start(seed {seed}, scale {scale} rad/s), default thrust law");
+    println!("| preset | u_max [N m] | controller | peak SS |u| cmd [N m] | peak SS |u| applied [N m] | peak DS |u| [N m] | peak |y| [rad] | max |w - dh_d/dt| [rad/s] | V <= Gamma | survived | steps |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for preset in TorqueLimitPreset::ALL {
+        for governed in [true, false] {
+            let sys = preset_system(&base, preset, governed);
+            let start = scenario_start(&sys, seed, scale);
+            let f = run_scenario(&sys, &start, steps, &mut VelocityRecoveryThrust::default()).expect("simulation");
+            let rec = simulate(&sys, &start, steps, &mut VelocityRecoveryThrust::default(), true).expect("simulation");
+            let window_peak = rec
+                .trajectory
+                .as_ref()
+                .map_or(0.0, |t| t.samples.iter().filter(|s| s.phase == PhaseTag::Window).fold(0.0_f64, |m, s| m.max(s.torque.amax())));
+            let (gap, feasible) =
+                if governed { (format!("{:.3}", f.max_reference_gap), format!("{:.0} %", 100.0 * f.feasible_fraction)) } else { ("-".into(), "-".into()) };
+            println!(
+                "| {} | {:.2} | {} | {:.3} | {:.3} | {:.3} | {:.4} | {} | {} | {} | {} |",
+                preset.name(),
+                preset.torque_limit(),
+                if governed { "ERG" } else { "plain saturation" },
+                f.peak_commanded_torque,
+                f.peak_torque,
+                window_peak,
+                f.peak_output_error,
+                gap,
+                feasible,
+                if f.survived(steps) { "yes" } else { "no" },
+                f.completed_steps,
+            );
+        }
+    }
+}

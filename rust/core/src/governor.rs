@@ -1,0 +1,707 @@
+//! Explicit reference governor (ERG) of the single-support controller (paper, "SS phase control",
+//! after Garone and Nicotra 2015). Equations as implemented and every choice against the paper:
+//! `docs/MODEL.md`, "Explicit reference governor" (drafted in `docs/MODEL-erg.md`).
+//!
+//! Instead of the designed velocity reference `r = d h_d / dt = h_d'(theta) theta'`, the joints
+//! track a governed reference `w` (one entry per actuated joint, rad/s):
+//!
+//! - outputs `y = q_a - h_d(theta)`, `e = q_a' - w`, PD term `v = -K_P y - K_D e`;
+//! - desired motion: the HZD target with `w` in the damping term plus the attraction,
+//!   `q_a'' - (h_d' / span) q1'' = h_d'' theta'^2 + v + Delta rho`, whose torque on the partitioned
+//!   pinned dynamics is the affine map `u_des = G (v + Delta rho) + u_0` ([`TorqueMap`]);
+//! - the limit is imposed through the reference: `u = sat(u_des, u_max)`, `q_a'' = beta_1^-1 (u - beta_2)`,
+//!   `w' = q_a'' - v`, so the law is the paper's `u = beta_1 (w' + v) + beta_2`
+//!   ([`CollocatedDynamics`]; an [`OutputTarget`] with zero coupling). Unsaturated, `w' = r' + Delta rho`;
+//! - Lyapunov function `V = (x_a - x_w)^T P (x_a - x_w)`, `x_a = (q_a, q_a')`, reference point
+//!   `x_w = (h_d(theta), w)`, `P = diag(K_P / 2, 1 / 2)` per joint (the error energy);
+//! - twelve linear constraints `c_i(x_a) = g_i . x_a + d_i >= 0` ([`CONSTRAINT_NAMES`]) from
+//!   `|q_a| <= q_max`, `|q_a'| <= qd_max`, `|u| <= u_max`, the torque rows being the law with
+//!   `Delta = 0` and the map frozen at the current state;
+//! - threshold `Gamma(w) = (max(0, min_i c_i(x_w) / |g_i|_{P^-1}))^2`, the squared P-metric distance
+//!   from the reference point to the nearest constraint boundary, so that `V <= Gamma` implies every
+//!   `c_i(x_a) >= 0`;
+//! - dynamic safety margin `Delta` ([`safety_margin`]) and smoothed attraction
+//!   `rho = (r - w) / max(|r - w|, eta)` ([`attraction`]).
+//!
+//! Everything here is a pure function of immutable parameters and the state; nothing allocates.
+
+use nalgebra::{Matrix2, SVector, Vector2, Vector3};
+
+use crate::control::{ControlParams, OutputTarget};
+use crate::dynamics::PinnedDynamics;
+use crate::error::BipedError;
+use crate::dynamics::pinned_to_floating;
+use crate::gait::Gait;
+use crate::simulation::{simulate, Biped, BipedState, TerminationReason};
+use crate::thrust::ThrustLaw;
+
+/// `x_a = (q2, q3, q2', q3')`, the actuated state.
+pub type Vector4 = SVector<f64, 4>;
+
+/// Number of constraint rows.
+pub const N_CONSTRAINTS: usize = 12;
+
+/// Names of the constraint rows, in the order of [`GovernorEval::margins`]: each row is
+/// `limit - (signed quantity) >= 0`.
+pub const CONSTRAINT_NAMES: [&str; N_CONSTRAINTS] = [
+    "q2 <= q_max",
+    "q2 >= -q_max",
+    "q3 <= q_max",
+    "q3 >= -q_max",
+    "q2' <= qd_max",
+    "q2' >= -qd_max",
+    "q3' <= qd_max",
+    "q3' >= -qd_max",
+    "u2 <= u_max",
+    "u2 >= -u_max",
+    "u3 <= u_max",
+    "u3 >= -u_max",
+];
+
+/// Named hip-torque limits for the paper's Fig. 9 comparison (generous, moderate, conservative),
+/// scaled to this 0.7 kg robot: the paper's 30/15/10 N m would never bind here. Measured on the
+/// default gait (docs/MODEL-erg.md): the settled walk needs 0.74 N m in single support (at the end
+/// of the step) and 1.72 N m in the DS window right after the impact; from the perturbed starts of
+/// the scenarios, single support commands up to 0.79 N m with a generous limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TorqueLimitPreset {
+    /// 5.0 N m: never binds (the model's default torque limit).
+    Generous,
+    /// 0.85 N m: binds in every DS window after the impact, and in single support once the gait
+    /// has been slowed (the plain controller commands up to 0.92 N m in the scenarios).
+    Moderate,
+    /// 0.75 N m: binds in every DS window and at the end of single support once the gait has slowed
+    /// (the plain controller commands up to 1.13 N m in the scenarios).
+    Conservative,
+}
+
+impl TorqueLimitPreset {
+    /// The three presets, generous first.
+    pub const ALL: [Self; 3] = [Self::Generous, Self::Moderate, Self::Conservative];
+
+    /// Hip-torque limit `u_max` of the preset [N m].
+    pub fn torque_limit(self) -> f64 {
+        match self {
+            Self::Generous => 5.0,
+            Self::Moderate => 0.85,
+            Self::Conservative => 0.75,
+        }
+    }
+
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Generous => "generous",
+            Self::Moderate => "moderate",
+            Self::Conservative => "conservative",
+        }
+    }
+}
+
+/// Parameters of the explicit reference governor. The torque limit `u_max` is the actuator limit
+/// `BipedModel::torque_limit` (one number for the ERG and the saturation behind it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GovernorParams {
+    /// Whether the single-support controller is governed (default: true). Off: the plain HZD law
+    /// `y'' = -K_P y - K_D y'` with saturation, exactly as without the governor.
+    pub enabled: bool,
+    /// Gain `kappa` of the dynamic safety margin `kappa (Gamma - V)` [1/rad] (default: 2000).
+    pub kappa: f64,
+    /// Largest dynamic safety margin, the fastest rate at which the attraction closes the gap
+    /// `w - r` [rad/s^2] (default: 150). Bounds the governor's own rate `max_margin / attraction_width`
+    /// (500 1/s) for the fixed-step RK4 at 1 ms.
+    pub max_margin: f64,
+    /// Largest margin while `V > Gamma` (outside the threshold, e.g. right after an impact) [rad/s^2]
+    /// (default: 30); see [`safety_margin`].
+    pub recovery_margin: f64,
+    /// Smoothing width `eta` of the attraction `rho = (r - w) / max(|r - w|, eta)` [rad/s]
+    /// (default: 0.3). Replaces the paper's `sign(r - w)`, which chatters.
+    pub attraction_width: f64,
+    /// Joint-angle limit `|q2|, |q3| <= q_max` [rad] (default: 1.5).
+    pub q_max: f64,
+    /// Joint-velocity limit `|q2'|, |q3'| <= qd_max` [rad/s] (default: 12).
+    pub qd_max: f64,
+}
+
+impl Default for GovernorParams {
+    fn default() -> Self {
+        Self { enabled: true, kappa: 2000.0, max_margin: 150.0, recovery_margin: 30.0, attraction_width: 0.3, q_max: 1.5, qd_max: 12.0 }
+    }
+}
+
+impl GovernorParams {
+    /// The governor switched off (plain HZD law with saturation).
+    pub fn disabled() -> Self {
+        Self { enabled: false, ..Self::default() }
+    }
+
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), BipedError> {
+        let positive = [
+            ("governor.kappa", self.kappa),
+            ("governor.max_margin", self.max_margin),
+            ("governor.recovery_margin", self.recovery_margin),
+            ("governor.attraction_width", self.attraction_width),
+            ("governor.q_max", self.q_max),
+            ("governor.qd_max", self.qd_max),
+        ];
+        for (name, v) in positive {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The pinned dynamics partitioned as in the paper, `[D1 D2; D3 D4] (q1'', q_a'') + (H1, H2) = (0, u)`,
+/// solved for the torque that produces a given `q_a''`: `u = beta_1 q_a'' + beta_2`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CollocatedDynamics {
+    /// `beta_1 = D4 - D3 D1^-1 D2` [kg m^2].
+    pub beta1: Matrix2<f64>,
+    /// `beta_2 = H2 - D3 D1^-1 H1` [N m]: the torque that holds `q_a'' = 0`.
+    pub beta2: Vector2<f64>,
+    /// `D1` [kg m^2].
+    pub d1: f64,
+    /// `D2` (the `q_a''` coefficients of the unactuated row) [kg m^2].
+    pub d2: Vector2<f64>,
+    /// `H1` [N m].
+    pub h1: f64,
+}
+
+/// The torque of a joint law as an affine map of its PD term: `u = gain v + offset` [N m].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TorqueMap {
+    /// `d u / d v` [kg m^2].
+    pub gain: Matrix2<f64>,
+    /// Torque at `v = 0` [N m].
+    pub offset: Vector2<f64>,
+}
+
+impl TorqueMap {
+    /// `gain v + offset`.
+    pub fn torque(&self, v: &Vector2<f64>) -> Vector2<f64> {
+        self.gain * v + self.offset
+    }
+}
+
+impl CollocatedDynamics {
+    /// Partitions the pinned dynamics (`D1` is the scalar `D[0][0] > 0`).
+    pub fn new(pinned: &PinnedDynamics) -> Result<Self, BipedError> {
+        let d = &pinned.mass;
+        let h = &pinned.bias;
+        let d1 = d[(0, 0)];
+        if !d1.is_finite() || d1 <= 0.0 {
+            return Err(BipedError::Singular { what: "pinned mass matrix (D1)" });
+        }
+        let d2 = Vector2::new(d[(0, 1)], d[(0, 2)]); // row
+        let d3 = Vector2::new(d[(1, 0)], d[(2, 0)]); // column
+        let d4 = Matrix2::new(d[(1, 1)], d[(1, 2)], d[(2, 1)], d[(2, 2)]);
+        let beta1 = d4 - d3 * d2.transpose() / d1;
+        let beta2 = Vector2::new(h[1], h[2]) - d3 * (h[0] / d1);
+        Ok(Self { beta1, beta2, d1, d2, h1: h[0] })
+    }
+
+    /// Torque producing the actuated acceleration `qa_dd` [N m].
+    pub fn torque(&self, qa_dd: &Vector2<f64>) -> Vector2<f64> {
+        self.beta1 * qa_dd + self.beta2
+    }
+
+    /// The torque realising the target `q_a'' - coupling q1'' = feedforward + v`, as a map of `v`:
+    /// with `q1'' = -(D2 q_a'' + H1) / D1` the target reads `N q_a'' = feedforward + v - coupling H1 / D1`,
+    /// `N = I + coupling D2^T / D1`, so `u = beta_1 N^-1 (feedforward + v - coupling H1 / D1) + beta_2`.
+    pub fn torque_map(&self, coupling: &Vector2<f64>, feedforward: &Vector2<f64>) -> Result<TorqueMap, BipedError> {
+        let n = Matrix2::identity() + coupling * self.d2.transpose() / self.d1;
+        let n_inv = n.try_inverse().ok_or(BipedError::Singular { what: "decoupling matrix LgLfh" })?;
+        let gain = self.beta1 * n_inv;
+        let offset = gain * (feedforward - coupling * (self.h1 / self.d1)) + self.beta2;
+        Ok(TorqueMap { gain, offset })
+    }
+}
+
+/// Diagonal of `P` in the order of `x_a = (q2, q3, q2', q3')`: `(K_P/2, K_P/2, 1/2, 1/2)`.
+pub fn lyapunov_weights(gains: &ControlParams) -> Vector4 {
+    Vector4::new(0.5 * gains.kp, 0.5 * gains.kp, 0.5, 0.5)
+}
+
+/// `V = (x_a - x_w)^T P (x_a - x_w)` with diagonal `P` [rad^2/s^2].
+pub fn lyapunov(p_diag: &Vector4, x_a: &Vector4, x_w: &Vector4) -> f64 {
+    let e = x_a - x_w;
+    e.component_mul(&e).dot(p_diag)
+}
+
+/// One linear constraint `c(x_a) = gradient . x_a + offset >= 0`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConstraintRow {
+    /// `g` (units of the constrained quantity per unit of `x_a`).
+    pub gradient: Vector4,
+    /// `d`.
+    pub offset: f64,
+}
+
+impl ConstraintRow {
+    /// `c(x)`.
+    pub fn value(&self, x: &Vector4) -> f64 {
+        self.gradient.dot(x) + self.offset
+    }
+
+    /// P-metric distance from `x` to the boundary `c = 0`, signed (negative when violated):
+    /// `c(x) / sqrt(g^T P^-1 g)` [rad/s, the unit of `sqrt(V)`].
+    pub fn distance(&self, x: &Vector4, p_diag: &Vector4) -> f64 {
+        let norm2: f64 = (0..4).map(|k| self.gradient[k] * self.gradient[k] / p_diag[k]).sum();
+        if norm2 > 0.0 {
+            self.value(x) / norm2.sqrt()
+        } else if self.value(x) >= 0.0 {
+            f64::INFINITY
+        } else {
+            f64::NEG_INFINITY
+        }
+    }
+}
+
+/// The constraint rows at the current state. The torque rows are the governed law
+/// `u = gain (-K_P (q_a - h_d) - K_D (q_a' - w)) + offset` with the map frozen at the current state.
+pub fn constraint_rows(
+    params: &GovernorParams,
+    gains: &ControlParams,
+    u_max: f64,
+    map: &TorqueMap,
+    h_d: &Vector2<f64>,
+    w: &Vector2<f64>,
+) -> [ConstraintRow; N_CONSTRAINTS] {
+    let zero = ConstraintRow { gradient: Vector4::zeros(), offset: 0.0 };
+    let mut rows = [zero; N_CONSTRAINTS];
+    for j in 0..2 {
+        for (s, sign) in [1.0, -1.0].into_iter().enumerate() {
+            // limit - sign * x >= 0
+            let mut g = Vector4::zeros();
+            g[j] = -sign;
+            rows[2 * j + s] = ConstraintRow { gradient: g, offset: params.q_max };
+            let mut g = Vector4::zeros();
+            g[2 + j] = -sign;
+            rows[4 + 2 * j + s] = ConstraintRow { gradient: g, offset: params.qd_max };
+            // u_j = b . (-kp q_a - kd q_a') + b . (kp h_d + kd w) + offset_j, b = row j of the gain.
+            let b = Vector2::new(map.gain[(j, 0)], map.gain[(j, 1)]);
+            let g = Vector4::new(gains.kp * b[0], gains.kp * b[1], gains.kd * b[0], gains.kd * b[1]) * sign;
+            let u_affine = b.dot(&(gains.kp * h_d + gains.kd * w)) + map.offset[j];
+            rows[8 + 2 * j + s] = ConstraintRow { gradient: g, offset: u_max - sign * u_affine };
+        }
+    }
+    rows
+}
+
+/// `Gamma = (max(0, min_i distance_i(x_w)))^2` [rad^2/s^2].
+pub fn threshold(rows: &[ConstraintRow; N_CONSTRAINTS], p_diag: &Vector4, x_w: &Vector4) -> f64 {
+    let d = rows.iter().map(|r| r.distance(x_w, p_diag)).fold(f64::INFINITY, f64::min);
+    let d = d.max(0.0);
+    d * d
+}
+
+/// Smoothed attraction towards the designed reference: `rho = (r - w) / max(|r - w|, eta)`,
+/// `|rho| <= 1`, linear within `eta` of `r`.
+pub fn attraction(reference: &Vector2<f64>, w: &Vector2<f64>, eta: f64) -> Vector2<f64> {
+    let d = reference - w;
+    d / d.norm().max(eta)
+}
+
+/// Everything the governor computes at one state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GovernorEval {
+    /// The joint target `q_a'' = w' + v` (zero coupling) [rad/s^2].
+    pub target: OutputTarget,
+    /// Commanded torque [N m]: `desired_torque` kept within `[-u_max, u_max]` through `w'`.
+    pub torque: Vector2<f64>,
+    /// Torque of the governed target before the limit is imposed through `w'` [N m].
+    pub desired_torque: Vector2<f64>,
+    /// Governor derivative `w'` [rad/s^2].
+    pub w_dot: Vector2<f64>,
+    /// Designed reference `r = d h_d / dt` [rad/s].
+    pub reference: Vector2<f64>,
+    /// Output error `y = q_a - h_d(theta)` [rad].
+    pub y: Vector2<f64>,
+    /// Threshold `Gamma(w)` [rad^2/s^2].
+    pub gamma: f64,
+    /// Lyapunov function `V` [rad^2/s^2].
+    pub lyapunov: f64,
+    /// Dynamic safety margin `Delta` actually applied [rad/s^2].
+    pub margin: f64,
+    /// `c_i(x_a)` of every row of [`CONSTRAINT_NAMES`] at the current state (rad, rad/s, N m).
+    pub margins: [f64; N_CONSTRAINTS],
+}
+
+/// Governor entry of a trajectory sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GovernorSample {
+    /// Governed reference `w` [rad/s].
+    pub w: Vector2<f64>,
+    /// The governor's figures at the sample (`Gamma`, `V`, margins, `w'`, ...).
+    pub eval: GovernorEval,
+}
+
+/// Dynamic safety margin `Delta` [rad/s^2]: `kappa (Gamma - V)` capped at `max_margin` while the
+/// state is inside the threshold (`V <= Gamma`); outside it (an infeasible start, or the frozen-state
+/// threshold moved), the recovery margin `min(recovery_margin, kappa (V - Gamma))`, continuous at
+/// `V = Gamma`, so that the reference keeps converging instead of freezing an offset from `r`.
+pub fn safety_margin(params: &GovernorParams, gamma: f64, lyapunov: f64) -> f64 {
+    let excess = lyapunov - gamma;
+    if excess <= 0.0 {
+        (-params.kappa * excess).min(params.max_margin)
+    } else {
+        (params.kappa * excess).min(params.recovery_margin)
+    }
+}
+
+/// Evaluates the governed controller at `(q, qd, w)` on the pinned dynamics `pinned` at `(q, qd)`.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate(
+    params: &GovernorParams,
+    gains: &ControlParams,
+    gait: &Gait,
+    u_max: f64,
+    pinned: &PinnedDynamics,
+    q: &Vector3<f64>,
+    qd: &Vector3<f64>,
+    w: &Vector2<f64>,
+) -> Result<GovernorEval, BipedError> {
+    let part = CollocatedDynamics::new(pinned)?;
+    let theta = gait.phase(q[0]);
+    let span = gait.phase_span();
+    let theta_dot = qd[0] / span;
+    let h = gait.constraints(theta);
+    let h_d = Vector2::new(h.value[0], h.value[1]);
+    let coupling = Vector2::new(h.d1[0], h.d1[1]) / span;
+    let feedforward = Vector2::new(h.d2[0], h.d2[1]) * (theta_dot * theta_dot);
+    let reference = Vector2::new(h.d1[0], h.d1[1]) * theta_dot;
+    let map = part.torque_map(&coupling, &feedforward)?;
+    let x_a = Vector4::new(q[1], q[2], qd[1], qd[2]);
+    let x_w = Vector4::new(h_d[0], h_d[1], w[0], w[1]);
+    let p = lyapunov_weights(gains);
+    let rows = constraint_rows(params, gains, u_max, &map, &h_d, w);
+    let gamma = threshold(&rows, &p, &x_w);
+    let v_lyap = lyapunov(&p, &x_a, &x_w);
+    let y = Vector2::new(x_a[0] - h_d[0], x_a[1] - h_d[1]);
+    let e = Vector2::new(x_a[2] - w[0], x_a[3] - w[1]);
+    let pd = -gains.kp * y - gains.kd * e;
+    let rho = attraction(&reference, w, params.attraction_width);
+    let margin = safety_margin(params, gamma, v_lyap);
+    // Desired: follow r (w' = r') and close the gap at the margin's rate, i.e. the HZD target
+    // q_a'' - c q1'' = h_d'' theta'^2 + v + Delta rho; its torque, kept within the limit, then fixes
+    // q_a'' and w' = q_a'' - v.
+    let desired = map.torque(&(pd + margin * rho));
+    let torque = crate::control::saturate(&desired, u_max);
+    let beta1_inv = part.beta1.try_inverse().ok_or(BipedError::Singular { what: "beta_1" })?;
+    let qa_dd = beta1_inv * (torque - part.beta2);
+    let mut margins = [0.0; N_CONSTRAINTS];
+    for (m, r) in margins.iter_mut().zip(&rows) {
+        *m = r.value(&x_a);
+    }
+    Ok(GovernorEval {
+        target: OutputTarget { coupling: Vector2::zeros(), accel: qa_dd },
+        torque,
+        desired_torque: desired,
+        w_dot: qa_dd - pd,
+        reference,
+        y,
+        gamma,
+        lyapunov: v_lyap,
+        margin,
+        margins,
+    })
+}
+
+/// Governor state at the start of a single support: the designed reference `r = h_d'(theta) theta'`
+/// clipped to `[-qd_max, qd_max]`. The governed law then starts as the plain HZD law the DS window
+/// ran (no torque jump at the window end, where the friction margin is smallest), and `w` leaves
+/// `r` only when a limit forces it to.
+pub fn initial_reference(params: &GovernorParams, gait: &Gait, q: &Vector3<f64>, qd: &Vector3<f64>) -> Vector2<f64> {
+    let h = gait.constraints(gait.phase(q[0]));
+    let theta_dot = qd[0] / gait.phase_span();
+    Vector2::new(h.d1[0] * theta_dot, h.d1[1] * theta_dot).map(|v| v.clamp(-params.qd_max, params.qd_max))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Scenarios (the paper's Fig. 9)
+
+/// A seeded perturbation of the nominal start (first state of a DS window): the pinned joint
+/// velocities get uniform offsets, `q1'` in `[-0.15, 0.15] scale`, `q2'` and `q3'` in `[-scale, scale]`
+/// [rad/s]; the stance foot stays put. `seed` picks the offsets (SplitMix64, reproducible).
+pub fn scenario_start(sys: &Biped, seed: u64, scale: f64) -> BipedState {
+    let mut state = sys.nominal_start();
+    let mut z = seed;
+    let mut uniform = || {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut x = z;
+        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        x ^= x >> 31;
+        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let q = state.q();
+    let qd = state.qd() + Vector3::new(0.15 * scale * uniform(), scale * uniform(), scale * uniform());
+    let (qe, qde) = pinned_to_floating(&sys.model, &q, &qd, state.stance_anchor);
+    state.qe = qe;
+    state.qde = qde;
+    state.governor = initial_reference(&sys.governor, &sys.gait, &q, &qd);
+    state
+}
+
+/// Figures of one scenario run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioFigures {
+    /// Hip-torque limit `u_max` of the run [N m].
+    pub torque_limit: f64,
+    /// Largest commanded (pre-saturation) single-support torque `max |u|` [N m].
+    pub peak_commanded_torque: f64,
+    /// Largest applied single-support torque [N m].
+    pub peak_torque: f64,
+    /// Largest single-support output error `max |q_a - h_d(theta)|` [rad].
+    pub peak_output_error: f64,
+    /// Largest `V - Gamma` over the governed phases [rad^2/s^2] (`-inf` with the governor off).
+    pub max_lyapunov_excess: f64,
+    /// Largest `|w - d h_d / dt|` over the governed phases [rad/s] (0 with the governor off).
+    pub max_reference_gap: f64,
+    /// Fraction of the governed phases' integration steps with `V <= Gamma` (NaN with the governor off).
+    pub feasible_fraction: f64,
+    /// Completed gait steps.
+    pub completed_steps: usize,
+    /// Why the run ended early, if it did.
+    pub termination: Option<TerminationReason>,
+}
+
+impl ScenarioFigures {
+    /// The run completed every requested step.
+    pub fn survived(&self, steps: u32) -> bool {
+        self.termination.is_none() && self.completed_steps == steps as usize
+    }
+}
+
+/// Runs `steps` gait steps of `sys` from `start` under `law` and collects the figures.
+pub fn run_scenario(sys: &Biped, start: &BipedState, steps: u32, law: &mut dyn ThrustLaw) -> Result<ScenarioFigures, BipedError> {
+    let result = simulate(sys, start, steps, law, false)?;
+    let mut figures = ScenarioFigures {
+        torque_limit: sys.model.torque_limit,
+        peak_commanded_torque: 0.0,
+        peak_torque: 0.0,
+        peak_output_error: 0.0,
+        max_lyapunov_excess: f64::NEG_INFINITY,
+        max_reference_gap: 0.0,
+        feasible_fraction: f64::NAN,
+        completed_steps: result.completed_steps(),
+        termination: result.termination,
+    };
+    let (mut feasible, mut samples) = (0u64, 0u64);
+    for ss in result.steps.iter().filter_map(|s| s.single_support.as_ref()) {
+        figures.peak_commanded_torque = figures.peak_commanded_torque.max(ss.peak_commanded_torque);
+        figures.peak_torque = figures.peak_torque.max(ss.peak_torque);
+        figures.peak_output_error = figures.peak_output_error.max(ss.peak_output_error);
+        if let Some(g) = &ss.governor {
+            figures.max_lyapunov_excess = figures.max_lyapunov_excess.max(g.max_lyapunov_excess);
+            figures.max_reference_gap = figures.max_reference_gap.max(g.max_reference_gap);
+            feasible += g.feasible_samples;
+            samples += g.samples;
+        }
+    }
+    if samples > 0 {
+        figures.feasible_fraction = feasible as f64 / samples as f64;
+    }
+    Ok(figures)
+}
+
+/// The system `base` with the torque limit of `preset` and the governor on or off.
+pub fn preset_system(base: &Biped, preset: TorqueLimitPreset, governed: bool) -> Biped {
+    let mut sys = base.clone();
+    sys.model.torque_limit = preset.torque_limit();
+    sys.governor.enabled = governed;
+    sys
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::feedback_linearizing_torque;
+    use crate::dynamics::pinned_dynamics;
+    use crate::model::BipedModel;
+
+    fn sample_state() -> (Vector3<f64>, Vector3<f64>) {
+        (Vector3::new(-0.12, 0.31, -0.6), Vector3::new(1.7, -0.8, -1.9))
+    }
+
+    #[test]
+    fn collocated_torque_matches_feedback_linearisation() {
+        let model = BipedModel::default();
+        let (q, qd) = sample_state();
+        let pinned = pinned_dynamics(&model, &q, &qd);
+        let part = CollocatedDynamics::new(&pinned).unwrap();
+        let accel = Vector2::new(3.0, -7.0);
+        let target = OutputTarget { coupling: Vector2::zeros(), accel };
+        let reference = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &target).unwrap();
+        assert!((part.torque(&accel) - reference).amax() < 1e-12);
+        // The torque indeed produces q_a'' = accel.
+        let qdd = pinned.mass.lu().solve(&(Vector3::new(0.0, reference[0], reference[1]) - pinned.bias)).unwrap();
+        assert!((Vector2::new(qdd[1], qdd[2]) - accel).amax() < 1e-10);
+        // With a coupling, the torque map agrees with feedback_linearizing_torque too.
+        let coupling = Vector2::new(-1.4, 0.6);
+        let ff = Vector2::new(1.0, 2.0);
+        let map = part.torque_map(&coupling, &ff).unwrap();
+        let v = Vector2::new(-4.0, 5.0);
+        let target = OutputTarget { coupling, accel: ff + v };
+        let reference = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &target).unwrap();
+        assert!((map.torque(&v) - reference).amax() < 1e-12, "{:?} {:?}", map.torque(&v), reference);
+    }
+
+    #[test]
+    fn governed_law_is_the_hzd_law_when_w_is_the_reference() {
+        let model = BipedModel::default();
+        let gait = Gait::default_gait();
+        let gains = ControlParams::default();
+        let (q, qd) = sample_state();
+        let pinned = pinned_dynamics(&model, &q, &qd);
+        let r = {
+            let h = gait.constraints(gait.phase(q[0]));
+            Vector2::new(h.d1[0], h.d1[1]) * qd[0] / gait.phase_span()
+        };
+        let ev = evaluate(&GovernorParams::default(), &gains, &gait, 5.0, &pinned, &q, &qd, &r).unwrap();
+        let plain = crate::control::hzd_target(&gait, &gains, &q, &qd);
+        let u = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &plain).unwrap();
+        assert!((ev.torque - u).amax() < 1e-10, "{:?} vs {:?}", ev.torque, u);
+        // The governed target q_a'' = w' + v is the same joint acceleration.
+        let qdd = pinned.mass.lu().solve(&(Vector3::new(0.0, u[0], u[1]) - pinned.bias)).unwrap();
+        assert!((Vector2::new(qdd[1], qdd[2]) - ev.target.accel).amax() < 1e-9);
+        assert!(ev.target.coupling == Vector2::zeros());
+    }
+
+    #[test]
+    fn threshold_is_the_p_metric_distance() {
+        // One velocity row: qd_max - q2' >= 0 at x_w with q2' = w: distance (qd_max - w) / sqrt(2).
+        let params = GovernorParams { q_max: 100.0, ..GovernorParams::default() };
+        let gains = ControlParams::default();
+        let map = TorqueMap { gain: Matrix2::identity() * 1e-9, offset: Vector2::zeros() };
+        let w = Vector2::new(10.0, 0.0);
+        let rows = constraint_rows(&params, &gains, 1.0, &map, &Vector2::zeros(), &w);
+        let p = lyapunov_weights(&gains);
+        let x_w = Vector4::new(0.0, 0.0, w[0], w[1]);
+        let gamma = threshold(&rows, &p, &x_w);
+        let expected = (params.qd_max - 10.0) / 2f64.sqrt();
+        assert!((gamma - expected * expected).abs() < 1e-9, "{gamma}");
+        // Every point of the sublevel set V <= Gamma satisfies every row; a point on its boundary
+        // in the direction of the binding row touches it.
+        let touching = Vector4::new(0.0, 0.0, params.qd_max, 0.0);
+        assert!((lyapunov(&p, &touching, &x_w) - gamma).abs() < 1e-9);
+        assert!(rows[4].value(&touching).abs() < 1e-9);
+    }
+
+    #[test]
+    fn sublevel_set_inside_the_constraints() {
+        let model = BipedModel::default();
+        let gains = ControlParams::default();
+        let params = GovernorParams::default();
+        let (q, qd) = sample_state();
+        let pinned = pinned_dynamics(&model, &q, &qd);
+        let part = CollocatedDynamics::new(&pinned).unwrap();
+        let map = part.torque_map(&Vector2::new(-1.5, 0.4), &Vector2::new(2.0, -3.0)).unwrap();
+        let h_d = Vector2::new(0.3, -0.62);
+        let w = Vector2::new(-0.7, -1.8);
+        let u_max = 1.0;
+        let rows = constraint_rows(&params, &gains, u_max, &map, &h_d, &w);
+        let p = lyapunov_weights(&gains);
+        let x_w = Vector4::new(h_d[0], h_d[1], w[0], w[1]);
+        let gamma = threshold(&rows, &p, &x_w);
+        assert!(gamma > 0.0);
+        // Random points on the ellipsoid V = Gamma: every row >= 0, and the torque rows agree with
+        // the PD torque computed directly.
+        let mut seed = 7u64;
+        let mut uniform = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..2000 {
+            let z = Vector4::new(uniform(), uniform(), uniform(), uniform());
+            let scale = (gamma / lyapunov(&p, &z, &Vector4::zeros())).sqrt();
+            let x = x_w + z * scale;
+            for r in &rows {
+                assert!(r.value(&x) >= -1e-9);
+            }
+            let y = Vector2::new(x[0] - h_d[0], x[1] - h_d[1]);
+            let e = Vector2::new(x[2] - w[0], x[3] - w[1]);
+            let u = map.torque(&(-gains.kp * y - gains.kd * e));
+            assert!((rows[8].value(&x) - (u_max - u[0])).abs() < 1e-9);
+            assert!((rows[11].value(&x) - (u_max + u[1])).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn attraction_is_smooth_and_bounded() {
+        let r = Vector2::new(1.0, 2.0);
+        assert_eq!(attraction(&r, &r, 0.3), Vector2::zeros());
+        let far = attraction(&r, &Vector2::new(-5.0, 2.0), 0.3);
+        assert!((far - Vector2::new(1.0, 0.0)).amax() < 1e-12);
+        let near = attraction(&r, &Vector2::new(0.9, 2.0), 0.3);
+        assert!((near[0] - 0.1 / 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn governor_on_the_reference_follows_it() {
+        let model = BipedModel::default();
+        let gait = Gait::default_gait();
+        let gains = ControlParams::default();
+        let params = GovernorParams::default();
+        let (q, qd) = gait.state_on_manifold(0.3, 1.7);
+        let pinned = pinned_dynamics(&model, &q, &qd);
+        let w = Vector2::new(qd[1], qd[2]);
+        let ev = evaluate(&params, &gains, &gait, 5.0, &pinned, &q, &qd, &w).unwrap();
+        assert!(ev.lyapunov < 1e-20);
+        // w' = r' = h_d'' theta'^2 + (h_d' / span) q1'': w stays on r.
+        let qdd = pinned.mass.lu().solve(&(Vector3::new(0.0, ev.torque[0], ev.torque[1]) - pinned.bias)).unwrap();
+        let h = gait.constraints(gait.phase(q[0]));
+        let span = gait.phase_span();
+        let td = qd[0] / span;
+        let r_dot = Vector2::new(h.d2[0], h.d2[1]) * td * td + Vector2::new(h.d1[0], h.d1[1]) * qdd[0] / span;
+        assert!((ev.w_dot - r_dot).amax() < 1e-9, "{:?} vs {:?}", ev.w_dot, r_dot);
+        assert!(ev.y.amax() < 1e-12);
+        assert!((ev.reference - w).amax() < 1e-12);
+        assert!(ev.gamma > 0.0);
+        assert!(ev.margins.iter().all(|&m| m > 0.0));
+    }
+
+    #[test]
+    fn safety_margin_is_continuous_and_capped() {
+        let p = GovernorParams::default();
+        assert_eq!(safety_margin(&p, 1.0, 1.0), 0.0);
+        assert!((safety_margin(&p, 1.0, 1.0 - 1e-6) - p.kappa * 1e-6).abs() < 1e-12);
+        assert!((safety_margin(&p, 1.0, 1.0 + 1e-6) - p.kappa * 1e-6).abs() < 1e-12);
+        assert_eq!(safety_margin(&p, 10.0, 0.0), p.max_margin);
+        assert_eq!(safety_margin(&p, 0.0, 10.0), p.recovery_margin);
+    }
+
+    #[test]
+    fn torque_backstop_realises_the_saturated_torque() {
+        // Far outside the limit the commanded torque is the box projection, and w' + v is the joint
+        // acceleration that torque produces.
+        let model = BipedModel::default();
+        let gait = Gait::default_gait();
+        let gains = ControlParams::default();
+        let (q, qd) = sample_state();
+        let pinned = pinned_dynamics(&model, &q, &qd);
+        let w = Vector2::new(4.0, -4.0); // far from r: a large PD torque
+        let ev = evaluate(&GovernorParams::default(), &gains, &gait, 0.3, &pinned, &q, &qd, &w).unwrap();
+        assert!(ev.torque.amax() <= 0.3 + 1e-12);
+        let qdd = pinned.mass.lu().solve(&(Vector3::new(0.0, ev.torque[0], ev.torque[1]) - pinned.bias)).unwrap();
+        assert!((Vector2::new(qdd[1], qdd[2]) - ev.target.accel).amax() < 1e-9);
+        let e = Vector2::new(qd[1] - w[0], qd[2] - w[1]);
+        let v = -gains.kp * ev.y - gains.kd * e;
+        assert!((ev.w_dot + v - ev.target.accel).amax() < 1e-9);
+    }
+
+    #[test]
+    fn validation() {
+        assert!(GovernorParams::default().validate().is_ok());
+        for bad in [
+            GovernorParams { kappa: 0.0, ..GovernorParams::default() },
+            GovernorParams { attraction_width: f64::NAN, ..GovernorParams::default() },
+            GovernorParams { qd_max: -1.0, ..GovernorParams::default() },
+        ] {
+            assert!(bad.validate().is_err());
+        }
+    }
+}
