@@ -10,29 +10,46 @@
 //! - [`contact`]: unilateral Coulomb contact and the KKT dynamics giving the ground forces;
 //! - [`impact`]: two-point / single-contact impacts and the leg relabelling;
 //! - [`gait`]: Bezier virtual constraints, the design routine, the nominal orbit;
+//! - [`design`]: walks a gait design and reports its figures (step, speed, thrust, friction);
 //! - [`control`]: feedback linearisation plus PD on the virtual constraints;
+//! - [`governor`]: the explicit reference governor of the single-support controller;
 //! - [`simulation`]: the hybrid simulator (DS interval, single support, gait steps);
-//! - [`thrust`]: DS thrust laws (zero, constant, the default velocity-recovery law).
+//! - [`thrust`]: DS thrust laws (zero, constant, the default velocity-recovery law);
+//! - [`action`]: the env's normalised DS action and its decoding;
+//! - [`initial`]: nominal and seeded perturbed starting states;
+//! - [`invariance`]: distance of a state to the nominal orbit on the zero-dynamics manifold;
+//! - [`nmpc`]: the reference NMPC of the DS window (Clarabel QP), the baseline policy.
 
+pub mod action;
 pub mod contact;
 pub mod control;
+pub mod design;
 pub mod dynamics;
 pub mod error;
 pub mod gait;
+pub mod governor;
 pub mod impact;
+pub mod initial;
 pub mod integrate;
+pub mod invariance;
 pub mod model;
+pub mod nmpc;
 pub mod simulation;
 pub mod thrust;
 
+pub use action::{decode_action, ActionMode};
 pub use contact::{ContactForces, ContactState, GroundForce};
 pub use control::ControlParams;
 pub use error::BipedError;
 pub use gait::{Gait, GaitDesign, NominalOrbit};
+pub use governor::{GovernorParams, TorqueLimitPreset};
 pub use impact::{ImpactKind, ImpactOutcome};
+pub use initial::{perturbed_start, seeded_rng};
+pub use invariance::{invariance_error, InvarianceError};
+pub use nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw};
 pub use model::{BipedModel, Thruster};
 pub use simulation::{
-    ds_interval, gait_step, simulate, single_support, Biped, BipedState, DsAction, IntervalOutcome, Phase, SimSettings,
+    ds_interval, gait_step, simulate, single_support, window_forces, Biped, BipedState, DsAction, IntervalOutcome, Phase, SimSettings,
     SimulationResult, SsOutcome, TerminationReason, Trajectory,
 };
 pub use thrust::{ConstantThrust, ThrustLaw, VelocityRecoveryThrust, ZeroThrust};

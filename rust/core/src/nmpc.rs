@@ -1,0 +1,592 @@
+//! Reference NMPC for the DS window (the baseline policy): real-time iteration of successive
+//! linearisation, one condensed QP per DS control interval, solved by Clarabel.
+//!
+//! Prediction model: the env's own DS transition, [`ds_interval`] with the action decoded by
+//! [`decode_action`] for the chosen [`ActionMode`], linearised by forward differences about the
+//! previous plan in the reduced coordinates `x = (q, q')` (the hip follows from the stance contact).
+//! Cost: `sum_j (e(x_j) - r_j)' Q_j (e(x_j) - r_j) + sum_j (a_j - a_{j-1})' R (a_j - a_{j-1}) + eps |a|^2`
+//! in the output coordinates of the zero-dynamics manifold, `e(x) = (y, q1' - q1'_nominal(theta), y')`
+//! (zero exactly on the nominal orbit), with `r_j = (1 - j/W) e(x_window)` the paper's linear
+//! interpolation from the window's post-impact state to the nominal single-support start. Constraints: input box, state box, and at each interval's start and
+//! end, at each foot in contact, `|lambda_T| <= (1 - backoff) mu lambda_N` and
+//! `lambda_N >= min_normal_force`, with the forces linearised in the inputs. See docs/MODEL.md §12.
+
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use nalgebra::{DMatrix, DVector, SMatrix, Vector3};
+
+use crate::action::{decode_action, normalise_thrust, ActionMode};
+use crate::contact::ContactForces;
+use crate::control::output_error;
+use crate::dynamics::pinned_to_floating;
+use crate::error::BipedError;
+use crate::simulation::{ds_interval, window_forces, Biped, BipedState, DsAction, Phase};
+use crate::thrust::VelocityRecoveryThrust;
+
+type Vector6 = nalgebra::SVector<f64, 6>;
+type Matrix6 = SMatrix<f64, 6, 6>;
+
+/// NMPC parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NmpcParams {
+    /// Channels the NMPC decides (default: [`ActionMode::Thrust`]).
+    pub mode: ActionMode,
+    /// Prediction horizon in control intervals; `None` shrinks to the end of the window
+    /// (default: `None`).
+    pub horizon: Option<usize>,
+    /// Weight on the output `y = q_a - h_d(theta)` [1/rad^2] (default: 100).
+    pub weight_output: f64,
+    /// Weight on the phase-velocity error `q1' - q1'_nominal(theta)` [s^2/rad^2] (default: 1, i.e.
+    /// the invariance error's 0.1 s time scale against `weight_output`).
+    pub weight_phase_velocity: f64,
+    /// Weight on the output rate `y'` [s^2/rad^2] (default: 1).
+    pub weight_output_rate: f64,
+    /// Factor on the state weights at the window's last interval (default: 10).
+    pub terminal_factor: f64,
+    /// Weight on normalised input increments (default: 0.01).
+    pub weight_increment: f64,
+    /// Weight on normalised input magnitude, keeps the QP strictly convex (default: 1e-4).
+    pub weight_effort: f64,
+    /// Smallest admissible normal force at a foot in contact [N] (default: 1.0).
+    pub min_normal_force: f64,
+    /// Fraction of the friction cone kept in reserve for linearisation error (default: 0.01).
+    pub friction_backoff: f64,
+    /// Bound on predicted joint angles [rad] (default: 1.5).
+    pub max_angle: f64,
+    /// Bound on predicted joint velocities [rad/s] (default: 30).
+    pub max_velocity: f64,
+    /// Forward-difference step on states and normalised inputs (default: 1e-6).
+    pub fd_step: f64,
+    /// Wall-time budget per QP [s]; past it the decision falls back to the plan (default: infinite,
+    /// so that decisions do not depend on the machine's load; the iteration limit bounds the work).
+    pub time_limit: f64,
+    /// Clarabel iteration limit (default: 50).
+    pub max_iterations: u32,
+    /// Intervals at the head of the horizon whose Jacobians are recomputed at every decision; the
+    /// rest reuse the latest ones computed for the same interval of the window (in this window, or
+    /// the previous one: the gait is periodic), while their values are re-evaluated along the new
+    /// nominal rollout (multi-level real-time iteration). The first window computes all (default: 1).
+    pub fresh_jacobians: usize,
+}
+
+impl Default for NmpcParams {
+    fn default() -> Self {
+        Self {
+            mode: ActionMode::Thrust,
+            horizon: None,
+            weight_output: 100.0,
+            weight_phase_velocity: 1.0,
+            weight_output_rate: 1.0,
+            terminal_factor: 10.0,
+            weight_increment: 0.01,
+            weight_effort: 1e-4,
+            min_normal_force: 1.0,
+            friction_backoff: 0.05,
+            max_angle: 1.5,
+            max_velocity: 30.0,
+            fd_step: 1e-6,
+            time_limit: f64::INFINITY,
+            max_iterations: 50,
+            fresh_jacobians: 1,
+        }
+    }
+}
+
+impl NmpcParams {
+    fn validate(&self) -> Result<(), BipedError> {
+        let values = [
+            self.weight_output,
+            self.weight_phase_velocity,
+            self.weight_output_rate,
+            self.terminal_factor,
+            self.weight_increment,
+            self.weight_effort,
+            self.min_normal_force,
+            self.friction_backoff,
+            self.max_angle,
+            self.max_velocity,
+            self.fd_step,
+        ];
+        if values.iter().any(|v| !v.is_finite() || *v < 0.0) || self.fd_step == 0.0 || self.weight_effort <= 0.0 {
+            return Err(BipedError::InvalidParameter { name: "nmpc", reason: "weights, bounds and steps must be finite and >= 0 (fd_step, weight_effort > 0)".into() });
+        }
+        if self.time_limit.is_nan() || self.time_limit <= 0.0 {
+            return Err(BipedError::InvalidParameter { name: "time_limit", reason: "must be > 0 (may be infinite)".into() });
+        }
+        if self.horizon == Some(0) {
+            return Err(BipedError::InvalidParameter { name: "horizon", reason: "must be >= 1".into() });
+        }
+        Ok(())
+    }
+}
+
+/// What happened in one NMPC decision.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NmpcDecision {
+    /// The normalised action to apply (as the env takes it).
+    pub action: Vec<f64>,
+    /// Clarabel's status, or why no QP was solved.
+    pub status: String,
+    /// The QP was not solved and the shifted previous plan (or the safe thrust) was used.
+    pub fallback: bool,
+    /// Wall time of the decision, linearisation included [s].
+    pub solve_time: f64,
+    /// Wall time of the QP solve alone [s].
+    pub qp_time: f64,
+    /// QP decision variables.
+    pub qp_variables: usize,
+    /// QP inequality rows.
+    pub qp_constraints: usize,
+    /// Interior-point iterations.
+    pub iterations: u32,
+}
+
+/// Values of one DS interval along the nominal rollout.
+#[derive(Clone, Debug)]
+struct IntervalValues {
+    next: BipedState,
+    x_next: Vector6,
+    /// Force margins (>= 0 feasible) at the interval's end and start.
+    end: Vec<f64>,
+    start: Vec<f64>,
+}
+
+/// Jacobians of one DS interval in the reduced state and the normalised action.
+#[derive(Clone, Debug)]
+struct IntervalJacobians {
+    a: Matrix6,
+    b: DMatrix<f64>,
+    /// d(margin)/dx and d(margin)/da, one row per margin, for the end and the start.
+    end_x: Vec<Vector6>,
+    end_a: Vec<DVector<f64>>,
+    start_x: Vec<Vector6>,
+    start_a: Vec<DVector<f64>>,
+}
+
+fn reduced(state: &BipedState) -> Vector6 {
+    Vector6::new(state.qe[0], state.qe[1], state.qe[2], state.qde[0], state.qde[1], state.qde[2])
+}
+
+/// `state` moved by `dx` in the reduced coordinates, the hip moved consistently with the stance contact.
+fn displaced(sys: &Biped, state: &BipedState, dx: &Vector6) -> BipedState {
+    let x = reduced(state);
+    let (q0, qd0) = (Vector3::new(x[0], x[1], x[2]), Vector3::new(x[3], x[4], x[5]));
+    let (q1, qd1) = (q0 + Vector3::new(dx[0], dx[1], dx[2]), qd0 + Vector3::new(dx[3], dx[4], dx[5]));
+    let (e0, ed0) = pinned_to_floating(&sys.model, &q0, &qd0, state.stance_anchor);
+    let (e1, ed1) = pinned_to_floating(&sys.model, &q1, &qd1, state.stance_anchor);
+    let mut s = state.clone();
+    s.qe += e1 - e0;
+    s.qde += ed1 - ed0;
+    s
+}
+
+/// Friction-cone and normal-force margins of `forces` (one entry per inequality, >= 0 is feasible).
+fn force_margins(forces: &ContactForces, mu_eff: f64, min_normal: f64, out: &mut Vec<f64>) {
+    for f in [forces.stance, forces.swing].iter().flatten() {
+        out.push(mu_eff * f.normal - f.tangential);
+        out.push(mu_eff * f.normal + f.tangential);
+        out.push(f.normal - min_normal);
+    }
+}
+
+/// The NMPC baseline policy. Holds the previous plan between calls (warm start of the
+/// real-time iteration); everything else is in `&Biped`.
+#[derive(Clone, Debug)]
+pub struct Nmpc {
+    /// Parameters.
+    pub params: NmpcParams,
+    /// Plan over the rest of the window (normalised actions, one row per interval).
+    plan: Vec<Vec<f64>>,
+    /// Window the plan belongs to: (gait step, window start in ns) and its post-impact state.
+    window: Option<((u32, i64), Vector6)>,
+    /// Last applied action, for the increment penalty.
+    last_action: Vec<f64>,
+    /// Plan used for the first interval of a window before any QP was solved.
+    initial_guess: Vec<f64>,
+    /// First action of the previous window: the warm start of the next window's plan.
+    previous_window_first: Option<Vec<f64>>,
+    /// Jacobians by absolute interval of the window, from the latest decision that computed them
+    /// (the previous window's serve the next window's start: the gait is periodic).
+    jacobian_cache: Vec<Option<IntervalJacobians>>,
+}
+
+impl Nmpc {
+    /// Builds the NMPC for `sys`. The first window's plan starts from the default thrust law's
+    /// level at the nominal start (then every window starts from the previous window's first action).
+    pub fn new(sys: &Biped, params: NmpcParams) -> Result<Self, BipedError> {
+        params.validate()?;
+        let level = VelocityRecoveryThrust::default().level(sys, &sys.nominal_start())?;
+        let thrust: Vec<f64> = sys.model.thrusters.iter().map(|t| level * t.max_thrust).collect();
+        let m = params.mode.dim(&sys.model);
+        let mut guess = vec![0.0; m];
+        for (i, g) in guess.iter_mut().enumerate().take(sys.model.thrusters.len()) {
+            *g = normalise_thrust(&sys.model, i, thrust[i]);
+        }
+        Ok(Self { params, plan: Vec::new(), window: None, last_action: guess.clone(), initial_guess: guess, previous_window_first: None, jacobian_cache: Vec::new() })
+    }
+
+    /// Forgets the plan (call at episode start).
+    pub fn reset(&mut self) {
+        self.plan.clear();
+        self.window = None;
+        self.last_action = self.initial_guess.clone();
+        self.previous_window_first = None;
+        self.jacobian_cache.clear();
+    }
+
+    /// Runs one interval of the env's DS transition; `None` if the rollout would terminate.
+    fn evaluate(&self, sys: &Biped, state: &BipedState, action: &[f64]) -> Result<Option<IntervalValues>, BipedError> {
+        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model.friction;
+        let nmin = self.params.min_normal_force;
+        let d = decode_action(&sys.model, self.params.mode, action)?;
+        let out = ds_interval(sys, state, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque }, None)?;
+        if out.termination.is_some() {
+            return Ok(None);
+        }
+        let (mut end, mut start) = (Vec::with_capacity(6), Vec::with_capacity(6));
+        force_margins(&out.forces, mu_eff, nmin, &mut end);
+        let action = DsAction { thrust: &d.thrust, hip_torque: d.hip_torque };
+        force_margins(&window_forces(sys, state, &action)?.0, mu_eff, nmin, &mut start);
+        let x_next = reduced(&out.state);
+        Ok(Some(IntervalValues { next: out.state, x_next, end, start }))
+    }
+
+    /// Forward-difference Jacobians of [`Self::evaluate`] about `(state, action)`; `None` if a
+    /// perturbed interval terminates.
+    fn jacobians(&self, sys: &Biped, state: &BipedState, action: &[f64], base: &IntervalValues) -> Result<Option<IntervalJacobians>, BipedError> {
+        let eps = self.params.fd_step;
+        let m = action.len();
+        let mut jac = IntervalJacobians {
+            a: Matrix6::zeros(),
+            b: DMatrix::zeros(6, m),
+            end_x: vec![Vector6::zeros(); base.end.len()],
+            end_a: vec![DVector::zeros(m); base.end.len()],
+            start_x: vec![Vector6::zeros(); base.start.len()],
+            start_a: vec![DVector::zeros(m); base.start.len()],
+        };
+        // A margin whose contact set changed under the perturbation keeps a zero gradient.
+        let diff = |new: &[f64], old: &[f64], h: f64| -> Option<Vec<f64>> {
+            (new.len() == old.len()).then(|| new.iter().zip(old).map(|(a, b)| (a - b) / h).collect())
+        };
+        for i in 0..6 {
+            let mut dx = Vector6::zeros();
+            dx[i] = eps;
+            let Some(v) = self.evaluate(sys, &displaced(sys, state, &dx), action)? else { return Ok(None) };
+            jac.a.set_column(i, &((v.x_next - base.x_next) / eps));
+            if let Some(g) = diff(&v.end, &base.end, eps) {
+                g.iter().zip(jac.end_x.iter_mut()).for_each(|(g, r)| r[i] = *g);
+            }
+            if let Some(g) = diff(&v.start, &base.start, eps) {
+                g.iter().zip(jac.start_x.iter_mut()).for_each(|(g, r)| r[i] = *g);
+            }
+        }
+        for j in 0..m {
+            // Difference inward so the perturbed action stays inside [-1, 1] (no clipping kink).
+            let h = if action[j] + eps <= 1.0 { eps } else { -eps };
+            let mut a = action.to_vec();
+            a[j] += h;
+            let Some(v) = self.evaluate(sys, state, &a)? else { return Ok(None) };
+            jac.b.set_column(j, &((v.x_next - base.x_next) / h));
+            if let Some(g) = diff(&v.end, &base.end, h) {
+                g.iter().zip(jac.end_a.iter_mut()).for_each(|(g, r)| r[j] = *g);
+            }
+            if let Some(g) = diff(&v.start, &base.start, h) {
+                g.iter().zip(jac.start_a.iter_mut()).for_each(|(g, r)| r[j] = *g);
+            }
+        }
+        Ok(Some(jac))
+    }
+
+    /// Output coordinates `e(x) = (0, y2, y3, q1' - q1'_nominal(theta), y2', y3')` of a reduced state.
+    fn output_coordinates(sys: &Biped, x: &Vector6) -> Vector6 {
+        let q = Vector3::new(x[0], x[1], x[2]);
+        let qd = Vector3::new(x[3], x[4], x[5]);
+        let out = output_error(&sys.gait, &q, &qd);
+        let dq1 = x[3] - sys.orbit().stance_velocity(out.theta);
+        Vector6::new(0.0, out.y[0], out.y[1], if dq1.is_finite() { dq1 } else { 0.0 }, out.y_dot[0], out.y_dot[1])
+    }
+
+    /// Deviation `e(x) - (1 - fraction) e(x_window)` and its Jacobian in `x` (central differences).
+    fn reference_error(&self, sys: &Biped, x: &Vector6, x_window: &Vector6, fraction: f64) -> (Vector6, Matrix6) {
+        let e = Self::output_coordinates(sys, x);
+        let r = (1.0 - fraction) * Self::output_coordinates(sys, x_window);
+        let h = 1e-6;
+        let mut jac = Matrix6::zeros();
+        for i in 0..6 {
+            let mut d = Vector6::zeros();
+            d[i] = h;
+            jac.set_column(i, &((Self::output_coordinates(sys, &(x + d)) - Self::output_coordinates(sys, &(x - d))) / (2.0 * h)));
+        }
+        (e - r, jac)
+    }
+
+    /// Decides the normalised action for the DS interval starting at `state` (which must be in
+    /// the window). Never fails on a solver problem: it falls back to the shifted previous plan.
+    pub fn decide(&mut self, sys: &Biped, state: &BipedState) -> Result<NmpcDecision, BipedError> {
+        let t0 = Instant::now();
+        let Phase::Window { interval } = state.phase else {
+            return Err(BipedError::WrongPhase("the NMPC acts inside the DS window".into()));
+        };
+        let m = self.params.mode.dim(&sys.model);
+        let total = sys.settings.window_intervals as usize;
+        let k = interval as usize;
+        let remaining = total - k;
+        let horizon = self.params.horizon.map_or(remaining, |h| h.min(remaining));
+        let window_start = state.time - interval as f64 * sys.settings.ds_interval;
+        let key = (state.gait_steps, (window_start * 1e9).round() as i64);
+        let new_window = self.window.map(|w| w.0) != Some(key);
+        if new_window {
+            // The post-impact state anchors the reference; warm start from the previous window.
+            self.window = Some((key, reduced(state)));
+            let mut guess = self.previous_window_first.clone().unwrap_or_else(|| self.initial_guess.clone());
+            if self.params.mode == ActionMode::Full && self.previous_window_first.is_none() {
+                let thrust = decode_action(&sys.model, ActionMode::Thrust, &guess[..sys.model.thrusters.len()])?.thrust;
+                let (_, torque) = window_forces(sys, state, &DsAction { thrust: &thrust, hip_torque: None })?;
+                let n = sys.model.thrusters.len();
+                guess[n] = (torque[0] / sys.model.torque_limit).clamp(-1.0, 1.0);
+                guess[n + 1] = (torque[1] / sys.model.torque_limit).clamp(-1.0, 1.0);
+            }
+            self.plan = vec![guess; remaining];
+        } else if !self.plan.is_empty() {
+            // Shift: the head was applied in the previous interval.
+            self.plan.remove(0);
+        }
+        self.jacobian_cache.resize(total, None);
+        while self.plan.len() < horizon {
+            let last = self.plan.last().cloned().unwrap_or_else(|| self.initial_guess.clone());
+            self.plan.push(last);
+        }
+        let x_window = self.window.expect("set above").1;
+
+        // Nominal rollout along the plan; fresh Jacobians at the head, cached ones behind it.
+        let mut values: Vec<IntervalValues> = Vec::with_capacity(horizon);
+        let mut jacobians: Vec<IntervalJacobians> = Vec::with_capacity(horizon);
+        let mut s = state.clone();
+        for j in 0..horizon {
+            let Some(v) = self.evaluate(sys, &s, &self.plan[j])? else { break };
+            let cached = self.jacobian_cache[k + j]
+                .as_ref()
+                .filter(|c| j >= self.params.fresh_jacobians && c.end_x.len() == v.end.len() && c.start_x.len() == v.start.len());
+            let jac = match cached {
+                Some(c) => c.clone(),
+                None => match self.jacobians(sys, &s, &self.plan[j], &v)? {
+                    Some(jac) => {
+                        self.jacobian_cache[k + j] = Some(jac.clone());
+                        jac
+                    }
+                    None => break,
+                },
+            };
+            s = v.next.clone();
+            values.push(v);
+            jacobians.push(jac);
+        }
+        let fallback = |me: &mut Self, status: &str, t0: Instant| -> NmpcDecision {
+            let action = me.plan.first().cloned().unwrap_or_else(|| me.initial_guess.clone());
+            me.last_action = action.clone();
+            NmpcDecision { action, status: status.into(), fallback: true, solve_time: t0.elapsed().as_secs_f64(), qp_time: 0.0, qp_variables: 0, qp_constraints: 0, iterations: 0 }
+        };
+        if values.is_empty() {
+            return Ok(fallback(self, "plan infeasible at the first interval", t0));
+        }
+        let n = values.len();
+        let nz = n * m;
+
+        // Condensed prediction: dx_{j+1} = Phi_{j+1} z.
+        let mut phi: Vec<DMatrix<f64>> = Vec::with_capacity(n + 1);
+        phi.push(DMatrix::zeros(6, nz));
+        for (j, jac) in jacobians.iter().enumerate() {
+            let a = DMatrix::from_iterator(6, 6, jac.a.iter().cloned());
+            let mut next = &a * &phi[j];
+            for c in 0..m {
+                for r in 0..6 {
+                    next[(r, j * m + c)] += jac.b[(r, c)];
+                }
+            }
+            phi.push(next);
+        }
+
+        // Cost.
+        let mut p = DMatrix::<f64>::zeros(nz, nz);
+        let mut q = DVector::<f64>::zeros(nz);
+        let (wy, wp, wr) = (self.params.weight_output, self.params.weight_phase_velocity, self.params.weight_output_rate);
+        let weights = Vector6::new(0.0, wy, wy, wp, wr, wr);
+        for j in 0..n {
+            let absolute = k + j + 1; // interval index reached after step j
+            let fraction = absolute as f64 / total as f64;
+            let factor = if absolute == total { self.params.terminal_factor } else { 1.0 };
+            let (err, de) = self.reference_error(sys, &values[j].x_next, &x_window, fraction);
+            let dez = DMatrix::from_iterator(6, 6, de.iter().cloned()) * &phi[j + 1];
+            for a in 0..6 {
+                let w = factor * weights[a];
+                if w == 0.0 {
+                    continue;
+                }
+                let row = dez.row(a);
+                p += w * row.transpose() * row;
+                q += w * err[a] * row.transpose();
+            }
+        }
+        let (wi, we) = (self.params.weight_increment, self.params.weight_effort);
+        for j in 0..n {
+            for c in 0..m {
+                let i = j * m + c;
+                let a_bar = self.plan[j][c];
+                let prev_bar = if j == 0 { self.last_action[c] } else { self.plan[j - 1][c] };
+                // (a_j - a_{j-1})^2 with a = a_bar + z; a_{-1} is the applied action (fixed).
+                p[(i, i)] += wi + we;
+                q[i] += wi * (a_bar - prev_bar) + we * a_bar;
+                if j > 0 {
+                    let ip = (j - 1) * m + c;
+                    p[(ip, ip)] += wi;
+                    p[(i, ip)] -= wi;
+                    p[(ip, i)] -= wi;
+                    q[ip] -= wi * (a_bar - prev_bar);
+                }
+            }
+        }
+
+        // Inequalities G z <= h.
+        let mut g_rows: Vec<DVector<f64>> = Vec::new();
+        let mut h: Vec<f64> = Vec::new();
+        // Input box first (rows 2i, 2i+1 bound z_i above and below; used by the screening below).
+        for j in 0..n {
+            for c in 0..m {
+                let mut e = DVector::zeros(nz);
+                e[j * m + c] = 1.0;
+                h.push(1.0 - self.plan[j][c]);
+                g_rows.push(e.clone());
+                h.push(1.0 + self.plan[j][c]);
+                g_rows.push(-e);
+            }
+        }
+        for j in 0..n {
+            // Force margins: value + gx . dx_j + ga . z_j >= 0  ->  -(gx Phi_j + ga E_j) z <= value.
+            let jac = &jacobians[j];
+            let pairs = values[j].end.iter().zip(jac.end_x.iter().zip(&jac.end_a)).chain(values[j].start.iter().zip(jac.start_x.iter().zip(&jac.start_a)));
+            for (value, (gx, ga)) in pairs {
+                let mut g: DVector<f64> = -(phi[j].transpose() * DVector::from_iterator(6, gx.iter().cloned()));
+                for c in 0..m {
+                    g[j * m + c] -= ga[c];
+                }
+                g_rows.push(g);
+                h.push(*value);
+            }
+            // State box on the predicted state after step j.
+            let ph = &phi[j + 1];
+            for a in 0..6 {
+                let bound = if a < 3 { self.params.max_angle } else { self.params.max_velocity };
+                let row: DVector<f64> = ph.row(a).transpose();
+                h.push(bound - values[j].x_next[a]);
+                g_rows.push(row.clone());
+                h.push(bound + values[j].x_next[a]);
+                g_rows.push(-row);
+            }
+        }
+        // Drop rows no admissible input can violate: with z in the box [lo, hi],
+        // max g.z = sum_i max(g_i lo_i, g_i hi_i); if that is <= h the row is redundant. Exact, not
+        // an approximation, and it removes most of the state-box and far-from-active force rows.
+        let box_rows = 2 * nz;
+        let (lo, hi): (Vec<f64>, Vec<f64>) = (0..nz).map(|i| (-h[2 * i + 1], h[2 * i])).unzip();
+        let mut kept_g = Vec::with_capacity(g_rows.len());
+        let mut kept_h = Vec::with_capacity(h.len());
+        for (i, (g, hv)) in g_rows.into_iter().zip(h).enumerate() {
+            let worst: f64 = (0..nz).map(|c| (g[c] * lo[c]).max(g[c] * hi[c])).sum();
+            if i < box_rows || worst > hv {
+                kept_g.push(g);
+                kept_h.push(hv);
+            }
+        }
+        let (g_rows, h) = (kept_g, kept_h);
+        let rows = g_rows.len();
+        let mut g_dense = vec![vec![0.0; nz]; rows];
+        for (i, r) in g_rows.iter().enumerate() {
+            for c in 0..nz {
+                g_dense[i][c] = r[c];
+            }
+        }
+        let mut p_upper = vec![vec![0.0; nz]; nz];
+        for i in 0..nz {
+            for c in i..nz {
+                p_upper[i][c] = 0.5 * (p[(i, c)] + p[(c, i)]);
+            }
+        }
+        let p_csc = CscMatrix::from(&p_upper);
+        let g_csc = CscMatrix::from(&g_dense);
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .time_limit(self.params.time_limit)
+            .max_iter(self.params.max_iterations)
+            .build()
+            .map_err(|e| BipedError::InvalidParameter { name: "nmpc", reason: format!("clarabel settings: {e:?}") })?;
+        let cones = [NonnegativeConeT(rows)];
+        let tq = Instant::now();
+        let mut solver = match DefaultSolver::new(&p_csc, q.as_slice(), &g_csc, &h, &cones, settings) {
+            Ok(s) => s,
+            Err(e) => return Ok(fallback(self, &format!("clarabel setup: {e:?}"), t0)),
+        };
+        solver.solve();
+        let qp_time = tq.elapsed().as_secs_f64();
+        let status = solver.solution.status;
+        if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) || solver.solution.x.iter().any(|v| !v.is_finite()) {
+            let mut d = fallback(self, &format!("{status:?}"), t0);
+            d.qp_time = qp_time;
+            d.qp_variables = nz;
+            d.qp_constraints = rows;
+            d.iterations = solver.solution.iterations;
+            return Ok(d);
+        }
+        for j in 0..n {
+            for c in 0..m {
+                self.plan[j][c] = (self.plan[j][c] + solver.solution.x[j * m + c]).clamp(-1.0, 1.0);
+            }
+        }
+        let action = self.plan[0].clone();
+        self.last_action = action.clone();
+        if k == 0 {
+            self.previous_window_first = Some(action.clone());
+        }
+        Ok(NmpcDecision {
+            action,
+            status: format!("{status:?}"),
+            fallback: false,
+            solve_time: t0.elapsed().as_secs_f64(),
+            qp_time,
+            qp_variables: nz,
+            qp_constraints: rows,
+            iterations: solver.solution.iterations,
+        })
+    }
+}
+
+/// The NMPC as a [`ThrustLaw`](crate::thrust::ThrustLaw) for [`simulate`](crate::simulation::simulate)
+/// (thrust-only mode), recording every decision.
+#[derive(Clone, Debug)]
+pub struct NmpcThrustLaw {
+    /// The controller.
+    pub nmpc: Nmpc,
+    /// Every decision taken, in order.
+    pub decisions: Vec<NmpcDecision>,
+}
+
+impl NmpcThrustLaw {
+    /// Wraps `nmpc`, which must be in [`ActionMode::Thrust`].
+    pub fn new(nmpc: Nmpc) -> Result<Self, BipedError> {
+        if nmpc.params.mode != ActionMode::Thrust {
+            return Err(BipedError::InvalidParameter { name: "mode", reason: "a thrust law drives the thrusters only".into() });
+        }
+        Ok(Self { nmpc, decisions: Vec::new() })
+    }
+}
+
+impl crate::thrust::ThrustLaw for NmpcThrustLaw {
+    fn window_thrust(&mut self, sys: &Biped, state: &BipedState, out: &mut [f64]) -> Result<(), BipedError> {
+        let decision = self.nmpc.decide(sys, state)?;
+        let decoded = decode_action(&sys.model, ActionMode::Thrust, &decision.action)?;
+        out.copy_from_slice(&decoded.thrust);
+        self.decisions.push(decision);
+        Ok(())
+    }
+}

@@ -1,0 +1,157 @@
+//! The NMPC baseline: walks inside the friction cone, beats the simple laws where it can, and
+//! never fails on a solver problem.
+
+use thruster_biped_core::action::decode_action;
+use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
+use thruster_biped_core::{
+    invariance_error, perturbed_start, seeded_rng, ActionMode, Biped, BipedError, BipedState, Nmpc, NmpcParams, Phase,
+    ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
+};
+
+/// Outcome of a walk: completed steps, window-end invariance errors, smallest window margins.
+struct Walk {
+    steps: u32,
+    terminated: bool,
+    errors: Vec<f64>,
+    min_friction_margin: f64,
+    min_normal: f64,
+    fallbacks: usize,
+}
+
+enum Policy<'a> {
+    Nmpc(&'a mut Nmpc),
+    Law(&'a mut dyn ThrustLaw),
+}
+
+fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: Policy) -> Walk {
+    let mut w = Walk { steps: 0, terminated: false, errors: vec![], min_friction_margin: f64::INFINITY, min_normal: f64::INFINITY, fallbacks: 0 };
+    let mut s = start.clone();
+    for _ in 0..steps {
+        while let Phase::Window { .. } = s.phase {
+            let (thrust, hip_torque) = match &mut policy {
+                Policy::Nmpc(n) => {
+                    let d = n.decide(sys, &s).unwrap();
+                    assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
+                    w.fallbacks += d.fallback as usize;
+                    let dec = decode_action(&sys.model, n.params.mode, &d.action).unwrap();
+                    (dec.thrust, dec.hip_torque)
+                }
+                Policy::Law(l) => {
+                    let mut t = vec![0.0; sys.model.thrusters.len()];
+                    l.window_thrust(sys, &s, &mut t).unwrap();
+                    (t, None)
+                }
+            };
+            let out = ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque }, None).unwrap();
+            w.min_friction_margin = w.min_friction_margin.min(out.min_friction_margin);
+            w.min_normal = w.min_normal.min(out.min_stance_normal);
+            if out.termination.is_some() {
+                w.terminated = true;
+                return w;
+            }
+            s = out.state;
+        }
+        w.errors.push(invariance_error(sys, &s).total);
+        let ss = single_support(sys, &s, None).unwrap();
+        if ss.termination.is_some() {
+            w.terminated = true;
+            return w;
+        }
+        s = ss.state;
+        w.steps += 1;
+    }
+    w
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn starts(sys: &Biped) -> Vec<BipedState> {
+    let mut v = vec![sys.nominal_start()];
+    for seed in 0..3 {
+        v.push(perturbed_start(sys, &mut seeded_rng(7 + seed), 0.05).unwrap());
+    }
+    v
+}
+
+/// With the hip torques as decision variables the NMPC drives the state to the nominal orbit in
+/// the window: window-end invariance error well below the default law's and zero thrust's, with
+/// the friction cone and the normal-force minimum held in every window.
+#[test]
+fn full_mode_walks_in_the_cone_and_beats_the_simple_laws() {
+    let sys = Biped::default();
+    let steps = 15;
+    for start in starts(&sys) {
+        let mut nmpc = Nmpc::new(&sys, NmpcParams { mode: ActionMode::Full, ..NmpcParams::default() }).unwrap();
+        let n = walk(&sys, &start, steps, Policy::Nmpc(&mut nmpc));
+        assert!(!n.terminated && n.steps == steps, "NMPC walked {} steps", n.steps);
+        assert!(n.min_friction_margin >= 0.0 && n.min_normal > 0.0, "margin {} normal {}", n.min_friction_margin, n.min_normal);
+        let d = walk(&sys, &start, steps, Policy::Law(&mut VelocityRecoveryThrust::default()));
+        let z = walk(&sys, &start, steps, Policy::Law(&mut ZeroThrust));
+        assert!(z.terminated, "zero thrust must fail");
+        let (en, ed, ez) = (mean(&n.errors), mean(&d.errors), mean(&z.errors));
+        assert!(en < 0.5 * ed, "nmpc {en} vs default {ed}");
+        assert!(en < 0.5 * ez, "nmpc {en} vs zero {ez}");
+    }
+}
+
+/// Thrust only: the built-in controller linearises the joint outputs exactly, so y and y' in the
+/// window do not depend on the thrust; the phase velocity is the one part of the invariance error
+/// the thrust controls, and the default law zeroes it by construction. The NMPC must match it (to
+/// 1%) and beat zero thrust, inside the cone.
+#[test]
+fn thrust_mode_matches_the_default_law_and_beats_zero_thrust() {
+    let sys = Biped::default();
+    let steps = 15;
+    for start in starts(&sys).into_iter().take(2) {
+        let mut nmpc = Nmpc::new(&sys, NmpcParams::default()).unwrap();
+        let n = walk(&sys, &start, steps, Policy::Nmpc(&mut nmpc));
+        assert!(!n.terminated && n.steps == steps);
+        assert!(n.min_friction_margin >= 0.0 && n.min_normal > 0.0);
+        assert_eq!(n.fallbacks, 0);
+        let d = walk(&sys, &start, steps, Policy::Law(&mut VelocityRecoveryThrust::default()));
+        let z = walk(&sys, &start, 3, Policy::Law(&mut ZeroThrust));
+        let (en, ed, ez) = (mean(&n.errors), mean(&d.errors), mean(&z.errors));
+        assert!((en - ed).abs() < 0.01 * ed, "nmpc {en} vs default {ed}");
+        assert!(en < ez, "nmpc {en} vs zero {ez}");
+    }
+}
+
+/// A solver that cannot finish in its budget gives the shifted plan, flagged, never an error.
+#[test]
+fn solver_failure_falls_back_to_the_plan() {
+    let sys = Biped::default();
+    let mut nmpc = Nmpc::new(&sys, NmpcParams { time_limit: 1e-12, ..NmpcParams::default() }).unwrap();
+    let d = nmpc.decide(&sys, &sys.nominal_start()).unwrap();
+    assert!(d.fallback, "status {}", d.status);
+    assert_eq!(d.status, "MaxTime");
+    assert_eq!(d.action.len(), 1);
+    assert!(d.action[0].is_finite() && d.action[0].abs() <= 1.0);
+}
+
+/// The QP has one block of variables per remaining interval (shrinking horizon) or per horizon
+/// step (fixed horizon).
+#[test]
+fn qp_size_follows_the_horizon() {
+    let sys = Biped::default();
+    let start = sys.nominal_start();
+    let mut shrinking = Nmpc::new(&sys, NmpcParams { mode: ActionMode::Full, ..NmpcParams::default() }).unwrap();
+    assert_eq!(shrinking.decide(&sys, &start).unwrap().qp_variables, 10 * 3);
+    let mut fixed = Nmpc::new(&sys, NmpcParams { horizon: Some(4), ..NmpcParams::default() }).unwrap();
+    assert_eq!(fixed.decide(&sys, &start).unwrap().qp_variables, 4);
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    let sys = Biped::default();
+    let mut nmpc = Nmpc::new(&sys, NmpcParams::default()).unwrap();
+    let mut ss = sys.nominal_start();
+    ss.phase = Phase::SingleSupport;
+    assert!(matches!(nmpc.decide(&sys, &ss), Err(BipedError::WrongPhase(_))));
+    let mut nan = sys.nominal_start();
+    nan.qde[0] = f64::NAN;
+    assert!(nmpc.decide(&sys, &nan).is_err());
+    assert!(matches!(Nmpc::new(&sys, NmpcParams { weight_output: -1.0, ..NmpcParams::default() }), Err(BipedError::InvalidParameter { .. })));
+    assert!(matches!(Nmpc::new(&sys, NmpcParams { horizon: Some(0), ..NmpcParams::default() }), Err(BipedError::InvalidParameter { .. })));
+}
