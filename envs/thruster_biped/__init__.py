@@ -1,0 +1,51 @@
+"""Gymnasium environment of the thruster-assisted planar three-link biped.
+
+Importing the package registers ``ThrusterBiped-v0``::
+
+    import gymnasium as gym
+    import thruster_biped  # noqa: F401
+
+    env = gym.make("ThrusterBiped-v0")
+    envs = gym.make_vec("ThrusterBiped-v0", num_envs=8)  # native Rust vector env
+
+Every error raised by the package derives from :class:`ThrusterBipedError`; bad parameters,
+actions and seeds raise :class:`InvalidParameterError`, which is also a ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from thruster_biped._core import (
+    InternalError,
+    InvalidParameterError,
+    NumericalError,
+    SimulationStateError,
+    ThrusterBipedError,
+    default_config,
+)
+from thruster_biped._core import __version__ as __version__
+from thruster_biped.env import ACTION_MODES, ThrusterBipedEnv
+from thruster_biped.vector_env import ThrusterBipedVectorEnv
+
+ENV_ID = "ThrusterBiped-v0"
+
+__all__ = [
+    "ACTION_MODES",
+    "ENV_ID",
+    "InternalError",
+    "InvalidParameterError",
+    "NumericalError",
+    "SimulationStateError",
+    "ThrusterBipedEnv",
+    "ThrusterBipedError",
+    "ThrusterBipedVectorEnv",
+    "default_config",
+]
+
+if ENV_ID not in gym.registry:
+    gym.register(
+        id=ENV_ID,
+        entry_point="thruster_biped.env:ThrusterBipedEnv",
+        vector_entry_point="thruster_biped.vector_env:ThrusterBipedVectorEnv",
+    )

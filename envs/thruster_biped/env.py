@@ -1,0 +1,246 @@
+"""The single Gymnasium environment ``ThrusterBiped-v0`` (a thin shell over the Rust core)."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from thruster_biped import _core
+from thruster_biped._core import InvalidParameterError
+
+#: Valid values of the ``action_mode`` keyword.
+ACTION_MODES = ("thrust",)
+#: Valid values of the ``render_mode`` keyword (rendering comes later).
+RENDER_MODES: tuple[None, ...] = (None,)
+
+
+def valid_keywords() -> list[str]:
+    """Every keyword argument the environment accepts (besides ``render_mode``)."""
+    return ["action_mode", *_core.default_config().keys()]
+
+
+def check_keywords(action_mode: str, render_mode: str | None, kwargs: dict[str, Any]) -> None:
+    """Raises ``TypeError`` for unknown keywords and ``ValueError`` for unsupported modes.
+
+    Value ranges of the numeric keywords are checked by the Rust core
+    (``InvalidParameterError``, a ``ValueError``).
+    """
+    unknown = sorted(set(kwargs) - set(_core.default_config()))
+    if unknown:
+        raise TypeError(
+            f"unknown keyword argument(s) {', '.join(map(repr, unknown))}; "
+            f"valid ones are: {', '.join(['render_mode', *valid_keywords()])}"
+        )
+    if action_mode not in ACTION_MODES:
+        raise InvalidParameterError(
+            f"action_mode={action_mode!r} is not supported; valid values: {list(ACTION_MODES)}"
+        )
+    if render_mode not in RENDER_MODES:
+        raise InvalidParameterError(
+            f"render_mode={render_mode!r} is not supported yet; valid values: {list(RENDER_MODES)}"
+        )
+
+
+def spaces_from_spec(spec: dict[str, Any]) -> tuple[spaces.Box, spaces.Box]:
+    """(observation space, action space) of one environment."""
+    observation_space = spaces.Box(low=spec["obs_low"], high=spec["obs_high"], dtype=np.float32)
+    n = len(spec["thrust_high"])
+    action_space = spaces.Box(low=-1.0, high=1.0, shape=(n,), dtype=np.float32)
+    return observation_space, action_space
+
+
+def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """The action as a float64 array of ``shape``; ``InvalidParameterError`` (a ``ValueError``)
+    for a wrong shape, a non-numeric entry, NaN or infinity."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(f"action must be numeric with shape {shape}: {e}") from e
+    if a.shape != shape:
+        raise InvalidParameterError(f"action has shape {a.shape}, expected {shape}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidParameterError(f"action must be finite (no NaN or infinity), got {a.tolist()}")
+    return a
+
+
+class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
+    r"""Thruster-assisted planar three-link biped (Dangol and Ramezani), simulated in Rust.
+
+    ## Description
+
+    A planar biped with two point-foot legs and a torso (three point masses on rigid links), walking
+    on flat ground with Coulomb friction, with one thruster fixed to the torso. Its hip torques come
+    from the built-in hybrid-zero-dynamics controller (feedback linearisation plus PD on the virtual
+    constraints of the default gait); the agent commands only the thrust, and only inside the
+    *double-support (DS) window*: the first ``window_intervals * ds_interval`` = 10 x 2 ms = 20 ms
+    after each touchdown, during which the rear foot may still be on the ground. The task is to
+    keep the gait on its nominal orbit (invariance of the zero-dynamics manifold and the nominal
+    phase velocity) without slipping or lifting the stance foot, with little thrust.
+
+    **One env step is one DS control interval** (``ds_interval`` = 2 ms): the thrust is held, the
+    hybrid dynamics are integrated (RK4 substeps, rear-foot lift-off/touchdown, slip, lift-off and
+    fall located to 1e-12 s). After the last interval of a window the same step also runs single
+    support (thrusters off) up to the next swing-foot impact, applies the impact map and the leg
+    relabelling, and returns the first observation of the next window. So an episode of ``k`` gait
+    steps lasts ``10 k`` env steps, and the env never asks for an action outside a window.
+
+    ## Action Space
+
+    ``Box(-1, 1, (n_thrusters,), float32)``; with the default model one thruster. Entry ``i`` is
+    scaled affinely to the thruster's range: ``thrust_i = min_i + (a_i + 1) / 2 * (max_i - min_i)``.
+    The default thruster is unidirectional with ``max = 60 N``: ``-1 -> 0 N``, ``0 -> 30 N``,
+    ``+1 -> 60 N`` (a bidirectional thruster would map ``[-1, 1]`` to ``[-max, max]``). The thrust
+    acts along the torso, towards the hip. Entries outside ``[-1, 1]`` are clipped; an action with a
+    wrong shape, a non-numeric entry, NaN or infinity raises ``InvalidParameterError`` (a
+    ``ValueError``) and leaves the state unchanged.
+
+    | Num | Action                  | Min | Max | Maps to       | Unit |
+    |-----|-------------------------|-----|-----|---------------|------|
+    | 0   | thrust of thruster 0    | -1  | 1   | [0, 60] N     | -    |
+
+    ## Observation Space
+
+    ``Box(low, high, (15 + n_thrusters,), float32)`` with finite bounds; every entry is clipped
+    into its bounds (NaN is reported as 0). Angles are measured from the vertical, clockwise
+    positive (``q1 > 0``: hip ahead of the stance foot); ``q2`` and ``q3`` are relative angles.
+
+    | Num | Observation                                                         | Min     | Max    | Unit  |
+    |-----|---------------------------------------------------------------------|---------|--------|-------|
+    | 0   | ``q1`` stance-leg angle                                             | -pi     | pi     | rad   |
+    | 1   | ``q2`` swing leg relative to the stance leg                         | -pi     | pi     | rad   |
+    | 2   | ``q3`` torso relative to the swing leg                              | -pi     | pi     | rad   |
+    | 3   | ``q1'``                                                             | -50     | 50     | rad/s |
+    | 4   | ``q2'``                                                             | -50     | 50     | rad/s |
+    | 5   | ``q3'``                                                             | -50     | 50     | rad/s |
+    | 6   | time left in the DS window (0 in single support)                    | 0       | 0.02   | s     |
+    | 7   | stance-foot contact flag (always 1: a stance lift-off ends the episode) | 0   | 1      | -     |
+    | 8   | rear-foot contact flag                                              | 0       | 1      | -     |
+    | 9   | rear (swing) foot height                                            | -1.265  | 1.265  | m     |
+    | 10  | ``y1 = q2 - h_d,2(theta)`` virtual-constraint error                  | -pi     | pi     | rad   |
+    | 11  | ``y2 = q3 - h_d,3(theta)``                                           | -pi     | pi     | rad   |
+    | 12  | ``y1'``                                                             | -50     | 50     | rad/s |
+    | 13  | ``y2'``                                                             | -50     | 50     | rad/s |
+    | 14  | phase-velocity error ``q1' - q1'_nominal(theta)``                    | -50     | 50     | rad/s |
+    | 15  | last (clipped) action of thruster 0 (0 after reset)                  | -1      | 1      | -     |
+
+    ``theta = (q1 - q1_start) / (q1_end - q1_start)`` is the gait phase; ``q1'_nominal`` is the
+    stance velocity of the nominal orbit (the zero dynamics), looked up at ``theta`` clamped to
+    [0, 1]. ``obs_names`` holds the names of the entries.
+
+    ## Rewards
+
+    ``reward = reward_invariance + reward_friction + reward_thrust + reward_step``; each term is in
+    ``info`` (already weighted).
+
+    - ``reward_invariance = -invariance_weight * e_inv``, only in the step that ends a window
+      (else 0), with the invariance error at the window's last state (before single support)
+      ``e_inv = |y|^2 + tau^2 (|y'|^2 + e_v^2)`` [rad^2], ``y``, ``y'`` and ``e_v`` being
+      observation entries 10-14 (clipped) and ``tau = invariance_time_scale``. It is zero exactly
+      when the window hands single support a state on the zero-dynamics manifold at the nominal
+      phase velocity. ``info["invariance_error"]`` is ``e_inv`` (0 outside window ends).
+    - ``reward_friction = -friction_weight * (p(m_f) + p(N_min))`` every step, with
+      ``p(m) = clip(1 - m / (c W), 0, 2)^2``, ``W = M g`` the robot's weight, ``c =
+      friction_margin_threshold``, ``m_f`` the smallest friction margin ``mu N - |T|`` over the feet
+      in contact during the step (the DS interval and, at a window end, the single support) and
+      ``N_min`` the smallest stance normal force during the DS interval. Each part is 0 while its
+      margin exceeds ``c W``, 1 on the friction-cone boundary / at zero normal force, and saturates
+      at 4 beyond.
+    - ``reward_thrust = -thrust_weight * sum_i (F_i / F_max,i)^2`` every step (effort; ``F_i`` the
+      applied thrust).
+    - ``reward_step = step_bonus`` in each step that completes a gait step (a swing-foot impact).
+
+    ## Starting State
+
+    ``Biped::nominal_start()``: the nominal orbit at ``theta = 1`` through the impact map and the
+    relabelling, at the first interval of the DS window, stance foot at ``x = 0``. Then each joint
+    velocity is multiplied by ``1 + s u_j`` with ``u_j ~ U(-1, 1)`` and ``s = reset_noise_scale``;
+    if the rear foot is on the ground the perturbed velocity is projected (least squares) onto the
+    velocities that keep it at rest, and the hip velocity follows from the pinned stance foot, so
+    the state is consistent with its contacts. Positions are not perturbed. The random numbers come
+    from a generator in Rust seeded by ``reset(seed=s)`` (``s`` a non-negative int); ``reset()``
+    without a seed continues the generator (the first one draws a seed from ``self.np_random``).
+
+    ## Episode End
+
+    - *Termination* (``terminated=True``, ``info["termination_reason"]``): ``"fall"`` (hip below
+      0.4 m), ``"stance_liftoff"`` (stance normal force reached zero), ``"slip"`` (a foot in
+      contact left the friction cone), ``"stalled"`` (phase stopped advancing, or a step took over
+      3 s), ``"numerical"`` (singular dynamics or non-finite state).
+    - *Truncation* (``truncated=True``): after ``max_gait_steps`` completed gait steps.
+
+    ``step()`` after the episode ended raises ``SimulationStateError``: call ``reset()``.
+
+    ## Info
+
+    ``reward_*`` (the four terms), ``stance_force`` and ``rear_force`` (``[tangential, normal]`` at
+    the end of the DS interval [N]; the rear force is zero when that foot is up), ``rear_contact``,
+    ``min_friction_margin`` [N] and ``min_stance_normal`` [N] (as above; bounded by ``-W`` after a
+    termination), ``window_end``, ``invariance_error``, ``gait_steps`` (completed in the episode),
+    ``step_completed``, ``time`` [s], ``thrust`` (applied [N]) and, when terminated,
+    ``termination_reason``.
+
+    ## Arguments
+
+    ``gymnasium.make("ThrusterBiped-v0", **kwargs)``; unknown keywords raise ``TypeError`` listing
+    the valid ones, out-of-range values ``InvalidParameterError`` (a ``ValueError``).
+
+    | Parameter                   | Default   | Description                                             |
+    |-----------------------------|-----------|---------------------------------------------------------|
+    | ``max_gait_steps``          | 20        | gait steps before truncation                            |
+    | ``reset_noise_scale``       | 0.01      | relative noise on the initial joint velocities, [0, 1)   |
+    | ``invariance_weight``       | 20.0      | weight of the invariance penalty                        |
+    | ``invariance_time_scale``   | 0.1       | ``tau`` [s] in ``e_inv``                                 |
+    | ``friction_weight``         | 0.1       | weight of the friction penalty                          |
+    | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
+    | ``thrust_weight``           | 0.05      | weight of the thrust effort                             |
+    | ``step_bonus``              | 1.0       | reward per completed gait step                          |
+    | ``action_mode``             | "thrust"  | only ``"thrust"`` for now                               |
+    | ``render_mode``             | None      | rendering is not implemented yet                        |
+
+    ``gymnasium.make_vec("ThrusterBiped-v0", num_envs=N, **kwargs)`` returns the native Rust vector
+    env :class:`thruster_biped.ThrusterBipedVectorEnv` (sub-env ``i`` of a vector reset with seed
+    ``s`` reproduces this env reset with seed ``s + i`` exactly).
+
+    ## Version History
+
+    - v0: initial version (thrust-only actions, DS-interval steps).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, render_mode: str | None = None, action_mode: str = "thrust", **kwargs: Any) -> None:
+        check_keywords(action_mode, render_mode, kwargs)
+        self._sim = _core.Simulator(**kwargs)
+        self._spec = self._sim.spec()
+        self.observation_space, self.action_space = spaces_from_spec(self._spec)
+        self.render_mode = render_mode
+        self.action_mode = action_mode
+        #: The validated keyword parameters.
+        self.config: dict[str, Any] = dict(self._spec["config"])
+        #: Names of the observation entries.
+        self.obs_names: list[str] = list(self._spec["obs_names"])
+        self._seeded = False
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if options:
+            raise InvalidParameterError(f"reset options are not supported yet, got {sorted(options)}")
+        super().reset(seed=seed)
+        if seed is None and not self._seeded:
+            seed = int(self.np_random.integers(0, 2**63))
+        self._seeded = True
+        obs = self._sim.reset(seed)
+        return obs, {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        a = as_action(action, self.action_space.shape)
+        obs, reward, terminated, truncated, info = self._sim.step(a)
+        return obs, reward, terminated, truncated, info
+
+    def state(self) -> dict[str, Any]:
+        """The simulator state (floating coordinates, velocities, anchors, phase, time)."""
+        return self._sim.state()

@@ -1,0 +1,119 @@
+"""The native vector environment: ``num_envs`` sub-environments stepped in one Rust call."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from thruster_biped import _core
+from thruster_biped._core import InvalidParameterError
+from thruster_biped.env import check_keywords, spaces_from_spec
+
+try:  # gymnasium >= 1.1
+    from gymnasium.vector import AutoresetMode
+
+    _NEXT_STEP: Any = AutoresetMode.NEXT_STEP
+except ImportError:  # pragma: no cover - gymnasium 1.0
+    _NEXT_STEP = "NextStep"
+
+# Info keys reported for every sub-environment that stepped (masked out where it was reset).
+_STEP_KEYS = (
+    "reward_invariance",
+    "reward_friction",
+    "reward_thrust",
+    "reward_step",
+    "stance_force",
+    "rear_force",
+    "rear_contact",
+    "min_friction_margin",
+    "min_stance_normal",
+    "window_end",
+    "invariance_error",
+    "gait_steps",
+    "step_completed",
+    "time",
+    "thrust",
+)
+
+
+class ThrusterBipedVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`thruster_biped.ThrusterBipedEnv` stepped in parallel in Rust.
+
+    Same semantics, keywords and spaces as the single env (see its docstring), batched:
+    ``step(actions)`` takes a ``(num_envs, n_thrusters)`` array and returns ``(num_envs, obs_dim)``
+    observations and ``(num_envs,)`` rewards, terminations and truncations; the sub-environments
+    run on rayon threads with the GIL released.
+
+    - Autoreset mode ``NEXT_STEP``: the step after sub-env ``i`` terminated or truncated resets it
+      (its generator continues, no reseed), ignores its action row and returns its first
+      observation with reward 0 and both flags False.
+    - ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list of seeds is also accepted), so it
+      reproduces the single env reset with ``seed=s + i`` bit for bit, autoresets included (they
+      match the single env's ``reset()`` without a seed).
+    - ``info`` holds one array per key of the single env's info with the Gymnasium ``_key`` masks
+      (False for sub-envs reset in this step); ``termination_reason`` is an object array of
+      strings, masked by ``terminated``.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": _NEXT_STEP}
+
+    def __init__(
+        self, num_envs: int = 1, render_mode: str | None = None, action_mode: str = "thrust", **kwargs: Any
+    ) -> None:
+        check_keywords(action_mode, render_mode, kwargs)
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise InvalidParameterError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        self._sim = _core.VecSimulator(self.num_envs, **kwargs)
+        self._spec = self._sim.spec()
+        self.single_observation_space, self.single_action_space = spaces_from_spec(self._spec)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = render_mode
+        self.action_mode = action_mode
+        self.config: dict[str, Any] = dict(self._spec["config"])
+        self.obs_names: list[str] = list(self._spec["obs_names"])
+        self._seeded = False
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if options:
+            raise InvalidParameterError(f"reset options are not supported yet, got {sorted(options)}")
+        if isinstance(seed, (list, tuple)):
+            super().reset(seed=seed[0] if seed and seed[0] is not None else None)
+            seeds: Any = list(seed)
+        else:
+            super().reset(seed=seed)
+            seeds = seed
+        if seeds is None and not self._seeded:
+            seeds = int(self.np_random.integers(0, 2**63))
+        self._seeded = True
+        obs = self._sim.reset(seeds)
+        return obs, {}
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        shape = self.action_space.shape
+        try:
+            a = np.ascontiguousarray(actions, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise InvalidParameterError(f"actions must be numeric with shape {shape}: {e}") from e
+        if a.shape != shape:
+            raise InvalidParameterError(f"actions have shape {a.shape}, expected {shape}")
+        obs, rewards, terminated, truncated, raw = self._sim.step(a)
+        stepped = ~raw["reset_mask"]
+        info: dict[str, Any] = {}
+        for key in _STEP_KEYS:
+            info[key] = raw[key]
+            info["_" + key] = stepped.copy()
+        info["termination_reason"] = np.array(raw["termination_reason"], dtype=object)
+        info["_termination_reason"] = terminated.copy()
+        return obs, rewards, terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release: the Rust state is freed with the object."""

@@ -1,0 +1,547 @@
+//! Python bindings of the thruster-assisted biped, imported as `thruster_biped._core`.
+//!
+//! Thin by design: the environment semantics live in [`envcore`] (plain Rust); this file converts
+//! arguments and results, releases the GIL around every simulation call, keeps Rust panics from
+//! reaching Python (they become `thruster_biped.InternalError`) and maps the core's
+//! [`BipedError`] to the Python exception hierarchy in one place, [`to_pyerr`].
+
+mod envcore;
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::Arc;
+
+use numpy::ndarray::{Array1, Array2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyList, PyTuple, PyType};
+use rayon::prelude::*;
+use thruster_biped_core::{Biped, BipedError};
+
+use envcore::{EnvConfig, EnvCore, EnvSpec, StepInfo, OBS_NAMES};
+
+// ---------------------------------------------------------------------------------------------
+// Exceptions
+
+/// The Python exception classes, created once at import (they need multiple inheritance, e.g.
+/// `InvalidParameterError(ThrusterBipedError, ValueError)`, which `create_exception!` cannot do).
+struct ErrorTypes {
+    base: Py<PyType>,
+    invalid: Py<PyType>,
+    numerical: Py<PyType>,
+    state: Py<PyType>,
+    internal: Py<PyType>,
+}
+
+static ERROR_TYPES: PyOnceLock<ErrorTypes> = PyOnceLock::new();
+
+fn error_types(py: Python<'_>) -> PyResult<&ErrorTypes> {
+    ERROR_TYPES.get_or_try_init(py, || {
+        let builtins = py.import("builtins")?;
+        let type_ = builtins.getattr("type")?;
+        let make = |name: &str, bases: Vec<Bound<'_, PyAny>>, doc: &str| -> PyResult<Py<PyType>> {
+            let dict = PyDict::new(py);
+            dict.set_item("__module__", "thruster_biped")?;
+            dict.set_item("__doc__", doc)?;
+            let bases = PyTuple::new(py, bases)?;
+            Ok(type_.call1((name, bases, dict))?.cast_into::<PyType>()?.unbind())
+        };
+        let exception = builtins.getattr("Exception")?;
+        let base = make("ThrusterBipedError", vec![exception], "Base class of every error raised by thruster_biped.")?;
+        let b = || base.bind(py).clone().into_any();
+        let invalid = make(
+            "InvalidParameterError",
+            vec![b(), builtins.getattr("ValueError")?],
+            "A parameter, keyword argument, action or state is out of its domain (wrong shape, NaN, ...).",
+        )?;
+        let numerical = make(
+            "NumericalError",
+            vec![b(), builtins.getattr("ArithmeticError")?],
+            "The dynamics could not be solved (singular mass matrix or contact system).",
+        )?;
+        let state = make(
+            "SimulationStateError",
+            vec![b(), builtins.getattr("RuntimeError")?],
+            "The call does not fit the simulator's state (e.g. step() before reset() or after the episode ended).",
+        )?;
+        let internal = make(
+            "InternalError",
+            vec![b(), builtins.getattr("RuntimeError")?],
+            "A bug in the Rust core (a panic); the simulator state is unchanged. Please report it.",
+        )?;
+        Ok(ErrorTypes { base, invalid, numerical, state, internal })
+    })
+}
+
+/// Why a guarded call failed.
+enum Failure {
+    Core(BipedError),
+    Panic(String),
+}
+
+impl From<BipedError> for Failure {
+    fn from(e: BipedError) -> Self {
+        Failure::Core(e)
+    }
+}
+
+/// THE mapping from core errors to Python exceptions.
+fn to_pyerr(py: Python<'_>, failure: Failure) -> PyErr {
+    let types = match error_types(py) {
+        Ok(t) => t,
+        Err(e) => return e,
+    };
+    let (ty, message) = match failure {
+        Failure::Panic(msg) => (&types.internal, format!("internal error in the Rust core (panic): {msg}")),
+        Failure::Core(e) => {
+            let ty = match &e {
+                BipedError::InvalidParameter { .. }
+                | BipedError::NonFinite { .. }
+                | BipedError::WrongLength { .. }
+                | BipedError::GaitFormat(_) => &types.invalid,
+                BipedError::Singular { .. } => &types.numerical,
+                BipedError::WrongPhase(_) => &types.state,
+                #[allow(unreachable_patterns)]
+                _ => &types.base,
+            };
+            (ty, e.to_string())
+        }
+    };
+    PyErr::from_type(ty.bind(py).clone(), message)
+}
+
+fn invalid(py: Python<'_>, message: String) -> PyErr {
+    match error_types(py) {
+        Ok(t) => PyErr::from_type(t.invalid.bind(py).clone(), message),
+        Err(e) => e,
+    }
+}
+
+/// Runs `f`, turning a panic into [`Failure::Panic`].
+fn guarded<T>(f: impl FnOnce() -> Result<T, BipedError>) -> Result<T, Failure> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => r.map_err(Failure::Core),
+        Err(payload) => {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic payload".into());
+            Err(Failure::Panic(msg))
+        }
+    }
+}
+
+/// [`guarded`] with the GIL released.
+fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, BipedError> + Send) -> PyResult<T> {
+    py.detach(|| guarded(f)).map_err(|e| to_pyerr(py, e))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Configuration
+
+const CONFIG_KEYS: [&str; 8] = [
+    "max_gait_steps",
+    "reset_noise_scale",
+    "invariance_weight",
+    "invariance_time_scale",
+    "friction_weight",
+    "friction_margin_threshold",
+    "thrust_weight",
+    "step_bonus",
+];
+
+fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("max_gait_steps", c.max_gait_steps)?;
+    d.set_item("reset_noise_scale", c.reset_noise_scale)?;
+    d.set_item("invariance_weight", c.invariance_weight)?;
+    d.set_item("invariance_time_scale", c.invariance_time_scale)?;
+    d.set_item("friction_weight", c.friction_weight)?;
+    d.set_item("friction_margin_threshold", c.friction_margin_threshold)?;
+    d.set_item("thrust_weight", c.thrust_weight)?;
+    d.set_item("step_bonus", c.step_bonus)?;
+    Ok(d)
+}
+
+/// Reads the keyword parameters; unknown keys are a `TypeError` listing the valid ones, values
+/// of the wrong type or out of range an `InvalidParameterError` (a `ValueError`).
+fn parse_config(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<EnvConfig> {
+    let mut c = EnvConfig::default();
+    let Some(kwargs) = kwargs else { return Ok(c) };
+    for (key, value) in kwargs.iter() {
+        let key: String = key.extract()?;
+        let real = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
+            if v.is_instance_of::<pyo3::types::PyBool>() {
+                return Err(invalid(py, format!("`{key}` must be a real number, got a bool")));
+            }
+            v.extract::<f64>().map_err(|_| invalid(py, format!("`{key}` must be a real number, got {v}")))
+        };
+        match key.as_str() {
+            "max_gait_steps" => {
+                let bad = || invalid(py, format!("`max_gait_steps` must be an integer >= 1, got {value}"));
+                if value.is_instance_of::<pyo3::types::PyBool>() {
+                    return Err(bad());
+                }
+                c.max_gait_steps = value.extract::<u32>().map_err(|_| bad())?;
+            }
+            "reset_noise_scale" => c.reset_noise_scale = real(&value)?,
+            "invariance_weight" => c.invariance_weight = real(&value)?,
+            "invariance_time_scale" => c.invariance_time_scale = real(&value)?,
+            "friction_weight" => c.friction_weight = real(&value)?,
+            "friction_margin_threshold" => c.friction_margin_threshold = real(&value)?,
+            "thrust_weight" => c.thrust_weight = real(&value)?,
+            "step_bonus" => c.step_bonus = real(&value)?,
+            other => {
+                return Err(PyTypeError::new_err(format!(
+                    "unknown keyword argument `{other}`; valid ones are: {}",
+                    CONFIG_KEYS.join(", ")
+                )))
+            }
+        }
+    }
+    c.validate().map_err(|e| to_pyerr(py, Failure::Core(e)))?;
+    Ok(c)
+}
+
+fn make_spec(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Arc<EnvSpec>> {
+    let config = parse_config(py, kwargs)?;
+    let spec = detached(py, move || EnvSpec::new(Biped::default(), config))?;
+    Ok(Arc::new(spec))
+}
+
+fn seed_value(py: Python<'_>, seed: &Bound<'_, PyAny>) -> PyResult<u64> {
+    seed.extract::<u64>().map_err(|_| invalid(py, format!("seed must be an integer in [0, 2**64), got {seed}")))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Shared read-only properties
+
+fn spec_summary<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let mut names: Vec<String> = OBS_NAMES.iter().map(|s| s.to_string()).collect();
+    names.extend((0..spec.act_dim()).map(|i| format!("last_action_{i}")));
+    d.set_item("obs_names", PyList::new(py, names)?)?;
+    d.set_item("obs_low", spec.obs_low.clone().into_pyarray(py))?;
+    d.set_item("obs_high", spec.obs_high.clone().into_pyarray(py))?;
+    d.set_item("thrust_low", spec.thrust_range.iter().map(|r| r.0).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("thrust_high", spec.thrust_range.iter().map(|r| r.1).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("ds_interval", spec.sys.settings.ds_interval)?;
+    d.set_item("window_intervals", spec.sys.settings.window_intervals)?;
+    d.set_item("friction", spec.sys.model.friction)?;
+    d.set_item("total_mass", spec.sys.model.total_mass())?;
+    d.set_item("gravity", spec.sys.model.gravity)?;
+    d.set_item("config", config_dict(py, &spec.config)?)?;
+    Ok(d)
+}
+
+fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("reward_invariance", i.reward_invariance)?;
+    d.set_item("reward_friction", i.reward_friction)?;
+    d.set_item("reward_thrust", i.reward_thrust)?;
+    d.set_item("reward_step", i.reward_step)?;
+    d.set_item("stance_force", i.stance_force.to_vec().into_pyarray(py))?;
+    d.set_item("rear_force", i.rear_force.to_vec().into_pyarray(py))?;
+    d.set_item("rear_contact", i.rear_contact)?;
+    d.set_item("min_friction_margin", i.min_friction_margin)?;
+    d.set_item("min_stance_normal", i.min_stance_normal)?;
+    d.set_item("window_end", i.window_end)?;
+    d.set_item("invariance_error", i.invariance_error)?;
+    d.set_item("gait_steps", i.gait_steps)?;
+    d.set_item("step_completed", i.step_completed)?;
+    d.set_item("time", i.time)?;
+    d.set_item("thrust", i.thrust.clone().into_pyarray(py))?;
+    if let Some(reason) = i.termination {
+        d.set_item("termination_reason", reason.as_str())?;
+    }
+    Ok(d)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Single environment
+
+/// `(obs, reward, terminated, truncated, info)` of one env step.
+type SingleStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>);
+
+/// One environment: `reset` and `step` with the semantics documented in
+/// `thruster_biped.ThrusterBipedEnv`.
+#[pyclass(module = "thruster_biped._core")]
+struct Simulator {
+    core: EnvCore,
+}
+
+#[pymethods]
+impl Simulator {
+    #[new]
+    #[pyo3(signature = (seed = None, **kwargs))]
+    fn new(py: Python<'_>, seed: Option<&Bound<'_, PyAny>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let seed = seed.map(|s| seed_value(py, s)).transpose()?.unwrap_or(0);
+        let spec = make_spec(py, kwargs)?;
+        Ok(Self { core: EnvCore::new(spec, seed) })
+    }
+
+    /// Starts an episode; reseeds the generator when `seed` is given. Returns the observation.
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let seed = seed.map(|s| seed_value(py, s)).transpose()?;
+        let mut obs = vec![0.0f32; self.core.spec().obs_dim()];
+        let core = &mut self.core;
+        detached(py, || core.reset(seed, &mut obs))?;
+        Ok(obs.into_pyarray(py))
+    }
+
+    /// One env step. Returns `(obs, reward, terminated, truncated, info)`.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<SingleStep<'py>> {
+        let action = action.as_array().to_vec();
+        let mut obs = vec![0.0f32; self.core.spec().obs_dim()];
+        let core = &mut self.core;
+        let info = detached(py, || core.step(&action, &mut obs))?;
+        let d = info_dict(py, &info)?;
+        Ok((obs.into_pyarray(py), info.reward, info.terminated, info.truncated, d))
+    }
+
+    /// Sizes, bounds, names and the validated configuration.
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        spec_summary(py, self.core.spec())
+    }
+
+    /// The simulator state: floating coordinates `qe`, velocities `qde`, anchors, phase, time,
+    /// gait-step count.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.core.state();
+        let d = PyDict::new(py);
+        d.set_item("qe", s.qe.as_slice().to_vec().into_pyarray(py))?;
+        d.set_item("qde", s.qde.as_slice().to_vec().into_pyarray(py))?;
+        d.set_item("stance_anchor", s.stance_anchor)?;
+        d.set_item("rear_anchor", s.rear_anchor)?;
+        let phase = match s.phase {
+            thruster_biped_core::Phase::Window { interval } => format!("window:{interval}"),
+            thruster_biped_core::Phase::SingleSupport => "single_support".to_string(),
+        };
+        d.set_item("phase", phase)?;
+        d.set_item("time", s.time)?;
+        d.set_item("gait_steps", s.gait_steps)?;
+        Ok(d)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Vector environment
+
+/// `num_envs` environments stepped in parallel (rayon, GIL released) with autoreset NEXT_STEP:
+/// the step after a sub-environment terminated or truncated resets it (without reseeding) and
+/// ignores its action. Sub-environment `i` of a vector reset with seed `s` is seeded `s + i`.
+#[pyclass(module = "thruster_biped._core")]
+struct VecSimulator {
+    envs: Vec<EnvCore>,
+    /// Sub-environments to reset at their next step.
+    pending_reset: Vec<bool>,
+}
+
+struct VecInfo {
+    info: StepInfo,
+    was_reset: bool,
+}
+
+#[pymethods]
+impl VecSimulator {
+    #[new]
+    #[pyo3(signature = (num_envs, seed = None, **kwargs))]
+    fn new(py: Python<'_>, num_envs: usize, seed: Option<&Bound<'_, PyAny>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        if num_envs == 0 {
+            return Err(invalid(py, "num_envs must be >= 1".into()));
+        }
+        let seed = seed.map(|s| seed_value(py, s)).transpose()?.unwrap_or(0);
+        let spec = make_spec(py, kwargs)?;
+        let envs = (0..num_envs).map(|i| EnvCore::new(Arc::clone(&spec), seed.wrapping_add(i as u64))).collect();
+        Ok(Self { envs, pending_reset: vec![false; num_envs] })
+    }
+
+    /// Number of sub-environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Resets every sub-environment. `seed`: None (generators continue), an int `s` (sub-env `i`
+    /// seeded `s + i`) or a sequence of `num_envs` ints (or None entries). Returns `(num_envs, obs_dim)`.
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let n = self.envs.len();
+        let seeds: Vec<Option<u64>> = match seed {
+            None => vec![None; n],
+            Some(s) if s.is_none() => vec![None; n],
+            Some(s) => {
+                if let Ok(base) = s.extract::<u64>() {
+                    (0..n).map(|i| Some(base.wrapping_add(i as u64))).collect()
+                } else if let Ok(list) = s.extract::<Vec<Option<u64>>>() {
+                    if list.len() != n {
+                        return Err(invalid(py, format!("seed list has {} entries, expected num_envs = {n}", list.len())));
+                    }
+                    list
+                } else {
+                    return Err(invalid(py, format!("seed must be None, an integer >= 0 or a list of {n} of them, got {s}")));
+                }
+            }
+        };
+        let dim = self.envs[0].spec().obs_dim();
+        let mut obs = vec![0.0f32; n * dim];
+        let envs = &mut self.envs;
+        detached(py, || {
+            let results: Vec<Result<(), Failure>> = envs
+                .par_iter_mut()
+                .zip(obs.par_chunks_mut(dim))
+                .zip(seeds.par_iter())
+                .map(|((env, o), seed)| guarded(|| env.reset(*seed, o)))
+                .collect();
+            Ok(results)
+        })?
+        .into_iter()
+        .collect::<Result<Vec<()>, Failure>>()
+        .map_err(|e| to_pyerr(py, e))?;
+        self.pending_reset.fill(false);
+        Ok(Array2::from_shape_vec((n, dim), obs).expect("shape matches").into_pyarray(py))
+    }
+
+    /// Steps every sub-environment with its row of `actions` `(num_envs, act_dim)`. Returns
+    /// `(obs, rewards, terminated, truncated, info)`; `info` holds one array per key, plus
+    /// `"reset_mask"`, True for the sub-environments that were reset by this call.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyDict>,
+    )> {
+        let n = self.envs.len();
+        let spec = Arc::clone(self.envs[0].spec());
+        let (dim, act) = (spec.obs_dim(), spec.act_dim());
+        let view = actions.as_array();
+        if view.shape() != [n, act] {
+            return Err(invalid(py, format!("actions have shape {:?}, expected ({n}, {act})", view.shape())));
+        }
+        let flat: Vec<f64> = view.iter().copied().collect();
+        // Refuse the whole call before any sub-environment moves (only rows that will be used count).
+        for (i, row) in flat.chunks(act).enumerate() {
+            if !self.pending_reset[i] && row.iter().any(|v| !v.is_finite()) {
+                return Err(invalid(py, format!("non-finite action in row {i}: {row:?}")));
+            }
+        }
+        let mut obs = vec![0.0f32; n * dim];
+        let envs = &mut self.envs;
+        let pending = &self.pending_reset;
+        let results: Vec<Result<VecInfo, Failure>> = py.detach(|| {
+            envs.par_iter_mut()
+                .zip(obs.par_chunks_mut(dim))
+                .zip(flat.par_chunks(act))
+                .zip(pending.par_iter())
+                .map(|(((env, o), a), &reset)| {
+                    guarded(|| {
+                        if reset {
+                            env.reset(None, o)?;
+                            Ok(VecInfo { info: StepInfo::default(), was_reset: true })
+                        } else {
+                            Ok(VecInfo { info: env.step(a, o)?, was_reset: false })
+                        }
+                    })
+                })
+                .collect()
+        });
+        let mut infos = Vec::with_capacity(n);
+        for (i, r) in results.into_iter().enumerate() {
+            match r {
+                Ok(v) => {
+                    self.pending_reset[i] = !v.was_reset && (v.info.terminated || v.info.truncated);
+                    infos.push(v);
+                }
+                Err(e) => return Err(to_pyerr(py, e)),
+            }
+        }
+        let rewards: Vec<f64> = infos.iter().map(|v| v.info.reward).collect();
+        let terminated: Vec<bool> = infos.iter().map(|v| v.info.terminated).collect();
+        let truncated: Vec<bool> = infos.iter().map(|v| v.info.truncated).collect();
+        let d = PyDict::new(py);
+        let col = |f: &dyn Fn(&StepInfo) -> f64| infos.iter().map(|v| f(&v.info)).collect::<Vec<f64>>().into_pyarray(py);
+        let flag = |f: &dyn Fn(&StepInfo) -> bool| infos.iter().map(|v| f(&v.info)).collect::<Vec<bool>>().into_pyarray(py);
+        let pair = |f: &dyn Fn(&StepInfo) -> [f64; 2]| {
+            let flat: Vec<f64> = infos.iter().flat_map(|v| f(&v.info)).collect();
+            Array2::from_shape_vec((n, 2), flat).expect("shape matches").into_pyarray(py)
+        };
+        d.set_item("reward_invariance", col(&|i| i.reward_invariance))?;
+        d.set_item("reward_friction", col(&|i| i.reward_friction))?;
+        d.set_item("reward_thrust", col(&|i| i.reward_thrust))?;
+        d.set_item("reward_step", col(&|i| i.reward_step))?;
+        d.set_item("stance_force", pair(&|i| i.stance_force))?;
+        d.set_item("rear_force", pair(&|i| i.rear_force))?;
+        d.set_item("rear_contact", flag(&|i| i.rear_contact))?;
+        d.set_item("min_friction_margin", col(&|i| i.min_friction_margin))?;
+        d.set_item("min_stance_normal", col(&|i| i.min_stance_normal))?;
+        d.set_item("window_end", flag(&|i| i.window_end))?;
+        d.set_item("invariance_error", col(&|i| i.invariance_error))?;
+        d.set_item("gait_steps", infos.iter().map(|v| v.info.gait_steps as i64).collect::<Vec<i64>>().into_pyarray(py))?;
+        d.set_item("step_completed", flag(&|i| i.step_completed))?;
+        d.set_item("time", col(&|i| i.time))?;
+        let thrust: Vec<f64> =
+            infos.iter().flat_map(|v| if v.was_reset { vec![0.0; act] } else { v.info.thrust.clone() }).collect();
+        d.set_item("thrust", Array2::from_shape_vec((n, act), thrust).expect("shape matches").into_pyarray(py))?;
+        let reasons: Vec<&str> = infos.iter().map(|v| v.info.termination.map_or("", |r| r.as_str())).collect();
+        d.set_item("termination_reason", PyList::new(py, reasons)?)?;
+        d.set_item("reset_mask", infos.iter().map(|v| v.was_reset).collect::<Vec<bool>>().into_pyarray(py))?;
+        Ok((
+            Array2::from_shape_vec((n, dim), obs).expect("shape matches").into_pyarray(py),
+            Array1::from(rewards).into_pyarray(py),
+            terminated.into_pyarray(py),
+            truncated.into_pyarray(py),
+            d,
+        ))
+    }
+
+    /// Sizes, bounds, names and the validated configuration.
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        spec_summary(py, self.envs[0].spec())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Module
+
+/// Test hook: panics inside the guarded, GIL-released path (checks that a Rust panic becomes
+/// `InternalError` instead of taking the interpreter down).
+#[pyfunction]
+fn _panic_for_tests(py: Python<'_>) -> PyResult<()> {
+    detached(py, || -> Result<(), BipedError> { panic!("deliberate panic for the tests") })
+}
+
+/// Valid keyword parameters and their defaults.
+#[pyfunction]
+fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    config_dict(py, &EnvConfig::default())
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    let t = error_types(py)?;
+    m.add("ThrusterBipedError", t.base.bind(py))?;
+    m.add("InvalidParameterError", t.invalid.bind(py))?;
+    m.add("NumericalError", t.numerical.bind(py))?;
+    m.add("SimulationStateError", t.state.bind(py))?;
+    m.add("InternalError", t.internal.bind(py))?;
+    m.add_class::<Simulator>()?;
+    m.add_class::<VecSimulator>()?;
+    m.add_function(wrap_pyfunction!(default_config, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,23 @@
+"""Helpers shared by the Python tests."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+
+def run_episodes(env: gym.Env, seed: int, steps: int, action_seed: int = 0) -> tuple[list[np.ndarray], list[float]]:
+    """Steps a single env ``steps`` times with seeded random actions (some out of range),
+    resetting without a seed after each episode end; returns the observations and rewards."""
+    rng = np.random.default_rng(action_seed)
+    obs, _ = env.reset(seed=seed)
+    observations, rewards = [obs], []
+    for _ in range(steps):
+        action = rng.uniform(-1.5, 1.5, size=env.action_space.shape).astype(np.float32)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        observations.append(obs)
+        rewards.append(float(reward))
+        if terminated or truncated:
+            obs, _ = env.reset()
+            observations.append(obs)
+    return observations, rewards

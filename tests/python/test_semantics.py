@@ -1,0 +1,92 @@
+"""The documented step, action, reward and episode-end semantics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import thruster_biped
+
+ACTIONS_WALK = np.zeros(1, np.float32)  # 30 N through every window: walks several steps
+
+
+def test_action_is_scaled_affinely_and_clipped(env: thruster_biped.ThrusterBipedEnv) -> None:
+    for action, thrust in [(-1.0, 0.0), (0.0, 30.0), (1.0, 60.0), (3.0, 60.0), (-7.0, 0.0), (0.5, 45.0)]:
+        env.reset(seed=0)
+        obs, _, _, _, info = env.step(np.array([action], np.float32))
+        assert info["thrust"][0] == pytest.approx(thrust)
+        assert obs[-1] == pytest.approx(np.clip(action, -1, 1))
+
+
+def test_one_step_is_one_ds_interval_and_windows_chain() -> None:
+    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.0)
+    obs, _ = env.reset(seed=0)
+    assert obs[6] == pytest.approx(0.02) and obs[7] == 1.0
+    for k in range(1, 10):
+        obs, _, terminated, _, info = env.step(ACTIONS_WALK)
+        assert not terminated and not info["window_end"]
+        assert info["time"] == pytest.approx(0.002 * k)
+        assert obs[6] == pytest.approx(0.02 - 0.002 * k)
+        assert info["reward_invariance"] == 0.0 and info["reward_step"] == 0.0
+    obs, reward, terminated, _, info = env.step(ACTIONS_WALK)
+    assert not terminated
+    assert info["window_end"] and info["step_completed"] and info["gait_steps"] == 1
+    assert obs[6] == pytest.approx(0.02)  # first observation of the next window
+    assert info["time"] > 0.1  # single support ran
+    assert info["invariance_error"] > 0.0
+    assert info["reward_invariance"] == pytest.approx(-20.0 * info["invariance_error"])
+    assert info["reward_step"] == 1.0
+    parts = info["reward_invariance"] + info["reward_friction"] + info["reward_thrust"] + info["reward_step"]
+    assert reward == pytest.approx(parts)
+    assert env.state()["phase"] == "window:0"
+
+
+def test_truncation_after_max_gait_steps() -> None:
+    env = thruster_biped.ThrusterBipedEnv(max_gait_steps=3, reset_noise_scale=0.0)
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(ACTIONS_WALK)
+        steps += 1
+        if terminated or truncated:
+            break
+    assert truncated and not terminated
+    assert info["gait_steps"] == 3 and steps == 30
+    assert "termination_reason" not in info
+
+
+def test_termination_reports_a_reason() -> None:
+    env = thruster_biped.ThrusterBipedEnv()
+    env.reset(seed=0)
+    for _ in range(1000):
+        _, _, terminated, truncated, info = env.step(np.array([-1.0], np.float32))  # thrust off
+        if terminated or truncated:
+            break
+    assert terminated
+    assert info["termination_reason"] in {"fall", "stance_liftoff", "slip", "stalled", "numerical"}
+
+
+def test_reward_terms_follow_their_weights() -> None:
+    base = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.0)
+    heavy = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.0, thrust_weight=1.0, friction_weight=0.0)
+    base.reset(seed=0)
+    heavy.reset(seed=0)
+    a = np.array([1.0], np.float32)
+    _, _, _, _, i1 = base.step(a)
+    _, r2, _, _, i2 = heavy.step(a)
+    assert i1["reward_thrust"] == pytest.approx(-0.05) and i2["reward_thrust"] == pytest.approx(-1.0)
+    assert i2["reward_friction"] == 0.0
+    assert r2 == pytest.approx(-1.0)
+    assert i1["reward_friction"] <= 0.0
+
+
+def test_info_contents(env: thruster_biped.ThrusterBipedEnv) -> None:
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(ACTIONS_WALK)
+    for key in [
+        "stance_force", "rear_force", "rear_contact", "min_friction_margin", "min_stance_normal",
+        "invariance_error", "gait_steps", "window_end", "time", "thrust",
+    ]:
+        assert key in info
+    assert info["stance_force"].shape == (2,) and info["stance_force"][1] > 0.0
+    assert np.isfinite(info["min_friction_margin"])
