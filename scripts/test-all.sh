@@ -1,5 +1,9 @@
 #!/usr/bin/env bash
-# Runs every test of the project on a fresh machine (Rust toolchain, Python 3.11 and pip present).
+# Runs every test of the project on a fresh machine (Rust toolchain, Python 3.11 and pip present):
+# the Rust workspace's tests (examples and benches are compiled, benches not run: speed is measured
+# by the benchmark scripts, not in tests), then the Python package built as a wheel and its pytest suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo test --release --workspace --all-targets
+cargo test --release --workspace
+cargo bench --workspace --no-run
+bash scripts/test-python.sh
