@@ -8,6 +8,9 @@ Importing the package registers ``ThrusterBiped-v0``::
     env = gym.make("ThrusterBiped-v0")
     envs = gym.make_vec("ThrusterBiped-v0", num_envs=8)  # native Rust vector env
 
+``thruster_biped.NmpcPolicy(env)`` is the reference NMPC baseline with Stable-Baselines3's
+``predict`` signature.
+
 Every error raised by the package derives from :class:`ThrusterBipedError`; bad parameters,
 actions and seeds raise :class:`InvalidParameterError`, which is also a ``ValueError``.
 """
@@ -26,6 +29,7 @@ from thruster_biped._core import (
 )
 from thruster_biped._core import __version__ as __version__
 from thruster_biped.env import ACTION_MODES, ThrusterBipedEnv
+from thruster_biped.policies import NmpcPolicy
 from thruster_biped.vector_env import ThrusterBipedVectorEnv
 
 ENV_ID = "ThrusterBiped-v0"
@@ -35,6 +39,7 @@ __all__ = [
     "ENV_ID",
     "InternalError",
     "InvalidParameterError",
+    "NmpcPolicy",
     "NumericalError",
     "SimulationStateError",
     "ThrusterBipedEnv",

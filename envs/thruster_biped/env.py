@@ -12,14 +12,14 @@ from thruster_biped import _core
 from thruster_biped._core import InvalidParameterError
 
 #: Valid values of the ``action_mode`` keyword.
-ACTION_MODES = ("thrust",)
+ACTION_MODES = ("thrust", "full")
 #: Valid values of the ``render_mode`` keyword (rendering comes later).
 RENDER_MODES: tuple[None, ...] = (None,)
 
 
 def valid_keywords() -> list[str]:
     """Every keyword argument the environment accepts (besides ``render_mode``)."""
-    return ["action_mode", *_core.default_config().keys()]
+    return list(_core.default_config().keys())
 
 
 def check_keywords(action_mode: str, render_mode: str | None, kwargs: dict[str, Any]) -> None:
@@ -47,7 +47,7 @@ def check_keywords(action_mode: str, render_mode: str | None, kwargs: dict[str, 
 def spaces_from_spec(spec: dict[str, Any]) -> tuple[spaces.Box, spaces.Box]:
     """(observation space, action space) of one environment."""
     observation_space = spaces.Box(low=spec["obs_low"], high=spec["obs_high"], dtype=np.float32)
-    n = len(spec["thrust_high"])
+    n = int(spec["act_dim"])
     action_space = spaces.Box(low=-1.0, high=1.0, shape=(n,), dtype=np.float32)
     return observation_space, action_space
 
@@ -97,9 +97,18 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     wrong shape, a non-numeric entry, NaN or infinity raises ``InvalidParameterError`` (a
     ``ValueError``) and leaves the state unchanged.
 
-    | Num | Action                  | Min | Max | Maps to       | Unit |
-    |-----|-------------------------|-----|-----|---------------|------|
-    | 0   | thrust of thruster 0    | -1  | 1   | [0, 60] N     | -    |
+    | Num | Action                                  | Min | Max | Maps to          | Unit |
+    |-----|-----------------------------------------|-----|-----|------------------|------|
+    | 0   | thrust of thruster 0                    | -1  | 1   | [0, 60] N        | -    |
+    | 1   | hip torque ``u2`` (``action_mode="full"``) | -1  | 1   | [-5, 5] N m      | -    |
+    | 2   | hip torque ``u3`` (``action_mode="full"``) | -1  | 1   | [-5, 5] N m      | -    |
+
+    Entries map affinely onto each thruster's range (``-1 -> min``, ``+1 -> max``; the default
+    thruster pushes along the torso towards the hip, 0 to 60 N) and, in ``"full"`` mode, onto
+    ``[-torque_limit, torque_limit]``; otherwise the built-in virtual-constraint controller sets
+    the hip torques in the window (thrust included). Out-of-range entries are clipped; NaN, inf or
+    a wrong shape raise ``InvalidParameterError`` (a ``ValueError``). The decoding is the core's
+    ``decode_action``, the same the NMPC baseline uses.
 
     ## Observation Space
 
@@ -136,11 +145,11 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     ``info`` (already weighted).
 
     - ``reward_invariance = -invariance_weight * e_inv``, only in the step that ends a window
-      (else 0), with the invariance error at the window's last state (before single support)
-      ``e_inv = |y|^2 + tau^2 (|y'|^2 + e_v^2)`` [rad^2], ``y``, ``y'`` and ``e_v`` being
-      observation entries 10-14 (clipped) and ``tau = invariance_time_scale``. It is zero exactly
-      when the window hands single support a state on the zero-dynamics manifold at the nominal
-      phase velocity. ``info["invariance_error"]`` is ``e_inv`` (0 outside window ends).
+      (else 0), with ``e_inv = min(e^2, 1)`` [rad^2] and ``e = sqrt(|y|^2 + (0.1 s)^2 (|y'|^2 +
+      e_v^2))`` the core's invariance error at the window's last state (docs/MODEL.md §9), ``y``,
+      ``y'`` and ``e_v`` as in observation entries 10-14. It is zero exactly when the window hands
+      single support a state on the zero-dynamics manifold at the nominal phase velocity.
+      ``info["invariance_error"]`` is ``e_inv`` (0 outside window ends).
     - ``reward_friction = -friction_weight * (p(m_f) + p(N_min))`` every step, with
       ``p(m) = clip(1 - m / (c W), 0, 2)^2``, ``W = M g`` the robot's weight, ``c =
       friction_margin_threshold``, ``m_f`` the smallest friction margin ``mu N - |T|`` over the feet
@@ -192,12 +201,11 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``max_gait_steps``          | 20        | gait steps before truncation                            |
     | ``reset_noise_scale``       | 0.01      | relative noise on the initial joint velocities, [0, 1)   |
     | ``invariance_weight``       | 20.0      | weight of the invariance penalty                        |
-    | ``invariance_time_scale``   | 0.1       | ``tau`` [s] in ``e_inv``                                 |
     | ``friction_weight``         | 0.1       | weight of the friction penalty                          |
     | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
     | ``thrust_weight``           | 0.05      | weight of the thrust effort                             |
     | ``step_bonus``              | 1.0       | reward per completed gait step                          |
-    | ``action_mode``             | "thrust"  | only ``"thrust"`` for now                               |
+    | ``action_mode``             | "thrust"  | ``"thrust"`` or ``"full"`` (thrust and hip torques)      |
     | ``render_mode``             | None      | rendering is not implemented yet                        |
 
     ``gymnasium.make_vec("ThrusterBiped-v0", num_envs=N, **kwargs)`` returns the native Rust vector
@@ -206,14 +214,14 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    - v0: initial version (thrust-only actions, DS-interval steps).
+    - v0: initial version (thrust or thrust-and-torque actions, DS-interval steps).
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(self, render_mode: str | None = None, action_mode: str = "thrust", **kwargs: Any) -> None:
         check_keywords(action_mode, render_mode, kwargs)
-        self._sim = _core.Simulator(**kwargs)
+        self._sim = _core.Simulator(action_mode=action_mode, **kwargs)
         self._spec = self._sim.spec()
         self.observation_space, self.action_space = spaces_from_spec(self._spec)
         self.render_mode = render_mode
@@ -244,3 +252,13 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     def state(self) -> dict[str, Any]:
         """The simulator state (floating coordinates, velocities, anchors, phase, time)."""
         return self._sim.state()
+
+    def nmpc_action(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """The reference NMPC's action for the current state and its solver report.
+
+        The NMPC (Rust, Clarabel) reads the full simulator state, not the observation; its plan
+        persists across the episode's steps. Use :class:`thruster_biped.NmpcPolicy` for the
+        Stable-Baselines3 ``predict`` interface.
+        """
+        action, info = self._sim.nmpc_action()
+        return action.astype(np.float32), info

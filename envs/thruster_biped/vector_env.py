@@ -67,7 +67,7 @@ class ThrusterBipedVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise InvalidParameterError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
-        self._sim = _core.VecSimulator(self.num_envs, **kwargs)
+        self._sim = _core.VecSimulator(self.num_envs, action_mode=action_mode, **kwargs)
         self._spec = self._sim.spec()
         self.single_observation_space, self.single_action_space = spaces_from_spec(self._spec)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -114,6 +114,17 @@ class ThrusterBipedVectorEnv(VectorEnv):
         info["termination_reason"] = np.array(raw["termination_reason"], dtype=object)
         info["_termination_reason"] = terminated.copy()
         return obs, rewards, terminated, truncated, info
+
+    def nmpc_actions(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """The reference NMPC's actions for every sub-env, computed in Rust in parallel.
+
+        Returns ``(actions, info)``, ``actions`` of shape ``(num_envs, act_dim)``; ``info`` has the
+        arrays ``nmpc_fallback``, ``nmpc_solve_time`` [s] and ``nmpc_status``. Sub-envs waiting for
+        their autoreset get zeros (the next step ignores their action).
+        """
+        actions, info = self._sim.nmpc_actions()
+        info["nmpc_status"] = np.array(info["nmpc_status"], dtype=object)
+        return actions.astype(np.float32), info
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the Rust state is freed with the object."""

@@ -107,7 +107,7 @@ def test_bad_keyword_values_raise_value_error(kwargs: dict) -> None:
 
 def test_bad_modes_list_the_valid_values() -> None:
     with pytest.raises(ValueError, match="'thrust'"):
-        thruster_biped.ThrusterBipedEnv(action_mode="full")
+        thruster_biped.ThrusterBipedEnv(action_mode="torque")
     with pytest.raises(ValueError, match="render_mode"):
         thruster_biped.ThrusterBipedEnv(render_mode="human")
 

@@ -3,7 +3,9 @@
 
 use rand::{Rng, RngExt, SeedableRng};
 
-use crate::dynamics::pinned_to_floating;
+use nalgebra::{Matrix2, SMatrix, Vector3};
+
+use crate::dynamics::{foot_jacobian, pinned_to_floating, Foot};
 use crate::error::BipedError;
 use crate::simulation::{Biped, BipedState};
 
@@ -16,9 +18,11 @@ pub fn seeded_rng(seed: u64) -> SeededRng {
     SeededRng::seed_from_u64(seed)
 }
 
-/// The nominal start with each joint velocity scaled by `1 + noise_scale * U(-1, 1)` (the hip
-/// velocity follows from the stance contact, so the contact stays consistent). `noise_scale = 0`
-/// gives the nominal start.
+/// The nominal start with each joint velocity scaled by `1 + noise_scale * U(-1, 1)`, kept
+/// consistent with the feet in contact: the hip velocity follows from the pinned stance foot, and
+/// when the rear foot is on the ground the perturbed velocities are projected (least squares) onto
+/// those that leave it at rest. Three draws per call whatever the scale; `noise_scale = 0` gives the
+/// nominal start.
 pub fn perturbed_start(sys: &Biped, rng: &mut impl Rng, noise_scale: f64) -> Result<BipedState, BipedError> {
     if !noise_scale.is_finite() || noise_scale < 0.0 {
         return Err(BipedError::InvalidParameter { name: "noise_scale", reason: format!("must be finite and >= 0, got {noise_scale}") });
@@ -28,9 +32,30 @@ pub fn perturbed_start(sys: &Biped, rng: &mut impl Rng, noise_scale: f64) -> Res
     for v in qd.iter_mut() {
         *v *= 1.0 + noise_scale * rng.random_range(-1.0..=1.0);
     }
+    if state.rear_anchor.is_some() {
+        qd = rear_foot_at_rest(sys, &state.q(), &qd)?;
+    }
     let (qe, qde) = pinned_to_floating(&sys.model, &state.q(), &qd, state.stance_anchor);
     // Keep the hip position the nominal start has (identical up to round-off) and the new velocities.
     state.qde = qde;
     debug_assert!((qe - state.qe).norm() < 1e-12);
     Ok(state)
+}
+
+/// The joint velocities nearest to `qd` that leave the rear (swing) foot at rest with the stance
+/// foot pinned: `qd - A^T (A A^T)^-1 A qd`, `A = J_rear E`, `E = d q_e' / d q'`.
+fn rear_foot_at_rest(sys: &Biped, q: &Vector3<f64>, qd: &Vector3<f64>) -> Result<Vector3<f64>, BipedError> {
+    let model = &sys.model;
+    let (qe, _) = pinned_to_floating(model, q, &Vector3::zeros(), 0.0);
+    let (s, c) = q[0].sin_cos();
+    let mut e = SMatrix::<f64, 5, 3>::zeros();
+    e[(0, 0)] = 1.0;
+    e[(1, 1)] = 1.0;
+    e[(2, 2)] = 1.0;
+    e[(3, 0)] = model.leg_length * c;
+    e[(4, 0)] = -model.leg_length * s;
+    let a: SMatrix<f64, 2, 3> = foot_jacobian(model, &qe, Foot::Swing) * e;
+    let gram: Matrix2<f64> = a * a.transpose();
+    let inv = gram.try_inverse().ok_or(BipedError::Singular { what: "rear-foot constraint at reset" })?;
+    Ok(qd - a.transpose() * (inv * (a * qd)))
 }

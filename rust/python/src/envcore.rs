@@ -6,28 +6,27 @@
 //! The documentation users read is the docstring of `thruster_biped.env.ThrusterBipedEnv`; keep the
 //! two in step.
 //!
-//! Adapters written here while the core does not export them (same semantics, to be replaced by the
-//! core's routines when they land): the affine action map (the core's `decode_action` in thrust
-//! mode), the reset noise (`perturbed_start` with a `StdRng` seeded by `seed_from_u64`, same draws,
-//! plus a projection that keeps a rear foot on the ground at rest) and the invariance error (the
-//! square of the core's `invariance_error().total`, from clipped entries, `theta` clamped to [0, 1]).
+//! Everything physical comes from the core: the action map (`decode_action`), the reset noise
+//! (`perturbed_start`), the invariance error (`invariance_error`) and the NMPC baseline (`Nmpc`),
+//! so that the env, the baseline and the benchmarks share one definition of each.
 
 use std::sync::Arc;
 
-use nalgebra::{Matrix2, SMatrix, Vector3};
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 use thruster_biped_core::control::output_error;
-use thruster_biped_core::dynamics::{foot_jacobian, foot_position, pinned_to_floating, Foot};
+use thruster_biped_core::dynamics::{foot_position, Foot};
+use thruster_biped_core::initial::SeededRng;
 use thruster_biped_core::{
-    BipedModel,
-    ds_interval, single_support, Biped, BipedError, BipedState, DsAction, Phase, TerminationReason,
+    decode_action, ds_interval, invariance_error, perturbed_start, seeded_rng, single_support, ActionMode, Biped,
+    BipedError, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, TerminationReason,
 };
 
 /// Bound of the joint angles and of the outputs `y` in the observation [rad].
 pub const ANGLE_BOUND: f64 = std::f64::consts::PI;
 /// Bound of every angular velocity in the observation [rad/s].
 pub const VELOCITY_BOUND: f64 = 50.0;
+
+/// Cap of the squared invariance error in the reward [rad^2].
+pub const INVARIANCE_CAP: f64 = 1.0;
 
 /// Entries of the observation before the last action.
 pub const OBS_BASE: usize = 15;
@@ -45,10 +44,10 @@ pub struct EnvConfig {
     pub max_gait_steps: u32,
     /// Relative amplitude of the uniform noise on the initial joint velocities.
     pub reset_noise_scale: f64,
+    /// Channels of the action: the thrusters, or the thrusters and the two hip torques.
+    pub action_mode: ActionMode,
     /// Weight of the invariance penalty (applied at each window end).
     pub invariance_weight: f64,
-    /// Time scale converting velocity errors into angle errors in the invariance error [s].
-    pub invariance_time_scale: f64,
     /// Weight of the friction penalty (every interval).
     pub friction_weight: f64,
     /// Friction / normal-force margin, as a fraction of the robot's weight, under which the
@@ -65,8 +64,8 @@ impl Default for EnvConfig {
         Self {
             max_gait_steps: 20,
             reset_noise_scale: 0.01,
+            action_mode: ActionMode::Thrust,
             invariance_weight: 20.0,
-            invariance_time_scale: 0.1,
             friction_weight: 0.1,
             friction_margin_threshold: 0.1,
             thrust_weight: 0.05,
@@ -84,7 +83,6 @@ impl EnvConfig {
         let non_negative = [
             ("reset_noise_scale", self.reset_noise_scale),
             ("invariance_weight", self.invariance_weight),
-            ("invariance_time_scale", self.invariance_time_scale),
             ("friction_weight", self.friction_weight),
             ("thrust_weight", self.thrust_weight),
             ("step_bonus", self.step_bonus),
@@ -133,7 +131,7 @@ impl EnvSpec {
     pub fn new(sys: Biped, config: EnvConfig) -> Result<Self, BipedError> {
         config.validate()?;
         let start = sys.nominal_start();
-        let n = sys.model.thrusters.len();
+        let n = config.action_mode.dim(&sys.model);
         let window = sys.settings.window_duration();
         let foot = 2.0 * sys.model.leg_length;
         let (a, v) = (ANGLE_BOUND, VELOCITY_BOUND);
@@ -157,9 +155,9 @@ impl EnvSpec {
         self.obs_low.len()
     }
 
-    /// Number of action entries (one per thruster).
+    /// Number of action entries (one per thruster, plus two hip torques in `full` mode).
     pub fn act_dim(&self) -> usize {
-        self.thrust_range.len()
+        self.config.action_mode.dim(&self.sys.model)
     }
 
     /// Robot weight `M g` [N], the scale of the friction penalty.
@@ -216,7 +214,9 @@ pub struct StepInfo {
 pub struct EnvCore {
     spec: Arc<EnvSpec>,
     state: BipedState,
-    rng: StdRng,
+    rng: SeededRng,
+    /// The NMPC baseline bound to this env (built on first use, its plan reset with the episode).
+    nmpc: Option<Box<Nmpc>>,
     last_action: Vec<f64>,
     /// No episode is running (never reset, or terminated/truncated): `step` refuses until `reset`.
     done: bool,
@@ -232,7 +232,7 @@ impl EnvCore {
     pub fn new(spec: Arc<EnvSpec>, seed: u64) -> Self {
         let state = spec.start.clone();
         let last_action = vec![0.0; spec.act_dim()];
-        Self { spec, state, rng: StdRng::seed_from_u64(seed), last_action, done: true }
+        Self { spec, state, rng: seeded_rng(seed), nmpc: None, last_action, done: true }
     }
 
     /// The shared part.
@@ -249,65 +249,36 @@ impl EnvCore {
     /// draws the initial state and writes the first observation into `obs`.
     pub fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), BipedError> {
         if let Some(s) = seed {
-            self.rng = StdRng::seed_from_u64(s);
+            self.rng = seeded_rng(s);
         }
-        let state = self.initial_state()?;
-        self.state = state;
+        self.state = perturbed_start(&self.spec.sys, &mut self.rng, self.spec.config.reset_noise_scale)?;
+        if let Some(n) = self.nmpc.as_mut() {
+            n.reset();
+        }
         self.last_action.fill(0.0);
         self.done = false;
         self.observe(obs);
         Ok(())
     }
 
-    /// The nominal start with relative uniform noise on the joint velocities, kept consistent with
-    /// the feet in contact: the perturbed `q'` is projected onto the velocities that leave the rear
-    /// foot (when down) at rest, and the hip velocity follows from the pinned stance foot.
-    fn initial_state(&mut self) -> Result<BipedState, BipedError> {
-        let spec = &self.spec;
-        let mut state = spec.start.clone();
-        let scale = spec.config.reset_noise_scale;
-        // Always draw, so that the generator advances the same way whatever the scale.
-        let u: [f64; 3] = [self.rng.random_range(-1.0..=1.0), self.rng.random_range(-1.0..=1.0), self.rng.random_range(-1.0..=1.0)];
-        if scale == 0.0 {
-            return Ok(state);
-        }
-        let q = state.q();
-        let qd0 = state.qd();
-        let mut qd = Vector3::new(qd0[0] * (1.0 + scale * u[0]), qd0[1] * (1.0 + scale * u[1]), qd0[2] * (1.0 + scale * u[2]));
-        let model = &spec.sys.model;
-        if state.rear_anchor.is_some() {
-            qd = rear_at_rest(model, &q, &qd)?;
-        }
-        let (qe, qde) = pinned_to_floating(model, &q, &qd, state.stance_anchor);
-        state.qe = qe;
-        state.qde = qde;
-        Ok(state)
-    }
-
     /// One env step; writes the next observation into `obs`. Invalid actions are refused with
     /// [`BipedError::WrongLength`] / [`BipedError::NonFinite`] before anything changes.
     pub fn step(&mut self, action: &[f64], obs: &mut [f32]) -> Result<StepInfo, BipedError> {
         let spec = Arc::clone(&self.spec);
-        let n = spec.act_dim();
-        if action.len() != n {
-            return Err(BipedError::WrongLength { what: "action", expected: n, got: action.len() });
-        }
-        if action.iter().any(|v| !v.is_finite()) {
-            return Err(BipedError::NonFinite { what: "action" });
-        }
+        let sys = &spec.sys;
+        let cfg = &spec.config;
+        // Length and finiteness are checked (and out-of-range entries clipped) by the core.
+        let decoded = decode_action(&sys.model, cfg.action_mode, action)?;
         if self.done {
             return Err(needs_reset_error());
         }
-        let sys = &spec.sys;
-        let cfg = &spec.config;
         let clipped: Vec<f64> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
-        let thrust: Vec<f64> =
-            clipped.iter().zip(&spec.thrust_range).map(|(a, (lo, hi))| lo + 0.5 * (a + 1.0) * (hi - lo)).collect();
+        let thrust = decoded.thrust;
 
         let mut info = StepInfo { thrust: thrust.clone(), ..Default::default() };
         let mut termination;
         let mut state = self.state.clone();
-        match numerical(ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque: None }, None))? {
+        match numerical(ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque: decoded.hip_torque }, None))? {
             None => termination = Some(TerminationReason::Numerical),
             Some(out) => {
                 info.thrust = out.thrust.clone();
@@ -388,11 +359,30 @@ impl EnvCore {
         term(margin) + term(normal)
     }
 
-    /// `|y|^2 + tau^2 (|y'|^2 + e_v^2)` at `state`, from the (clipped) observation entries.
+    /// Squared invariance error of the core (`invariance_error(..).total`, docs/MODEL.md §9) at
+    /// `state` [rad^2], capped at [`INVARIANCE_CAP`] (also where the nominal orbit is undefined).
     fn invariance_error(&self, state: &BipedState) -> f64 {
-        let v = self.raw_observation(state);
-        let tau = self.spec.config.invariance_time_scale;
-        v[10] * v[10] + v[11] * v[11] + tau * tau * (v[12] * v[12] + v[13] * v[13] + v[14] * v[14])
+        let e = invariance_error(&self.spec.sys, state).total;
+        if e.is_finite() {
+            (e * e).min(INVARIANCE_CAP)
+        } else {
+            INVARIANCE_CAP
+        }
+    }
+
+    /// The NMPC baseline's decision for the current state (its plan persists over the episode).
+    pub fn nmpc_decision(&mut self) -> Result<NmpcDecision, BipedError> {
+        if self.done {
+            return Err(needs_reset_error());
+        }
+        if !matches!(self.state.phase, Phase::Window { .. }) {
+            return Err(BipedError::WrongPhase("the env is always inside a DS window between steps".into()));
+        }
+        if self.nmpc.is_none() {
+            let params = NmpcParams { mode: self.spec.config.action_mode, ..NmpcParams::default() };
+            self.nmpc = Some(Box::new(Nmpc::new(&self.spec.sys, params)?));
+        }
+        self.nmpc.as_mut().expect("built above").decide(&self.spec.sys, &self.state)
     }
 
     /// The first [`OBS_BASE`] observation entries, clipped to their bounds, non-finite values
@@ -437,24 +427,6 @@ impl EnvCore {
     }
 }
 
-/// The joint velocities nearest to `qd` (least squares) that leave the rear (swing) foot at rest
-/// with the stance foot pinned: `qd - A^T (A A^T)^-1 A qd`, `A = J_rear E`, `E = d qe'/d q'`.
-fn rear_at_rest(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) -> Result<Vector3<f64>, BipedError> {
-    let (qe, _) = pinned_to_floating(model, q, &Vector3::zeros(), 0.0);
-    let (c, s) = (q[0].cos(), q[0].sin());
-    let l = model.leg_length;
-    let mut e = SMatrix::<f64, 5, 3>::zeros();
-    e[(0, 0)] = 1.0;
-    e[(1, 1)] = 1.0;
-    e[(2, 2)] = 1.0;
-    e[(3, 0)] = l * c;
-    e[(4, 0)] = -l * s;
-    let a: SMatrix<f64, 2, 3> = foot_jacobian(model, &qe, Foot::Swing) * e;
-    let gram: Matrix2<f64> = a * a.transpose();
-    let inv = gram.try_inverse().ok_or(BipedError::Singular { what: "rear-foot constraint at reset" })?;
-    Ok(qd - a.transpose() * (inv * (a * qd)))
-}
-
 /// Singular dynamics and non-finite states reached while simulating are a `numerical`
 /// termination (`Ok(None)`), not an exception; every other error propagates.
 fn numerical<T>(r: Result<T, BipedError>) -> Result<Option<T>, BipedError> {
@@ -474,17 +446,34 @@ mod tests {
         EnvCore::new(Arc::new(EnvSpec::new(Biped::default(), config).unwrap()), seed)
     }
 
+    /// Full mode: three action entries (thrust, two torques); the torques reach the simulator.
     #[test]
-    fn projection_keeps_the_rear_foot_at_rest() {
-        let model = BipedModel::default();
-        let q = Vector3::new(-0.2, 0.4, -0.65);
-        let qd = rear_at_rest(&model, &q, &Vector3::new(1.9, -0.3, -2.0)).unwrap();
-        let (qe, qde) = pinned_to_floating(&model, &q, &qd, 0.0);
-        assert!(foot_velocity(&model, &qe, &qde, Foot::Swing).norm() < 1e-12);
-        assert!(foot_velocity(&model, &qe, &qde, Foot::Stance).norm() < 1e-12);
-        // Already admissible velocities are unchanged.
-        let again = rear_at_rest(&model, &q, &qd).unwrap();
-        assert!((again - qd).norm() < 1e-12);
+    fn full_mode_drives_the_hip_torques() {
+        let full = EnvConfig { action_mode: ActionMode::Full, ..EnvConfig::default() };
+        let (mut a, mut b) = (core(full.clone(), 1), core(full, 1));
+        assert_eq!(a.spec().act_dim(), 3);
+        let mut o = vec![0.0f32; a.spec().obs_dim()];
+        a.reset(Some(1), &mut o).unwrap();
+        b.reset(Some(1), &mut o).unwrap();
+        a.step(&[0.0, 0.1, 0.1], &mut o).unwrap();
+        b.step(&[0.0, -0.1, -0.1], &mut o).unwrap();
+        assert!((a.state().qde - b.state().qde).norm() > 1e-3);
+    }
+
+    /// The bound NMPC decides inside the window and refuses before reset.
+    #[test]
+    fn nmpc_decisions_follow_the_episode() {
+        let mut a = core(EnvConfig::default(), 2);
+        assert!(a.nmpc_decision().is_err());
+        let mut o = vec![0.0f32; a.spec().obs_dim()];
+        a.reset(Some(2), &mut o).unwrap();
+        for _ in 0..12 {
+            let d = a.nmpc_decision().unwrap();
+            assert!(!d.fallback && d.action.len() == 1);
+            let info = a.step(&d.action, &mut o).unwrap();
+            assert!(!info.terminated);
+        }
+        assert_eq!(a.state().gait_steps, 1);
     }
 
     #[test]

@@ -17,7 +17,7 @@ use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyTuple, PyType};
 use rayon::prelude::*;
-use thruster_biped_core::{Biped, BipedError};
+use thruster_biped_core::{ActionMode, Biped, BipedError, NmpcDecision};
 
 use envcore::{EnvConfig, EnvCore, EnvSpec, StepInfo, OBS_NAMES};
 
@@ -144,8 +144,8 @@ fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, BipedError> +
 const CONFIG_KEYS: [&str; 8] = [
     "max_gait_steps",
     "reset_noise_scale",
+    "action_mode",
     "invariance_weight",
-    "invariance_time_scale",
     "friction_weight",
     "friction_margin_threshold",
     "thrust_weight",
@@ -156,8 +156,8 @@ fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDic
     let d = PyDict::new(py);
     d.set_item("max_gait_steps", c.max_gait_steps)?;
     d.set_item("reset_noise_scale", c.reset_noise_scale)?;
+    d.set_item("action_mode", c.action_mode.as_str())?;
     d.set_item("invariance_weight", c.invariance_weight)?;
-    d.set_item("invariance_time_scale", c.invariance_time_scale)?;
     d.set_item("friction_weight", c.friction_weight)?;
     d.set_item("friction_margin_threshold", c.friction_margin_threshold)?;
     d.set_item("thrust_weight", c.thrust_weight)?;
@@ -188,7 +188,11 @@ fn parse_config(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<
             }
             "reset_noise_scale" => c.reset_noise_scale = real(&value)?,
             "invariance_weight" => c.invariance_weight = real(&value)?,
-            "invariance_time_scale" => c.invariance_time_scale = real(&value)?,
+            "action_mode" => {
+                let name: String =
+                    value.extract().map_err(|_| invalid(py, format!("`action_mode` must be a string, got {value}")))?;
+                c.action_mode = ActionMode::parse(&name).map_err(|e| to_pyerr(py, Failure::Core(e)))?;
+            }
             "friction_weight" => c.friction_weight = real(&value)?,
             "friction_margin_threshold" => c.friction_margin_threshold = real(&value)?,
             "thrust_weight" => c.thrust_weight = real(&value)?,
@@ -227,6 +231,7 @@ fn spec_summary<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyD
     d.set_item("obs_high", spec.obs_high.clone().into_pyarray(py))?;
     d.set_item("thrust_low", spec.thrust_range.iter().map(|r| r.0).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("thrust_high", spec.thrust_range.iter().map(|r| r.1).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("act_dim", spec.act_dim())?;
     d.set_item("ds_interval", spec.sys.settings.ds_interval)?;
     d.set_item("window_intervals", spec.sys.settings.window_intervals)?;
     d.set_item("friction", spec.sys.model.friction)?;
@@ -309,6 +314,20 @@ impl Simulator {
     /// Sizes, bounds, names and the validated configuration.
     fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         spec_summary(py, self.core.spec())
+    }
+
+    /// The reference NMPC's action for the current state, `(action, info)`: `info` has
+    /// `nmpc_fallback`, `nmpc_status`, `nmpc_solve_time` [s], `nmpc_qp_variables`, `nmpc_qp_constraints`.
+    fn nmpc_action<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
+        let core = &mut self.core;
+        let d = detached(py, || core.nmpc_decision())?;
+        let info = PyDict::new(py);
+        info.set_item("nmpc_fallback", d.fallback)?;
+        info.set_item("nmpc_status", d.status.clone())?;
+        info.set_item("nmpc_solve_time", d.solve_time)?;
+        info.set_item("nmpc_qp_variables", d.qp_variables)?;
+        info.set_item("nmpc_qp_constraints", d.qp_constraints)?;
+        Ok((d.action.into_pyarray(py), info))
     }
 
     /// The simulator state: floating coordinates `qe`, velocities `qde`, anchors, phase, time,
@@ -409,6 +428,43 @@ impl VecSimulator {
         Ok(Array2::from_shape_vec((n, dim), obs).expect("shape matches").into_pyarray(py))
     }
 
+    /// Resets the sub-environments where `mask` is True right away (their generators continue, no
+    /// reseeding) and clears their pending autoreset; returns every sub-environment's current
+    /// observation `(num_envs, obs_dim)`. This is what same-step autoreset (SB3) is built on.
+    fn reset_where<'py>(&mut self, py: Python<'py>, mask: PyReadonlyArray1<'py, bool>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let n = self.envs.len();
+        let mask = mask.as_array().to_vec();
+        if mask.len() != n {
+            return Err(invalid(py, format!("mask has {} entries, expected num_envs = {n}", mask.len())));
+        }
+        let dim = self.envs[0].spec().obs_dim();
+        let mut obs = vec![0.0f32; n * dim];
+        let envs = &mut self.envs;
+        let results: Vec<Result<(), Failure>> = py.detach(|| {
+            envs.par_iter_mut()
+                .zip(obs.par_chunks_mut(dim))
+                .zip(mask.par_iter())
+                .map(|((env, o), &reset)| {
+                    guarded(|| {
+                        if reset {
+                            env.reset(None, o)
+                        } else {
+                            env.observe(o);
+                            Ok(())
+                        }
+                    })
+                })
+                .collect()
+        });
+        results.into_iter().collect::<Result<Vec<()>, Failure>>().map_err(|e| to_pyerr(py, e))?;
+        for (p, &m) in self.pending_reset.iter_mut().zip(&mask) {
+            if m {
+                *p = false;
+            }
+        }
+        Ok(Array2::from_shape_vec((n, dim), obs).expect("shape matches").into_pyarray(py))
+    }
+
     /// Steps every sub-environment with its row of `actions` `(num_envs, act_dim)`. Returns
     /// `(obs, rewards, terminated, truncated, info)`; `info` holds one array per key, plus
     /// `"reset_mask"`, True for the sub-environments that were reset by this call.
@@ -492,9 +548,10 @@ impl VecSimulator {
         d.set_item("gait_steps", infos.iter().map(|v| v.info.gait_steps as i64).collect::<Vec<i64>>().into_pyarray(py))?;
         d.set_item("step_completed", flag(&|i| i.step_completed))?;
         d.set_item("time", col(&|i| i.time))?;
+        let thrusters = spec.thrust_range.len();
         let thrust: Vec<f64> =
-            infos.iter().flat_map(|v| if v.was_reset { vec![0.0; act] } else { v.info.thrust.clone() }).collect();
-        d.set_item("thrust", Array2::from_shape_vec((n, act), thrust).expect("shape matches").into_pyarray(py))?;
+            infos.iter().flat_map(|v| if v.was_reset { vec![0.0; thrusters] } else { v.info.thrust.clone() }).collect();
+        d.set_item("thrust", Array2::from_shape_vec((n, thrusters), thrust).expect("shape matches").into_pyarray(py))?;
         let reasons: Vec<&str> = infos.iter().map(|v| v.info.termination.map_or("", |r| r.as_str())).collect();
         d.set_item("termination_reason", PyList::new(py, reasons)?)?;
         d.set_item("reset_mask", infos.iter().map(|v| v.was_reset).collect::<Vec<bool>>().into_pyarray(py))?;
@@ -510,6 +567,46 @@ impl VecSimulator {
     /// Sizes, bounds, names and the validated configuration.
     fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         spec_summary(py, self.envs[0].spec())
+    }
+
+    /// The reference NMPC's actions for every sub-environment, computed in parallel with the GIL
+    /// released: `(actions (num_envs, act_dim), info)` with per-env arrays `nmpc_fallback`,
+    /// `nmpc_solve_time` [s] and the list `nmpc_status`. A sub-environment waiting for its autoreset
+    /// gets zeros (its action is ignored by the next step).
+    fn nmpc_actions<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+        let n = self.envs.len();
+        let act = self.envs[0].spec().act_dim();
+        let envs = &mut self.envs;
+        let pending = &self.pending_reset;
+        let results: Vec<Result<Option<NmpcDecision>, Failure>> = py.detach(|| {
+            envs.par_iter_mut()
+                .zip(pending.par_iter())
+                .map(|(env, &reset)| guarded(|| if reset { Ok(None) } else { env.nmpc_decision().map(Some) }))
+                .collect()
+        });
+        let mut actions = Vec::with_capacity(n * act);
+        let (mut fallback, mut times, mut status) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        for r in results {
+            match r.map_err(|e| to_pyerr(py, e))? {
+                Some(d) => {
+                    actions.extend_from_slice(&d.action);
+                    fallback.push(d.fallback);
+                    times.push(d.solve_time);
+                    status.push(d.status);
+                }
+                None => {
+                    actions.extend(std::iter::repeat_n(0.0, act));
+                    fallback.push(false);
+                    times.push(0.0);
+                    status.push("pending_reset".to_string());
+                }
+            }
+        }
+        let info = PyDict::new(py);
+        info.set_item("nmpc_fallback", fallback.into_pyarray(py))?;
+        info.set_item("nmpc_solve_time", times.into_pyarray(py))?;
+        info.set_item("nmpc_status", PyList::new(py, status)?)?;
+        Ok((Array2::from_shape_vec((n, act), actions).expect("shape matches").into_pyarray(py), info))
     }
 }
 

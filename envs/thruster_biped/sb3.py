@@ -1,0 +1,92 @@
+"""Stable-Baselines3 ``VecEnv`` over the native Rust batch (``pip install stable-baselines3``).
+
+::
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from thruster_biped.sb3 import ThrusterBipedVecEnv
+
+    venv = VecNormalize(VecMonitor(ThrusterBipedVecEnv(num_envs=16, seed=0)))
+    PPO("MlpPolicy", venv).learn(100_000)
+
+All sub-environments step inside Rust in one call (rayon, GIL released). SB3's semantics: a
+sub-env that ends is reset in the same step; its last observation is in
+``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` tells a truncation
+from a failure (``infos[i]["termination_reason"]`` names the failure). Reset seeds follow SB3:
+``venv.seed(s)`` makes the next ``reset()`` seed sub-env ``i`` with ``s + i``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from thruster_biped.vector_env import ThrusterBipedVectorEnv
+
+#: Scalar entries of the native info copied into each sub-env's SB3 info dict.
+_INFO_KEYS = ("reward_invariance", "reward_friction", "reward_thrust", "reward_step", "invariance_error",
+              "min_friction_margin", "window_end", "gait_steps")
+
+
+class ThrusterBipedVecEnv(VecEnv):
+    """``num_envs`` ThrusterBiped-v0 sub-environments as an SB3 ``VecEnv``.
+
+    Keyword arguments are those of ``gymnasium.make("ThrusterBiped-v0", ...)``.
+    """
+
+    def __init__(self, num_envs: int = 8, seed: int | None = None, **kwargs: Any) -> None:
+        self.venv = ThrusterBipedVectorEnv(num_envs=num_envs, **kwargs)
+        self.render_mode = None
+        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        if seed is not None:
+            self.seed(seed)
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
+        obs, _ = self.venv.reset(seed=seeds)
+        self._reset_seeds()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.venv.action_space.shape)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        assert self._actions is not None, "step_async first"
+        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = [{key: info[key][i].item() for key in _INFO_KEYS} for i in range(self.num_envs)]
+        if dones.any():
+            for i in np.flatnonzero(dones):
+                infos[i]["terminal_observation"] = obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                if terminated[i]:
+                    infos[i]["termination_reason"] = str(info["termination_reason"][i])
+            obs = self.venv._sim.reset_where(dones)
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def nmpc_actions(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """The reference NMPC's actions for the current states (see ``ThrusterBipedVectorEnv``)."""
+        return self.venv.nmpc_actions()
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError("the sub-environments share one native batch; set attributes at construction")
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+        raise AttributeError(f"the native batch has no per-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None] * self.num_envs

@@ -1,0 +1,66 @@
+"""The Stable-Baselines3 adapter over the native batch."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+sb3 = pytest.importorskip("stable_baselines3")
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.env_checker import check_env  # noqa: E402
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
+
+import thruster_biped  # noqa: E402
+from thruster_biped.sb3 import ThrusterBipedVecEnv  # noqa: E402
+
+
+def test_sb3_check_env_passes_without_warnings() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(thruster_biped.ThrusterBipedEnv(), warn=True)
+
+
+def run_until_done(venv: ThrusterBipedVecEnv, steps: int = 80):
+    action = np.full((venv.num_envs, 1), -1.0, np.float32)  # -1 is zero thrust
+    for _ in range(steps):
+        obs, rewards, dones, infos = venv.step(action)
+        assert obs.shape == (venv.num_envs, 16) and rewards.dtype == np.float32
+        if dones.any():
+            return obs, dones, infos
+    raise AssertionError(f"no episode ended in {steps} steps")
+
+
+@pytest.mark.parametrize(("max_gait_steps", "truncated"), [(1, True), (5, False)])
+def test_same_step_autoreset_with_terminal_observation(max_gait_steps: int, truncated: bool) -> None:
+    venv = ThrusterBipedVecEnv(num_envs=2, seed=4, max_gait_steps=max_gait_steps)
+    obs = venv.reset()
+    reference = thruster_biped.ThrusterBipedVectorEnv(num_envs=2, max_gait_steps=max_gait_steps)
+    np.testing.assert_array_equal(obs, reference.reset(seed=4)[0])
+    # Zero thrust: the robot completes one gait step and stalls in the next single support.
+    obs, dones, infos = run_until_done(venv)
+    assert dones.all()
+    for i in range(2):
+        info = infos[i]
+        assert info["TimeLimit.truncated"] is truncated
+        assert ("termination_reason" in info) is not truncated
+        if not truncated:
+            assert info["termination_reason"] == "stalled"
+        assert info["terminal_observation"].shape == (16,)
+        assert not np.array_equal(info["terminal_observation"], obs[i])
+        # The returned observation is the first of a new episode: at the start of the first window.
+        assert obs[i][6] == pytest.approx(0.02)
+
+
+def test_ppo_runs_under_vec_monitor_and_vec_normalize(tmp_path) -> None:
+    venv = VecNormalize(VecMonitor(ThrusterBipedVecEnv(num_envs=4, seed=0)))
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=256)
+    model.save(tmp_path / "ppo")
+    venv.save(str(tmp_path / "vecnormalize.pkl"))
+    loaded = PPO.load(tmp_path / "ppo", device="cpu")
+    obs = venv.reset()
+    actions, _ = loaded.predict(obs, deterministic=True)
+    assert actions.shape == (4, 1)
+    assert np.all(np.abs(actions) <= 1.0)
