@@ -13,8 +13,8 @@ from thruster_biped._core import InvalidParameterError
 
 #: Valid values of the ``action_mode`` keyword.
 ACTION_MODES = ("thrust", "full")
-#: Valid values of the ``render_mode`` keyword (rendering comes later).
-RENDER_MODES: tuple[None, ...] = (None,)
+#: Valid values of the ``render_mode`` keyword.
+RENDER_MODES: tuple[str | None, ...] = (None, "rgb_array")
 
 
 def valid_keywords() -> list[str]:
@@ -206,7 +206,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``thrust_weight``           | 0.05      | weight of the thrust effort                             |
     | ``step_bonus``              | 1.0       | reward per completed gait step                          |
     | ``action_mode``             | "thrust"  | ``"thrust"`` or ``"full"`` (thrust and hip torques)      |
-    | ``render_mode``             | None      | rendering is not implemented yet                        |
+    | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces  |
 
     ``gymnasium.make_vec("ThrusterBiped-v0", num_envs=N, **kwargs)`` returns the native Rust vector
     env :class:`thruster_biped.ThrusterBipedVectorEnv` (sub-env ``i`` of a vector reset with seed
@@ -217,7 +217,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     - v0: initial version (thrust or thrust-and-torque actions, DS-interval steps).
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, render_mode: str | None = None, action_mode: str = "thrust", **kwargs: Any) -> None:
         check_keywords(action_mode, render_mode, kwargs)
@@ -231,6 +231,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         #: Names of the observation entries.
         self.obs_names: list[str] = list(self._spec["obs_names"])
         self._seeded = False
+        self._last_info: dict[str, Any] | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -242,12 +243,24 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
             seed = int(self.np_random.integers(0, 2**63))
         self._seeded = True
         obs = self._sim.reset(seed)
+        self._last_info = None
         return obs, {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         a = as_action(action, self.action_space.shape)
         obs, reward, terminated, truncated, info = self._sim.step(a)
+        self._last_info = info
         return obs, reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: a ``(360, 480, 3)`` uint8 stick figure of the current state with the last
+        step's thrust as an exhaust plume (orange) and its ground forces (green); ``None`` when
+        ``render_mode`` is None."""
+        if self.render_mode != "rgb_array":
+            return None
+        from thruster_biped.render import draw_frame
+
+        return draw_frame(self._sim.state(), self._spec, self._last_info)
 
     def state(self) -> dict[str, Any]:
         """The simulator state (floating coordinates, velocities, anchors, phase, time)."""

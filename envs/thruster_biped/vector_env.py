@@ -16,8 +16,9 @@ try:  # gymnasium >= 1.1
     from gymnasium.vector import AutoresetMode
 
     _NEXT_STEP: Any = AutoresetMode.NEXT_STEP
+    _SAME_STEP: Any = AutoresetMode.SAME_STEP
 except ImportError:  # pragma: no cover - gymnasium 1.0
-    _NEXT_STEP = "NextStep"
+    _NEXT_STEP, _SAME_STEP = "NextStep", "SameStep"
 
 # Info keys reported for every sub-environment that stepped (masked out where it was reset).
 _STEP_KEYS = (
@@ -47,9 +48,13 @@ class ThrusterBipedVectorEnv(VectorEnv):
     observations and ``(num_envs,)`` rewards, terminations and truncations; the sub-environments
     run on rayon threads with the GIL released.
 
-    - Autoreset mode ``NEXT_STEP``: the step after sub-env ``i`` terminated or truncated resets it
-      (its generator continues, no reseed), ignores its action row and returns its first
-      observation with reward 0 and both flags False.
+    - Autoreset mode ``NEXT_STEP`` (default, gymnasium's): the step after sub-env ``i`` terminated
+      or truncated resets it (its generator continues, no reseed), ignores its action row and
+      returns its first observation with reward 0 and both flags False.
+    - ``autoreset_mode=AutoresetMode.SAME_STEP``: a sub-env that ends is reset in the same step;
+      the step returns its new first observation, ``info["final_obs"]`` (object array, masked by
+      ``info["_final_obs"]``) its last one and ``info["final_info"]`` the step's info for it, as
+      gymnasium's ``SyncVectorEnv`` does.
     - ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list of seeds is also accepted), so it
       reproduces the single env reset with ``seed=s + i`` bit for bit, autoresets included (they
       match the single env's ``reset()`` without a seed).
@@ -61,9 +66,21 @@ class ThrusterBipedVectorEnv(VectorEnv):
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": _NEXT_STEP}
 
     def __init__(
-        self, num_envs: int = 1, render_mode: str | None = None, action_mode: str = "thrust", **kwargs: Any
+        self,
+        num_envs: int = 1,
+        render_mode: str | None = None,
+        action_mode: str = "thrust",
+        autoreset_mode: Any = _NEXT_STEP,
+        **kwargs: Any,
     ) -> None:
         check_keywords(action_mode, render_mode, kwargs)
+        modes = {str(_NEXT_STEP): _NEXT_STEP, str(_SAME_STEP): _SAME_STEP, "NextStep": _NEXT_STEP, "SameStep": _SAME_STEP}
+        if str(autoreset_mode) not in modes:
+            raise InvalidParameterError(f"autoreset_mode={autoreset_mode!r} is not supported; valid: NEXT_STEP, SAME_STEP")
+        self.autoreset_mode = modes[str(autoreset_mode)]
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        if render_mode is not None:
+            raise InvalidParameterError("the native vector env does not render; render a single ThrusterBiped-v0 env")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise InvalidParameterError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
@@ -113,6 +130,20 @@ class ThrusterBipedVectorEnv(VectorEnv):
             info["_" + key] = stepped.copy()
         info["termination_reason"] = np.array(raw["termination_reason"], dtype=object)
         info["_termination_reason"] = terminated.copy()
+        if self.autoreset_mode == _SAME_STEP:
+            done = terminated | truncated
+            if done.any():
+                final_obs = np.full(self.num_envs, None, dtype=object)
+                for i in np.flatnonzero(done):
+                    final_obs[i] = obs[i].copy()
+                final_info: dict[str, Any] = {}
+                for key, value in info.items():
+                    if not key.startswith("_"):
+                        final_info[key] = value.copy()
+                        final_info["_" + key] = done & info["_" + key]
+                info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+                info["final_info"], info["_final_info"] = final_info, done.copy()
+                obs = self._sim.reset_where(done)
         return obs, rewards, terminated, truncated, info
 
     def nmpc_actions(self) -> tuple[np.ndarray, dict[str, Any]]:

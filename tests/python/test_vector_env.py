@@ -131,3 +131,31 @@ def test_native_vector_env_matches_gymnasium_sync_vector_env() -> None:
     assert ended > 0
     native.close()
     sync.close()
+
+
+def test_same_step_autoreset_matches_gymnasiums_sync_vector_env() -> None:
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    n, kwargs = 3, {"max_gait_steps": 2}
+    native = thruster_biped.ThrusterBipedVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    assert native.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    sync = SyncVectorEnv(
+        [lambda: thruster_biped.ThrusterBipedEnv(**kwargs) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP
+    )
+    obs_a, _ = native.reset(seed=5)
+    obs_b, _ = sync.reset(seed=5)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    rng = np.random.default_rng(1)
+    ended = 0
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        a, b = native.step(actions), sync.step(actions)
+        for x, y in zip(a[:4], b[:4]):
+            np.testing.assert_array_equal(x, y)
+        if "_final_obs" in b[4]:
+            ended += int(b[4]["_final_obs"].sum())
+            np.testing.assert_array_equal(a[4]["_final_obs"], b[4]["_final_obs"])
+            for i in np.flatnonzero(b[4]["_final_obs"]):
+                np.testing.assert_array_equal(a[4]["final_obs"][i], b[4]["final_obs"][i])
+                assert a[4]["final_info"]["gait_steps"][i] == b[4]["final_info"]["gait_steps"][i]
+    assert ended >= n, "episodes should end within 60 steps"

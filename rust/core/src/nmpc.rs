@@ -449,6 +449,8 @@ impl Nmpc {
         }
 
         // Inequalities G z <= h.
+        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model.friction;
+        let nmin = self.params.min_normal_force;
         let mut g_rows: Vec<DVector<f64>> = Vec::new();
         let mut h: Vec<f64> = Vec::new();
         // Input box first (rows 2i, 2i+1 bound z_i above and below; used by the screening below).
@@ -483,6 +485,34 @@ impl Nmpc {
                 g_rows.push(row.clone());
                 h.push(bound + values[j].x_next[a]);
                 g_rows.push(-row);
+            }
+        }
+        // Hand-off: when the horizon reaches the window's end, the single-support controller (thrust
+        // off, built-in torques) must be able to take over inside the friction cone: its forces at
+        // the predicted final state, linearised in that state, are constrained like the others.
+        if k + n == total {
+            let end = &values[n - 1].next;
+            let handoff = |s: &BipedState| -> Result<Vec<f64>, BipedError> {
+                let zero = vec![0.0; sys.model.thrusters.len()];
+                let mut m = Vec::with_capacity(6);
+                force_margins(&window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: None })?.0, mu_eff, nmin, &mut m);
+                Ok(m)
+            };
+            let base = handoff(end)?;
+            let mut grads = vec![Vector6::zeros(); base.len()];
+            for i in 0..6 {
+                let mut dx = Vector6::zeros();
+                dx[i] = self.params.fd_step;
+                let m = handoff(&displaced(sys, end, &dx))?;
+                if m.len() == base.len() {
+                    for (g, (a, b)) in grads.iter_mut().zip(m.iter().zip(&base)) {
+                        g[i] = (a - b) / self.params.fd_step;
+                    }
+                }
+            }
+            for (value, gx) in base.iter().zip(&grads) {
+                g_rows.push(-(phi[n].transpose() * DVector::from_iterator(6, gx.iter().cloned())));
+                h.push(*value);
             }
         }
         // Drop rows no admissible input can violate: with z in the box [lo, hi],

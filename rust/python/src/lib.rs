@@ -235,6 +235,10 @@ fn spec_summary<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyD
     d.set_item("ds_interval", spec.sys.settings.ds_interval)?;
     d.set_item("window_intervals", spec.sys.settings.window_intervals)?;
     d.set_item("friction", spec.sys.model.friction)?;
+    d.set_item("leg_length", spec.sys.model.leg_length)?;
+    d.set_item("torso_com", spec.sys.model.torso_com)?;
+    d.set_item("thruster_direction", spec.sys.model.thrusters.iter().map(|t| t.direction).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("thruster_mount", spec.sys.model.thrusters.iter().map(|t| t.mount_axial).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("total_mass", spec.sys.model.total_mass())?;
     d.set_item("gravity", spec.sys.model.gravity)?;
     d.set_item("config", config_dict(py, &spec.config)?)?;

@@ -1,0 +1,86 @@
+"""``render_mode="rgb_array"``: a stick figure drawn with numpy (no display, no extra dependency)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+WIDTH, HEIGHT = 480, 360
+#: Metres shown across the frame; the camera follows the hip.
+VIEW_WIDTH = 1.8
+_SCALE = WIDTH / VIEW_WIDTH
+_GROUND_ROW = int(HEIGHT * 0.85)
+
+_BACKGROUND = (245, 245, 240)
+_GROUND = (90, 90, 90)
+_STANCE_LEG = (30, 80, 200)
+_SWING_LEG = (120, 160, 230)
+_TORSO = (40, 40, 40)
+_THRUST = (230, 120, 20)
+_FORCE = (20, 160, 60)
+
+
+def _line(img: np.ndarray, p0: np.ndarray, p1: np.ndarray, color: tuple[int, int, int], width: int = 3) -> None:
+    """Draws a segment between pixel coordinates (x, y) by dense sampling (cheap at these sizes)."""
+    n = int(max(abs(p1[0] - p0[0]), abs(p1[1] - p0[1]))) + 2
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    pts = np.rint(p0 + t * (p1 - p0)).astype(int)
+    r = width // 2
+    for dx in range(-r, r + 1):
+        for dy in range(-r, r + 1):
+            x, y = pts[:, 0] + dx, pts[:, 1] + dy
+            ok = (x >= 0) & (x < WIDTH) & (y >= 0) & (y < HEIGHT)
+            img[y[ok], x[ok]] = color
+
+
+def _disc(img: np.ndarray, c: np.ndarray, radius: int, color: tuple[int, int, int]) -> None:
+    ys, xs = np.ogrid[:HEIGHT, :WIDTH]
+    img[(xs - c[0]) ** 2 + (ys - c[1]) ** 2 <= radius**2] = color
+
+
+def draw_frame(state: dict[str, Any], spec: dict[str, Any], info: dict[str, Any] | None) -> np.ndarray:
+    """An RGB frame ``(HEIGHT, WIDTH, 3)`` uint8 of the robot at ``state``: legs (stance darker),
+    torso, hip and torso masses, the ground, the thrust of the last step as an exhaust plume
+    (orange, opposite to the force it applies) and its ground forces (green), 1 cm per newton."""
+    q1, q2, q3, xh, yh = (float(v) for v in state["qe"])
+    l, lt = spec["leg_length"], spec["torso_com"]
+    hip = np.array([xh, yh])
+    foot = lambda phi: hip - l * np.array([np.sin(phi), np.cos(phi)])  # noqa: E731
+    axis = np.array([np.sin(q1 + q2 + q3), np.cos(q1 + q2 + q3)])
+    torso = hip + lt * axis
+    origin_x = xh - VIEW_WIDTH / 2
+
+    def px(p: np.ndarray) -> np.ndarray:
+        return np.array([(p[0] - origin_x) * _SCALE, _GROUND_ROW - p[1] * _SCALE])
+
+    img = np.empty((HEIGHT, WIDTH, 3), np.uint8)
+    img[:] = _BACKGROUND
+    img[_GROUND_ROW:, :] = (200, 200, 195)
+    _line(img, np.array([0.0, _GROUND_ROW]), np.array([WIDTH - 1.0, _GROUND_ROW]), _GROUND, 2)
+    # Ground marks every 0.25 m so that the motion is visible when the camera follows the hip.
+    for k in np.arange(np.floor(origin_x / 0.25), np.ceil((origin_x + VIEW_WIDTH) / 0.25) + 1):
+        x = (k * 0.25 - origin_x) * _SCALE
+        _line(img, np.array([x, _GROUND_ROW]), np.array([x, _GROUND_ROW + 8.0]), _GROUND, 1)
+    _line(img, px(hip), px(foot(q1 + q2)), _SWING_LEG, 4)
+    _line(img, px(hip), px(foot(q1)), _STANCE_LEG, 5)
+    _line(img, px(hip), px(torso), _TORSO, 5)
+    _disc(img, px(hip), 7, _TORSO)
+    _disc(img, px(torso), 9, _TORSO)
+    if info:
+        metres_per_newton = 0.01
+        thrust = np.atleast_1d(np.asarray(info.get("thrust", [0.0]), float))
+        for magnitude, direction, mount in zip(thrust, spec["thruster_direction"], spec["thruster_mount"]):
+            if abs(magnitude) > 1e-9:
+                normal = np.array([axis[1], -axis[0]])
+                d = np.cos(direction) * axis + np.sin(direction) * normal
+                # The exhaust plume, opposite to the force on the robot (the force itself would lie
+                # along the torso for the default thruster and hide behind it).
+                p = hip + mount * axis
+                _line(img, px(p), px(p - metres_per_newton * magnitude * d), _THRUST, 5)
+        for key, which in (("stance_force", q1), ("rear_force", q1 + q2)):
+            f = np.asarray(info.get(key, [0.0, 0.0]), float)
+            if np.any(np.abs(f) > 1e-9):
+                p = foot(which)
+                _line(img, px(p), px(p + metres_per_newton * f), _FORCE, 3)
+    return img

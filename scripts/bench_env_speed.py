@@ -1,0 +1,114 @@
+"""Env steps per second: ThrusterBiped-v0 (single env from Python, native vector env at 1, 64 and
+256 envs) beside Gymnasium's Hopper-v5, measured in the same run on the same machine.
+
+    python scripts/bench_env_speed.py [--seconds 3] [--repeats 5] [--markdown out.md]
+
+Each figure is the median over `--repeats` timed runs of about `--seconds` each. Actions are
+random (seeded): for ThrusterBiped near the thrust level the gait needs (normalised -0.1 +- 0.2,
+so episodes run their 20 gait steps), for Hopper uniform in its action space; episodes that end
+are reset inside the timed loop (the vector env autoresets). Needs `gymnasium[mujoco]` for Hopper.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import subprocess
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import thruster_biped
+
+
+def timed(run_steps, seconds: float, repeats: int) -> float:
+    """Median steps per second of `run_steps(n) -> steps_done` over `repeats` runs."""
+    # Calibrate the number of calls to about `seconds`.
+    n, elapsed = 16, 0.0
+    while elapsed < 0.2:
+        n *= 2
+        t0 = time.perf_counter()
+        run_steps(n)
+        elapsed = time.perf_counter() - t0
+    n = max(1, int(n * seconds / elapsed))
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        steps = run_steps(n)
+        rates.append(steps / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def single_env(env_id: str, action_fn):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def run(n: int) -> int:
+        for _ in range(n):
+            _, _, terminated, truncated, _ = env.step(action_fn(rng, env))
+            if terminated or truncated:
+                env.reset()
+        return n
+
+    return run
+
+
+def vector_env(num_envs: int):
+    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs)
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = [(-0.1 + 0.2 * rng.uniform(-1, 1, (num_envs, 1))).astype(np.float32) for _ in range(64)]
+
+    def run(n: int) -> int:
+        for k in range(n):
+            envs.step(actions[k % 64])
+        return n * num_envs
+
+    return run
+
+
+def thruster_action(rng, env):
+    return np.array([-0.1 + 0.2 * rng.uniform(-1, 1)], np.float32)
+
+
+def hopper_action(rng, env):
+    return rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=3.0, help="length of one timed run [s] (default 3)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure; the median is kept (default 5)")
+    parser.add_argument("--markdown", help="also write the table to this file")
+    args = parser.parse_args()
+
+    rows = []
+    hopper = timed(single_env("Hopper-v5", hopper_action), args.seconds, args.repeats)
+    rows.append(("Hopper-v5, single env", hopper))
+    single = timed(single_env(thruster_biped.ENV_ID, thruster_action), args.seconds, args.repeats)
+    rows.append(("ThrusterBiped-v0, single env", single))
+    for n in (1, 64, 256):
+        rows.append((f"ThrusterBiped-v0, native vector env, {n} envs", timed(vector_env(n), args.seconds, args.repeats)))
+
+    cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
+    lines = [
+        f"Machine: {cpu or platform.processor()}, {subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()} cores, "
+        f"Python {platform.python_version()}, gymnasium {gym.__version__}, thruster_biped {thruster_biped.__version__}",
+        "",
+        "| env | env steps / s (median) | vs Hopper-v5 |",
+        "|---|---|---|",
+    ]
+    for name, rate in rows:
+        lines.append(f"| {name} | {rate:,.0f} | {rate / hopper:.1f}x |")
+    text = "\n".join(lines)
+    print(text)
+    if args.markdown:
+        with open(args.markdown, "w") as f:
+            f.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
