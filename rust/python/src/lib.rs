@@ -6,6 +6,7 @@
 //! [`BipedError`] to the Python exception hierarchy in one place, [`to_pyerr`].
 
 mod envcore;
+mod model_api;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Arc;
@@ -111,7 +112,7 @@ fn to_pyerr(py: Python<'_>, failure: Failure) -> PyErr {
     PyErr::from_type(ty.bind(py).clone(), message)
 }
 
-fn invalid(py: Python<'_>, message: String) -> PyErr {
+pub(crate) fn invalid(py: Python<'_>, message: String) -> PyErr {
     match error_types(py) {
         Ok(t) => PyErr::from_type(t.invalid.bind(py).clone(), message),
         Err(e) => e,
@@ -134,7 +135,7 @@ fn guarded<T>(f: impl FnOnce() -> Result<T, BipedError>) -> Result<T, Failure> {
 }
 
 /// [`guarded`] with the GIL released.
-fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, BipedError> + Send) -> PyResult<T> {
+pub(crate) fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, BipedError> + Send) -> PyResult<T> {
     py.detach(|| guarded(f)).map_err(|e| to_pyerr(py, e))
 }
 
@@ -643,6 +644,18 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecSimulator>()?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
+    for f in [
+        wrap_pyfunction!(model_api::mass_matrix, m)?,
+        wrap_pyfunction!(model_api::bias_forces, m)?,
+        wrap_pyfunction!(model_api::pinned_model, m)?,
+        wrap_pyfunction!(model_api::contact_jacobian, m)?,
+        wrap_pyfunction!(model_api::ground_forces, m)?,
+        wrap_pyfunction!(model_api::impact_map, m)?,
+        wrap_pyfunction!(model_api::gait, m)?,
+        wrap_pyfunction!(model_api::simulate_walk, m)?,
+    ] {
+        m.add_function(f)?;
+    }
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -1,0 +1,38 @@
+"""The model itself, for researchers: equations of motion, contact Jacobians and forces, the
+impact map, the gait and simulated walks, all as numpy arrays, on the default system (the
+paper's parameters, the shipped gait, the ERG on). Conventions and equations: docs/MODEL.md.
+
+Coordinates: floating ``qe = (q1, q2, q3, x_hip, y_hip)`` [rad, m]; pinned ``q = (q1, q2, q3)``.
+``q1`` is the absolute stance-leg angle (clockwise from vertical, hip ahead of the stance foot
+positive), ``q2`` the swing leg relative to the stance leg, ``q3`` the torso relative to the swing
+leg.
+
+    from thruster_biped import model
+    walk = model.simulate_walk(10)                  # default thrust law, 10 gait steps
+    walk["qe"].shape, walk["events"][:3]
+    model.mass_matrix(walk["qe"][0])                # D_e(q_e), 5x5
+"""
+
+from __future__ import annotations
+
+from thruster_biped._core import (
+    bias_forces,
+    contact_jacobian,
+    gait,
+    ground_forces,
+    impact_map,
+    mass_matrix,
+    pinned_model,
+    simulate_walk,
+)
+
+__all__ = [
+    "bias_forces",
+    "contact_jacobian",
+    "gait",
+    "ground_forces",
+    "impact_map",
+    "mass_matrix",
+    "pinned_model",
+    "simulate_walk",
+]

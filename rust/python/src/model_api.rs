@@ -1,0 +1,232 @@
+//! The model itself for researchers (`thruster_biped.model`): equations of motion, contact
+//! Jacobians and forces, the impact map, the gait and whole simulated walks as numpy arrays. All
+//! on the default system (`Biped::default()`: the paper's parameters, the shipped gait, the ERG on).
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use thruster_biped_core::contact::{constrained_dynamics, Anchors};
+use thruster_biped_core::dynamics::{floating_dynamics, foot_jacobian, foot_position, pinned_dynamics, Foot, Vector5};
+use thruster_biped_core::impact::{relabel, swing_foot_impact, ImpactKind};
+use thruster_biped_core::simulation::{EventKind, PhaseTag};
+use thruster_biped_core::{
+    perturbed_start, seeded_rng, simulate, Biped, BipedError, ConstantThrust, ContactState, GroundForce, ThrustLaw,
+    VelocityRecoveryThrust, ZeroThrust,
+};
+
+use crate::{detached, invalid};
+
+fn vec5(py: Python<'_>, name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector5> {
+    let v = a.as_slice().map_err(|_| invalid(py, format!("`{name}` must be a contiguous float array")))?;
+    if v.len() != 5 || v.iter().any(|x| !x.is_finite()) {
+        return Err(invalid(py, format!("`{name}` must hold 5 finite numbers (q1, q2, q3, x_hip, y_hip), got {v:?}")));
+    }
+    Ok(Vector5::from_column_slice(v))
+}
+
+fn vec3(py: Python<'_>, name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<nalgebra::Vector3<f64>> {
+    let v = a.as_slice().map_err(|_| invalid(py, format!("`{name}` must be a contiguous float array")))?;
+    if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
+        return Err(invalid(py, format!("`{name}` must hold 3 finite numbers (q1, q2, q3), got {v:?}")));
+    }
+    Ok(nalgebra::Vector3::from_column_slice(v))
+}
+
+fn matrix<'py, const R: usize, const C: usize>(py: Python<'py>, m: &nalgebra::SMatrix<f64, R, C>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((R, C), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+fn foot_of(py: Python<'_>, name: &str) -> PyResult<Foot> {
+    match name {
+        "stance" => Ok(Foot::Stance),
+        "swing" => Ok(Foot::Swing),
+        other => Err(invalid(py, format!("foot must be \"stance\" or \"swing\", got {other:?}"))),
+    }
+}
+
+fn force<'py>(py: Python<'py>, f: Option<GroundForce>) -> Option<Bound<'py, PyArray1<f64>>> {
+    f.map(|f| vec![f.tangential, f.normal].into_pyarray(py))
+}
+
+/// Floating-model mass matrix `D_e(q_e)` (5x5), `q_e = (q1, q2, q3, x_hip, y_hip)`.
+#[pyfunction]
+pub fn mass_matrix<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let qe = vec5(py, "qe", &qe)?;
+    Ok(matrix(py, &floating_dynamics(&Biped::default().model, &qe, &Vector5::zeros()).mass))
+}
+
+/// Floating-model bias forces `H_e(q_e, q_e')` (Coriolis, centrifugal, gravity) [N, N m].
+#[pyfunction]
+pub fn bias_forces<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, qde: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (qe, qde) = (vec5(py, "qe", &qe)?, vec5(py, "qde", &qde)?);
+    Ok(floating_dynamics(&Biped::default().model, &qe, &qde).bias.as_slice().to_vec().into_pyarray(py))
+}
+
+/// Pinned single-support model `(D_s(q), H_s(q, q'))`, stance foot fixed.
+#[pyfunction]
+pub fn pinned_model<'py>(
+    py: Python<'py>,
+    q: PyReadonlyArray1<'py, f64>,
+    qd: PyReadonlyArray1<'py, f64>,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+    let (q, qd) = (vec3(py, "q", &q)?, vec3(py, "qd", &qd)?);
+    let p = pinned_dynamics(&Biped::default().model, &q, &qd);
+    Ok((matrix(py, &p.mass), p.bias.as_slice().to_vec().into_pyarray(py)))
+}
+
+/// Contact Jacobian `d p_foot / d q_e` (2x5) of `"stance"` or `"swing"`.
+#[pyfunction]
+pub fn contact_jacobian<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, foot: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let qe = vec5(py, "qe", &qe)?;
+    Ok(matrix(py, &foot_jacobian(&Biped::default().model, &qe, foot_of(py, foot)?)))
+}
+
+/// Constrained dynamics with the given feet held where they are: `{"qdd", "stance", "swing"}`
+/// (ground forces `[tangential, normal]` [N], None for a foot not held) under the generalized force
+/// `generalized` (5 entries: `B u + Q_thrust`).
+#[pyfunction]
+#[pyo3(signature = (qe, qde, generalized, stance = true, swing = false))]
+pub fn ground_forces<'py>(
+    py: Python<'py>,
+    qe: PyReadonlyArray1<'py, f64>,
+    qde: PyReadonlyArray1<'py, f64>,
+    generalized: PyReadonlyArray1<'py, f64>,
+    stance: bool,
+    swing: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (qe, qde, q) = (vec5(py, "qe", &qe)?, vec5(py, "qde", &qde)?, vec5(py, "generalized", &generalized)?);
+    let sys = Biped::default();
+    let anchors = Anchors {
+        stance: foot_position(&sys.model, &qe, Foot::Stance)[0],
+        swing: foot_position(&sys.model, &qe, Foot::Swing)[0],
+    };
+    let motion = detached(py, || {
+        constrained_dynamics(&sys.model, &qe, &qde, &q, ContactState { stance, swing }, &anchors, sys.settings.contact_time_constant)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("qdd", motion.qdd.as_slice().to_vec().into_pyarray(py))?;
+    d.set_item("stance", force(py, motion.forces.stance))?;
+    d.set_item("swing", force(py, motion.forces.swing))?;
+    Ok(d)
+}
+
+/// The swing-foot impact and relabelling at `(q_e, q_e'-)`: kind (`"two_point"` or
+/// `"single_contact"`), post-impact velocities (pre-impact labels), impulses [N s], flags, and the
+/// relabelled post-impact `qe`, `qde`.
+#[pyfunction]
+pub fn impact_map<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, qde: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyDict>> {
+    let (qe, qde) = (vec5(py, "qe", &qe)?, vec5(py, "qde", &qde)?);
+    let model = Biped::default().model;
+    let out = detached(py, || swing_foot_impact(&model, &qe, &qde))?;
+    let d = PyDict::new(py);
+    d.set_item("kind", if out.kind == ImpactKind::TwoPoint { "two_point" } else { "single_contact" })?;
+    d.set_item("qde_post", out.qde_post.as_slice().to_vec().into_pyarray(py))?;
+    d.set_item("landing_impulse", vec![out.landing_impulse.tangential, out.landing_impulse.normal].into_pyarray(py))?;
+    d.set_item("other_impulse", vec![out.other_impulse.tangential, out.other_impulse.normal].into_pyarray(py))?;
+    d.set_item("rejected_pull", out.rejected_pull)?;
+    d.set_item("in_friction_cone", out.in_friction_cone)?;
+    d.set_item("consistent", out.consistent)?;
+    d.set_item("qe_relabelled", relabel(&qe).as_slice().to_vec().into_pyarray(py))?;
+    d.set_item("qde_relabelled", relabel(&out.qde_post).as_slice().to_vec().into_pyarray(py))?;
+    Ok(d)
+}
+
+/// The gait: its JSON fields, plus `h_d(theta)`, `h_d'`, `h_d''` (shape `(len(theta), 2)`) and the
+/// nominal orbit's stance velocity at the given phases.
+#[pyfunction]
+#[pyo3(signature = (theta = None))]
+pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> PyResult<Bound<'py, PyDict>> {
+    let sys = Biped::default();
+    let g = &sys.gait;
+    let d = PyDict::new(py);
+    d.set_item("q1_start", g.q1_start)?;
+    d.set_item("q1_end", g.q1_end)?;
+    d.set_item("q2_coefficients", g.q2_coefficients.clone().into_pyarray(py))?;
+    d.set_item("q3_coefficients", g.q3_coefficients.clone().into_pyarray(py))?;
+    d.set_item("nominal_stance_velocity", g.nominal_stance_velocity)?;
+    d.set_item("nominal_step_period", sys.orbit().step_period)?;
+    if let Some(theta) = theta {
+        let t = theta.as_array().to_vec();
+        let n = t.len();
+        let evals: Vec<_> = t.iter().map(|&x| g.constraints(x)).collect();
+        let col = |f: &dyn Fn(usize) -> [f64; 2]| Array2::from_shape_fn((n, 2), |(i, j)| f(i)[j]).into_pyarray(py);
+        d.set_item("theta", t.clone().into_pyarray(py))?;
+        d.set_item("h", col(&|i| evals[i].value))?;
+        d.set_item("dh", col(&|i| evals[i].d1))?;
+        d.set_item("ddh", col(&|i| evals[i].d2))?;
+        d.set_item("nominal_q1_dot", t.iter().map(|&x| sys.orbit().stance_velocity(x)).collect::<Vec<f64>>().into_pyarray(py))?;
+    }
+    Ok(d)
+}
+
+/// Runs the hybrid simulator for `steps` gait steps from the nominal start (perturbed by `noise`
+/// with `seed`) under a DS thrust law: `"recovery"` (default), `"zero"` or a constant thrust [N].
+/// Returns every integration step as numpy arrays plus the events and the termination reason.
+#[pyfunction]
+#[pyo3(signature = (steps, thrust_law = None, seed = 0, noise = 0.0))]
+pub fn simulate_walk<'py>(
+    py: Python<'py>,
+    steps: u32,
+    thrust_law: Option<&Bound<'py, PyAny>>,
+    seed: u64,
+    noise: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let sys = Biped::default();
+    let mut law: Box<dyn ThrustLaw + Send> = match thrust_law {
+        None => Box::new(VelocityRecoveryThrust::default()),
+        Some(v) => {
+            if let Ok(name) = v.extract::<String>() {
+                match name.as_str() {
+                    "recovery" => Box::new(VelocityRecoveryThrust::default()),
+                    "zero" => Box::new(ZeroThrust),
+                    other => return Err(invalid(py, format!("thrust_law must be \"recovery\", \"zero\" or a number [N], got {other:?}"))),
+                }
+            } else {
+                let f: f64 = v.extract().map_err(|_| invalid(py, format!("thrust_law must be \"recovery\", \"zero\" or a number [N], got {v}")))?;
+                if !f.is_finite() {
+                    return Err(invalid(py, "a constant thrust must be finite".into()));
+                }
+                Box::new(ConstantThrust(vec![f; sys.model.thrusters.len()]))
+            }
+        }
+    };
+    let result = detached(py, move || -> Result<_, BipedError> {
+        let start = perturbed_start(&sys, &mut seeded_rng(seed), noise)?;
+        simulate(&sys, &start, steps, law.as_mut(), true)
+    })?;
+    let completed = result.completed_steps();
+    let traj = result.trajectory.expect("recorded");
+    let s = &traj.samples;
+    let n = s.len();
+    let d = PyDict::new(py);
+    let rows = |f: &dyn Fn(usize) -> Vec<f64>, w: usize| -> Bound<'py, PyArray2<f64>> {
+        Array2::from_shape_fn((n, w), |(i, j)| f(i)[j]).into_pyarray(py)
+    };
+    let nan2 = |f: Option<GroundForce>| f.map_or(vec![f64::NAN, f64::NAN], |f| vec![f.tangential, f.normal]);
+    d.set_item("time", s.iter().map(|x| x.time).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("in_window", s.iter().map(|x| x.phase == PhaseTag::Window).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("gait_step", s.iter().map(|x| x.gait_step as i64).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("qe", rows(&|i| s[i].qe.as_slice().to_vec(), 5))?;
+    d.set_item("qde", rows(&|i| s[i].qde.as_slice().to_vec(), 5))?;
+    d.set_item("torque", rows(&|i| s[i].torque.as_slice().to_vec(), 2))?;
+    d.set_item("thrust_force", rows(&|i| s[i].thrust_force.as_slice().to_vec(), 2))?;
+    d.set_item("stance_force", rows(&|i| nan2(s[i].forces.stance), 2))?;
+    d.set_item("rear_force", rows(&|i| nan2(s[i].forces.swing), 2))?;
+    d.set_item("stance_anchor", s.iter().map(|x| x.stance_anchor).collect::<Vec<_>>().into_pyarray(py))?;
+    let events = PyList::empty(py);
+    for e in &traj.events {
+        let name = match &e.kind {
+            EventKind::SwingTouchdown(_) => "swing_touchdown".to_string(),
+            EventKind::RearLiftoff => "rear_liftoff".to_string(),
+            EventKind::RearTouchdown(_) => "rear_touchdown".to_string(),
+            EventKind::WindowEnd => "window_end".to_string(),
+            EventKind::Termination(r) => format!("termination:{}", r.as_str()),
+        };
+        events.append((e.time, e.gait_step, name))?;
+    }
+    d.set_item("events", events)?;
+    d.set_item("completed_steps", completed)?;
+    d.set_item("termination_reason", result.termination.map(|r| r.as_str()))?;
+    Ok(d)
+}
