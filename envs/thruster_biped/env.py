@@ -74,8 +74,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     A planar biped with two point-foot legs and a torso (three point masses on rigid links), walking
     on flat ground with Coulomb friction, with one thruster fixed to the torso. Its hip torques come
     from the built-in hybrid-zero-dynamics controller (feedback linearisation plus PD on the virtual
-    constraints of the default gait); the agent commands only the thrust, and only inside the
-    *double-support (DS) window*: the first ``window_intervals * ds_interval`` = 10 x 2 ms = 20 ms
+    constraints of the default gait); the agent commands the thrust (with ``action_mode="full"``,
+    the thrust and the two hip torques), and only inside the *double-support (DS) window*: the first ``window_intervals * ds_interval`` = 10 x 2 ms = 20 ms
     after each touchdown, during which the rear foot may still be on the ground. The task is to
     keep the gait on its nominal orbit (invariance of the zero-dynamics manifold and the nominal
     phase velocity) without slipping or lifting the stance foot, with little thrust.
@@ -89,7 +89,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Action Space
 
-    ``Box(-1, 1, (n_thrusters,), float32)``; with the default model one thruster. Entry ``i`` is
+    ``Box(-1, 1, (n_thrusters,), float32)``, plus two entries in ``"full"`` mode; with the default
+    model one thruster. Entry ``i`` is
     scaled affinely to the thruster's range: ``thrust_i = min_i + (a_i + 1) / 2 * (max_i - min_i)``.
     The default thruster is unidirectional with ``max = 60 N``: ``-1 -> 0 N``, ``0 -> 30 N``,
     ``+1 -> 60 N`` (a bidirectional thruster would map ``[-1, 1]`` to ``[-max, max]``). The thrust
@@ -134,6 +135,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | 13  | ``y2'``                                                             | -50     | 50     | rad/s |
     | 14  | phase-velocity error ``q1' - q1'_nominal(theta)``                    | -50     | 50     | rad/s |
     | 15  | last (clipped) action of thruster 0 (0 after reset)                  | -1      | 1      | -     |
+    | 16, 17 | last (clipped) torque actions (``"full"`` mode only)              | -1      | 1      | -     |
 
     ``theta = (q1 - q1_start) / (q1_end - q1_start)`` is the gait phase; ``q1'_nominal`` is the
     stance velocity of the nominal orbit (the zero dynamics), looked up at ``theta`` clamped to
@@ -177,7 +179,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     - *Termination* (``terminated=True``, ``info["termination_reason"]``): ``"fall"`` (hip below
       0.4 m), ``"stance_liftoff"`` (stance normal force reached zero), ``"slip"`` (a foot in
       contact left the friction cone), ``"stalled"`` (phase stopped advancing, or a step took over
-      3 s), ``"numerical"`` (singular dynamics or non-finite state).
+      3 s), ``"numerical"`` (singular dynamics, a non-finite state, or an impact no admissible
+      impact law resolves).
     - *Truncation* (``truncated=True``): after ``max_gait_steps`` completed gait steps.
 
     ``step()`` after the episode ended raises ``SimulationStateError``: call ``reset()``.

@@ -5,9 +5,12 @@
 //! `J q'' = -J' q' - (2/tau) J q' - (1/tau^2) (p - p_anchor)` (Baumgarte stabilisation, the paper's
 //! "damping term" made explicit). Solved by the Schur complement `J D^-1 J^T`.
 
-use nalgebra::{Cholesky, Const, SMatrix, SVector, U5};
+use nalgebra::{Const, SMatrix, SVector};
 
-use crate::dynamics::{floating_dynamics, foot_bias_acceleration, foot_jacobian, foot_position, Foot, Vector5};
+use crate::dynamics::{
+    floating_dynamics_at, foot_bias_acceleration_at, foot_jacobian_at, foot_position_at, Angles, FloatingSolver, Foot,
+    Vector5,
+};
 use crate::error::BipedError;
 use crate::model::BipedModel;
 
@@ -97,7 +100,7 @@ pub struct ConstrainedMotion {
 }
 
 fn solve_kkt<const N: usize>(
-    chol: &Cholesky<f64, U5>,
+    chol: &FloatingSolver,
     free_accel: &Vector5,
     jac: &SMatrix<f64, N, 5>,
     gamma: &SVector<f64, N>,
@@ -111,18 +114,20 @@ where
     Some((free_accel + dinv_jt * lambda, lambda))
 }
 
+#[allow(clippy::too_many_arguments)]
 fn constraint_row(
     model: &BipedModel,
+    angles: &Angles,
     qe: &Vector5,
     qde: &Vector5,
     foot: Foot,
     anchor_x: f64,
     time_constant: f64,
 ) -> (SMatrix<f64, 2, 5>, nalgebra::Vector2<f64>) {
-    let jac = foot_jacobian(model, qe, foot);
-    let position_error = foot_position(model, qe, foot) - nalgebra::Vector2::new(anchor_x, 0.0);
+    let jac = foot_jacobian_at(model, angles, foot);
+    let position_error = foot_position_at(model, angles, qe, foot) - nalgebra::Vector2::new(anchor_x, 0.0);
     let velocity = jac * qde;
-    let gamma = -foot_bias_acceleration(model, qe, qde, foot)
+    let gamma = -foot_bias_acceleration_at(model, angles, qde, foot)
         - (2.0 / time_constant) * velocity
         - position_error / (time_constant * time_constant);
     (jac, gamma)
@@ -141,16 +146,31 @@ pub fn constrained_dynamics(
     anchors: &Anchors,
     time_constant: f64,
 ) -> Result<ConstrainedMotion, BipedError> {
-    let dynamics = floating_dynamics(model, qe, qde);
-    let chol = Cholesky::new(dynamics.mass).ok_or(BipedError::Singular { what: "floating mass matrix" })?;
+    constrained_dynamics_at(model, &Angles::of_floating(qe), qe, qde, generalized, contacts, anchors, time_constant)
+}
+
+/// [`constrained_dynamics`] with the configuration's angles already evaluated.
+#[allow(clippy::too_many_arguments)]
+pub fn constrained_dynamics_at(
+    model: &BipedModel,
+    angles: &Angles,
+    qe: &Vector5,
+    qde: &Vector5,
+    generalized: &Vector5,
+    contacts: ContactState,
+    anchors: &Anchors,
+    time_constant: f64,
+) -> Result<ConstrainedMotion, BipedError> {
+    let dynamics = floating_dynamics_at(model, angles, qde);
+    let chol = FloatingSolver::new(&dynamics.mass).ok_or(BipedError::Singular { what: "floating mass matrix" })?;
     let free_accel = chol.solve(&(generalized - dynamics.bias));
     let singular = BipedError::Singular { what: "contact Schur complement" };
     let force = |t: f64, n: f64| Some(GroundForce { tangential: t, normal: n });
     match (contacts.stance, contacts.swing) {
         (false, false) => Ok(ConstrainedMotion { qdd: free_accel, forces: ContactForces::default() }),
         (true, true) => {
-            let (j1, g1) = constraint_row(model, qe, qde, Foot::Stance, anchors.stance, time_constant);
-            let (j2, g2) = constraint_row(model, qe, qde, Foot::Swing, anchors.swing, time_constant);
+            let (j1, g1) = constraint_row(model, angles, qe, qde, Foot::Stance, anchors.stance, time_constant);
+            let (j2, g2) = constraint_row(model, angles, qe, qde, Foot::Swing, anchors.swing, time_constant);
             let jac = SMatrix::<f64, 4, 5>::from_rows(&[j1.row(0), j1.row(1), j2.row(0), j2.row(1)]);
             let gamma = SVector::<f64, 4>::new(g1[0], g1[1], g2[0], g2[1]);
             let (qdd, lambda) = solve_kkt(&chol, &free_accel, &jac, &gamma).ok_or(singular)?;
@@ -161,7 +181,7 @@ pub fn constrained_dynamics(
         }
         (stance, _) => {
             let (foot, anchor) = if stance { (Foot::Stance, anchors.stance) } else { (Foot::Swing, anchors.swing) };
-            let (jac, gamma) = constraint_row(model, qe, qde, foot, anchor, time_constant);
+            let (jac, gamma) = constraint_row(model, angles, qe, qde, foot, anchor, time_constant);
             let (qdd, lambda) = solve_kkt(&chol, &free_accel, &jac, &gamma).ok_or(singular)?;
             let f = force(lambda[0], lambda[1]);
             let forces = if stance { ContactForces { stance: f, swing: None } } else { ContactForces { stance: None, swing: f } };

@@ -81,19 +81,40 @@ impl MassLayout {
     }
 }
 
-/// Sines and cosines of the absolute angles, computed once per evaluation.
-#[derive(Clone, Copy)]
-struct Trig {
+/// Sines and cosines of the absolute angles (stance leg, swing leg, torso) of one configuration:
+/// evaluated once and shared by every quantity of that configuration (the `*_at` functions), since
+/// the trigonometry is a large part of an evaluation of the window dynamics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Angles {
     s: [f64; 3],
     c: [f64; 3],
 }
 
-impl Trig {
+/// Shorter name inside this module.
+type Trig = Angles;
+
+impl Angles {
+    /// The angles of the joint coordinates `q = (q1, q2, q3)`.
+    pub fn of(q: &Vector3<f64>) -> Self {
+        Self::new(&(T * q))
+    }
+
+    /// The angles of the floating coordinates `q_e`.
+    pub fn of_floating(qe: &Vector5) -> Self {
+        Self::of(&Vector3::new(qe[0], qe[1], qe[2]))
+    }
+
     fn new(phi: &Vector3<f64>) -> Self {
         let (s0, c0) = phi[0].sin_cos();
         let (s1, c1) = phi[1].sin_cos();
         let (s2, c2) = phi[2].sin_cos();
         Self { s: [s0, s1, s2], c: [c0, c1, c2] }
+    }
+
+    /// `(sin, cos)` of the absolute angle of a foot's leg.
+    fn foot(&self, foot: Foot) -> (f64, f64) {
+        let k = foot_index(foot);
+        (self.s[k], self.c[k])
     }
     /// `cos(phi_k - phi_j)`.
     fn cos_diff(&self, k: usize, j: usize) -> f64 {
@@ -159,15 +180,17 @@ pub struct PinnedDynamics {
 
 /// Floating (unpinned) model, coordinates `q_e = (q1, q2, q3, x_hip, y_hip)`.
 pub fn floating_dynamics(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> FloatingDynamics {
-    let q = qe.fixed_rows::<3>(0).into_owned();
+    floating_dynamics_at(model, &Angles::of_floating(qe), qde)
+}
+
+/// [`floating_dynamics`] with the configuration's angles already evaluated.
+pub fn floating_dynamics_at(model: &BipedModel, tr: &Angles, qde: &Vector5) -> FloatingDynamics {
     let qd = qde.fixed_rows::<3>(0).into_owned();
-    let phi = T * q;
     let dphi = T * qd;
-    let tr = Trig::new(&phi);
     let (mbar, ma) = MassLayout::floating(model).moments();
     let g = model.gravity;
     let mt = model.total_mass();
-    let (m_aa, h_a) = angle_block(&mbar, &ma, g, &tr, &dphi);
+    let (m_aa, h_a) = angle_block(&mbar, &ma, g, tr, &dphi);
     // Coupling between angles and hip translation: d p_i / d phi_k . d p_i / d base.
     let mut m_ab = SMatrix::<f64, 3, 2>::zeros();
     let mut h_b = Vector2::new(0.0, mt * g);
@@ -193,13 +216,54 @@ pub fn floating_dynamics(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> Flo
     FloatingDynamics { mass, bias }
 }
 
+/// Solves `D_e x = r` using the structure of the floating mass matrix, `D_e = [A B; B^T M I]`
+/// (the hip block is the total mass times the identity): eliminating the hip block leaves the 3x3
+/// Schur complement `S = A - B B^T / M`, factorised once. Several times cheaper than a generic 5x5
+/// factorisation, and this is the inner loop of the window dynamics and the impacts.
+#[derive(Clone, Copy, Debug)]
+pub struct FloatingSolver {
+    schur: nalgebra::Cholesky<f64, nalgebra::U3>,
+    coupling: SMatrix<f64, 3, 2>,
+    total_mass: f64,
+}
+
+impl FloatingSolver {
+    /// Factorises `mass` (a floating mass matrix); `None` if it is not positive definite.
+    pub fn new(mass: &Matrix5) -> Option<Self> {
+        let total_mass = mass[(3, 3)];
+        debug_assert!(mass[(4, 4)] == total_mass && mass[(3, 4)] == 0.0, "not a floating mass matrix");
+        if !(total_mass > 0.0) {
+            return None;
+        }
+        let a: Matrix3<f64> = mass.fixed_view::<3, 3>(0, 0).into_owned();
+        let coupling: SMatrix<f64, 3, 2> = mass.fixed_view::<3, 2>(0, 3).into_owned();
+        let schur = (a - coupling * coupling.transpose() / total_mass).cholesky()?;
+        Some(Self { schur, coupling, total_mass })
+    }
+
+    /// `D_e^-1 r` for `N` right-hand sides.
+    pub fn solve<const N: usize>(&self, r: &SMatrix<f64, 5, N>) -> SMatrix<f64, 5, N> {
+        let ra: SMatrix<f64, 3, N> = r.fixed_rows::<3>(0).into_owned();
+        let rb: SMatrix<f64, 2, N> = r.fixed_rows::<2>(3).into_owned();
+        let xa = self.schur.solve(&(ra - self.coupling * rb / self.total_mass));
+        let xb = (rb - self.coupling.transpose() * xa) / self.total_mass;
+        let mut x = SMatrix::<f64, 5, N>::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&xa);
+        x.fixed_rows_mut::<2>(3).copy_from(&xb);
+        x
+    }
+}
+
 /// Pinned single-support model, coordinates `q = (q1, q2, q3)`.
 pub fn pinned_dynamics(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) -> PinnedDynamics {
-    let phi = T * q;
+    pinned_dynamics_at(model, &Angles::of(q), qd)
+}
+
+/// [`pinned_dynamics`] with the configuration's angles already evaluated.
+pub fn pinned_dynamics_at(model: &BipedModel, tr: &Angles, qd: &Vector3<f64>) -> PinnedDynamics {
     let dphi = T * qd;
-    let tr = Trig::new(&phi);
     let (mbar, ma) = MassLayout::pinned(model).moments();
-    let (m, h) = angle_block(&mbar, &ma, model.gravity, &tr, &dphi);
+    let (m, h) = angle_block(&mbar, &ma, model.gravity, tr, &dphi);
     PinnedDynamics { mass: suffix_congruence(&m), bias: suffix_sum(&h) }
 }
 
@@ -218,21 +282,30 @@ pub fn actuation_pinned() -> SMatrix<f64, 3, 2> {
 
 /// Position of a foot from the floating coordinates [m].
 pub fn foot_position(model: &BipedModel, qe: &Vector5, foot: Foot) -> Vector2<f64> {
-    let phi = foot_angle(qe, foot);
-    Vector2::new(qe[3] - model.leg_length * phi.sin(), qe[4] - model.leg_length * phi.cos())
+    foot_position_at(model, &Angles::of_floating(qe), qe, foot)
 }
 
-fn foot_angle(qe: &Vector5, foot: Foot) -> f64 {
+/// [`foot_position`] with the configuration's angles already evaluated.
+pub fn foot_position_at(model: &BipedModel, tr: &Angles, qe: &Vector5, foot: Foot) -> Vector2<f64> {
+    let (s, c) = tr.foot(foot);
+    Vector2::new(qe[3] - model.leg_length * s, qe[4] - model.leg_length * c)
+}
+
+fn foot_index(foot: Foot) -> usize {
     match foot {
-        Foot::Stance => qe[0],
-        Foot::Swing => qe[0] + qe[1],
+        Foot::Stance => 0,
+        Foot::Swing => 1,
     }
 }
 
 /// Jacobian `d p_foot / d q_e`.
 pub fn foot_jacobian(model: &BipedModel, qe: &Vector5, foot: Foot) -> PointJacobian {
-    let phi = foot_angle(qe, foot);
-    let (s, c) = phi.sin_cos();
+    foot_jacobian_at(model, &Angles::of_floating(qe), foot)
+}
+
+/// [`foot_jacobian`] with the configuration's angles already evaluated.
+pub fn foot_jacobian_at(model: &BipedModel, tr: &Angles, foot: Foot) -> PointJacobian {
+    let (s, c) = tr.foot(foot);
     let l = model.leg_length;
     let mut j = PointJacobian::zeros();
     let cols: &[usize] = match foot {
@@ -250,11 +323,16 @@ pub fn foot_jacobian(model: &BipedModel, qe: &Vector5, foot: Foot) -> PointJacob
 
 /// `J'(q_e) q_e'` of a foot: the foot acceleration when `q_e'' = 0`.
 pub fn foot_bias_acceleration(model: &BipedModel, qe: &Vector5, qde: &Vector5, foot: Foot) -> Vector2<f64> {
-    let (phi, dphi) = match foot {
-        Foot::Stance => (qe[0], qde[0]),
-        Foot::Swing => (qe[0] + qe[1], qde[0] + qde[1]),
+    foot_bias_acceleration_at(model, &Angles::of_floating(qe), qde, foot)
+}
+
+/// [`foot_bias_acceleration`] with the configuration's angles already evaluated.
+pub fn foot_bias_acceleration_at(model: &BipedModel, tr: &Angles, qde: &Vector5, foot: Foot) -> Vector2<f64> {
+    let dphi = match foot {
+        Foot::Stance => qde[0],
+        Foot::Swing => qde[0] + qde[1],
     };
-    let (s, c) = phi.sin_cos();
+    let (s, c) = tr.foot(foot);
     model.leg_length * dphi * dphi * Vector2::new(s, c)
 }
 
@@ -282,13 +360,17 @@ pub fn com_position(model: &BipedModel, qe: &Vector5) -> Vector2<f64> {
 
 /// Centre-of-mass acceleration for given floating accelerations [m/s^2].
 pub fn com_acceleration(model: &BipedModel, qe: &Vector5, qde: &Vector5, qdde: &Vector5) -> Vector2<f64> {
+    com_acceleration_at(model, &Angles::of_floating(qe), qde, qdde)
+}
+
+/// [`com_acceleration`] with the configuration's angles already evaluated.
+pub fn com_acceleration_at(model: &BipedModel, tr: &Angles, qde: &Vector5, qdde: &Vector5) -> Vector2<f64> {
     let (_, ma) = MassLayout::floating(model).moments();
-    let phi = absolute_angles(&qe.fixed_rows::<3>(0).into_owned());
     let dphi = absolute_angles(&qde.fixed_rows::<3>(0).into_owned());
     let ddphi = absolute_angles(&qdde.fixed_rows::<3>(0).into_owned());
     let mut a = Vector2::new(qdde[3], qdde[4]);
     for k in 0..3 {
-        let (s, c) = phi[k].sin_cos();
+        let (s, c) = (tr.s[k], tr.c[k]);
         let w = ma[k] / model.total_mass();
         a += w * (Vector2::new(c, -s) * ddphi[k] - Vector2::new(s, c) * dphi[k] * dphi[k]);
     }
@@ -324,8 +406,17 @@ pub fn pinned_to_floating(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64
 
 /// Pinned generalized force `E^T Q_e`, with `E = d q_e / d q` on the pinned manifold.
 pub fn restrict_to_pinned(model: &BipedModel, q1: f64, generalized: &Vector5) -> Vector3<f64> {
-    let l = model.leg_length;
     let (s, c) = q1.sin_cos();
+    restrict_with(model, s, c, generalized)
+}
+
+/// [`restrict_to_pinned`] with the configuration's angles already evaluated.
+pub fn restrict_to_pinned_at(model: &BipedModel, tr: &Angles, generalized: &Vector5) -> Vector3<f64> {
+    restrict_with(model, tr.s[0], tr.c[0], generalized)
+}
+
+fn restrict_with(model: &BipedModel, s: f64, c: f64, generalized: &Vector5) -> Vector3<f64> {
+    let l = model.leg_length;
     Vector3::new(generalized[0] + l * (c * generalized[3] - s * generalized[4]), generalized[1], generalized[2])
 }
 
@@ -353,8 +444,12 @@ pub struct ThrustLoad {
 
 /// Thrust load of the given thruster magnitudes [N] (already saturated) at this configuration.
 pub fn thrust_load(model: &BipedModel, qe: &Vector5, thrust: &[f64]) -> ThrustLoad {
-    let phi_torso = qe[0] + qe[1] + qe[2];
-    let (s, c) = phi_torso.sin_cos();
+    thrust_load_at(model, &Angles::of_floating(qe), thrust)
+}
+
+/// [`thrust_load`] with the configuration's angles already evaluated.
+pub fn thrust_load_at(model: &BipedModel, tr: &Angles, thrust: &[f64]) -> ThrustLoad {
+    let (s, c) = (tr.s[2], tr.c[2]);
     let axis = Vector2::new(s, c);
     let normal = Vector2::new(c, -s);
     let mut load = ThrustLoad::default();
@@ -377,6 +472,18 @@ pub fn thrust_load(model: &BipedModel, qe: &Vector5, thrust: &[f64]) -> ThrustLo
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The structured solve equals the generic one.
+    #[test]
+    fn floating_solver_matches_a_generic_solve() {
+        let model = BipedModel::default();
+        let qe = Vector5::new(0.2, -0.5, 0.3, 0.1, 0.6);
+        let qde = Vector5::new(1.0, -2.0, 0.5, 0.3, -0.1);
+        let d = floating_dynamics(&model, &qe, &qde).mass;
+        let r = SMatrix::<f64, 5, 3>::from_fn(|i, j| (i as f64 + 1.0) * (j as f64 - 0.7));
+        let x = FloatingSolver::new(&d).unwrap().solve(&r);
+        assert!((d * x - r).amax() < 1e-12);
+    }
 
     /// The suffix-sum shortcut is the congruence with `T` it replaces.
     #[test]

@@ -293,9 +293,20 @@ pub fn constraint_rows(
 
 /// `Gamma = (max(0, min_i distance_i(x_w)))^2` [rad^2/s^2].
 pub fn threshold(rows: &[ConstraintRow; N_CONSTRAINTS], p_diag: &Vector4, x_w: &Vector4) -> f64 {
-    let d = rows.iter().map(|r| r.distance(x_w, p_diag)).fold(f64::INFINITY, f64::min);
-    let d = d.max(0.0);
-    d * d
+    // Gamma = max(min_i d_i, 0)^2 with d_i = c_i / |g_i|_P^-1: the same number without square roots.
+    let p_inv = p_diag.map(|p| 1.0 / p);
+    let mut gamma = f64::INFINITY;
+    for r in rows {
+        let value = r.value(x_w);
+        if value < 0.0 {
+            return 0.0; // the reference point itself violates a row
+        }
+        let norm2: f64 = (0..4).map(|k| r.gradient[k] * r.gradient[k] * p_inv[k]).sum();
+        if norm2 > 0.0 {
+            gamma = gamma.min(value * value / norm2);
+        }
+    }
+    gamma
 }
 
 /// Smoothed attraction towards the designed reference: `rho = (r - w) / max(|r - w|, eta)`,

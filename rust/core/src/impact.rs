@@ -9,10 +9,10 @@
 //! inconsistent (it happens far from any gait) and the simulator ends the rollout as `numerical`.
 //! See docs/MODEL.md §5.
 
-use nalgebra::{Cholesky, Const, SMatrix, SVector, Vector3};
+use nalgebra::{Const, SMatrix, SVector, Vector3};
 
 use crate::contact::GroundForce;
-use crate::dynamics::{floating_dynamics, foot_jacobian, Foot, Vector5};
+use crate::dynamics::{floating_dynamics, foot_jacobian, FloatingSolver, Foot, Vector5};
 use crate::error::BipedError;
 use crate::model::BipedModel;
 
@@ -50,7 +50,7 @@ pub struct ImpactOutcome {
 const RELEASE_VELOCITY_TOLERANCE: f64 = 1e-9;
 
 fn impulse<const N: usize>(
-    chol: &Cholesky<f64, nalgebra::U5>,
+    chol: &FloatingSolver,
     jac: &SMatrix<f64, N, 5>,
     qde_pre: &Vector5,
 ) -> Result<(Vector5, SVector<f64, N>), BipedError>
@@ -66,7 +66,7 @@ where
 /// Impact of the swing foot landing while the stance foot is on the ground.
 pub fn swing_foot_impact(model: &BipedModel, qe: &Vector5, qde_pre: &Vector5) -> Result<ImpactOutcome, BipedError> {
     let dynamics = floating_dynamics(model, qe, qde_pre);
-    let chol = Cholesky::new(dynamics.mass).ok_or(BipedError::Singular { what: "floating mass matrix" })?;
+    let chol = FloatingSolver::new(&dynamics.mass).ok_or(BipedError::Singular { what: "floating mass matrix" })?;
     let j1 = foot_jacobian(model, qe, Foot::Stance);
     let j2 = foot_jacobian(model, qe, Foot::Swing);
     let mu = model.friction;

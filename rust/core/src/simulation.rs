@@ -9,11 +9,12 @@
 
 use nalgebra::{SVector, Vector2, Vector3};
 
-use crate::contact::{constrained_dynamics, Anchors, ContactForces, ContactState, GroundForce};
+use crate::contact::{constrained_dynamics_at, Anchors, ContactForces, ContactState, GroundForce};
 use crate::control::{hzd_target, output_error, saturate, ControlParams, PinnedResponse};
 use crate::dynamics::{
-    actuation_floating, com_acceleration, foot_position, foot_velocity, pinned_accel_to_floating, pinned_dynamics,
-    pinned_to_floating, restrict_to_pinned, thrust_load, Foot, Vector5,
+    actuation_floating, com_acceleration_at, foot_jacobian_at, foot_position, foot_position_at, foot_velocity,
+    pinned_accel_to_floating, pinned_dynamics, pinned_dynamics_at, pinned_to_floating, restrict_to_pinned_at, thrust_load,
+    thrust_load_at, Angles, Foot, Vector5,
 };
 use crate::error::BipedError;
 use crate::gait::{Gait, NominalOrbit};
@@ -495,20 +496,23 @@ fn window_rhs(
     let model = &sys.model;
     let qe: Vector5 = x.fixed_rows::<5>(0).into_owned();
     let qde: Vector5 = x.fixed_rows::<5>(5).into_owned();
-    let load = thrust_load(model, &qe, thrust);
+    // One trigonometric evaluation serves the thrust, the pinned controller and the KKT system.
+    let angles = Angles::of_floating(&qe);
+    let load = thrust_load_at(model, &angles, thrust);
     let torque = match hip_torque {
         Some(u) => u,
         None => {
             let q = Vector3::new(qe[0], qe[1], qe[2]);
             let qd = Vector3::new(qde[0], qde[1], qde[2]);
-            let pinned = pinned_dynamics(model, &q, &qd);
-            let external = restrict_to_pinned(model, qe[0], &load.generalized);
+            let pinned = pinned_dynamics_at(model, &angles, &qd);
+            let external = restrict_to_pinned_at(model, &angles, &load.generalized);
             let target = hzd_target(&sys.gait, &sys.control, &q, &qd);
             saturate(&PinnedResponse::new(&pinned, &external)?.torque_for(&target)?, model.torque_limit)
         }
     };
     let generalized = actuation_floating() * torque + load.generalized;
-    let motion = constrained_dynamics(model, &qe, &qde, &generalized, contacts, anchors, sys.settings.contact_time_constant)?;
+    let motion =
+        constrained_dynamics_at(model, &angles, &qe, &qde, &generalized, contacts, anchors, sys.settings.contact_time_constant)?;
     let mut dx = Vector10::zeros();
     dx.fixed_rows_mut::<5>(0).copy_from(&qde);
     dx.fixed_rows_mut::<5>(5).copy_from(&motion.qdd);
@@ -878,10 +882,9 @@ fn ss_rhs(sys: &Biped, x: &Vector8) -> Result<SsRhs, BipedError> {
 
 /// Stance-foot ground force of a pinned motion, from Newton's law on the centre of mass (exactly
 /// the KKT multiplier of the floating model restricted to the pinned manifold).
-fn pinned_ground_force(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> GroundForce {
-    let (qe, qde) = pinned_to_floating(model, q, qd, 0.0);
+fn pinned_ground_force(model: &BipedModel, angles: &Angles, qde: &Vector5, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> GroundForce {
     let qdde = pinned_accel_to_floating(model, q, qd, qdd);
-    let f = model.total_mass() * (com_acceleration(model, &qe, &qde, &qdde) + Vector2::new(0.0, model.gravity));
+    let f = model.total_mass() * (com_acceleration_at(model, angles, qde, &qdde) + Vector2::new(0.0, model.gravity));
     GroundForce { tangential: f[0], normal: f[1] }
 }
 
@@ -907,15 +910,16 @@ fn ss_probe(sys: &Biped, x: &Vector8) -> Result<SsProbe, BipedError> {
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
     let (qe, qde) = pinned_to_floating(&sys.model, &q, &qd, 0.0);
-    let swing = foot_position(&sys.model, &qe, Foot::Swing);
+    let angles = Angles::of(&q);
+    let swing = foot_position_at(&sys.model, &angles, &qe, Foot::Swing);
     Ok(SsProbe {
         derivative,
-        force: pinned_ground_force(&sys.model, &q, &qd, &qdd),
+        force: pinned_ground_force(&sys.model, &angles, &qde, &q, &qd, &qdd),
         torque,
         commanded,
         swing_height: swing[1],
         swing_ahead: swing[0],
-        swing_vertical_velocity: foot_velocity(&sys.model, &qe, &qde, Foot::Swing)[1],
+        swing_vertical_velocity: (foot_jacobian_at(&sys.model, &angles, Foot::Swing) * qde)[1],
         hip_height: qe[4],
         theta: sys.gait.phase(q[0]),
         q1_dot: qd[0],

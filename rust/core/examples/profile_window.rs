@@ -1,0 +1,25 @@
+//! Runs DS windows and single-support phases in a loop for profiling:
+//! `cargo build --profile profiling --example profile_window && perf record target/profiling/examples/profile_window [window|ss]`.
+use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
+use thruster_biped_core::{Biped, Phase};
+fn main() {
+    let ss_only = std::env::args().nth(1).as_deref() == Some("ss");
+    let sys = Biped::default();
+    let mut end = sys.nominal_start();
+    while let Phase::Window { .. } = end.phase {
+        end = ds_interval(&sys, &end, &DsAction { thrust: &[27.0], hip_torque: None }, None).unwrap().state;
+    }
+    let mut n = 0.0;
+    for _ in 0..10000 {
+        if ss_only {
+            n += single_support(&sys, &end, None).unwrap().state.qde[0];
+        } else {
+            let mut s = sys.nominal_start();
+            while let Phase::Window { .. } = s.phase {
+                s = ds_interval(&sys, &s, &DsAction { thrust: &[27.0], hip_torque: None }, None).unwrap().state;
+            }
+            n += s.qde[0];
+        }
+    }
+    println!("{n}");
+}
