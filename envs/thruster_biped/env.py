@@ -170,7 +170,10 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     velocity is multiplied by ``1 + s u_j`` with ``u_j ~ U(-1, 1)`` and ``s = reset_noise_scale``;
     if the rear foot is on the ground the perturbed velocity is projected (least squares) onto the
     velocities that keep it at rest, and the hip velocity follows from the pinned stance foot, so
-    the state is consistent with its contacts. Positions are not perturbed. The random numbers come
+    the state is consistent with its contacts. Positions are not perturbed. With any
+    ``randomize_*`` keyword above 0, each reset first draws the episode's model (seven uniform
+    numbers, before the velocity noise), rebuilds the nominal orbit for it and starts from its
+    nominal start; the gait (virtual constraints) stays the designed one. The random numbers come
     from a generator in Rust seeded by ``reset(seed=s)`` (``s`` a non-negative int); ``reset()``
     without a seed continues the generator (the first one draws a seed from ``self.np_random``).
 
@@ -208,6 +211,13 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
     | ``thrust_weight``           | 0.05      | weight of the thrust effort                             |
     | ``step_bonus``              | 1.0       | reward per completed gait step                          |
+    | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
+    | ``max_thrust``              | 60.0      | thrust limit [N] (``+1`` of the action)                  |
+    | ``torque_limit``            | 5.0       | hip-torque saturation [N m] (``+1`` in ``"full"`` mode)  |
+    | ``randomize_masses``        | 0.0       | domain randomisation per reset: each point mass x ``1 + r U(-1, 1)``, ``r`` in [0, 0.5) |
+    | ``randomize_lengths``       | 0.0       | leg and torso lengths x ``1 + r U(-1, 1)``              |
+    | ``randomize_friction``      | 0.0       | ``mu`` x ``1 + r U(-1, 1)``                              |
+    | ``randomize_thrust_limit``  | 0.0       | thrust limit x ``1 + r U(-1, 1)``                        |
     | ``action_mode``             | "thrust"  | ``"thrust"`` or ``"full"`` (thrust and hip torques)      |
     | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces  |
 

@@ -59,3 +59,33 @@ fn rear_foot_at_rest(sys: &Biped, q: &Vector3<f64>, qd: &Vector3<f64>) -> Result
     let inv = gram.try_inverse().ok_or(BipedError::Singular { what: "rear-foot constraint at reset" })?;
     Ok(qd - a.transpose() * (inv * (a * qd)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::foot_velocity;
+
+    /// The projection leaves both feet at rest and keeps admissible velocities unchanged.
+    #[test]
+    fn projection_keeps_the_rear_foot_at_rest() {
+        let sys = Biped::default();
+        let q = Vector3::new(-0.2, 0.4, -0.65);
+        let qd = rear_foot_at_rest(&sys, &q, &Vector3::new(1.9, -0.3, -2.0)).unwrap();
+        let (qe, qde) = pinned_to_floating(&sys.model, &q, &qd, 0.0);
+        assert!(foot_velocity(&sys.model, &qe, &qde, Foot::Swing).norm() < 1e-12);
+        assert!(foot_velocity(&sys.model, &qe, &qde, Foot::Stance).norm() < 1e-12);
+        assert!((rear_foot_at_rest(&sys, &q, &qd).unwrap() - qd).norm() < 1e-12);
+    }
+
+    /// Same seed, same start; zero noise is the nominal start; bad scales are refused.
+    #[test]
+    fn perturbed_starts_are_seeded() {
+        let sys = Biped::default();
+        let a = perturbed_start(&sys, &mut seeded_rng(3), 0.05).unwrap();
+        let b = perturbed_start(&sys, &mut seeded_rng(3), 0.05).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, perturbed_start(&sys, &mut seeded_rng(4), 0.05).unwrap());
+        assert_eq!(perturbed_start(&sys, &mut seeded_rng(3), 0.0).unwrap(), sys.nominal_start());
+        assert!(perturbed_start(&sys, &mut seeded_rng(3), f64::NAN).is_err());
+    }
+}

@@ -14,10 +14,11 @@ use std::sync::Arc;
 
 use thruster_biped_core::control::output_error;
 use thruster_biped_core::dynamics::{foot_position, Foot};
+use rand::RngExt;
 use thruster_biped_core::initial::SeededRng;
 use thruster_biped_core::{
     decode_action, ds_interval, invariance_error, perturbed_start, seeded_rng, single_support, ActionMode, Biped,
-    BipedError, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, TerminationReason,
+    BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, TerminationReason,
 };
 
 /// Bound of the joint angles and of the outputs `y` in the observation [rad].
@@ -57,6 +58,21 @@ pub struct EnvConfig {
     pub thrust_weight: f64,
     /// Bonus per completed gait step.
     pub step_bonus: f64,
+    /// Static friction coefficient of the ground (the model's `friction`).
+    pub friction: f64,
+    /// Largest thrust of the (default) thruster [N] (the model's `max_thrust`).
+    pub max_thrust: f64,
+    /// Saturation of the hip torques [N m] (the model's `torque_limit`).
+    pub torque_limit: f64,
+    /// Domain randomisation at each reset: every point mass scaled by `1 + r U(-1, 1)`, each drawn
+    /// independently (0: off).
+    pub randomize_masses: f64,
+    /// Leg length (with the leg's mass point) and torso length scaled by `1 + r U(-1, 1)` (0: off).
+    pub randomize_lengths: f64,
+    /// Friction coefficient scaled by `1 + r U(-1, 1)` (0: off).
+    pub randomize_friction: f64,
+    /// Thrust limit scaled by `1 + r U(-1, 1)` (0: off).
+    pub randomize_thrust_limit: f64,
 }
 
 impl Default for EnvConfig {
@@ -70,11 +86,44 @@ impl Default for EnvConfig {
             friction_margin_threshold: 0.1,
             thrust_weight: 0.05,
             step_bonus: 1.0,
+            friction: 0.3,
+            max_thrust: 60.0,
+            torque_limit: 5.0,
+            randomize_masses: 0.0,
+            randomize_lengths: 0.0,
+            randomize_friction: 0.0,
+            randomize_thrust_limit: 0.0,
         }
     }
 }
 
 impl EnvConfig {
+    /// `base` with this configuration's model keywords, the lengths scaled by `length`, the four
+    /// point masses (torso, hip, each leg) by `masses`, friction and thrust limit by their factors;
+    /// validated (non-finite or out-of-range parameters are an `InvalidParameter`).
+    pub fn apply_model(&self, base: &Biped, length: f64, torso_length: f64, masses: [f64; 4], friction: f64, thrust: f64) -> Result<Biped, BipedError> {
+        let mut model = base.model.clone();
+        model.friction = self.friction * friction;
+        model.torque_limit = self.torque_limit;
+        for t in &mut model.thrusters {
+            t.max_thrust = self.max_thrust * thrust;
+        }
+        let leg = BipedModel::default();
+        model.leg_length = leg.leg_length * length;
+        model.leg_com = leg.leg_com * length;
+        model.torso_com = leg.torso_com * torso_length;
+        model.torso_mass = leg.torso_mass * masses[0];
+        model.hip_mass = leg.hip_mass * masses[1];
+        model.leg_mass = leg.leg_mass * 0.5 * (masses[2] + masses[3]);
+        let governor = base.governor.clone();
+        Biped::new(model, base.gait.clone(), base.control, base.settings.clone())?.with_governor(governor)
+    }
+
+    /// Whether any domain randomisation is on.
+    pub fn randomizes(&self) -> bool {
+        self.randomize_masses > 0.0 || self.randomize_lengths > 0.0 || self.randomize_friction > 0.0 || self.randomize_thrust_limit > 0.0
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<(), BipedError> {
         if self.max_gait_steps == 0 {
@@ -90,6 +139,16 @@ impl EnvConfig {
         for (name, v) in non_negative {
             if !v.is_finite() || v < 0.0 {
                 return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and >= 0, got {v}") });
+            }
+        }
+        for (name, v) in [
+            ("randomize_masses", self.randomize_masses),
+            ("randomize_lengths", self.randomize_lengths),
+            ("randomize_friction", self.randomize_friction),
+            ("randomize_thrust_limit", self.randomize_thrust_limit),
+        ] {
+            if !v.is_finite() || !(0.0..0.5).contains(&v) {
+                return Err(BipedError::InvalidParameter { name, reason: format!("must be in [0, 0.5), got {v}") });
             }
         }
         if self.reset_noise_scale >= 1.0 {
@@ -130,6 +189,7 @@ impl EnvSpec {
     /// Validates the configuration and derives the bounds.
     pub fn new(sys: Biped, config: EnvConfig) -> Result<Self, BipedError> {
         config.validate()?;
+        let sys = config.apply_model(&sys, 1.0, 1.0, [1.0; 4], 1.0, 1.0)?;
         let start = sys.nominal_start();
         let n = config.action_mode.dim(&sys.model);
         let window = sys.settings.window_duration();
@@ -213,6 +273,8 @@ pub struct StepInfo {
 #[derive(Debug)]
 pub struct EnvCore {
     spec: Arc<EnvSpec>,
+    /// The system of the current episode: the spec's, or a domain-randomised copy.
+    sys: Arc<Biped>,
     state: BipedState,
     rng: SeededRng,
     /// The NMPC baseline bound to this env (built on first use, its plan reset with the episode).
@@ -232,7 +294,8 @@ impl EnvCore {
     pub fn new(spec: Arc<EnvSpec>, seed: u64) -> Self {
         let state = spec.start.clone();
         let last_action = vec![0.0; spec.act_dim()];
-        Self { spec, state, rng: seeded_rng(seed), nmpc: None, last_action, done: true }
+        let sys = Arc::new(spec.sys.clone());
+        Self { spec, sys, state, rng: seeded_rng(seed), nmpc: None, last_action, done: true }
     }
 
     /// The shared part.
@@ -251,7 +314,21 @@ impl EnvCore {
         if let Some(s) = seed {
             self.rng = seeded_rng(s);
         }
-        self.state = perturbed_start(&self.spec.sys, &mut self.rng, self.spec.config.reset_noise_scale)?;
+        let cfg = &self.spec.config;
+        if cfg.randomizes() {
+            // Seven draws whatever the ranges, so the generator advances the same way.
+            let mut u = [0.0; 7];
+            for v in u.iter_mut() {
+                *v = self.rng.random_range(-1.0..=1.0);
+            }
+            let (rm, rl) = (cfg.randomize_masses, cfg.randomize_lengths);
+            let masses = [1.0 + rm * u[0], 1.0 + rm * u[1], 1.0 + rm * u[2], 1.0 + rm * u[3]];
+            let sys = cfg.apply_model(&self.spec.sys, 1.0 + rl * u[4], 1.0 + rl * u[4], masses,
+                1.0 + cfg.randomize_friction * u[5], 1.0 + cfg.randomize_thrust_limit * u[6])?;
+            self.sys = Arc::new(sys);
+            self.nmpc = None; // built again for the new model
+        }
+        self.state = perturbed_start(&self.sys, &mut self.rng, cfg.reset_noise_scale)?;
         if let Some(n) = self.nmpc.as_mut() {
             n.reset();
         }
@@ -265,7 +342,8 @@ impl EnvCore {
     /// [`BipedError::WrongLength`] / [`BipedError::NonFinite`] before anything changes.
     pub fn step(&mut self, action: &[f64], obs: &mut [f32]) -> Result<StepInfo, BipedError> {
         let spec = Arc::clone(&self.spec);
-        let sys = &spec.sys;
+        let sys = Arc::clone(&self.sys);
+        let sys = sys.as_ref();
         let cfg = &spec.config;
         // Length and finiteness are checked (and out-of-range entries clipped) by the core.
         let decoded = decode_action(&sys.model, cfg.action_mode, action)?;
@@ -362,7 +440,7 @@ impl EnvCore {
     /// Squared invariance error of the core (`invariance_error(..).total`, docs/MODEL.md §9) at
     /// `state` [rad^2], capped at [`INVARIANCE_CAP`] (also where the nominal orbit is undefined).
     fn invariance_error(&self, state: &BipedState) -> f64 {
-        let e = invariance_error(&self.spec.sys, state).total;
+        let e = invariance_error(&self.sys, state).total;
         if e.is_finite() {
             (e * e).min(INVARIANCE_CAP)
         } else {
@@ -380,15 +458,15 @@ impl EnvCore {
         }
         if self.nmpc.is_none() {
             let params = NmpcParams { mode: self.spec.config.action_mode, ..NmpcParams::default() };
-            self.nmpc = Some(Box::new(Nmpc::new(&self.spec.sys, params)?));
+            self.nmpc = Some(Box::new(Nmpc::new(&self.sys, params)?));
         }
-        self.nmpc.as_mut().expect("built above").decide(&self.spec.sys, &self.state)
+        self.nmpc.as_mut().expect("built above").decide(&self.sys, &self.state)
     }
 
     /// The first [`OBS_BASE`] observation entries, clipped to their bounds, non-finite values
     /// replaced (NaN by 0, infinities by the bound).
     fn raw_observation(&self, state: &BipedState) -> [f64; OBS_BASE] {
-        let sys = &self.spec.sys;
+        let sys = &self.sys;
         let settings = &sys.settings;
         let q = state.q();
         let qd = state.qd();
@@ -440,7 +518,6 @@ fn numerical<T>(r: Result<T, BipedError>) -> Result<Option<T>, BipedError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use thruster_biped_core::dynamics::foot_velocity;
 
     fn core(config: EnvConfig, seed: u64) -> EnvCore {
         EnvCore::new(Arc::new(EnvSpec::new(Biped::default(), config).unwrap()), seed)

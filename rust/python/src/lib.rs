@@ -142,7 +142,7 @@ pub(crate) fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, Bi
 // ---------------------------------------------------------------------------------------------
 // Configuration
 
-const CONFIG_KEYS: [&str; 8] = [
+const CONFIG_KEYS: [&str; 15] = [
     "max_gait_steps",
     "reset_noise_scale",
     "action_mode",
@@ -151,6 +151,13 @@ const CONFIG_KEYS: [&str; 8] = [
     "friction_margin_threshold",
     "thrust_weight",
     "step_bonus",
+    "friction",
+    "max_thrust",
+    "torque_limit",
+    "randomize_masses",
+    "randomize_lengths",
+    "randomize_friction",
+    "randomize_thrust_limit",
 ];
 
 fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDict>> {
@@ -163,6 +170,13 @@ fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDic
     d.set_item("friction_margin_threshold", c.friction_margin_threshold)?;
     d.set_item("thrust_weight", c.thrust_weight)?;
     d.set_item("step_bonus", c.step_bonus)?;
+    d.set_item("friction", c.friction)?;
+    d.set_item("max_thrust", c.max_thrust)?;
+    d.set_item("torque_limit", c.torque_limit)?;
+    d.set_item("randomize_masses", c.randomize_masses)?;
+    d.set_item("randomize_lengths", c.randomize_lengths)?;
+    d.set_item("randomize_friction", c.randomize_friction)?;
+    d.set_item("randomize_thrust_limit", c.randomize_thrust_limit)?;
     Ok(d)
 }
 
@@ -198,6 +212,13 @@ fn parse_config(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<
             "friction_margin_threshold" => c.friction_margin_threshold = real(&value)?,
             "thrust_weight" => c.thrust_weight = real(&value)?,
             "step_bonus" => c.step_bonus = real(&value)?,
+            "friction" => c.friction = real(&value)?,
+            "max_thrust" => c.max_thrust = real(&value)?,
+            "torque_limit" => c.torque_limit = real(&value)?,
+            "randomize_masses" => c.randomize_masses = real(&value)?,
+            "randomize_lengths" => c.randomize_lengths = real(&value)?,
+            "randomize_friction" => c.randomize_friction = real(&value)?,
+            "randomize_thrust_limit" => c.randomize_thrust_limit = real(&value)?,
             other => {
                 return Err(PyTypeError::new_err(format!(
                     "unknown keyword argument `{other}`; valid ones are: {}",

@@ -1,0 +1,53 @@
+"""Model keywords and domain randomisation."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import thruster_biped
+from thruster_biped import InvalidParameterError
+
+
+def first_window(env: gym.Env, seed: int) -> np.ndarray:
+    obs, _ = env.reset(seed=seed)
+    trace = [obs]
+    for _ in range(10):
+        obs, *_ = env.step(np.array([-0.1], np.float32))
+        trace.append(obs)
+    return np.stack(trace)
+
+
+def test_randomised_models_differ_between_seeds_and_repeat_for_a_seed() -> None:
+    kwargs = {"randomize_masses": 0.2, "randomize_lengths": 0.1, "randomize_friction": 0.2, "randomize_thrust_limit": 0.2}
+    a = first_window(thruster_biped.ThrusterBipedEnv(**kwargs), seed=1)
+    b = first_window(thruster_biped.ThrusterBipedEnv(**kwargs), seed=1)
+    c = first_window(thruster_biped.ThrusterBipedEnv(**kwargs), seed=2)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - c).max() > 1e-3
+    # Without randomisation the velocity noise alone is much smaller than what the models change.
+    plain = first_window(thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.0), seed=1)
+    assert np.abs(a - plain).max() > 1e-3
+
+
+def test_model_keywords_change_the_physics() -> None:
+    low = thruster_biped.ThrusterBipedEnv(max_thrust=30.0)
+    low.reset(seed=0)
+    _, _, _, _, info = low.step(np.array([1.0], np.float32))
+    assert info["thrust"][0] == pytest.approx(30.0)
+    slippery = thruster_biped.ThrusterBipedEnv(friction=0.05)
+    slippery.reset(seed=0)
+    _, _, terminated, _, info = slippery.step(np.array([1.0], np.float32))
+    assert terminated and info["termination_reason"] == "slip"
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"friction": float("nan")}, {"friction": -0.1}, {"max_thrust": float("inf")}, {"torque_limit": 0.0},
+     {"randomize_masses": 0.7}, {"randomize_friction": -0.1}, {"randomize_lengths": float("nan")}],
+)
+def test_bad_model_parameters_raise_invalid_parameter_error(kwargs: dict) -> None:
+    with pytest.raises(InvalidParameterError) as err:
+        gym.make(thruster_biped.ENV_ID, **kwargs)
+    assert isinstance(err.value, ValueError)
