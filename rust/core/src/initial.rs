@@ -32,6 +32,9 @@ pub fn perturbed_start(sys: &Biped, rng: &mut impl Rng, noise_scale: f64) -> Res
     for v in qd.iter_mut() {
         *v *= 1.0 + noise_scale * rng.random_range(-1.0..=1.0);
     }
+    if noise_scale == 0.0 {
+        return Ok(state); // exactly the nominal start (its hip velocity comes from the impact map)
+    }
     if state.rear_anchor.is_some() {
         qd = rear_foot_at_rest(sys, &state.q(), &qd)?;
     }
