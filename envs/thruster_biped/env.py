@@ -193,7 +193,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     ``reward_*`` (the four terms), ``stance_force`` and ``rear_force`` (``[tangential, normal]`` at
     the end of the DS interval [N]; the rear force is zero when that foot is up), ``rear_contact``,
     ``min_friction_margin`` [N] and ``min_stance_normal`` [N] (as above; bounded by ``-W`` after a
-    termination), ``window_end``, ``invariance_error``, ``gait_steps`` (completed in the episode),
+    termination), ``push`` (horizontal impulse of this step's push [N s], 0 without), ``window_end``, ``invariance_error``, ``gait_steps`` (completed in the episode),
     ``step_completed``, ``time`` [s], ``thrust`` (applied [N]) and, when terminated,
     ``termination_reason``.
 
@@ -218,6 +218,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``randomize_lengths``       | 0.0       | leg and torso lengths x ``1 + r U(-1, 1)``              |
     | ``randomize_friction``      | 0.0       | ``mu`` x ``1 + r U(-1, 1)``                              |
     | ``randomize_thrust_limit``  | 0.0       | thrust limit x ``1 + r U(-1, 1)``                        |
+    | ``push_probability``        | 0.0       | chance of a push on the hip in each single support      |
+    | ``push_impulse``            | 0.01      | largest horizontal push impulse [N s] (drawn ``U(-1, 1)`` times it, at a phase in [0.2, 0.8]) |
     | ``action_mode``             | "thrust"  | ``"thrust"`` or ``"full"`` (thrust and hip torques)      |
     | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces  |
 

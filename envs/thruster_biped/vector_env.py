@@ -31,6 +31,7 @@ _STEP_KEYS = (
     "rear_contact",
     "min_friction_margin",
     "min_stance_normal",
+    "push",
     "window_end",
     "invariance_error",
     "gait_steps",

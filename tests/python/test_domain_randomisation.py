@@ -51,3 +51,28 @@ def test_bad_model_parameters_raise_invalid_parameter_error(kwargs: dict) -> Non
     with pytest.raises(InvalidParameterError) as err:
         gym.make(thruster_biped.ENV_ID, **kwargs)
     assert isinstance(err.value, ValueError)
+
+
+def test_pushes_are_seeded_reported_and_change_the_walk() -> None:
+    def pushes(seed: int, **kwargs) -> tuple[list[float], np.ndarray]:
+        env = thruster_biped.ThrusterBipedEnv(push_probability=1.0, push_impulse=0.01, **kwargs)
+        obs, _ = env.reset(seed=seed)
+        applied, trace = [], []
+        for _ in range(40):
+            obs, _, terminated, _, info = env.step(np.array([-0.1], np.float32))
+            trace.append(obs)
+            if info["window_end"]:
+                applied.append(info["push"])
+            assert not terminated
+        return applied, np.stack(trace)
+
+    a, ta = pushes(3)
+    b, tb = pushes(3)
+    assert a == b and len(a) == 4 and all(0 < abs(p) <= 0.01 for p in a)
+    np.testing.assert_array_equal(ta, tb)
+    plain = thruster_biped.ThrusterBipedEnv()
+    plain.reset(seed=3)
+    _, _, _, _, info = plain.step(np.array([-0.1], np.float32))
+    assert info["push"] == 0.0
+    with pytest.raises(InvalidParameterError):
+        thruster_biped.ThrusterBipedEnv(push_probability=1.5)

@@ -49,7 +49,7 @@ pub use invariance::{invariance_error, InvarianceError};
 pub use nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw};
 pub use model::{BipedModel, Thruster};
 pub use simulation::{
-    ds_interval, gait_step, simulate, single_support, window_forces, Biped, BipedState, DsAction, IntervalOutcome, Phase, SimSettings,
+    ds_interval, gait_step, simulate, single_support, single_support_with_push, window_forces, Push, Biped, BipedState, DsAction, IntervalOutcome, Phase, SimSettings,
     SimulationResult, SsOutcome, TerminationReason, Trajectory,
 };
 pub use thrust::{ConstantThrust, ThrustLaw, VelocityRecoveryThrust, ZeroThrust};

@@ -426,6 +426,8 @@ pub enum EventKind {
     RearLiftoff,
     /// The rear foot came back down in the window.
     RearTouchdown(ImpactOutcome),
+    /// An external push on the hip in single support (impulse [N s]).
+    Push(Vector2<f64>),
     /// The DS window ended.
     WindowEnd,
     /// The rollout ended.
@@ -930,6 +932,7 @@ fn ss_probe(sys: &Biped, x: &Vector8) -> Result<SsProbe, BipedError> {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum SsEvent {
+    Push,
     Touchdown,
     Liftoff,
     Slip,
@@ -937,8 +940,9 @@ enum SsEvent {
     Fall,
 }
 
-fn ss_guard(event: SsEvent, p: &SsProbe, sys: &Biped) -> f64 {
+fn ss_guard(event: SsEvent, p: &SsProbe, sys: &Biped, push: Option<&Push>) -> f64 {
     match event {
+        SsEvent::Push => push.map_or(f64::INFINITY, |push| push.theta - p.theta),
         SsEvent::Touchdown => p.swing_height,
         SsEvent::Liftoff => p.force.normal,
         SsEvent::Slip => p.force.friction_margin(sys.model.friction),
@@ -975,8 +979,44 @@ fn apply_swing_impact(model: &BipedModel, pre: &BipedState) -> Result<(BipedStat
 /// impact, which is applied together with the relabelling: the returned state is the first of the
 /// next DS window. Integrates the pinned model with RK4 at `ss_step`; touchdown, stance lift-off,
 /// slip, stall and fall are located to `event_tolerance`.
-pub fn single_support(sys: &Biped, state: &BipedState, mut recorder: Option<&mut Trajectory>) -> Result<SsOutcome, BipedError> {
+pub fn single_support(sys: &Biped, state: &BipedState, recorder: Option<&mut Trajectory>) -> Result<SsOutcome, BipedError> {
+    single_support_with_push(sys, state, None, recorder)
+}
+
+/// An external push in single support: an impulse on the hip, applied when the phase reaches
+/// `theta` (the stance foot is pinned, so the ground takes the reaction impulse).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Push {
+    /// Phase at which the push happens.
+    pub theta: f64,
+    /// Impulse on the hip `(x, y)` [N s].
+    pub impulse: Vector2<f64>,
+}
+
+/// The velocity jump of a push on the pinned model: `dq' = D_s^-1 J_hip^T P`.
+fn push_velocity_change(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>, impulse: &Vector2<f64>) -> Result<Vector3<f64>, BipedError> {
+    let l = model.leg_length;
+    let (s, c) = q[0].sin_cos();
+    // d hip / d q on the pinned manifold: only q1 moves the hip.
+    let generalized = Vector3::new(l * (c * impulse[0] - s * impulse[1]), 0.0, 0.0);
+    let mass = pinned_dynamics(model, q, qd).mass;
+    Ok(mass.cholesky().ok_or(BipedError::Singular { what: "pinned mass matrix" })?.solve(&generalized))
+}
+
+/// [`single_support`] with an optional [`Push`] (applied once, located in time like every event).
+pub fn single_support_with_push(
+    sys: &Biped,
+    state: &BipedState,
+    push: Option<Push>,
+    mut recorder: Option<&mut Trajectory>,
+) -> Result<SsOutcome, BipedError> {
     state.check_finite()?;
+    if let Some(p) = &push {
+        if !p.theta.is_finite() || p.impulse.iter().any(|v| !v.is_finite()) {
+            return Err(BipedError::NonFinite { what: "push" });
+        }
+    }
+    let mut push = push;
     if state.phase != Phase::SingleSupport {
         return Err(BipedError::WrongPhase("single_support needs a state in single support (the window has not ended)".into()));
     }
@@ -1049,14 +1089,16 @@ pub fn single_support(sys: &Biped, state: &BipedState, mut recorder: Option<&mut
             Err(e) => return Err(e),
         };
         let mut fired: Option<(SsEvent, f64)> = None;
-        for ev in [SsEvent::Touchdown, SsEvent::Liftoff, SsEvent::Slip, SsEvent::Stall, SsEvent::Fall] {
-            let g_end = ss_guard(ev, &probe_end, sys);
+        for ev in [SsEvent::Push, SsEvent::Touchdown, SsEvent::Liftoff, SsEvent::Slip, SsEvent::Stall, SsEvent::Fall] {
+            let g_end = ss_guard(ev, &probe_end, sys, push.as_ref());
             let triggered = if ev == SsEvent::Touchdown { touchdown_fires(&probe_end, armed) } else { g_end < 0.0 };
             if !triggered {
                 continue;
             }
-            let g0 = ss_guard(ev, &probe, sys);
-            let tau = locate_event(h, g0, g_end, sys.settings.event_tolerance, |tau| Ok(ss_guard(ev, &ss_probe(sys, &advance(tau)?)?, sys)))?;
+            let g0 = ss_guard(ev, &probe, sys, push.as_ref());
+            let tau = locate_event(h, g0, g_end, sys.settings.event_tolerance, |tau| {
+                Ok(ss_guard(ev, &ss_probe(sys, &advance(tau)?)?, sys, push.as_ref()))
+            })?;
             if fired.map_or(true, |(_, t)| tau < t) {
                 fired = Some((ev, tau));
             }
@@ -1077,6 +1119,20 @@ pub fn single_support(sys: &Biped, state: &BipedState, mut recorder: Option<&mut
         outcome.duration = time - start;
         match fired {
             None => continue,
+            Some((SsEvent::Push, _)) => {
+                let p = push.take().expect("a push event needs a pending push");
+                let dq = push_velocity_change(model, &Vector3::new(x[0], x[1], x[2]), &Vector3::new(x[3], x[4], x[5]), &p.impulse)?;
+                for i in 0..3 {
+                    x[3 + i] += dq[i];
+                }
+                probe = ss_probe(sys, &x)?;
+                sync(&mut current, &x, time);
+                if let Some(r) = recorder.as_deref_mut() {
+                    r.event(&current, EventKind::Push(p.impulse));
+                }
+                record(&mut recorder, &current, &probe); // the post-push state, at the same time
+                continue;
+            }
             Some((SsEvent::Touchdown, _)) => {
                 let (post, impact) = match apply_swing_impact(model, &current) {
                     // No admissible impact law: outside the model's domain.

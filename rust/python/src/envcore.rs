@@ -17,8 +17,8 @@ use thruster_biped_core::dynamics::{foot_position, Foot};
 use rand::RngExt;
 use thruster_biped_core::initial::SeededRng;
 use thruster_biped_core::{
-    decode_action, ds_interval, invariance_error, perturbed_start, seeded_rng, single_support, ActionMode, Biped,
-    BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, TerminationReason,
+    decode_action, ds_interval, invariance_error, perturbed_start, seeded_rng, single_support_with_push, ActionMode, Biped,
+    BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, Push, TerminationReason,
 };
 
 /// Bound of the joint angles and of the outputs `y` in the observation [rad].
@@ -73,6 +73,11 @@ pub struct EnvConfig {
     pub randomize_friction: f64,
     /// Thrust limit scaled by `1 + r U(-1, 1)` (0: off).
     pub randomize_thrust_limit: f64,
+    /// Probability of a push in each single support (0: off).
+    pub push_probability: f64,
+    /// Largest horizontal impulse of a push on the hip [N s]; each push draws `U(-1, 1)` times it,
+    /// at a phase drawn in [0.2, 0.8].
+    pub push_impulse: f64,
 }
 
 impl Default for EnvConfig {
@@ -93,6 +98,8 @@ impl Default for EnvConfig {
             randomize_lengths: 0.0,
             randomize_friction: 0.0,
             randomize_thrust_limit: 0.0,
+            push_probability: 0.0,
+            push_impulse: 0.01,
         }
     }
 }
@@ -150,6 +157,18 @@ impl EnvConfig {
             if !v.is_finite() || !(0.0..0.5).contains(&v) {
                 return Err(BipedError::InvalidParameter { name, reason: format!("must be in [0, 0.5), got {v}") });
             }
+        }
+        if !(0.0..=1.0).contains(&self.push_probability) {
+            return Err(BipedError::InvalidParameter {
+                name: "push_probability",
+                reason: format!("must be in [0, 1], got {}", self.push_probability),
+            });
+        }
+        if !self.push_impulse.is_finite() || self.push_impulse < 0.0 {
+            return Err(BipedError::InvalidParameter {
+                name: "push_impulse",
+                reason: format!("must be finite and >= 0, got {}", self.push_impulse),
+            });
         }
         if self.reset_noise_scale >= 1.0 {
             return Err(BipedError::InvalidParameter {
@@ -255,6 +274,8 @@ pub struct StepInfo {
     pub min_friction_margin: f64,
     /// Smallest stance normal force during the DS interval [N].
     pub min_stance_normal: f64,
+    /// Horizontal impulse of the push in this step's single support [N s] (0: none).
+    pub push: f64,
     /// The window ended in this step (and single support ran).
     pub window_end: bool,
     /// Invariance error at the window end (0 when `window_end` is false).
@@ -373,7 +394,9 @@ impl EnvCore {
                 if termination.is_none() && out.events.window_end {
                     info.window_end = true;
                     info.invariance_error = self.invariance_error(&state);
-                    match numerical(single_support(sys, &state, None))? {
+                    let push = self.draw_push();
+                    info.push = push.map_or(0.0, |p| p.impulse[0]);
+                    match numerical(single_support_with_push(sys, &state, push, None))? {
                         None => termination = Some(TerminationReason::Numerical),
                         Some(ss) => {
                             info.min_friction_margin = info.min_friction_margin.min(ss.min_friction_margin);
@@ -435,6 +458,17 @@ impl EnvCore {
             x * x
         };
         term(margin) + term(normal)
+    }
+
+    /// The push of the coming single support, if one is drawn (three draws whenever pushes are on,
+    /// so the generator advances the same way).
+    fn draw_push(&mut self) -> Option<Push> {
+        let cfg = &self.spec.config;
+        if cfg.push_probability == 0.0 {
+            return None;
+        }
+        let u: [f64; 3] = [self.rng.random_range(0.0..1.0), self.rng.random_range(0.0..=1.0), self.rng.random_range(-1.0..=1.0)];
+        (u[0] < cfg.push_probability).then(|| Push { theta: 0.2 + 0.6 * u[1], impulse: nalgebra::Vector2::new(cfg.push_impulse * u[2], 0.0) })
     }
 
     /// Squared invariance error of the core (`invariance_error(..).total`, docs/MODEL.md §9) at

@@ -142,7 +142,7 @@ pub(crate) fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, Bi
 // ---------------------------------------------------------------------------------------------
 // Configuration
 
-const CONFIG_KEYS: [&str; 15] = [
+const CONFIG_KEYS: [&str; 17] = [
     "max_gait_steps",
     "reset_noise_scale",
     "action_mode",
@@ -158,6 +158,8 @@ const CONFIG_KEYS: [&str; 15] = [
     "randomize_lengths",
     "randomize_friction",
     "randomize_thrust_limit",
+    "push_probability",
+    "push_impulse",
 ];
 
 fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDict>> {
@@ -177,6 +179,8 @@ fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDic
     d.set_item("randomize_lengths", c.randomize_lengths)?;
     d.set_item("randomize_friction", c.randomize_friction)?;
     d.set_item("randomize_thrust_limit", c.randomize_thrust_limit)?;
+    d.set_item("push_probability", c.push_probability)?;
+    d.set_item("push_impulse", c.push_impulse)?;
     Ok(d)
 }
 
@@ -219,6 +223,8 @@ fn parse_config(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<
             "randomize_lengths" => c.randomize_lengths = real(&value)?,
             "randomize_friction" => c.randomize_friction = real(&value)?,
             "randomize_thrust_limit" => c.randomize_thrust_limit = real(&value)?,
+            "push_probability" => c.push_probability = real(&value)?,
+            "push_impulse" => c.push_impulse = real(&value)?,
             other => {
                 return Err(PyTypeError::new_err(format!(
                     "unknown keyword argument `{other}`; valid ones are: {}",
@@ -278,6 +284,7 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>>
     d.set_item("rear_contact", i.rear_contact)?;
     d.set_item("min_friction_margin", i.min_friction_margin)?;
     d.set_item("min_stance_normal", i.min_stance_normal)?;
+    d.set_item("push", i.push)?;
     d.set_item("window_end", i.window_end)?;
     d.set_item("invariance_error", i.invariance_error)?;
     d.set_item("gait_steps", i.gait_steps)?;
@@ -569,6 +576,7 @@ impl VecSimulator {
         d.set_item("rear_contact", flag(&|i| i.rear_contact))?;
         d.set_item("min_friction_margin", col(&|i| i.min_friction_margin))?;
         d.set_item("min_stance_normal", col(&|i| i.min_stance_normal))?;
+        d.set_item("push", col(&|i| i.push))?;
         d.set_item("window_end", flag(&|i| i.window_end))?;
         d.set_item("invariance_error", col(&|i| i.invariance_error))?;
         d.set_item("gait_steps", infos.iter().map(|v| v.info.gait_steps as i64).collect::<Vec<i64>>().into_pyarray(py))?;

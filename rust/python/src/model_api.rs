@@ -221,6 +221,7 @@ pub fn simulate_walk<'py>(
             EventKind::RearLiftoff => "rear_liftoff".to_string(),
             EventKind::RearTouchdown(_) => "rear_touchdown".to_string(),
             EventKind::WindowEnd => "window_end".to_string(),
+            EventKind::Push(_) => "push".to_string(),
             EventKind::Termination(r) => format!("termination:{}", r.as_str()),
         };
         events.append((e.time, e.gait_step, name))?;

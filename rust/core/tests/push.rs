@@ -1,0 +1,54 @@
+//! External pushes in single support.
+
+use nalgebra::Vector2;
+use thruster_biped_core::dynamics::{floating_energy, foot_position, Foot};
+use thruster_biped_core::simulation::{ds_interval, DsAction, EventKind};
+use thruster_biped_core::{single_support, single_support_with_push, Biped, BipedState, Phase, Push, Trajectory};
+
+fn window_end(sys: &Biped) -> BipedState {
+    let mut s = sys.nominal_start();
+    while let Phase::Window { .. } = s.phase {
+        s = ds_interval(sys, &s, &DsAction { thrust: &[27.0], hip_torque: None }, None).unwrap().state;
+    }
+    s
+}
+
+/// The push happens once, at its phase; a zero impulse changes nothing; a forward push of 0.01 N s
+/// makes the step faster and a backward one slower (0.05 N s already makes the stance foot slip:
+/// the controller's reaction to the velocity jump loads the foot past the cone); the kinetic energy
+/// rises for a forward push on the forward-moving hip.
+#[test]
+fn pushes_act_once_at_their_phase_and_in_their_direction() {
+    let sys = Biped::default();
+    let s = window_end(&sys);
+    let plain = single_support(&sys, &s, None).unwrap();
+    let zero = single_support_with_push(&sys, &s, Some(Push { theta: 0.5, impulse: Vector2::zeros() }), None).unwrap();
+    // The step is split at the push's phase, so the motion agrees to the integrator's accuracy.
+    assert!((plain.state.qe - zero.state.qe).amax() < 1e-7, "{:?} vs {:?}", plain.state.qe, zero.state.qe);
+    let mut rec = Trajectory::default();
+    let forward = single_support_with_push(&sys, &s, Some(Push { theta: 0.4, impulse: Vector2::new(0.01, 0.0) }), Some(&mut rec)).unwrap();
+    let backward = single_support_with_push(&sys, &s, Some(Push { theta: 0.4, impulse: Vector2::new(-0.01, 0.0) }), None).unwrap();
+    assert!(forward.duration < plain.duration && plain.duration < backward.duration);
+    let pushes: Vec<_> = rec.events.iter().filter(|e| matches!(e.kind, EventKind::Push(_))).collect();
+    assert_eq!(pushes.len(), 1);
+    // At the push: two samples at its time, before and after the jump, at the push's phase.
+    let t = pushes[0].time;
+    let i = rec.samples.iter().rposition(|x| x.time == t).expect("a sample at the push");
+    assert_eq!(rec.samples[i - 1].time, t);
+    let theta = sys.gait.phase(rec.samples[i].qe[0]);
+    assert!((theta - 0.4).abs() < 1e-6, "pushed at theta {theta}");
+    // The impulse goes into the robot's linear momentum through the hip (the pinned stance foot takes
+    // the rest): the energy rises for a forward push on a forward-moving hip.
+    let (k_after, _) = floating_energy(&sys.model, &rec.samples[i].qe, &rec.samples[i].qde);
+    let (k_before, _) = floating_energy(&sys.model, &rec.samples[i - 1].qe, &rec.samples[i - 1].qde);
+    assert!(k_after > k_before, "{k_before} -> {k_after}");
+    assert!((foot_position(&sys.model, &rec.samples[i].qe, Foot::Stance)[0] - s.stance_anchor).abs() < 1e-12);
+}
+
+#[test]
+fn non_finite_pushes_are_refused() {
+    let sys = Biped::default();
+    let s = window_end(&sys);
+    assert!(single_support_with_push(&sys, &s, Some(Push { theta: f64::NAN, impulse: Vector2::zeros() }), None).is_err());
+    assert!(single_support_with_push(&sys, &s, Some(Push { theta: 0.5, impulse: Vector2::new(f64::INFINITY, 0.0) }), None).is_err());
+}
