@@ -29,13 +29,14 @@ from thruster_biped._core import (
 )
 from thruster_biped._core import __version__ as __version__
 from thruster_biped.env import ACTION_MODES, ThrusterBipedEnv
-from thruster_biped.policies import NmpcPolicy
+from thruster_biped.policies import DefaultLawPolicy, NmpcPolicy, ZeroThrustPolicy
 from thruster_biped.vector_env import ThrusterBipedVectorEnv
 
 ENV_ID = "ThrusterBiped-v0"
 
 __all__ = [
     "ACTION_MODES",
+    "DefaultLawPolicy",
     "ENV_ID",
     "InternalError",
     "InvalidParameterError",
@@ -45,6 +46,7 @@ __all__ = [
     "ThrusterBipedEnv",
     "ThrusterBipedError",
     "ThrusterBipedVectorEnv",
+    "ZeroThrustPolicy",
     "default_config",
 ]
 

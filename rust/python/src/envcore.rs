@@ -15,10 +15,12 @@ use std::sync::Arc;
 use thruster_biped_core::control::output_error;
 use thruster_biped_core::dynamics::{foot_position, Foot};
 use rand::RngExt;
+use thruster_biped_core::action::normalise_thrust;
 use thruster_biped_core::initial::SeededRng;
 use thruster_biped_core::{
     decode_action, ds_interval, invariance_error, perturbed_start, seeded_rng, single_support_with_push, ActionMode, Biped,
-    BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, Push, TerminationReason,
+    BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, Push, TerminationReason, ThrustLaw,
+    VelocityRecoveryThrust,
 };
 
 /// Bound of the joint angles and of the outputs `y` in the observation [rad].
@@ -300,6 +302,8 @@ pub struct EnvCore {
     rng: SeededRng,
     /// The NMPC baseline bound to this env (built on first use, its plan reset with the episode).
     nmpc: Option<Box<Nmpc>>,
+    /// The default thrust law bound to this env (its level is chosen once per window).
+    default_law: VelocityRecoveryThrust,
     last_action: Vec<f64>,
     /// No episode is running (never reset, or terminated/truncated): `step` refuses until `reset`.
     done: bool,
@@ -316,7 +320,7 @@ impl EnvCore {
         let state = spec.start.clone();
         let last_action = vec![0.0; spec.act_dim()];
         let sys = Arc::new(spec.sys.clone());
-        Self { spec, sys, state, rng: seeded_rng(seed), nmpc: None, last_action, done: true }
+        Self { spec, sys, state, rng: seeded_rng(seed), nmpc: None, default_law: VelocityRecoveryThrust::default(), last_action, done: true }
     }
 
     /// The shared part.
@@ -480,6 +484,20 @@ impl EnvCore {
         } else {
             INVARIANCE_CAP
         }
+    }
+
+    /// The default thrust law's action (thrust-only mode) for the current state: the level that
+    /// returns the nominal stance velocity at the window's end (docs/MODEL.md §10), normalised.
+    pub fn default_law_action(&mut self) -> Result<Vec<f64>, BipedError> {
+        if self.done {
+            return Err(needs_reset_error());
+        }
+        if self.spec.config.action_mode != ActionMode::Thrust {
+            return Err(BipedError::InvalidParameter { name: "action_mode", reason: "the default thrust law drives the thrusters only (action_mode=\"thrust\")".into() });
+        }
+        let mut thrust = vec![0.0; self.sys.model.thrusters.len()];
+        self.default_law.window_thrust(&self.sys, &self.state, &mut thrust)?;
+        Ok(thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(&self.sys.model, i, f)).collect())
     }
 
     /// The NMPC baseline's decision for the current state (its plan persists over the episode).

@@ -349,6 +349,12 @@ impl Simulator {
         spec_summary(py, self.core.spec())
     }
 
+    /// The default thrust law's action for the current state (thrust-only mode).
+    fn default_law_action<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let core = &mut self.core;
+        Ok(detached(py, || core.default_law_action())?.into_pyarray(py))
+    }
+
     /// The reference NMPC's action for the current state, `(action, info)`: `info` has
     /// `nmpc_fallback`, `nmpc_status`, `nmpc_solve_time` [s], `nmpc_qp_variables`, `nmpc_qp_constraints`.
     fn nmpc_action<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
@@ -601,6 +607,26 @@ impl VecSimulator {
     /// Sizes, bounds, names and the validated configuration.
     fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         spec_summary(py, self.envs[0].spec())
+    }
+
+    /// The default thrust law's actions for every sub-environment (in parallel, GIL released);
+    /// zeros for a sub-environment waiting for its autoreset.
+    fn default_law_actions<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.envs.len();
+        let act = self.envs[0].spec().act_dim();
+        let envs = &mut self.envs;
+        let pending = &self.pending_reset;
+        let results: Vec<Result<Vec<f64>, Failure>> = py.detach(|| {
+            envs.par_iter_mut()
+                .zip(pending.par_iter())
+                .map(|(env, &reset)| guarded(|| if reset { Ok(vec![0.0; act]) } else { env.default_law_action() }))
+                .collect()
+        });
+        let mut actions = Vec::with_capacity(n * act);
+        for r in results {
+            actions.extend(r.map_err(|e| to_pyerr(py, e))?);
+        }
+        Ok(Array2::from_shape_vec((n, act), actions).expect("shape matches").into_pyarray(py))
     }
 
     /// The reference NMPC's actions for every sub-environment, computed in parallel with the GIL

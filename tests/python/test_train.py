@@ -1,0 +1,72 @@
+"""Smoke tests of train/: a short training run, save and reload, and the benchmark's numbers."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("matplotlib")
+
+TRAIN = Path(__file__).resolve().parents[2] / "train"
+sys.path.insert(0, str(TRAIN))
+
+
+def load(name: str):
+    spec = importlib.util.spec_from_file_location(name, TRAIN / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
+    train, benchmark = load("train"), load("benchmark")
+    args = train.parse_args(["--timesteps", "2048", "--num-envs", "4", "--n-steps", "128", "--batch-size", "128",
+                             "--out", str(tmp_path / "ppo"), "--no-progress-bar", "--checkpoint-every", "1024"])
+    final = train.train(args)
+    assert final.exists() and train.vecnormalize_path(final).exists()
+    assert sorted(p.name for p in (tmp_path / "ppo" / "checkpoints").iterdir())  # checkpoints with statistics
+    # Resume from a checkpoint with its statistics.
+    checkpoint = next((tmp_path / "ppo" / "checkpoints").glob("ppo_*_steps.zip"))
+    resumed = train.train(train.parse_args(["--resume", str(checkpoint), "--timesteps", "512", "--num-envs", "4",
+                                            "--out", str(tmp_path / "resumed"), "--no-progress-bar"]))
+    assert resumed.exists()
+    results = benchmark.main(["--policies", str(final), "nmpc", "zero", "--seeds", "3", "--gait-steps", "3",
+                              "--out", str(tmp_path / "bench")])
+    saved = json.loads((tmp_path / "bench" / "results.json").read_text())
+    assert [r["policy"] for r in saved] == [str(final), "nmpc", "zero"]
+    assert (tmp_path / "bench" / "benchmark.png").stat().st_size > 1000
+    nmpc, zero = results[1], results[2]
+    assert nmpc.success_rate == 1.0 and nmpc.violation_fraction == 0.0
+    assert zero.success_rate == 0.0 and zero.thrust_impulse_per_step == 0.0
+
+
+def test_benchmark_numbers_match_a_direct_rollout() -> None:
+    """The benchmark's figures for one seed, recomputed by stepping a single env by hand."""
+    import thruster_biped
+    from thruster_biped import NmpcPolicy
+
+    benchmark = load("benchmark")
+    result = benchmark.evaluate("nmpc", seeds=1, gait_steps=3, seed_base=42)
+    env = thruster_biped.ThrusterBipedEnv(max_gait_steps=3, reset_noise_scale=0.05)
+    policy = NmpcPolicy(env)
+    obs, _ = env.reset(seed=42)
+    errors, impulse, margin, done = [], 0.0, np.inf, False
+    while not done:
+        action, _ = policy.predict(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        margin = min(margin, info["min_friction_margin"])
+        impulse += abs(info["thrust"][0]) * 0.002
+        if info["window_end"]:
+            errors.append(np.sqrt(info["invariance_error"]))
+        done = terminated or truncated
+    assert truncated and not terminated and result.success_rate == 1.0
+    assert result.mean_invariance == pytest.approx(np.mean(errors), rel=1e-12)
+    assert result.min_friction_margin == pytest.approx(margin, rel=1e-12)
+    assert result.thrust_impulse_per_step == pytest.approx(impulse / info["gait_steps"], rel=1e-12)

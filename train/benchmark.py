@@ -1,0 +1,193 @@
+"""Benchmark DS policies on the same held-out seeds: learned checkpoints, the NMPC, the default
+thrust law and zero thrust.
+
+    python train/benchmark.py --policies runs/ppo/final_model.zip nmpc default zero --seeds 50 --gait-steps 20
+
+Per policy, over one episode per seed (sub-env ``i`` seeded ``seed_base + i``, reset noise 0.05):
+success rate (episodes that reach ``--gait-steps`` gait steps), mean and 95th percentile of the
+window-end invariance error (docs/MODEL.md §9, rad), minimum friction margin [N], fraction of
+windows with a violation (friction margin < 0 or stance normal force <= 0 anywhere in the window,
+or a window that ended the episode), thrust impulse per completed gait step [N s], and decision
+latency per action [ms] (the batched predict call divided by the number of seeds). Prints a table,
+writes ``results.json``, ``results.csv`` and ``benchmark.png`` into ``--out``.
+
+Policy names: ``nmpc`` (thrust channels), ``nmpc-full`` (thrust and hip torques), ``default``,
+``zero``, or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import pickle
+import sys
+import time
+import zipfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+import thruster_biped
+from thruster_biped import DefaultLawPolicy, NmpcPolicy, ZeroThrustPolicy
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from train import vecnormalize_path  # noqa: E402
+
+DT = 0.002  # one env step (DS control interval) [s]
+
+
+@dataclass
+class Result:
+    policy: str
+    episodes: int
+    success_rate: float
+    mean_invariance: float
+    p95_invariance: float
+    min_friction_margin: float
+    violation_fraction: float
+    thrust_impulse_per_step: float
+    latency_ms: float
+
+
+class LearnedPolicy:
+    """An SB3 checkpoint with its observation normalisation."""
+
+    def __init__(self, path: Path) -> None:
+        from stable_baselines3 import PPO, SAC
+
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+        algo = SAC if "SAC" in json.dumps(data.get("policy_class", "")) else PPO
+        self.model = algo.load(path, device="cpu")
+        stats = vecnormalize_path(path)
+        self.normalizer = pickle.loads(stats.read_bytes()) if stats.exists() else None
+        self.action_dim = self.model.action_space.shape[0]
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(obs)
+        return self.model.predict(obs, deterministic=deterministic)
+
+
+def make_policy(name: str, envs: Any) -> Any:
+    if name in ("nmpc", "nmpc-full"):
+        return NmpcPolicy(envs)
+    if name == "default":
+        return DefaultLawPolicy(envs)
+    if name == "zero":
+        return ZeroThrustPolicy(envs)
+    return LearnedPolicy(Path(name))
+
+
+def action_mode_of(name: str) -> str:
+    if name == "nmpc-full":
+        return "full"
+    if name.endswith(".zip"):
+        return "full" if LearnedPolicy(Path(name)).action_dim == 3 else "thrust"
+    return "thrust"
+
+
+def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
+             policy_factory: Callable[[Any], Any] | None = None) -> Result:
+    """One episode per seed of the policy called ``name`` (or built by ``policy_factory``)."""
+    envs = thruster_biped.ThrusterBipedVectorEnv(
+        num_envs=seeds, max_gait_steps=gait_steps, reset_noise_scale=0.05, action_mode=action_mode_of(name)
+    )
+    policy = policy_factory(envs) if policy_factory else make_policy(name, envs)
+    obs, _ = envs.reset(seed=seed_base)
+    active = np.ones(seeds, bool)
+    success = np.zeros(seeds, bool)
+    completed = np.zeros(seeds)
+    impulse = np.zeros(seeds)
+    window_bad = np.zeros(seeds, bool)
+    windows = violating = 0
+    min_margin = np.inf
+    errors: list[float] = []
+    latency = []
+    while active.any():
+        t0 = time.perf_counter()
+        actions, _ = policy.predict(obs, deterministic=True)
+        latency.append((time.perf_counter() - t0) / seeds)
+        obs, _, terminated, truncated, info = envs.step(np.asarray(actions, np.float32))
+        a = active.copy()
+        min_margin = min(min_margin, float(info["min_friction_margin"][a].min()))
+        window_bad |= a & ((info["min_friction_margin"] < 0) | (info["min_stance_normal"] <= 0))
+        impulse += np.where(a, np.abs(info["thrust"]).sum(axis=1) * DT, 0.0)
+        ended_window = a & (info["window_end"] | terminated)
+        windows += int(ended_window.sum())
+        # A termination in a window-end step happened in the single support after it (stall, fall).
+        failed_in_window = terminated & ~info["window_end"]
+        violating += int((ended_window & (window_bad | failed_in_window)).sum())
+        window_bad[ended_window] = False
+        at_window_end = a & info["window_end"]
+        errors.extend(np.sqrt(info["invariance_error"][at_window_end]).tolist())
+        completed = np.where(a, info["gait_steps"], completed)
+        done = a & (terminated | truncated)
+        success |= done & truncated & ~terminated
+        active &= ~done
+    errors_a = np.asarray(errors) if errors else np.array([np.nan])
+    return Result(
+        policy=name,
+        episodes=seeds,
+        success_rate=float(success.mean()),
+        mean_invariance=float(errors_a.mean()),
+        p95_invariance=float(np.percentile(errors_a, 95)),
+        min_friction_margin=float(min_margin),
+        violation_fraction=violating / max(windows, 1),
+        thrust_impulse_per_step=float((impulse / np.maximum(completed, 1)).mean()),
+        latency_ms=float(np.median(latency) * 1e3),
+    )
+
+
+def table(results: list[Result]) -> str:
+    head = f"{'policy':28} {'success':>8} {'mean inv':>9} {'p95 inv':>9} {'min margin':>11} {'viol. win':>10} {'impulse/step':>13} {'latency ms':>11}"
+    rows = [head, "-" * len(head)]
+    for r in results:
+        rows.append(f"{r.policy[-28:]:28} {r.success_rate:8.2f} {r.mean_invariance:9.4f} {r.p95_invariance:9.4f} "
+                    f"{r.min_friction_margin:11.3f} {r.violation_fraction:10.3f} {r.thrust_impulse_per_step:13.4f} {r.latency_ms:11.4f}")
+    return "\n".join(rows)
+
+
+def plot(results: list[Result], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [Path(r.policy).stem if r.policy.endswith(".zip") else r.policy for r in results]
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
+    for ax, (key, label) in zip(axes, [("success_rate", "success rate"), ("mean_invariance", "mean invariance error [rad]"),
+                                       ("violation_fraction", "windows with a violation"), ("latency_ms", "decision latency [ms]")]):
+        ax.bar(names, [getattr(r, key) for r in results], color="tab:blue")
+        ax.set_title(label, fontsize=10)
+        ax.tick_params(axis="x", rotation=30, labelsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> list[Result]:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policies", nargs="+", default=["nmpc", "default", "zero"], help="policies to compare (default: nmpc default zero)")
+    p.add_argument("--seeds", type=int, default=50, help="held-out seeds, one episode each (default: 50)")
+    p.add_argument("--gait-steps", type=int, default=20, help="gait steps an episode must reach to count as a success (default: 20)")
+    p.add_argument("--seed-base", type=int, default=10_000, help="first held-out seed (default: 10000)")
+    p.add_argument("--out", type=Path, default=Path("runs/benchmark"), help="output folder (default: runs/benchmark)")
+    args = p.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = [evaluate(name, args.seeds, args.gait_steps, args.seed_base) for name in args.policies]
+    print(table(results))
+    (args.out / "results.json").write_text(json.dumps([asdict(r) for r in results], indent=2))
+    with open(args.out / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(asdict(results[0])))
+        w.writeheader()
+        w.writerows(asdict(r) for r in results)
+    plot(results, args.out / "benchmark.png")
+    return results
+
+
+if __name__ == "__main__":
+    main()

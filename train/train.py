@@ -1,0 +1,109 @@
+"""Train a DS thrust policy on ThrusterBiped-v0 with Stable-Baselines3.
+
+The native Rust vector env through the SB3 adapter, VecMonitor and VecNormalize; checkpoints
+with their normalisation statistics; TensorBoard logs (when tensorboard is installed); resumable.
+
+    python train/train.py --algo ppo --timesteps 200000 --out runs/ppo
+    python train/train.py --resume runs/ppo/final_model.zip --timesteps 100000 --out runs/ppo
+
+Outputs in ``--out``: ``final_model.zip`` and ``final_model_vecnormalize.pkl``,
+``checkpoints/<algo>_<steps>_steps.zip`` with ``<algo>_vecnormalize_<steps>_steps.pkl``,
+``tb/`` (TensorBoard) and ``run.json`` (the arguments).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import time
+from pathlib import Path
+
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+from thruster_biped.sb3 import ThrusterBipedVecEnv
+
+ALGORITHMS = {"ppo": PPO, "sac": SAC}
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", choices=sorted(ALGORITHMS), default="ppo", help="learning algorithm (default: ppo)")
+    p.add_argument("--timesteps", type=int, default=200_000, help="environment steps to train for (default: 200000)")
+    p.add_argument("--num-envs", type=int, default=16, help="sub-environments of the native vector env (default: 16)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the envs and the learner (default: 0)")
+    p.add_argument("--action-mode", choices=["thrust", "full"], default="thrust", help="env action channels (default: thrust)")
+    p.add_argument("--max-gait-steps", type=int, default=20, help="gait steps per episode before truncation (default: 20)")
+    p.add_argument("--reset-noise-scale", type=float, default=0.05, help="relative noise on the initial joint velocities (default: 0.05)")
+    p.add_argument("--learning-rate", type=float, default=3e-4, help="learning rate (default: 3e-4)")
+    p.add_argument("--n-steps", type=int, default=256, help="PPO: rollout length per env (default: 256)")
+    p.add_argument("--batch-size", type=int, default=256, help="minibatch size (default: 256)")
+    p.add_argument("--gamma", type=float, default=0.99, help="discount factor (default: 0.99)")
+    p.add_argument("--checkpoint-every", type=int, default=50_000, help="environment steps between checkpoints (default: 50000)")
+    p.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output folder (default: runs/ppo)")
+    p.add_argument("--resume", type=Path, default=None, help="continue from this model .zip (its VecNormalize statistics next to it)")
+    p.add_argument("--device", default="cpu", help="torch device (default: cpu)")
+    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar (default: on)")
+    return p.parse_args(argv)
+
+
+def vecnormalize_path(model_path: Path) -> Path:
+    """The VecNormalize statistics saved with a model: ``x.zip -> x_vecnormalize.pkl`` for final
+    models, ``<algo>_<n>_steps.zip -> <algo>_vecnormalize_<n>_steps.pkl`` for checkpoints."""
+    stem = model_path.with_suffix("").name
+    if stem.endswith("_steps"):
+        prefix, n, _ = stem.rsplit("_", 2)
+        return model_path.with_name(f"{prefix}_vecnormalize_{n}_steps.pkl")
+    return model_path.with_name(f"{stem}_vecnormalize.pkl")
+
+
+def make_env(args: argparse.Namespace) -> ThrusterBipedVecEnv:
+    return ThrusterBipedVecEnv(
+        num_envs=args.num_envs,
+        seed=args.seed,
+        action_mode=args.action_mode,
+        max_gait_steps=args.max_gait_steps,
+        reset_noise_scale=args.reset_noise_scale,
+    )
+
+
+def train(args: argparse.Namespace) -> Path:
+    args.out.mkdir(parents=True, exist_ok=True)
+    algo = ALGORITHMS[args.algo]
+    venv = VecMonitor(make_env(args))
+    tensorboard = str(args.out / "tb") if importlib.util.find_spec("tensorboard") else None
+    if args.resume:
+        env = VecNormalize.load(str(vecnormalize_path(args.resume)), venv)
+        model = algo.load(args.resume, env=env, device=args.device, tensorboard_log=tensorboard)
+    else:
+        env = VecNormalize(venv, gamma=args.gamma)
+        kwargs = dict(learning_rate=args.learning_rate, batch_size=args.batch_size, gamma=args.gamma, seed=args.seed,
+                      device=args.device, tensorboard_log=tensorboard, verbose=0)
+        if args.algo == "ppo":
+            kwargs["n_steps"] = args.n_steps
+        model = algo("MlpPolicy", env, **kwargs)
+    checkpoints = CheckpointCallback(
+        save_freq=max(args.checkpoint_every // args.num_envs, 1),
+        save_path=str(args.out / "checkpoints"),
+        name_prefix=args.algo,
+        save_vecnormalize=True,
+    )
+    progress = args.progress_bar and all(importlib.util.find_spec(m) for m in ("tqdm", "rich"))
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=args.timesteps, callback=checkpoints, progress_bar=progress,
+                reset_num_timesteps=args.resume is None)
+    elapsed = time.perf_counter() - t0
+    final = args.out / "final_model.zip"
+    model.save(final)
+    env.save(str(vecnormalize_path(final)))
+    record = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    record.update(train_seconds=elapsed, total_timesteps=int(model.num_timesteps))
+    (args.out / "run.json").write_text(json.dumps(record, indent=2))
+    print(f"trained {args.algo} for {model.num_timesteps} env steps in {elapsed:.0f} s -> {final}")
+    return final
+
+
+if __name__ == "__main__":
+    train(parse_args())
