@@ -161,7 +161,9 @@ def plot(results: list[Result], path: Path) -> None:
     fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
     for ax, (key, label) in zip(axes, [("success_rate", "success rate"), ("mean_invariance", "mean invariance error [rad]"),
                                        ("violation_fraction", "windows with a violation"), ("latency_ms", "decision latency [ms]")]):
-        ax.bar(names, [getattr(r, key) for r in results], color="tab:blue")
+        values = [getattr(r, key) for r in results]
+        ax.bar(names, values, color="tab:blue")
+        ax.set_ylim(0, 1.15 * max(max(values), 0.05 if key == "violation_fraction" else 1e-9))
         ax.set_title(label, fontsize=10)
         ax.tick_params(axis="x", rotation=30, labelsize=8)
     fig.tight_layout()
