@@ -70,3 +70,12 @@ def test_benchmark_numbers_match_a_direct_rollout() -> None:
     assert result.mean_invariance == pytest.approx(np.mean(errors), rel=1e-12)
     assert result.min_friction_margin == pytest.approx(margin, rel=1e-12)
     assert result.thrust_impulse_per_step == pytest.approx(impulse / info["gait_steps"], rel=1e-12)
+
+
+def test_figure_script_writes_non_empty_pngs(tmp_path: Path) -> None:
+    figures = load("figures")
+    paths = figures.main(["--steps", "2", "--policy", "default", "--out", str(tmp_path)])
+    assert len(paths) == 4
+    for p in paths:
+        assert p.stat().st_size > 10_000, p
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

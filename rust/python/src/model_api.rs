@@ -11,8 +11,8 @@ use thruster_biped_core::dynamics::{floating_dynamics, foot_jacobian, foot_posit
 use thruster_biped_core::impact::{relabel, swing_foot_impact, ImpactKind};
 use thruster_biped_core::simulation::{EventKind, PhaseTag};
 use thruster_biped_core::{
-    perturbed_start, seeded_rng, simulate, Biped, BipedError, ConstantThrust, ContactState, GroundForce, ThrustLaw,
-    VelocityRecoveryThrust, ZeroThrust,
+    perturbed_start, seeded_rng, simulate, Biped, BipedError, ConstantThrust, ContactState, GroundForce, Nmpc, NmpcParams,
+    NmpcThrustLaw, ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
 };
 
 use crate::{detached, invalid};
@@ -161,18 +161,25 @@ pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> 
 }
 
 /// Runs the hybrid simulator for `steps` gait steps from the nominal start (perturbed by `noise`
-/// with `seed`) under a DS thrust law: `"recovery"` (default), `"zero"` or a constant thrust [N].
-/// Returns every integration step as numpy arrays plus the events and the termination reason.
+/// with `seed`) under a DS thrust law: `"recovery"` (default), `"nmpc"` (the reference NMPC,
+/// thrust channels), `"zero"` or a constant thrust [N]. `torque_limit` [N m] replaces the hip-torque
+/// limit (the ERG presets: 5.0, 0.85, 0.75). Returns every integration step as numpy arrays plus the
+/// events and the termination reason.
 #[pyfunction]
-#[pyo3(signature = (steps, thrust_law = None, seed = 0, noise = 0.0))]
+#[pyo3(signature = (steps, thrust_law = None, seed = 0, noise = 0.0, torque_limit = None))]
 pub fn simulate_walk<'py>(
     py: Python<'py>,
     steps: u32,
     thrust_law: Option<&Bound<'py, PyAny>>,
     seed: u64,
     noise: f64,
+    torque_limit: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let sys = Biped::default();
+    let mut sys = Biped::default();
+    if let Some(u) = torque_limit {
+        sys.model.torque_limit = u;
+        detached(py, || sys.model.validate())?;
+    }
     let mut law: Box<dyn ThrustLaw + Send> = match thrust_law {
         None => Box::new(VelocityRecoveryThrust::default()),
         Some(v) => {
@@ -180,7 +187,10 @@ pub fn simulate_walk<'py>(
                 match name.as_str() {
                     "recovery" => Box::new(VelocityRecoveryThrust::default()),
                     "zero" => Box::new(ZeroThrust),
-                    other => return Err(invalid(py, format!("thrust_law must be \"recovery\", \"zero\" or a number [N], got {other:?}"))),
+                    "nmpc" => Box::new(detached(py, || NmpcThrustLaw::new(Nmpc::new(&sys, NmpcParams::default())?))?),
+                    other => {
+                        return Err(invalid(py, format!("thrust_law must be \"recovery\", \"nmpc\", \"zero\" or a number [N], got {other:?}")))
+                    }
                 }
             } else {
                 let f: f64 = v.extract().map_err(|_| invalid(py, format!("thrust_law must be \"recovery\", \"zero\" or a number [N], got {v}")))?;
@@ -214,6 +224,7 @@ pub fn simulate_walk<'py>(
     d.set_item("stance_force", rows(&|i| nan2(s[i].forces.stance), 2))?;
     d.set_item("rear_force", rows(&|i| nan2(s[i].forces.swing), 2))?;
     d.set_item("stance_anchor", s.iter().map(|x| x.stance_anchor).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("thrust", s.iter().map(|x| x.thrust_force.norm()).collect::<Vec<_>>().into_pyarray(py))?;
     let events = PyList::empty(py);
     for e in &traj.events {
         let name = match &e.kind {
