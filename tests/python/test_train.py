@@ -79,3 +79,13 @@ def test_figure_script_writes_non_empty_pngs(tmp_path: Path) -> None:
     for p in paths:
         assert p.stat().st_size > 10_000, p
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_animation_writes_a_gif_covering_the_walk(tmp_path: Path) -> None:
+    from PIL import Image
+
+    animate = load("animate")
+    out = animate.main(["--steps", "1", "--policy", "default", "--out", str(tmp_path / "walk.gif")])
+    with Image.open(out) as gif:
+        assert gif.size == (480, 360)
+        assert gif.n_frames > 20  # one per 10 ms over a ~0.25 s gait step
