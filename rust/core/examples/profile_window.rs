@@ -1,5 +1,6 @@
 //! Runs DS windows and single-support phases in a loop for profiling:
-//! `cargo build --profile profiling --example profile_window && perf record target/profiling/examples/profile_window [window|ss]`.
+//! `cargo build --profile profiling --example profile_window && perf record target/profiling/examples/profile_window [window|ss] [repeats]`
+//! (or `valgrind --tool=cachegrind` with a few hundred repeats: instruction counts do not depend on the machine's load).
 use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
 use thruster_biped_core::{Biped, Phase};
 fn main() {
@@ -10,7 +11,8 @@ fn main() {
         end = ds_interval(&sys, &end, &DsAction { thrust: &[27.0], hip_torque: None }, None).unwrap().state;
     }
     let mut n = 0.0;
-    for _ in 0..10000 {
+    let repeats: usize = std::env::args().nth(2).map_or(10000, |v| v.parse().expect("repeats: a count"));
+    for _ in 0..repeats {
         if ss_only {
             n += single_support(&sys, &end, None).unwrap().state.qde[0];
         } else {

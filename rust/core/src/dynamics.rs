@@ -35,50 +35,28 @@ pub fn absolute_angles(q: &Vector3<f64>) -> Vector3<f64> {
     T * q
 }
 
-/// Point masses written as `p_i = base + sum_k a[i][k] (sin phi_k, cos phi_k)`.
-struct MassLayout {
-    /// Hip, stance-leg, swing-leg and torso masses [kg].
-    m: [f64; 4],
-    a: [[f64; 3]; 4],
+/// The point masses (hip, stance leg, swing leg, torso) are written as
+/// `p_i = base + sum_k a[i][k] (sin phi_k, cos phi_k)`, with the base at the hip (floating model)
+/// or at the stance foot (pinned model; hip = foot + l (sin q1, cos q1)). The dynamics need only the
+/// moments `mbar_kj = sum_i m_i a_ik a_ij` and `ma_k = sum_i m_i a_ik`; these are their closed forms
+/// for the two layouts (checked against the sums in the tests; they run at every evaluation).
+///
+/// Floating layout: `a = [0, 0, 0; -lc, 0, 0; 0, -lc, 0; 0, 0, lt]`.
+fn floating_moments(model: &BipedModel) -> (Matrix3<f64>, Vector3<f64>) {
+    let (ml, mt, lc, lt) = (model.leg_mass, model.torso_mass, model.leg_com, model.torso_com);
+    let leg = ml * lc * lc;
+    (Matrix3::from_diagonal(&Vector3::new(leg, leg, mt * lt * lt)), Vector3::new(-ml * lc, -ml * lc, mt * lt))
 }
 
-impl MassLayout {
-    /// Base at the hip.
-    fn floating(model: &BipedModel) -> Self {
-        let (lc, lt) = (model.leg_com, model.torso_com);
-        Self {
-            m: [model.hip_mass, model.leg_mass, model.leg_mass, model.torso_mass],
-            a: [[0.0, 0.0, 0.0], [-lc, 0.0, 0.0], [0.0, -lc, 0.0], [0.0, 0.0, lt]],
-        }
-    }
-
-    /// Base at the stance foot (hip = foot + l (sin q1, cos q1)).
-    fn pinned(model: &BipedModel) -> Self {
-        let (l, lc, lt) = (model.leg_length, model.leg_com, model.torso_com);
-        Self {
-            m: [model.hip_mass, model.leg_mass, model.leg_mass, model.torso_mass],
-            a: [[l, 0.0, 0.0], [l - lc, 0.0, 0.0], [l, -lc, 0.0], [l, 0.0, lt]],
-        }
-    }
-
-    /// `mbar_kj = sum_i m_i a_ik a_ij` and `ma_k = sum_i m_i a_ik`.
-    fn moments(&self) -> (Matrix3<f64>, Vector3<f64>) {
-        let mut mbar = Matrix3::zeros();
-        let mut ma = Vector3::zeros();
-        for i in 0..4 {
-            for k in 0..3 {
-                let mik = self.m[i] * self.a[i][k];
-                if mik == 0.0 {
-                    continue; // most layout entries are zero
-                }
-                ma[k] += mik;
-                for j in 0..3 {
-                    mbar[(k, j)] += mik * self.a[i][j];
-                }
-            }
-        }
-        (mbar, ma)
-    }
+/// Pinned layout: `a = [l, 0, 0; l - lc, 0, 0; l, -lc, 0; l, 0, lt]` (see [`floating_moments`]).
+fn pinned_moments(model: &BipedModel) -> (Matrix3<f64>, Vector3<f64>) {
+    let (l, lc, lt) = (model.leg_length, model.leg_com, model.torso_com);
+    let (mh, ml, mt) = (model.hip_mass, model.leg_mass, model.torso_mass);
+    let m00 = (mh + ml + mt) * l * l + ml * (l - lc) * (l - lc);
+    let m01 = -ml * l * lc;
+    let m02 = mt * l * lt;
+    let mbar = Matrix3::new(m00, m01, m02, m01, ml * lc * lc, 0.0, m02, 0.0, mt * lt * lt);
+    (mbar, Vector3::new((mh + ml + mt) * l + ml * (l - lc), -ml * lc, mt * lt))
 }
 
 /// Sines and cosines of the absolute angles (stance leg, swing leg, torso) of one configuration:
@@ -187,7 +165,7 @@ pub fn floating_dynamics(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> Flo
 pub fn floating_dynamics_at(model: &BipedModel, tr: &Angles, qde: &Vector5) -> FloatingDynamics {
     let qd = qde.fixed_rows::<3>(0).into_owned();
     let dphi = T * qd;
-    let (mbar, ma) = MassLayout::floating(model).moments();
+    let (mbar, ma) = floating_moments(model);
     let g = model.gravity;
     let mt = model.total_mass();
     let (m_aa, h_a) = angle_block(&mbar, &ma, g, tr, &dphi);
@@ -262,7 +240,7 @@ pub fn pinned_dynamics(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) 
 /// [`pinned_dynamics`] with the configuration's angles already evaluated.
 pub fn pinned_dynamics_at(model: &BipedModel, tr: &Angles, qd: &Vector3<f64>) -> PinnedDynamics {
     let dphi = T * qd;
-    let (mbar, ma) = MassLayout::pinned(model).moments();
+    let (mbar, ma) = pinned_moments(model);
     let (m, h) = angle_block(&mbar, &ma, model.gravity, tr, &dphi);
     PinnedDynamics { mass: suffix_congruence(&m), bias: suffix_sum(&h) }
 }
@@ -349,7 +327,7 @@ pub fn torso_position(model: &BipedModel, qe: &Vector5) -> Vector2<f64> {
 
 /// Centre-of-mass position [m].
 pub fn com_position(model: &BipedModel, qe: &Vector5) -> Vector2<f64> {
-    let (_, ma) = MassLayout::floating(model).moments();
+    let (_, ma) = floating_moments(model);
     let phi = absolute_angles(&qe.fixed_rows::<3>(0).into_owned());
     let mut p = Vector2::new(qe[3], qe[4]);
     for k in 0..3 {
@@ -365,7 +343,7 @@ pub fn com_acceleration(model: &BipedModel, qe: &Vector5, qde: &Vector5, qdde: &
 
 /// [`com_acceleration`] with the configuration's angles already evaluated.
 pub fn com_acceleration_at(model: &BipedModel, tr: &Angles, qde: &Vector5, qdde: &Vector5) -> Vector2<f64> {
-    let (_, ma) = MassLayout::floating(model).moments();
+    let (_, ma) = floating_moments(model);
     let dphi = absolute_angles(&qde.fixed_rows::<3>(0).into_owned());
     let ddphi = absolute_angles(&qdde.fixed_rows::<3>(0).into_owned());
     let mut a = Vector2::new(qdde[3], qdde[4]);
@@ -389,7 +367,7 @@ pub fn floating_energy(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> (f64,
 pub fn pinned_energy(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) -> (f64, f64) {
     let dynamics = pinned_dynamics(model, q, qd);
     let kinetic = 0.5 * qd.dot(&(dynamics.mass * qd));
-    let (_, ma) = MassLayout::pinned(model).moments();
+    let (_, ma) = pinned_moments(model);
     let phi = T * q;
     let potential = model.gravity * (0..3).map(|k| ma[k] * phi[k].cos()).sum::<f64>();
     (kinetic, potential)
@@ -397,8 +375,17 @@ pub fn pinned_energy(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) ->
 
 /// Floating coordinates and velocities of the pinned state with the stance foot at `(anchor_x, 0)`.
 pub fn pinned_to_floating(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>, anchor_x: f64) -> (Vector5, Vector5) {
-    let l = model.leg_length;
     let (s, c) = q[0].sin_cos();
+    pinned_to_floating_with(model, s, c, q, qd, anchor_x)
+}
+
+/// [`pinned_to_floating`] with the configuration's angles already evaluated.
+pub fn pinned_to_floating_at(model: &BipedModel, tr: &Angles, q: &Vector3<f64>, qd: &Vector3<f64>, anchor_x: f64) -> (Vector5, Vector5) {
+    pinned_to_floating_with(model, tr.s[0], tr.c[0], q, qd, anchor_x)
+}
+
+fn pinned_to_floating_with(model: &BipedModel, s: f64, c: f64, q: &Vector3<f64>, qd: &Vector3<f64>, anchor_x: f64) -> (Vector5, Vector5) {
+    let l = model.leg_length;
     let qe = Vector5::new(q[0], q[1], q[2], anchor_x + l * s, l * c);
     let qde = Vector5::new(qd[0], qd[1], qd[2], l * c * qd[0], -l * s * qd[0]);
     (qe, qde)
@@ -422,8 +409,17 @@ fn restrict_with(model: &BipedModel, s: f64, c: f64, generalized: &Vector5) -> V
 
 /// Floating accelerations of the pinned motion: `q_e'' = E q'' + E' q'`.
 pub fn pinned_accel_to_floating(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> Vector5 {
-    let l = model.leg_length;
     let (s, c) = q[0].sin_cos();
+    pinned_accel_to_floating_with(model, s, c, qd, qdd)
+}
+
+/// [`pinned_accel_to_floating`] with the configuration's angles already evaluated.
+pub fn pinned_accel_to_floating_at(model: &BipedModel, tr: &Angles, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> Vector5 {
+    pinned_accel_to_floating_with(model, tr.s[0], tr.c[0], qd, qdd)
+}
+
+fn pinned_accel_to_floating_with(model: &BipedModel, s: f64, c: f64, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> Vector5 {
+    let l = model.leg_length;
     Vector5::new(
         qdd[0],
         qdd[1],
@@ -471,6 +467,60 @@ pub fn thrust_load_at(model: &BipedModel, tr: &Angles, thrust: &[f64]) -> Thrust
 
 #[cfg(test)]
 mod tests {
+
+    /// Point masses written as `p_i = base + sum_k a[i][k] (sin phi_k, cos phi_k)`.
+    struct MassLayout {
+        /// Hip, stance-leg, swing-leg and torso masses [kg].
+        m: [f64; 4],
+        a: [[f64; 3]; 4],
+    }
+
+    impl MassLayout {
+        /// Base at the hip.
+        fn floating(model: &BipedModel) -> Self {
+            let (lc, lt) = (model.leg_com, model.torso_com);
+            Self {
+                m: [model.hip_mass, model.leg_mass, model.leg_mass, model.torso_mass],
+                a: [[0.0, 0.0, 0.0], [-lc, 0.0, 0.0], [0.0, -lc, 0.0], [0.0, 0.0, lt]],
+            }
+        }
+
+        /// Base at the stance foot (hip = foot + l (sin q1, cos q1)).
+        fn pinned(model: &BipedModel) -> Self {
+            let (l, lc, lt) = (model.leg_length, model.leg_com, model.torso_com);
+            Self {
+                m: [model.hip_mass, model.leg_mass, model.leg_mass, model.torso_mass],
+                a: [[l, 0.0, 0.0], [l - lc, 0.0, 0.0], [l, -lc, 0.0], [l, 0.0, lt]],
+            }
+        }
+
+        /// `mbar_kj = sum_i m_i a_ik a_ij` and `ma_k = sum_i m_i a_ik`.
+        fn moments(&self) -> (Matrix3<f64>, Vector3<f64>) {
+            let mut mbar = [[0.0; 3]; 3];
+            let mut ma = [0.0; 3];
+            for (m, a) in self.m.iter().zip(&self.a) {
+                for k in 0..3 {
+                    let mik = m * a[k];
+                    ma[k] += mik;
+                    for j in 0..3 {
+                        mbar[k][j] += mik * a[j];
+                    }
+                }
+            }
+            (Matrix3::from_fn(|k, j| mbar[k][j]), Vector3::from(ma))
+        }
+    }
+
+    /// The closed-form moments equal the sums over the layouts, for a model with distinct values.
+    #[test]
+    fn closed_form_moments_match_the_layouts() {
+        let model = BipedModel { hip_mass: 0.31, leg_mass: 0.07, torso_mass: 0.23, leg_length: 0.41, leg_com: 0.17, torso_com: 0.13, ..BipedModel::default() };
+        let reference = [MassLayout::floating(&model).moments(), MassLayout::pinned(&model).moments()];
+        for ((mbar, ma), (mbar_ref, ma_ref)) in [floating_moments(&model), pinned_moments(&model)].into_iter().zip(reference) {
+            assert!((mbar - mbar_ref).amax() < 1e-15 && (ma - ma_ref).amax() < 1e-15);
+        }
+    }
+
     use super::*;
 
     /// The structured solve equals the generic one.

@@ -164,8 +164,20 @@ impl Gait {
 
     /// Evaluates `h_d` and its derivatives at `theta` (the polynomial extends past [0, 1]).
     pub fn constraints(&self, theta: f64) -> ConstraintEval {
-        let (v2, d2a, d2b) = bezier(&self.q2_coefficients, theta);
-        let (v3, d3a, d3b) = bezier(&self.q3_coefficients, theta);
+        let (a, b) = (&self.q2_coefficients[..], &self.q3_coefficients[..]);
+        // A validated gait has equal lengths in 2..=17: one fixed-size (unrolled) evaluation of both
+        // outputs with one shared basis; anything else takes the general path.
+        macro_rules! fixed {
+            ($($n:literal)*) => {
+                match a.len() {
+                    $($n if b.len() == $n => return bezier_pair::<$n>(a, b, theta),)*
+                    _ => {}
+                }
+            };
+        }
+        fixed!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17);
+        let (v2, d2a, d2b) = bezier(a, theta);
+        let (v3, d3a, d3b) = bezier(b, theta);
         ConstraintEval { value: [v2, v3], d1: [d2a, d3a], d2: [d2b, d3b] }
     }
 
@@ -227,6 +239,38 @@ fn bezier(coeffs: &[f64], s: f64) -> (f64, f64, f64) {
         d2 += (coeffs[k + 2] - 2.0 * coeffs[k + 1] + coeffs[k]) * basis(m - 2, k);
     }
     (value, m as f64 * d1, (m * m.saturating_sub(1)) as f64 * d2)
+}
+
+/// [`bezier`] of two polynomials with `N` coefficients each at the same `s`: the Bernstein bases
+/// are shared and, with `N` known at compile time, the loops unroll (this is the controller's
+/// inner loop).
+fn bezier_pair<const N: usize>(a: &[f64], b: &[f64], s: f64) -> ConstraintEval {
+    let m = N - 1;
+    let mut pow_s = [1.0; N];
+    let mut pow_r = [1.0; N];
+    for k in 1..N {
+        pow_s[k] = pow_s[k - 1] * s;
+        pow_r[k] = pow_r[k - 1] * (1.0 - s);
+    }
+    let basis = |n: usize, k: usize| BINOMIAL[n][k] * pow_s[k] * pow_r[n - k];
+    let (mut value, mut d1, mut d2) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+    for k in 0..N {
+        let w = basis(m, k);
+        value[0] += a[k] * w;
+        value[1] += b[k] * w;
+    }
+    for k in 0..m {
+        let w = basis(m - 1, k);
+        d1[0] += (a[k + 1] - a[k]) * w;
+        d1[1] += (b[k + 1] - b[k]) * w;
+    }
+    for k in 0..m.saturating_sub(1) {
+        let w = basis(m - 2, k);
+        d2[0] += (a[k + 2] - 2.0 * a[k + 1] + a[k]) * w;
+        d2[1] += (b[k + 2] - 2.0 * b[k + 1] + b[k]) * w;
+    }
+    let (f1, f2) = (m as f64, (m * m.saturating_sub(1)) as f64);
+    ConstraintEval { value, d1: [f1 * d1[0], f1 * d1[1]], d2: [f2 * d2[0], f2 * d2[1]] }
 }
 
 /// The nominal orbit in single support: the zero dynamics (the robot held exactly on the
@@ -340,6 +384,20 @@ mod tests {
             let (vm, d1m, _) = bezier(&c, s - e);
             assert!((d1 - (vp - vm) / (2.0 * e)).abs() < 1e-7, "d1 at {s}");
             assert!((d2 - (d1p - d1m) / (2.0 * e)).abs() < 1e-6, "d2 at {s}");
+        }
+    }
+
+    /// The fixed-size pair evaluator agrees with the general one.
+    #[test]
+    fn bezier_pair_matches_bezier() {
+        let a = [0.3, -0.2, 0.5, 0.1, -0.4, 0.25, 0.0];
+        let b = [-0.1, 0.4, 0.2, -0.3, 0.6, 0.05, 0.9];
+        for &s in &[-0.1, 0.0, 0.37, 1.0, 1.2] {
+            let h = bezier_pair::<7>(&a, &b, s);
+            for (i, c) in [&a, &b].into_iter().enumerate() {
+                let (v, d1, d2) = bezier(c, s);
+                assert!((h.value[i] - v).abs() < 1e-14 && (h.d1[i] - d1).abs() < 1e-12 && (h.d2[i] - d2).abs() < 1e-11);
+            }
         }
     }
 

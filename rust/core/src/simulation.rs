@@ -13,7 +13,7 @@ use crate::contact::{constrained_dynamics_at, Anchors, ContactForces, ContactSta
 use crate::control::{hzd_target, output_error, saturate, ControlParams, PinnedResponse};
 use crate::dynamics::{
     actuation_floating, com_acceleration_at, foot_jacobian_at, foot_position, foot_position_at, foot_velocity,
-    pinned_accel_to_floating, pinned_dynamics, pinned_dynamics_at, pinned_to_floating, restrict_to_pinned_at, thrust_load,
+    pinned_accel_to_floating_at, pinned_dynamics, pinned_dynamics_at, pinned_to_floating, pinned_to_floating_at, restrict_to_pinned_at, thrust_load,
     thrust_load_at, Angles, Foot, Vector5,
 };
 use crate::error::BipedError;
@@ -856,16 +856,24 @@ type SsRhs = (Vector8, Vector3<f64>, Vector2<f64>, Vector2<f64>, Option<Governor
 /// the plain HZD law with saturation and `w' = 0` (the `(q, q')` part is then exactly the
 /// ungoverned simulator's).
 fn ss_rhs(sys: &Biped, x: &Vector8) -> Result<SsRhs, BipedError> {
+    ss_rhs_at(sys, x, &Angles::of(&Vector3::new(x[0], x[1], x[2])))
+}
+
+/// [`ss_rhs`] with the configuration's angles already evaluated.
+fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles) -> Result<SsRhs, BipedError> {
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
-    let pinned = pinned_dynamics(&sys.model, &q, &qd);
+    let pinned = pinned_dynamics_at(&sys.model, angles, &qd);
     let (torque, commanded, qdd, eval) = if sys.governor.enabled {
         let w = Vector2::new(x[6], x[7]);
         let ev = governor::evaluate(&sys.governor, &sys.control, &sys.gait, sys.model.torque_limit, &pinned, &q, &qd, &w)?;
-        let torque = saturate(&ev.torque, sys.model.torque_limit);
-        let chol = pinned.mass.cholesky().ok_or(BipedError::Singular { what: "pinned mass matrix" })?;
-        let qdd = chol.solve(&(Vector3::new(0.0, torque[0], torque[1]) - pinned.bias));
-        (torque, ev.torque, qdd, Some(ev))
+        // `ev.torque` is within the limit already and `ev.target.accel` is the `q_a''` it produces;
+        // the unactuated row `D1 q1'' + D2 q_a'' + H1 = 0` completes `q''` (no second solve).
+        let torque = ev.torque;
+        let qa_dd = ev.target.accel;
+        let (d, h) = (&pinned.mass, &pinned.bias);
+        let q1_dd = -(d[(0, 1)] * qa_dd[0] + d[(0, 2)] * qa_dd[1] + h[0]) / d[(0, 0)];
+        (torque, ev.torque, Vector3::new(q1_dd, qa_dd[0], qa_dd[1]), Some(ev))
     } else {
         let response = PinnedResponse::new(&pinned, &Vector3::zeros())?;
         let commanded = response.torque_for(&hzd_target(&sys.gait, &sys.control, &q, &qd))?;
@@ -884,8 +892,8 @@ fn ss_rhs(sys: &Biped, x: &Vector8) -> Result<SsRhs, BipedError> {
 
 /// Stance-foot ground force of a pinned motion, from Newton's law on the centre of mass (exactly
 /// the KKT multiplier of the floating model restricted to the pinned manifold).
-fn pinned_ground_force(model: &BipedModel, angles: &Angles, qde: &Vector5, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> GroundForce {
-    let qdde = pinned_accel_to_floating(model, q, qd, qdd);
+fn pinned_ground_force(model: &BipedModel, angles: &Angles, qde: &Vector5, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> GroundForce {
+    let qdde = pinned_accel_to_floating_at(model, angles, qd, qdd);
     let f = model.total_mass() * (com_acceleration_at(model, angles, qde, &qdde) + Vector2::new(0.0, model.gravity));
     GroundForce { tangential: f[0], normal: f[1] }
 }
@@ -908,15 +916,15 @@ struct SsProbe {
 }
 
 fn ss_probe(sys: &Biped, x: &Vector8) -> Result<SsProbe, BipedError> {
-    let (derivative, qdd, torque, commanded, governor) = ss_rhs(sys, x)?;
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
-    let (qe, qde) = pinned_to_floating(&sys.model, &q, &qd, 0.0);
     let angles = Angles::of(&q);
+    let (derivative, qdd, torque, commanded, governor) = ss_rhs_at(sys, x, &angles)?;
+    let (qe, qde) = pinned_to_floating_at(&sys.model, &angles, &q, &qd, 0.0);
     let swing = foot_position_at(&sys.model, &angles, &qe, Foot::Swing);
     Ok(SsProbe {
         derivative,
-        force: pinned_ground_force(&sys.model, &angles, &qde, &q, &qd, &qdd),
+        force: pinned_ground_force(&sys.model, &angles, &qde, &qd, &qdd),
         torque,
         commanded,
         swing_height: swing[1],
