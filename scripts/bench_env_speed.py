@@ -3,10 +3,18 @@
 
     python scripts/bench_env_speed.py [--seconds 3] [--repeats 5] [--markdown out.md]
 
-Each figure is the median over `--repeats` timed runs of about `--seconds` each. Actions are
-random (seeded): for ThrusterBiped near the thrust level the gait needs (normalised -0.1 +- 0.2,
-so episodes run their 20 gait steps), for Hopper uniform in its action space; episodes that end
-are reset inside the timed loop (the vector env autoresets). Needs `gymnasium[mujoco]` for Hopper.
+Each figure is the median over `--repeats` timed runs of about `--seconds` each. Two workloads
+for ThrusterBiped, both through the public `step` (observation, reward and info included):
+
+- *walking*: the default thrust law's actions, recorded beforehand (untimed) and replayed from
+  the same seeded reset, so the robot walks its episodes to truncation like a trained policy's
+  (the law's root finding is not timed);
+- *random*: uniform random actions in [-0.3, 0.1] around that thrust level; the robot stalls
+  within a few gait steps (a stalled single support is simulated until the phase stops advancing,
+  so this workload is heavier per step), like an untrained policy's.
+
+Hopper-v5 takes uniform random actions in its action space. Episodes that end are reset inside
+the timed loop (the vector env autoresets). Needs `gymnasium[mujoco]` for Hopper.
 """
 
 from __future__ import annotations
@@ -41,6 +49,10 @@ def timed(run_steps, seconds: float, repeats: int) -> float:
     return statistics.median(rates)
 
 
+# Vector steps recorded for the walking workload (100 gait steps per sub-env, episodes of 20).
+RECORDED_STEPS = 1000
+
+
 def single_env(env_id: str, action_fn):
     env = gym.make(env_id)
     env.reset(seed=0)
@@ -56,7 +68,60 @@ def single_env(env_id: str, action_fn):
     return run
 
 
-def vector_env(num_envs: int):
+def single_env_walking():
+    """The single env replaying recorded default-law actions from `reset(seed=0)`."""
+    env = gym.make(thruster_biped.ENV_ID)
+    sim = env.unwrapped._sim
+    env.reset(seed=0)
+    recorded = []
+    for _ in range(RECORDED_STEPS):
+        a = sim.default_law_action().astype(np.float32)
+        recorded.append(a)
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated:
+            raise RuntimeError("the default law should walk every episode of the benchmark")
+        if truncated:
+            env.reset()
+
+    def run(n: int) -> int:
+        done = 0
+        while done < n:
+            env.reset(seed=0)
+            for a in recorded[: n - done]:
+                _, _, terminated, truncated, _ = env.step(a)
+                if truncated:
+                    env.reset()
+            done += min(n - done, len(recorded))
+        return n
+
+    return run
+
+
+def vector_env_walking(num_envs: int):
+    """The vector env replaying recorded default-law actions from `reset(seed=0)`."""
+    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs)
+    envs.reset(seed=0)
+    recorded = []
+    for _ in range(RECORDED_STEPS):
+        a = envs.unwrapped._sim.default_law_actions().astype(np.float32)
+        recorded.append(a)
+        _, _, terminated, _, _ = envs.step(a)
+        if terminated.any():
+            raise RuntimeError("the default law should walk every episode of the benchmark")
+
+    def run(n: int) -> int:
+        done = 0
+        while done < n:
+            envs.reset(seed=0)
+            for a in recorded[: n - done]:
+                envs.step(a)
+            done += min(n - done, len(recorded))
+        return n * num_envs
+
+    return run
+
+
+def vector_env_random(num_envs: int):
     envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -87,22 +152,29 @@ def main() -> None:
 
     rows = []
     hopper = timed(single_env("Hopper-v5", hopper_action), args.seconds, args.repeats)
-    rows.append(("Hopper-v5, single env", hopper))
-    single = timed(single_env(thruster_biped.ENV_ID, thruster_action), args.seconds, args.repeats)
-    rows.append(("ThrusterBiped-v0, single env", single))
+    rows.append(("Hopper-v5, single env (random actions)", hopper, hopper))
+    rows.append((
+        "ThrusterBiped-v0, single env",
+        timed(single_env_walking(), args.seconds, args.repeats),
+        timed(single_env(thruster_biped.ENV_ID, thruster_action), args.seconds, args.repeats),
+    ))
     for n in (1, 64, 256):
-        rows.append((f"ThrusterBiped-v0, native vector env, {n} envs", timed(vector_env(n), args.seconds, args.repeats)))
+        rows.append((
+            f"ThrusterBiped-v0, native vector env, {n} envs",
+            timed(vector_env_walking(n), args.seconds, args.repeats),
+            timed(vector_env_random(n), args.seconds, args.repeats),
+        ))
 
     cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
     lines = [
         f"Machine: {cpu or platform.processor()}, {subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()} cores, "
         f"Python {platform.python_version()}, gymnasium {gym.__version__}, thruster_biped {thruster_biped.__version__}",
         "",
-        "| env | env steps / s (median) | vs Hopper-v5 |",
-        "|---|---|---|",
+        "| env | walking: env steps / s | vs Hopper-v5 | random actions: env steps / s | vs Hopper-v5 |",
+        "|---|---|---|---|---|",
     ]
-    for name, rate in rows:
-        lines.append(f"| {name} | {rate:,.0f} | {rate / hopper:.1f}x |")
+    for name, walking, random in rows:
+        lines.append(f"| {name} | {walking:,.0f} | {walking / hopper:.1f}x | {random:,.0f} | {random / hopper:.1f}x |")
     text = "\n".join(lines)
     print(text)
     if args.markdown:
