@@ -1,35 +1,72 @@
-"""Redraw the paper's result figures from simulated walks (default: the NMPC, 10 gait steps).
+"""Redraw the paper's result figures from recorded walks, for the NMPC and any other policies
+side by side (default: the NMPC alone, 10 gait steps).
 
-    python train/figures.py --steps 10 --policy nmpc --out runs/figures
+    python train/figures.py --steps 10 --policies nmpc runs/main/final_model.zip --out runs/figures
 
-- ``fig5_joints.png``: joint angles (top) and velocities (bottom) over the walk, DS windows shaded.
+- ``fig5_joints.png``: joint angles (top) and velocities (bottom) over the walk, one curve per
+  policy, the first policy's DS windows shaded.
 - ``fig6_ground_forces.png``: friction ratio ``|T|/N`` and normal force at the stance and the rear
-  foot inside the DS windows, the single supports omitted; green lines separate the windows.
+  foot inside the DS windows, the single supports omitted; green lines separate the windows
+  (of the first policy).
 - ``fig7_thrust.png``: the thrust inside the DS windows, the same way.
 - ``fig9_erg_phase_portraits.png``: for the ERG presets generous / moderate / conservative
-  (5.0 / 0.85 / 0.75 N m), the hip torques and the ``q1`` phase portrait with single support
-  (blue), DS window (red) and impacts (green).
+  (5.0 / 0.85 / 0.75 N m), the hip torques of every policy and, per policy, the ``q1`` phase
+  portrait with single support (blue), DS window (red) and impacts (green).
 
-The walks come from ``thruster_biped.model.simulate_walk`` (every integration step recorded).
-``--policy`` picks the DS thrust law: ``nmpc`` (the reference NMPC, thrust channels) or
-``default`` (the default thrust law).
+Every policy drives the same env (``ThrusterBiped-v0`` with ``record_trajectory=True``, every
+integration step recorded) from the same seeded reset: ``nmpc`` / ``nmpc-full`` (the reference
+NMPC, thrust or thrust-and-torque channels), ``default`` (the default thrust law), ``zero``, or the
+path of an SB3 checkpoint (``.zip``, its VecNormalize statistics next to it, as train/train.py
+writes them).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
+import gymnasium as gym
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from thruster_biped import model  # noqa: E402
+import thruster_biped  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchmark import action_mode_of, make_policy  # noqa: E402
 
 PRESETS = (("generous", 5.0), ("moderate", 0.85), ("conservative", 0.75))
-LAWS = {"nmpc": "nmpc", "default": "recovery"}
+
+
+def label_of(policy: str) -> str:
+    """A short legend label: the checkpoint's file name, or the baseline's name."""
+    return Path(policy).stem if policy.endswith(".zip") else policy
+
+
+def record_walk(policy: str, steps: int, seed: int, noise: float, torque_limit: float = 5.0) -> dict:
+    """One episode of ``policy`` for ``steps`` gait steps (or until it fails), every integration
+    step recorded (:meth:`thruster_biped.ThrusterBipedEnv.trajectory`)."""
+    env = gym.make(
+        thruster_biped.ENV_ID,
+        record_trajectory=True,
+        max_gait_steps=steps,
+        reset_noise_scale=noise,
+        torque_limit=torque_limit,
+        action_mode=action_mode_of(policy),
+    )
+    controller = make_policy(policy, env)
+    obs, _ = env.reset(seed=seed)
+    done = False
+    while not done:
+        action, _ = controller.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, _ = env.step(np.asarray(action, np.float32).reshape(env.action_space.shape))
+        done = terminated or truncated
+    walk = env.unwrapped.trajectory()
+    env.close()
+    return walk
 
 
 def window_segments(walk: dict) -> list[np.ndarray]:
@@ -46,17 +83,20 @@ def shade_windows(ax, walk: dict) -> None:
         ax.axvspan(walk["time"][seg[0]], walk["time"][seg[-1]], color="tab:red", alpha=0.15, lw=0)
 
 
-def fig_joints(walk: dict, path: Path, title: str) -> None:
+def fig_joints(walks: list[tuple[str, dict]], path: Path, title: str) -> None:
     fig, axes = plt.subplots(2, 3, figsize=(13, 5.5), sharex=True)
     labels = [("q1", "rad"), ("q2", "rad"), ("q3", "rad"), ("q1'", "rad/s"), ("q2'", "rad/s"), ("q3'", "rad/s")]
     for k, ax in enumerate(axes.flat):
-        data = walk["qe"][:, k] if k < 3 else walk["qde"][:, k - 3]
-        ax.plot(walk["time"], data, lw=1.2)
-        shade_windows(ax, walk)
+        for name, walk in walks:
+            data = walk["qe"][:, k] if k < 3 else walk["qde"][:, k - 3]
+            ax.plot(walk["time"], data, lw=1.2, label=name)
+        shade_windows(ax, walks[0][1])
         ax.set_ylabel(f"{labels[k][0]} [{labels[k][1]}]")
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
-    fig.suptitle(f"Joint angles and velocities ({title}; DS windows shaded)")
+    if len(walks) > 1:
+        axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Joint angles and velocities ({title}; DS windows of {walks[0][0]} shaded)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -76,24 +116,26 @@ def concatenated_windows(walk: dict, key_fn) -> tuple[np.ndarray, np.ndarray, li
     return np.concatenate(xs), np.concatenate(ys), bounds[:-1]
 
 
-def fig_ground_forces(walk: dict, mu: float, path: Path, title: str) -> None:
+def fig_ground_forces(walks: list[tuple[str, dict]], mu: float, path: Path, title: str) -> None:
     fig, axes = plt.subplots(2, 2, figsize=(12, 6), sharex=True)
-    for row, key, name in ((0, "stance_force", "stance foot"), (1, "rear_force", "rear foot")):
-        f = walk[key]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.abs(f[:, 0]) / f[:, 1]
-        x, r, bounds = concatenated_windows(walk, lambda seg: ratio[seg])
-        _, n, _ = concatenated_windows(walk, lambda seg: f[seg, 1])
-        axes[row, 0].plot(x, r, ".", ms=2)
+    for row, key, foot in ((0, "stance_force", "stance foot"), (1, "rear_force", "rear foot")):
+        for index, (name, walk) in enumerate(walks):
+            f = walk[key]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratio = np.abs(f[:, 0]) / f[:, 1]
+            x, r, bounds = concatenated_windows(walk, lambda seg: ratio[seg])
+            _, n, _ = concatenated_windows(walk, lambda seg: f[seg, 1])
+            axes[row, 0].plot(x, r, ".", ms=2, label=name)
+            axes[row, 1].plot(x, n, ".", ms=2, label=name)
+            if index == 0:
+                for ax in axes[row]:
+                    for b in bounds:
+                        ax.axvline(b, color="tab:green", lw=0.8)
         axes[row, 0].axhline(mu, color="k", ls="--", lw=0.8, label="mu")
-        axes[row, 0].set_ylabel(f"|T|/N, {name}")
-        axes[row, 0].legend(loc="upper right", fontsize=8)
-        axes[row, 1].plot(x, n, ".", ms=2)
+        axes[row, 0].set_ylabel(f"|T|/N, {foot}")
+        axes[row, 0].legend(loc="upper right", fontsize=8, markerscale=4)
         axes[row, 1].axhline(0.0, color="k", lw=0.8)
-        axes[row, 1].set_ylabel(f"N [N], {name}")
-        for ax in axes[row]:
-            for b in bounds:
-                ax.axvline(b, color="tab:green", lw=0.8)
+        axes[row, 1].set_ylabel(f"N [N], {foot}")
     for ax in axes[1]:
         ax.set_xlabel("time in the DS windows, laid end to end [ms]")
     fig.suptitle(f"Ground forces in the DS windows ({title}; NaN where a foot is not in contact)")
@@ -102,43 +144,55 @@ def fig_ground_forces(walk: dict, mu: float, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def fig_thrust(walk: dict, path: Path, title: str) -> None:
+def fig_thrust(walks: list[tuple[str, dict]], path: Path, title: str) -> None:
     fig, ax = plt.subplots(figsize=(10, 3.5))
-    x, thrust, bounds = concatenated_windows(walk, lambda seg: walk["thrust"][seg])
-    ax.plot(x, thrust, lw=1.2)
-    for b in bounds:
-        ax.axvline(b, color="tab:green", lw=0.8)
+    for index, (name, walk) in enumerate(walks):
+        x, thrust, bounds = concatenated_windows(walk, lambda seg: walk["thrust"][seg])
+        ax.plot(x, thrust, lw=1.2, label=name)
+        if index == 0:
+            for b in bounds:
+                ax.axvline(b, color="tab:green", lw=0.8)
     ax.set_xlabel("time in the DS windows, laid end to end [ms]")
     ax.set_ylabel("thrust [N]")
     ax.set_title(f"Thruster action in the DS windows ({title})")
+    if len(walks) > 1:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def fig_erg(walks: list[tuple[str, float, dict]], path: Path, title: str) -> None:
-    fig, axes = plt.subplots(len(walks), 3, figsize=(14, 3.2 * len(walks)), squeeze=False)
-    for row, (name, limit, walk) in enumerate(walks):
+def fig_erg(presets: list[tuple[str, float, list[tuple[str, dict]]]], path: Path, title: str) -> None:
+    """Rows: presets; columns: u2, u3 (every policy), then one q1 phase portrait per policy."""
+    columns = 2 + len(presets[0][2])
+    fig, axes = plt.subplots(len(presets), columns, figsize=(4.6 * columns, 3.2 * len(presets)), squeeze=False)
+    for row, (preset, limit, walks) in enumerate(presets):
         for j in range(2):
             ax = axes[row, j]
-            ax.plot(walk["time"], walk["torque"][:, j], lw=1.0)
+            for name, walk in walks:
+                ax.plot(walk["time"], walk["torque"][:, j], lw=1.0, label=name)
             ax.axhline(limit, color="k", ls="--", lw=0.8)
             ax.axhline(-limit, color="k", ls="--", lw=0.8)
             ax.set_ylim(-1.2 * min(limit, 2.0), 1.2 * min(limit, 2.0))
             ax.set_ylabel(f"u{j + 2} [N m]")
-            ax.set_title(f"{name} (u_max = {limit} N m)", fontsize=9)
-        ax = axes[row, 2]
-        q1, q1d, win = walk["qe"][:, 0], walk["qde"][:, 0], walk["in_window"]
-        ax.plot(np.where(~win, q1, np.nan), np.where(~win, q1d, np.nan), color="tab:blue", lw=1.0, label="single support")
-        ax.plot(np.where(win, q1, np.nan), np.where(win, q1d, np.nan), color="tab:red", lw=1.5, label="DS window")
-        # Impacts: the jump from the last single-support sample to the first window sample.
-        for k in np.flatnonzero(win[1:] & ~win[:-1]) + 1:
-            ax.plot(q1[k - 1 : k + 1], q1d[k - 1 : k + 1], color="tab:green", lw=1.5)
-        ax.set_xlabel("q1 [rad]")
-        ax.set_ylabel("q1' [rad/s]")
-        if row == 0:
-            ax.legend(fontsize=8, loc="lower right")
-    fig.suptitle(f"ERG presets: hip torques and q1 phase portrait ({title}; impacts in green)")
+            ax.set_title(f"{preset} (u_max = {limit} N m)", fontsize=9)
+        if len(walks) > 1:
+            axes[row, 0].legend(fontsize=7)
+        for col, (name, walk) in enumerate(walks, start=2):
+            ax = axes[row, col]
+            q1, q1d, win = walk["qe"][:, 0], walk["qde"][:, 0], walk["in_window"]
+            ax.plot(np.where(~win, q1, np.nan), np.where(~win, q1d, np.nan), color="tab:blue", lw=1.0, label="single support")
+            ax.plot(np.where(win, q1, np.nan), np.where(win, q1d, np.nan), color="tab:red", lw=1.5, label="DS window")
+            # Impacts: the jump from the last single-support sample to the first window sample.
+            for k in np.flatnonzero(win[1:] & ~win[:-1]) + 1:
+                ax.plot(q1[k - 1 : k + 1], q1d[k - 1 : k + 1], color="tab:green", lw=1.5)
+            ending = walk["termination_reason"] or f"{walk['completed_steps']} steps"
+            ax.set_title(f"{name}, {preset}: {ending}", fontsize=9)
+            ax.set_xlabel("q1 [rad]")
+            ax.set_ylabel("q1' [rad/s]")
+            if row == 0 and col == 2:
+                ax.legend(fontsize=8, loc="lower right")
+    fig.suptitle(f"ERG presets: hip torques and q1 phase portraits ({title}; impacts in green)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -147,23 +201,27 @@ def fig_erg(walks: list[tuple[str, float, dict]], path: Path, title: str) -> Non
 def main(argv: list[str] | None = None) -> list[Path]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--steps", type=int, default=10, help="gait steps to simulate (default: 10)")
-    p.add_argument("--policy", choices=sorted(LAWS), default="nmpc", help="DS thrust law (default: nmpc)")
+    p.add_argument("--policies", nargs="+", default=["nmpc"],
+                   help="nmpc, nmpc-full, default, zero or SB3 checkpoint paths, drawn side by side (default: nmpc)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbed start (default: 0)")
     p.add_argument("--noise", type=float, default=0.05, help="relative noise on the initial joint velocities (default: 0.05)")
     p.add_argument("--out", type=Path, default=Path("runs/figures"), help="output folder (default: runs/figures)")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    law = LAWS[args.policy]
-    title = f"{args.policy}, {args.steps} gait steps"
-    walk = model.simulate_walk(args.steps, law, seed=args.seed, noise=args.noise)
+    title = f"{', '.join(label_of(q) for q in args.policies)}; {args.steps} gait steps, seed {args.seed}"
+    walks = [(label_of(q), record_walk(q, args.steps, args.seed, args.noise)) for q in args.policies]
     paths = [args.out / name for name in ("fig5_joints.png", "fig6_ground_forces.png", "fig7_thrust.png", "fig9_erg_phase_portraits.png")]
-    fig_joints(walk, paths[0], title)
-    fig_ground_forces(walk, 0.3, paths[1], title)
-    fig_thrust(walk, paths[2], title)
-    erg = [(name, u, model.simulate_walk(args.steps, law, seed=args.seed, noise=args.noise, torque_limit=u)) for name, u in PRESETS]
-    fig_erg(erg, paths[3], title)
-    for name, u, w in erg:
-        print(f"{name:12} u_max {u:4.2f} N m: {w['completed_steps']} gait steps, termination {w['termination_reason']}")
+    fig_joints(walks, paths[0], title)
+    fig_ground_forces(walks, 0.3, paths[1], title)
+    fig_thrust(walks, paths[2], title)
+    presets = [
+        (preset, u, [(label_of(q), record_walk(q, args.steps, args.seed, args.noise, torque_limit=u)) for q in args.policies])
+        for preset, u in PRESETS
+    ]
+    fig_erg(presets, paths[3], title)
+    for preset, u, runs in presets:
+        for name, w in runs:
+            print(f"{name:>16} {preset:12} u_max {u:4.2f} N m: {w['completed_steps']} gait steps, termination {w['termination_reason']}")
     print("wrote " + ", ".join(str(p) for p in paths))
     return paths
 

@@ -22,8 +22,9 @@ def valid_keywords() -> list[str]:
     return list(_core.default_config().keys())
 
 
-def check_keywords(action_mode: str, render_mode: str | None, kwargs: dict[str, Any]) -> None:
-    """Raises ``TypeError`` for unknown keywords and ``ValueError`` for unsupported modes.
+def check_keywords(action_mode: str, render_mode: str | None, kwargs: dict[str, Any], extra: tuple[str, ...] = ()) -> None:
+    """Raises ``TypeError`` for unknown keywords and ``ValueError`` for unsupported modes;
+    ``extra`` names the caller's own keywords for the message.
 
     Value ranges of the numeric keywords are checked by the Rust core
     (``InvalidParameterError``, a ``ValueError``).
@@ -32,7 +33,7 @@ def check_keywords(action_mode: str, render_mode: str | None, kwargs: dict[str, 
     if unknown:
         raise TypeError(
             f"unknown keyword argument(s) {', '.join(map(repr, unknown))}; "
-            f"valid ones are: {', '.join(['render_mode', *valid_keywords()])}"
+            f"valid ones are: {', '.join(['render_mode', *extra, *valid_keywords()])}"
         )
     if action_mode not in ACTION_MODES:
         raise InvalidParameterError(
@@ -222,6 +223,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``push_impulse``            | 0.01      | largest horizontal push impulse [N s] (drawn ``U(-1, 1)`` times it, at a phase in [0.2, 0.8]) |
     | ``action_mode``             | "thrust"  | ``"thrust"`` or ``"full"`` (thrust and hip torques)      |
     | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces  |
+    | ``record_trajectory``       | False     | record every integration step of each episode for ``env.unwrapped.trajectory()`` |
 
     ``gymnasium.make_vec("ThrusterBiped-v0", num_envs=N, **kwargs)`` returns the native Rust vector
     env :class:`thruster_biped.ThrusterBipedVectorEnv` (sub-env ``i`` of a vector reset with seed
@@ -234,9 +236,18 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
-    def __init__(self, render_mode: str | None = None, action_mode: str = "thrust", **kwargs: Any) -> None:
-        check_keywords(action_mode, render_mode, kwargs)
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        action_mode: str = "thrust",
+        record_trajectory: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        check_keywords(action_mode, render_mode, kwargs, extra=("record_trajectory",))
+        if not isinstance(record_trajectory, (bool, np.bool_)):
+            raise InvalidParameterError(f"record_trajectory must be True or False, got {record_trajectory!r}")
         self._sim = _core.Simulator(action_mode=action_mode, **kwargs)
+        self._sim.set_recording(bool(record_trajectory))
         self._spec = self._sim.spec()
         self.observation_space, self.action_space = spaces_from_spec(self._spec)
         self.render_mode = render_mode
@@ -276,6 +287,20 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         from thruster_biped.render import draw_frame
 
         return draw_frame(self._sim.state(), self._spec, self._last_info)
+
+    def trajectory(self) -> dict[str, Any]:
+        """Every integration step of the episode so far (``record_trajectory=True``), as numpy
+        arrays: ``time`` [s], ``in_window``, ``gait_step``, ``qe`` and ``qde`` (floating coordinates
+        and velocities, ``(n, 5)``), ``torque`` [N m], ``thrust_force`` [N] and ``thrust`` [N],
+        ``stance_force`` and ``rear_force`` (``[tangential, normal]`` [N], NaN off contact),
+        ``stance_anchor`` [m]; ``events`` as ``(time, gait_step, name)``; ``completed_steps`` and
+        ``termination_reason``. The layout of :func:`thruster_biped.model.simulate_walk`, so the
+        figure scripts draw a learned policy's walk and the baselines' the same way.
+        """
+        t = self._sim.trajectory()
+        if t is None:
+            raise InvalidParameterError("trajectory() needs gymnasium.make(..., record_trajectory=True)")
+        return t
 
     def state(self) -> dict[str, Any]:
         """The simulator state (floating coordinates, velocities, anchors, phase, time)."""

@@ -53,3 +53,45 @@ def test_model_api_refuses_bad_input() -> None:
         model.contact_jacobian(np.zeros(5), "left")
     with pytest.raises(InvalidParameterError):
         model.simulate_walk(2, "fast")
+
+
+def test_recorded_env_episode_is_the_model_apis_walk() -> None:
+    """The env's recording of the default law's actions reproduces ``simulate_walk`` under the
+    same law from the same seeded start (the two paths share the simulator, the law and the
+    reset noise)."""
+    from thruster_biped import _core
+
+    sim = _core.Simulator(reset_noise_scale=0.05, max_gait_steps=3)
+    sim.set_recording(True)
+    sim.reset(7)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = sim.step(sim.default_law_action())
+        done = terminated or truncated
+    recorded = sim.trajectory()
+    walk = model.simulate_walk(3, "recovery", seed=7, noise=0.05)
+    assert recorded["completed_steps"] == walk["completed_steps"] == 3
+    assert recorded["termination_reason"] is None
+    assert recorded["qe"].shape == walk["qe"].shape
+    for key in ("time", "qe", "qde", "torque", "thrust"):
+        np.testing.assert_allclose(recorded[key], walk[key], rtol=0, atol=1e-9, err_msg=key)
+    assert [e[2] for e in recorded["events"]] == [e[2] for e in walk["events"]]
+
+
+def test_trajectory_needs_recording() -> None:
+    import gymnasium as gym
+
+    env = gym.make("ThrusterBiped-v0")
+    env.reset(seed=0)
+    with pytest.raises(InvalidParameterError, match="record_trajectory=True"):
+        env.unwrapped.trajectory()
+    with pytest.raises(InvalidParameterError):
+        gym.make("ThrusterBiped-v0", record_trajectory="yes")
+    env = gym.make("ThrusterBiped-v0", record_trajectory=True)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(1, np.float32))
+    t = env.unwrapped.trajectory()
+    assert len(t["time"]) > 3 and t["in_window"].all() and t["completed_steps"] == 0
+    env.reset(seed=0)
+    assert len(env.unwrapped.trajectory()["time"]) == 0

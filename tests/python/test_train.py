@@ -45,6 +45,10 @@ def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
     nmpc, zero = results[1], results[2]
     assert nmpc.success_rate == 1.0 and nmpc.violation_fraction == 0.0
     assert zero.success_rate == 0.0 and zero.thrust_impulse_per_step == 0.0
+    # The paper's figures for the learned policy beside the NMPC.
+    figures = load("figures")
+    paths = figures.main(["--steps", "2", "--policies", "nmpc", str(final), "--out", str(tmp_path / "figures")])
+    assert [p.stat().st_size > 10_000 for p in paths] == [True] * 4
 
 
 def test_benchmark_numbers_match_a_direct_rollout() -> None:
@@ -74,7 +78,7 @@ def test_benchmark_numbers_match_a_direct_rollout() -> None:
 
 def test_figure_script_writes_non_empty_pngs(tmp_path: Path) -> None:
     figures = load("figures")
-    paths = figures.main(["--steps", "2", "--policy", "default", "--out", str(tmp_path)])
+    paths = figures.main(["--steps", "2", "--policies", "default", "--out", str(tmp_path)])
     assert len(paths) == 4
     for p in paths:
         assert p.stat().st_size > 10_000, p

@@ -20,7 +20,7 @@ use thruster_biped_core::initial::SeededRng;
 use thruster_biped_core::{
     decode_action, ds_interval, invariance_error, perturbed_start, seeded_rng, single_support_with_push, ActionMode, Biped,
     BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, Push, TerminationReason, ThrustLaw,
-    VelocityRecoveryThrust,
+    Trajectory, VelocityRecoveryThrust,
 };
 
 /// Bound of the joint angles and of the outputs `y` in the observation [rad].
@@ -307,6 +307,8 @@ pub struct EnvCore {
     last_action: Vec<f64>,
     /// No episode is running (never reset, or terminated/truncated): `step` refuses until `reset`.
     done: bool,
+    /// Every integration step of the current episode, when recording is on (for plots).
+    recording: Option<Trajectory>,
 }
 
 /// Error of [`EnvCore::step`] when called before `reset` or after the episode ended.
@@ -320,7 +322,17 @@ impl EnvCore {
         let state = spec.start.clone();
         let last_action = vec![0.0; spec.act_dim()];
         let sys = Arc::new(spec.sys.clone());
-        Self { spec, sys, state, rng: seeded_rng(seed), nmpc: None, default_law: VelocityRecoveryThrust::default(), last_action, done: true }
+        Self { spec, sys, state, rng: seeded_rng(seed), nmpc: None, default_law: VelocityRecoveryThrust::default(), last_action, done: true, recording: None }
+    }
+
+    /// Turns the recording of every integration step on or off; it restarts at each reset.
+    pub fn set_recording(&mut self, on: bool) {
+        self.recording = on.then(Trajectory::default);
+    }
+
+    /// The samples and events of the current episode, when recording is on.
+    pub fn trajectory(&self) -> Option<&Trajectory> {
+        self.recording.as_ref()
     }
 
     /// The shared part.
@@ -359,6 +371,9 @@ impl EnvCore {
         }
         self.last_action.fill(0.0);
         self.done = false;
+        if let Some(t) = self.recording.as_mut() {
+            *t = Trajectory::default();
+        }
         self.observe(obs);
         Ok(())
     }
@@ -381,7 +396,7 @@ impl EnvCore {
         let mut info = StepInfo { thrust: thrust.clone(), ..Default::default() };
         let mut termination;
         let mut state = self.state.clone();
-        match numerical(ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque: decoded.hip_torque }, None))? {
+        match numerical(ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque: decoded.hip_torque }, self.recording.as_mut()))? {
             None => termination = Some(TerminationReason::Numerical),
             Some(out) => {
                 info.thrust = out.thrust.clone();
@@ -400,7 +415,7 @@ impl EnvCore {
                     info.invariance_error = self.invariance_error(&state);
                     let push = self.draw_push();
                     info.push = push.map_or(0.0, |p| p.impulse[0]);
-                    match numerical(single_support_with_push(sys, &state, push, None))? {
+                    match numerical(single_support_with_push(sys, &state, push, self.recording.as_mut()))? {
                         None => termination = Some(TerminationReason::Numerical),
                         Some(ss) => {
                             info.min_friction_margin = info.min_friction_margin.min(ss.min_friction_margin);
@@ -622,6 +637,34 @@ mod tests {
         }
         assert_eq!(a.state().gait_steps, 1);
         assert_eq!(a.state().phase, Phase::Window { interval: 0 });
+    }
+
+    /// The recorded episode is the core simulator's own trajectory of the same actions.
+    #[test]
+    fn recording_matches_the_core_rollout() {
+        let mut a = core(EnvConfig::default(), 4);
+        a.set_recording(true);
+        let mut o = vec![0.0f32; a.spec().obs_dim()];
+        a.reset(Some(4), &mut o).unwrap();
+        let start = a.state().clone();
+        for _ in 0..20 {
+            a.step(&[-0.1], &mut o).unwrap();
+        }
+        let recorded = a.trajectory().unwrap();
+        let sys = &a.spec().sys;
+        let thrust = [decode_action(&sys.model, ActionMode::Thrust, &[-0.1]).unwrap().thrust[0]];
+        let mut reference = Trajectory::default();
+        let mut s = start;
+        while s.gait_steps < 2 {
+            s = match s.phase {
+                Phase::Window { .. } => ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque: None }, Some(&mut reference)).unwrap().state,
+                Phase::SingleSupport => single_support_with_push(sys, &s, None, Some(&mut reference)).unwrap().state,
+            };
+        }
+        assert_eq!(recorded, &reference);
+        assert!(recorded.samples.len() > 100);
+        a.reset(Some(4), &mut o).unwrap();
+        assert!(a.trajectory().unwrap().samples.is_empty(), "a reset starts a new recording");
     }
 
     #[test]

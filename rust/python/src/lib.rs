@@ -18,6 +18,7 @@ use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyTuple, PyType};
 use rayon::prelude::*;
+use thruster_biped_core::simulation::EventKind;
 use thruster_biped_core::{ActionMode, Biped, BipedError, NmpcDecision};
 
 use envcore::{EnvConfig, EnvCore, EnvSpec, StepInfo, OBS_NAMES};
@@ -367,6 +368,22 @@ impl Simulator {
         info.set_item("nmpc_qp_variables", d.qp_variables)?;
         info.set_item("nmpc_qp_constraints", d.qp_constraints)?;
         Ok((d.action.into_pyarray(py), info))
+    }
+
+    /// Records every integration step from now on (restarting at each reset), or stops recording.
+    fn set_recording(&mut self, on: bool) {
+        self.core.set_recording(on);
+    }
+
+    /// The episode recorded so far as numpy arrays, in the layout of `model.simulate_walk`
+    /// (`completed_steps` and `termination_reason` included), or None while recording is off.
+    fn trajectory<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(t) = self.core.trajectory() else { return Ok(None) };
+        let termination = t.events.iter().rev().find_map(|e| match e.kind {
+            EventKind::Termination(r) => Some(r.as_str()),
+            _ => None,
+        });
+        model_api::trajectory_dict(py, t, self.core.state().gait_steps as usize, termination).map(Some)
     }
 
     /// The simulator state: floating coordinates `qe`, velocities `qde`, anchors, phase, time,

@@ -9,7 +9,7 @@ use pyo3::types::{PyDict, PyList};
 use thruster_biped_core::contact::{constrained_dynamics, Anchors};
 use thruster_biped_core::dynamics::{floating_dynamics, foot_jacobian, foot_position, pinned_dynamics, Foot, Vector5};
 use thruster_biped_core::impact::{relabel, swing_foot_impact, ImpactKind};
-use thruster_biped_core::simulation::{EventKind, PhaseTag};
+use thruster_biped_core::simulation::{EventKind, PhaseTag, Trajectory};
 use thruster_biped_core::{
     perturbed_start, seeded_rng, simulate, Biped, BipedError, ConstantThrust, ContactState, GroundForce, Nmpc, NmpcParams,
     NmpcThrustLaw, ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
@@ -206,7 +206,20 @@ pub fn simulate_walk<'py>(
         simulate(&sys, &start, steps, law.as_mut(), true)
     })?;
     let completed = result.completed_steps();
-    let traj = result.trajectory.expect("recorded");
+    let traj = result.trajectory.as_ref().expect("recorded");
+    trajectory_dict(py, traj, completed, result.termination.map(|r| r.as_str()))
+}
+
+/// The recorded samples of a rollout as numpy arrays (`time`, `in_window`, `gait_step`, `qe`,
+/// `qde`, `torque`, `thrust_force`, `stance_force`, `rear_force` (NaN off contact),
+/// `stance_anchor`, `thrust`), its `events` as `(time, gait_step, name)` and the given
+/// `completed_steps` and `termination_reason`.
+pub(crate) fn trajectory_dict<'py>(
+    py: Python<'py>,
+    traj: &Trajectory,
+    completed: usize,
+    termination: Option<&str>,
+) -> PyResult<Bound<'py, PyDict>> {
     let s = &traj.samples;
     let n = s.len();
     let d = PyDict::new(py);
@@ -239,6 +252,6 @@ pub fn simulate_walk<'py>(
     }
     d.set_item("events", events)?;
     d.set_item("completed_steps", completed)?;
-    d.set_item("termination_reason", result.termination.map(|r| r.as_str()))?;
+    d.set_item("termination_reason", termination)?;
     Ok(d)
 }
