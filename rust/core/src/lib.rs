@@ -18,7 +18,8 @@
 //! - [`action`]: the env's normalised DS action and its decoding;
 //! - [`initial`]: nominal and seeded perturbed starting states;
 //! - [`invariance`]: distance of a state to the nominal orbit on the zero-dynamics manifold;
-//! - [`nmpc`]: the reference NMPC of the DS window (Clarabel QP), the baseline policy.
+//! - [`nmpc`]: the reference NMPC of the DS window (Clarabel QP), the baseline policy;
+//! - [`policy`]: learned DS policies (an MLP exported from Stable-Baselines3) evaluated natively.
 
 pub mod action;
 pub mod contact;
@@ -34,6 +35,7 @@ pub mod integrate;
 pub mod invariance;
 pub mod model;
 pub mod nmpc;
+pub mod policy;
 pub mod simulation;
 pub mod thrust;
 
@@ -47,6 +49,7 @@ pub use impact::{ImpactKind, ImpactOutcome};
 pub use initial::{perturbed_start, seeded_rng};
 pub use invariance::{invariance_error, InvarianceError};
 pub use nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw};
+pub use policy::{Activation, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
 pub use model::{BipedModel, Thruster};
 pub use simulation::{
     ds_interval, gait_step, simulate, single_support, single_support_with_push, window_forces, Push, Biped, BipedState, DsAction, IntervalOutcome, Phase, SimSettings,

@@ -1,0 +1,234 @@
+//! Learned DS policies evaluated natively: a multilayer perceptron with the observation
+//! normalisation it was trained with, as Stable-Baselines3 exports it (`thruster_biped.policies.
+//! ExportedPolicy` extracts the weights). Deterministic: the action is the network's mean output,
+//! clipped to the action bounds (PPO, A2C) or squashed by `tanh` and rescaled to them (SAC, TD3).
+//!
+//! This is the deployable form of a trained policy: a few dense layers, no framework, so its
+//! decision latency is comparable with the NMPC's, which is native too.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::BipedError;
+
+/// Nonlinearity after a dense layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Activation {
+    /// `x`.
+    Identity,
+    /// `tanh(x)`.
+    Tanh,
+    /// `max(x, 0)`.
+    Relu,
+}
+
+impl Activation {
+    /// Parses `"identity"`, `"tanh"` or `"relu"`.
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        match name {
+            "identity" => Ok(Self::Identity),
+            "tanh" => Ok(Self::Tanh),
+            "relu" => Ok(Self::Relu),
+            other => Err(BipedError::InvalidParameter {
+                name: "activation",
+                reason: format!("{other:?} is not supported (identity, tanh, relu)"),
+            }),
+        }
+    }
+
+    fn apply(self, x: f64) -> f64 {
+        match self {
+            Self::Identity => x,
+            Self::Tanh => x.tanh(),
+            Self::Relu => x.max(0.0),
+        }
+    }
+}
+
+/// `y = activation(W x + b)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseLayer {
+    /// `W`, `outputs x inputs`.
+    pub weight: DMatrix<f64>,
+    /// `b`, `outputs` entries.
+    pub bias: DVector<f64>,
+    /// Applied entrywise after the affine map.
+    pub activation: Activation,
+}
+
+/// How the last layer's output becomes the action.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputMap {
+    /// Clipped to `[low, high]` (a Gaussian policy's mean: PPO, A2C).
+    Clip,
+    /// `low + (tanh(x) + 1) (high - low) / 2` (a squashed policy: SAC, TD3).
+    TanhScale,
+}
+
+/// `clip((obs - mean) / sqrt(var + epsilon), -clip, clip)`, as SB3's `VecNormalize` applies it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObservationNormalizer {
+    /// Running mean of each observation entry.
+    pub mean: Vec<f64>,
+    /// `1 / sqrt(var + epsilon)` of each entry.
+    pub inverse_std: Vec<f64>,
+    /// Bound of the normalised entries (SB3's `clip_obs`, default 10).
+    pub clip: f64,
+}
+
+impl ObservationNormalizer {
+    /// From the running mean and variance and SB3's `epsilon` and `clip_obs`.
+    pub fn new(mean: Vec<f64>, var: Vec<f64>, epsilon: f64, clip: f64) -> Result<Self, BipedError> {
+        if mean.len() != var.len() {
+            return Err(BipedError::WrongLength { what: "observation variance", expected: mean.len(), got: var.len() });
+        }
+        let finite = mean.iter().chain(&var).chain([&epsilon, &clip]).all(|v| v.is_finite());
+        if !finite || var.iter().any(|&v| v + epsilon <= 0.0) || clip <= 0.0 {
+            return Err(BipedError::InvalidParameter {
+                name: "observation normalizer",
+                reason: "mean and variance must be finite, var + epsilon > 0 and clip > 0".into(),
+            });
+        }
+        let inverse_std = var.iter().map(|v| 1.0 / (v + epsilon).sqrt()).collect();
+        Ok(Self { mean, inverse_std, clip })
+    }
+}
+
+/// A deterministic MLP policy: normalisation, dense layers, output map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MlpPolicy {
+    normalizer: Option<ObservationNormalizer>,
+    layers: Vec<DenseLayer>,
+    output: OutputMap,
+    low: Vec<f64>,
+    high: Vec<f64>,
+}
+
+impl MlpPolicy {
+    /// Checks that the layers chain (each layer's inputs are the previous one's outputs), that
+    /// every number is finite and that the bounds `low < high` match the last layer's outputs.
+    pub fn new(
+        normalizer: Option<ObservationNormalizer>,
+        layers: Vec<DenseLayer>,
+        output: OutputMap,
+        low: Vec<f64>,
+        high: Vec<f64>,
+    ) -> Result<Self, BipedError> {
+        let bad = |reason: String| BipedError::InvalidParameter { name: "policy network", reason };
+        let first = layers.first().ok_or_else(|| bad("at least one layer is needed".into()))?;
+        let mut width = first.weight.ncols();
+        for (k, layer) in layers.iter().enumerate() {
+            if layer.weight.ncols() != width || layer.bias.len() != layer.weight.nrows() {
+                return Err(bad(format!(
+                    "layer {k}: weight {}x{} and bias {} do not follow {width} inputs",
+                    layer.weight.nrows(),
+                    layer.weight.ncols(),
+                    layer.bias.len()
+                )));
+            }
+            if layer.weight.iter().chain(layer.bias.iter()).any(|v| !v.is_finite()) {
+                return Err(bad(format!("layer {k} holds NaN or infinity")));
+            }
+            width = layer.weight.nrows();
+        }
+        if let Some(n) = &normalizer {
+            if n.mean.len() != first.weight.ncols() {
+                return Err(BipedError::WrongLength { what: "observation normalizer", expected: first.weight.ncols(), got: n.mean.len() });
+            }
+        }
+        if low.len() != width || high.len() != width {
+            return Err(BipedError::WrongLength { what: "action bounds", expected: width, got: low.len().min(high.len()) });
+        }
+        if low.iter().zip(&high).any(|(l, h)| !(l.is_finite() && h.is_finite() && l < h)) {
+            return Err(bad("action bounds must be finite with low < high".into()));
+        }
+        Ok(Self { normalizer, layers, output, low, high })
+    }
+
+    /// Entries of the observation.
+    pub fn obs_dim(&self) -> usize {
+        self.layers[0].weight.ncols()
+    }
+
+    /// Entries of the action.
+    pub fn act_dim(&self) -> usize {
+        self.low.len()
+    }
+
+    /// Writes the action for `obs` into `out`.
+    pub fn act(&self, obs: &[f64], out: &mut [f64]) -> Result<(), BipedError> {
+        if obs.len() != self.obs_dim() {
+            return Err(BipedError::WrongLength { what: "observation", expected: self.obs_dim(), got: obs.len() });
+        }
+        if out.len() != self.act_dim() {
+            return Err(BipedError::WrongLength { what: "action", expected: self.act_dim(), got: out.len() });
+        }
+        if obs.iter().any(|v| !v.is_finite()) {
+            return Err(BipedError::NonFinite { what: "observation" });
+        }
+        let mut x = DVector::from_column_slice(obs);
+        if let Some(n) = &self.normalizer {
+            for (i, v) in x.iter_mut().enumerate() {
+                *v = ((*v - n.mean[i]) * n.inverse_std[i]).clamp(-n.clip, n.clip);
+            }
+        }
+        for layer in &self.layers {
+            let mut y = &layer.weight * &x + &layer.bias;
+            y.apply(|v| *v = layer.activation.apply(*v));
+            x = y;
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            let (low, high) = (self.low[i], self.high[i]);
+            *o = match self.output {
+                OutputMap::Clip => x[i].clamp(low, high),
+                OutputMap::TanhScale => low + 0.5 * (x[i].tanh() + 1.0) * (high - low),
+            };
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layer(w: &[f64], rows: usize, b: &[f64], activation: Activation) -> DenseLayer {
+        DenseLayer { weight: DMatrix::from_row_slice(rows, w.len() / rows, w), bias: DVector::from_column_slice(b), activation }
+    }
+
+    /// A two-layer network against its formula written out by hand.
+    #[test]
+    fn forward_pass_matches_the_formula() {
+        let normalizer = ObservationNormalizer::new(vec![1.0, -1.0], vec![4.0, 0.25], 0.0, 10.0).unwrap();
+        let hidden = layer(&[0.5, -0.3, 0.2, 0.7, -0.1, 0.4], 3, &[0.1, 0.0, -0.2], Activation::Tanh);
+        let last = layer(&[0.3, -0.6, 0.9], 1, &[0.05], Activation::Identity);
+        let policy = MlpPolicy::new(Some(normalizer), vec![hidden, last], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
+        let obs = [2.0, -0.5];
+        let z: [f64; 2] = [(2.0 - 1.0) / 2.0, (-0.5 + 1.0) / 0.5];
+        let h = [(0.5 * z[0] - 0.3 * z[1] + 0.1).tanh(), (0.2 * z[0] + 0.7 * z[1]).tanh(), (-0.1 * z[0] + 0.4 * z[1] - 0.2).tanh()];
+        let expected = 0.3 * h[0] - 0.6 * h[1] + 0.9 * h[2] + 0.05;
+        let mut out = [0.0];
+        policy.act(&obs, &mut out).unwrap();
+        assert!((out[0] - expected).abs() < 1e-15);
+        // Squashed output, and clipping of a large mean.
+        let squashed = MlpPolicy { output: OutputMap::TanhScale, ..policy.clone() };
+        squashed.act(&obs, &mut out).unwrap();
+        assert!((out[0] - expected.tanh()).abs() < 1e-15);
+        let loud = MlpPolicy { layers: vec![layer(&[50.0, 0.0], 1, &[0.0], Activation::Relu)], ..policy.clone() };
+        loud.act(&obs, &mut out).unwrap();
+        assert_eq!(out[0], 1.0);
+    }
+
+    #[test]
+    fn bad_networks_and_inputs_are_refused() {
+        let hidden = layer(&[0.5, -0.3], 1, &[0.1], Activation::Tanh);
+        assert!(MlpPolicy::new(None, vec![], OutputMap::Clip, vec![-1.0], vec![1.0]).is_err());
+        assert!(MlpPolicy::new(None, vec![hidden.clone(), layer(&[1.0, 2.0], 1, &[0.0], Activation::Identity)], OutputMap::Clip, vec![-1.0], vec![1.0]).is_err());
+        assert!(MlpPolicy::new(None, vec![hidden.clone()], OutputMap::Clip, vec![1.0], vec![-1.0]).is_err());
+        assert!(ObservationNormalizer::new(vec![0.0], vec![-1.0], 1e-8, 10.0).is_err());
+        let policy = MlpPolicy::new(None, vec![hidden], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
+        let mut out = [0.0];
+        assert!(matches!(policy.act(&[0.0], &mut out), Err(BipedError::WrongLength { .. })));
+        assert!(matches!(policy.act(&[f64::NAN, 0.0], &mut out), Err(BipedError::NonFinite { .. })));
+        assert!(Activation::parse("gelu").is_err());
+    }
+}
