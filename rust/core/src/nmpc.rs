@@ -7,7 +7,8 @@
 //! Cost: `sum_j (e(x_j) - r_j)' Q_j (e(x_j) - r_j) + sum_j (a_j - a_{j-1})' R (a_j - a_{j-1}) + eps |a|^2`
 //! in the output coordinates of the zero-dynamics manifold, `e(x) = (y, q1' - q1'_nominal(theta), y')`
 //! (zero exactly on the nominal orbit), with `r_j = (1 - j/W) e(x_window)` the paper's linear
-//! interpolation from the window's post-impact state to the nominal single-support start. Constraints: input box, state box, and at each interval's start and
+//! interpolation from the window's post-impact state to the nominal single-support start (optionally
+//! with an adapted phase-velocity offset at the window's end, for torque-limited systems). Constraints: input box, state box, and at each interval's start and
 //! end, at each foot in contact, `|lambda_T| <= (1 - backoff) mu lambda_N` and
 //! `lambda_N >= min_normal_force`, with the forces linearised in the inputs. See docs/MODEL.md §12.
 
@@ -72,6 +73,20 @@ pub struct NmpcParams {
     /// scale the rows well enough (median 9 interior-point iterations against 10, p95 10 against 13)
     /// at a fifth of the setup work.
     pub equilibration_iterations: u32,
+    /// Gain of the step-to-step adaptation of the window-end phase-velocity target [1] (default: 0,
+    /// off; [`NmpcParams::torque_limited`] uses 0.5). At every new window the target offset `Delta`
+    /// grows by `gain * (q1'_nominal,post - q1'_post)`, the post-impact stance velocity's deficit
+    /// against the nominal start's, and the reference's phase-velocity entry ramps from its
+    /// post-impact value to `Delta` (instead of 0) at the window's end. Why: with a torque-limited,
+    /// governed single support, the SS loses speed from any window-end state the torque-limited
+    /// window cannot bring onto the manifold, so windows that end at the nominal speed slow the
+    /// gait step by step until it stalls; the adaptation learns the extra speed the window must
+    /// give. Off by default: with the default model the window restores the orbit and there is no
+    /// deficit to learn (the thrust-only NMPC would trade its tie with the default law for a
+    /// slightly faster gait). See docs/MODEL.md §12, "ERG presets".
+    pub speed_adaptation_gain: f64,
+    /// Bound on the adapted offset `|Delta|` [rad/s] (default: 1.0).
+    pub max_speed_offset: f64,
     /// Intervals at the head of the horizon whose Jacobians are recomputed at every decision; the
     /// rest reuse the latest ones computed for the same interval of the window (in this window, or
     /// the previous one: the gait is periodic), while their values are re-evaluated along the new
@@ -99,12 +114,23 @@ impl Default for NmpcParams {
             max_iterations: 50,
             iterative_refinement: false,
             equilibration_iterations: 2,
+            speed_adaptation_gain: 0.0,
+            max_speed_offset: 1.0,
             fresh_jacobians: 1,
         }
     }
 }
 
 impl NmpcParams {
+    /// The parameters for a system whose hip-torque limit binds in the window and in single
+    /// support (the ERG's moderate and conservative presets, `governor::TorqueLimitPreset`): the
+    /// phase velocity weighted like the outputs (`weight_phase_velocity` 100) and the window-end
+    /// speed target adapted step to step (`speed_adaptation_gain` 0.5). Measured in
+    /// docs/MODEL.md §12, "ERG presets".
+    pub fn torque_limited(mode: ActionMode) -> Self {
+        Self { mode, weight_phase_velocity: 100.0, speed_adaptation_gain: 0.5, ..Self::default() }
+    }
+
     fn validate(&self) -> Result<(), BipedError> {
         let values = [
             self.weight_output,
@@ -118,6 +144,8 @@ impl NmpcParams {
             self.max_angle,
             self.max_velocity,
             self.fd_step,
+            self.speed_adaptation_gain,
+            self.max_speed_offset,
         ];
         if values.iter().any(|v| !v.is_finite() || *v < 0.0) || self.fd_step == 0.0 || self.weight_effort <= 0.0 {
             return Err(BipedError::InvalidParameter { name: "nmpc", reason: "weights, bounds and steps must be finite and >= 0 (fd_step, weight_effort > 0)".into() });
@@ -220,6 +248,10 @@ pub struct Nmpc {
     /// Jacobians by absolute interval of the window, from the latest decision that computed them
     /// (the previous window's serve the next window's start: the gait is periodic).
     jacobian_cache: Vec<Option<IntervalJacobians>>,
+    /// Adapted window-end phase-velocity offset `Delta` [rad/s] (see `speed_adaptation_gain`).
+    speed_offset: f64,
+    /// Stance velocity `q1'` of the nominal start, the post-impact speed the adaptation aims at [rad/s].
+    nominal_post_impact_speed: f64,
 }
 
 impl Nmpc {
@@ -234,7 +266,17 @@ impl Nmpc {
         for (i, g) in guess.iter_mut().enumerate().take(sys.model.thrusters.len()) {
             *g = normalise_thrust(&sys.model, i, thrust[i]);
         }
-        Ok(Self { params, plan: Vec::new(), window: None, last_action: guess.clone(), initial_guess: guess, previous_window_first: None, jacobian_cache: Vec::new() })
+        Ok(Self {
+            params,
+            plan: Vec::new(),
+            window: None,
+            last_action: guess.clone(),
+            initial_guess: guess,
+            previous_window_first: None,
+            jacobian_cache: Vec::new(),
+            speed_offset: 0.0,
+            nominal_post_impact_speed: sys.nominal_start().qde[0],
+        })
     }
 
     /// Forgets the plan (call at episode start).
@@ -244,6 +286,7 @@ impl Nmpc {
         self.last_action = self.initial_guess.clone();
         self.previous_window_first = None;
         self.jacobian_cache.clear();
+        self.speed_offset = 0.0;
     }
 
     /// Runs one interval of the env's DS transition; `None` if the rollout would terminate.
@@ -318,10 +361,12 @@ impl Nmpc {
         Vector6::new(0.0, out.y[0], out.y[1], if dq1.is_finite() { dq1 } else { 0.0 }, out.y_dot[0], out.y_dot[1])
     }
 
-    /// Deviation `e(x) - (1 - fraction) e(x_window)` and its Jacobian in `x` (central differences).
+    /// Deviation `e(x) - r` from the reference `r = (1 - fraction) e(x_window) + fraction Delta` (`Delta`
+    /// on the phase-velocity entry only) and its Jacobian in `x` (central differences).
     fn reference_error(&self, sys: &Biped, x: &Vector6, x_window: &Vector6, fraction: f64) -> (Vector6, Matrix6) {
         let e = Self::output_coordinates(sys, x);
-        let r = (1.0 - fraction) * Self::output_coordinates(sys, x_window);
+        let mut r = (1.0 - fraction) * Self::output_coordinates(sys, x_window);
+        r[3] += fraction * self.speed_offset;
         let h = 1e-6;
         let mut jac = Matrix6::zeros();
         for i in 0..6 {
@@ -349,6 +394,11 @@ impl Nmpc {
         let new_window = self.window.map(|w| w.0) != Some(key);
         if new_window {
             // The post-impact state anchors the reference; warm start from the previous window.
+            if self.window.is_some() {
+                let deficit = self.nominal_post_impact_speed - state.qde[0];
+                let bound = self.params.max_speed_offset;
+                self.speed_offset = (self.speed_offset + self.params.speed_adaptation_gain * deficit).clamp(-bound, bound);
+            }
             self.window = Some((key, reduced(state)));
             let mut guess = self.previous_window_first.clone().unwrap_or_else(|| self.initial_guess.clone());
             if self.params.mode == ActionMode::Full && self.previous_window_first.is_none() {

@@ -2,6 +2,7 @@
 //! never fails on a solver problem.
 
 use thruster_biped_core::action::decode_action;
+use thruster_biped_core::governor::{preset_system, scenario_start, TorqueLimitPreset};
 use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
 use thruster_biped_core::{
     invariance_error, perturbed_start, seeded_rng, ActionMode, Biped, BipedError, BipedState, Nmpc, NmpcParams, Phase,
@@ -115,6 +116,29 @@ fn thrust_mode_matches_the_default_law_and_beats_zero_thrust() {
         let (en, ed, ez) = (mean(&n.errors), mean(&d.errors), mean(&z.errors));
         assert!((en - ed).abs() < 0.01 * ed, "nmpc {en} vs default {ed}");
         assert!(en < ez, "nmpc {en} vs zero {ez}");
+    }
+}
+
+/// The paper's Fig. 9 claim under the ERG's conservative preset (0.75 N m in the window and in the
+/// governed single support): with the torque-limited parameters (phase velocity weighted like the
+/// outputs, window-end speed target adapted step to step) the full-mode NMPC walks 10 steps from
+/// the scenario starts inside the cone, with a bounded window-end invariance error well below the
+/// default law's. Measured (seeds 0, 1, 2): mean 0.341 / 0.290 / 0.295, last step 0.178 / 0.267 /
+/// 0.247; default law mean 0.535 / 0.452 / 0.467. With the default parameters it stalls in step 3-5.
+#[test]
+fn conservative_preset_full_mode_walks_with_bounded_error() {
+    let sys = preset_system(&Biped::default(), TorqueLimitPreset::Conservative, true);
+    let steps = 10;
+    for seed in 0..3 {
+        let start = scenario_start(&sys, seed, 0.5);
+        let mut nmpc = Nmpc::new(&sys, NmpcParams::torque_limited(ActionMode::Full)).unwrap();
+        let n = walk(&sys, &start, steps, Policy::Nmpc(&mut nmpc));
+        assert!(!n.terminated && n.steps == steps, "seed {seed}: NMPC walked {} steps", n.steps);
+        assert!(n.min_friction_margin >= 0.0 && n.min_normal > 0.0, "margin {} normal {}", n.min_friction_margin, n.min_normal);
+        let d = walk(&sys, &start, steps, Policy::Law(&mut VelocityRecoveryThrust::default()));
+        let (en, ed, last) = (mean(&n.errors), mean(&d.errors), *n.errors.last().unwrap());
+        assert!(en < 0.40 && last < 0.32, "seed {seed}: mean {en}, last {last}");
+        assert!(en < 0.75 * ed, "seed {seed}: nmpc {en} vs default {ed}");
     }
 }
 
