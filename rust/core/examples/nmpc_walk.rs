@@ -9,6 +9,9 @@ use thruster_biped_core::{
     VelocityRecoveryThrust, ZeroThrust,
 };
 
+/// A policy's choice for one DS interval: thrust [N] and optional hip torques [N m].
+type Choice = Result<(Vec<f64>, Option<nalgebra::Vector2<f64>>), BipedError>;
+
 struct Walk {
     steps: u32,
     errors: Vec<[f64; 4]>,
@@ -16,7 +19,7 @@ struct Walk {
 }
 
 /// Walks with `policy` deciding each DS interval's (thrust, torque).
-fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: impl FnMut(&BipedState) -> Result<(Vec<f64>, Option<nalgebra::Vector2<f64>>), BipedError>) -> Walk {
+fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: impl FnMut(&BipedState) -> Choice) -> Walk {
     let mut s = start.clone();
     let mut w = Walk { steps: 0, errors: vec![], min_margin: f64::INFINITY };
     for step in 0..steps {
@@ -42,7 +45,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: impl FnMut(&Bip
     w
 }
 
-fn law_policy<'a>(sys: &'a Biped, law: &'a mut dyn ThrustLaw) -> impl FnMut(&BipedState) -> Result<(Vec<f64>, Option<nalgebra::Vector2<f64>>), BipedError> + 'a {
+fn law_policy<'a>(sys: &'a Biped, law: &'a mut dyn ThrustLaw) -> impl FnMut(&BipedState) -> Choice + 'a {
     move |s| {
         let mut thrust = vec![0.0; sys.model.thrusters.len()];
         law.window_thrust(sys, s, &mut thrust)?;

@@ -8,9 +8,10 @@
 //! in the output coordinates of the zero-dynamics manifold, `e(x) = (y, q1' - q1'_nominal(theta), y')`
 //! (zero exactly on the nominal orbit), with `r_j = (1 - j/W) e(x_window)` the paper's linear
 //! interpolation from the window's post-impact state to the nominal single-support start (optionally
-//! with an adapted phase-velocity offset at the window's end, for torque-limited systems). Constraints: input box, state box, and at each interval's start and
-//! end, at each foot in contact, `|lambda_T| <= (1 - backoff) mu lambda_N` and
-//! `lambda_N >= min_normal_force`, with the forces linearised in the inputs. See docs/MODEL.md §12.
+//! with an adapted phase-velocity offset at the window's end, for torque-limited systems).
+//! Constraints: input box, state box, and at each interval's start and end, at each foot in
+//! contact, `|lambda_T| <= (1 - backoff) mu lambda_N` and `lambda_N >= min_normal_force`, with the
+//! forces linearised in the inputs. See docs/MODEL.md §12.
 
 use std::time::Instant;
 
@@ -69,9 +70,9 @@ pub struct NmpcParams {
     /// regularisation alone keeps the solves accurate enough for this small QP: the iteration count,
     /// the decisions and the acceptance results do not change, and the QP takes ~30 % less time.
     pub iterative_refinement: bool,
-    /// Clarabel's Ruiz equilibration passes (default: 2; Clarabel's own default is 10). Two passes
-    /// scale the rows well enough (median 9 interior-point iterations against 10, p95 10 against 13)
-    /// at a fifth of the setup work.
+    /// Clarabel's Ruiz equilibration passes, 0 for none (default: 2; Clarabel's own default is 10).
+    /// Two passes scale this QP better for the interior point than ten (median 9 iterations against
+    /// 10, p95 10 against 13) and cost less setup: the decision takes ~20 % less time.
     pub equilibration_iterations: u32,
     /// Gain of the step-to-step adaptation of the window-end phase-velocity target [1] (default: 0,
     /// off; [`NmpcParams::torque_limited`] uses 0.5). At every new window the target offset `Delta`
