@@ -8,7 +8,10 @@ success rate (episodes that reach ``--gait-steps`` gait steps), mean and 95th pe
 window-end invariance error (docs/MODEL.md §9, rad), minimum friction margin [N], fraction of
 windows with a violation (friction margin < 0 or stance normal force <= 0 anywhere in the window,
 or a window that ended the episode), thrust impulse per completed gait step [N s], and decision
-latency per action [ms] (the batched predict call divided by the number of seeds). Prints a table,
+latency: per action in the batched rollout (``ms/action``: the predict call for all seeds divided
+by their number) and for one call with one observation of a single env (``ms/call``, the median of
+100). A checkpoint is deployed as :class:`thruster_biped.ExportedPolicy` (its network evaluated
+natively; its actions equal SB3's ``predict`` to float32 rounding, checked at load). Prints a table,
 writes ``results.json``, ``results.csv`` and ``benchmark.png`` into ``--out``.
 
 Policy names: ``nmpc`` (thrust channels), ``nmpc-full`` (thrust and hip torques), ``default``,
@@ -31,7 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 import thruster_biped
-from thruster_biped import DefaultLawPolicy, NmpcPolicy, ZeroThrustPolicy
+from thruster_biped import DefaultLawPolicy, ExportedPolicy, NmpcPolicy, ZeroThrustPolicy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from train import vecnormalize_path  # noqa: E402
@@ -50,10 +53,13 @@ class Result:
     violation_fraction: float
     thrust_impulse_per_step: float
     latency_ms: float
+    latency_single_ms: float
 
 
 class LearnedPolicy:
-    """An SB3 checkpoint with its observation normalisation."""
+    """An SB3 checkpoint with its observation normalisation, deployed as an
+    :class:`thruster_biped.ExportedPolicy` (its network evaluated natively, checked against SB3's
+    ``predict`` when loaded); ``sb3_predict`` is SB3's own path, for comparison."""
 
     def __init__(self, path: Path) -> None:
         from stable_baselines3 import PPO, SAC
@@ -65,8 +71,12 @@ class LearnedPolicy:
         stats = vecnormalize_path(path)
         self.normalizer = pickle.loads(stats.read_bytes()) if stats.exists() else None
         self.action_dim = self.model.action_space.shape[0]
+        self.exported = ExportedPolicy.from_sb3(self.model, self.normalizer)
 
     def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        return self.exported.predict(obs, deterministic=deterministic)
+
+    def sb3_predict(self, obs: np.ndarray, deterministic: bool = True):
         if self.normalizer is not None:
             obs = self.normalizer.normalize_obs(obs)
         return self.model.predict(obs, deterministic=deterministic)
@@ -88,6 +98,24 @@ def action_mode_of(name: str) -> str:
     if name.endswith(".zip"):
         return "full" if LearnedPolicy(Path(name)).action_dim == 3 else "thrust"
     return "thrust"
+
+
+def single_call_latency(name: str, seed: int, calls: int = 100,
+                        policy_factory: Callable[[Any], Any] | None = None) -> float:
+    """Median time [s] of one ``predict`` for one observation of a single env (the episode's
+    first ``calls`` decisions; episodes that end are reset)."""
+    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, action_mode=action_mode_of(name))
+    policy = policy_factory(env) if policy_factory else make_policy(name, env)
+    obs, _ = env.reset(seed=seed)
+    times = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        action, _ = policy.predict(obs, deterministic=True)
+        times.append(time.perf_counter() - t0)
+        obs, _, terminated, truncated, _ = env.step(np.asarray(action, np.float32).reshape(env.action_space.shape))
+        if terminated or truncated:
+            obs, _ = env.reset()
+    return float(np.median(times))
 
 
 def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
@@ -139,15 +167,18 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         violation_fraction=violating / max(windows, 1),
         thrust_impulse_per_step=float((impulse / np.maximum(completed, 1)).mean()),
         latency_ms=float(np.median(latency) * 1e3),
+        latency_single_ms=single_call_latency(name, seed_base, policy_factory=policy_factory) * 1e3,
     )
 
 
 def table(results: list[Result]) -> str:
-    head = f"{'policy':28} {'success':>8} {'mean inv':>9} {'p95 inv':>9} {'min margin':>11} {'viol. win':>10} {'impulse/step':>13} {'latency ms':>11}"
+    head = (f"{'policy':28} {'success':>8} {'mean inv':>9} {'p95 inv':>9} {'min margin':>11} {'viol. win':>10} "
+            f"{'impulse/step':>13} {'ms/action':>10} {'ms/call':>9}")
     rows = [head, "-" * len(head)]
     for r in results:
         rows.append(f"{r.policy[-28:]:28} {r.success_rate:8.2f} {r.mean_invariance:9.4f} {r.p95_invariance:9.4f} "
-                    f"{r.min_friction_margin:11.3f} {r.violation_fraction:10.3f} {r.thrust_impulse_per_step:13.4f} {r.latency_ms:11.4f}")
+                    f"{r.min_friction_margin:11.3f} {r.violation_fraction:10.3f} {r.thrust_impulse_per_step:13.4f} "
+                    f"{r.latency_ms:10.4f} {r.latency_single_ms:9.4f}")
     return "\n".join(rows)
 
 
@@ -160,10 +191,13 @@ def plot(results: list[Result], path: Path) -> None:
     names = [Path(r.policy).stem if r.policy.endswith(".zip") else r.policy for r in results]
     fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
     for ax, (key, label) in zip(axes, [("success_rate", "success rate"), ("mean_invariance", "mean invariance error [rad]"),
-                                       ("violation_fraction", "windows with a violation"), ("latency_ms", "decision latency [ms]")]):
+                                       ("violation_fraction", "windows with a violation"), ("latency_ms", "decision latency per action [ms]")]):
         values = [getattr(r, key) for r in results]
         ax.bar(names, values, color="tab:blue")
-        ax.set_ylim(0, 1.15 * max(max(values), 0.05 if key == "violation_fraction" else 1e-9))
+        if key == "latency_ms":
+            ax.set_yscale("log")  # the NMPC and a network differ by orders of magnitude
+        else:
+            ax.set_ylim(0, 1.15 * max(max(values), 0.05 if key == "violation_fraction" else 1e-9))
         ax.set_title(label, fontsize=10)
         ax.tick_params(axis="x", rotation=30, labelsize=8)
     fig.tight_layout()

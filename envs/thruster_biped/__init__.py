@@ -9,7 +9,8 @@ Importing the package registers ``ThrusterBiped-v0``::
     envs = gym.make_vec("ThrusterBiped-v0", num_envs=8)  # native Rust vector env
 
 ``thruster_biped.NmpcPolicy(env)`` is the reference NMPC baseline with Stable-Baselines3's
-``predict`` signature.
+``predict`` signature; ``thruster_biped.ExportedPolicy.from_sb3(model, vecnormalize)`` is a
+trained policy's deployable form (its network evaluated natively, no torch).
 
 Every error raised by the package derives from :class:`ThrusterBipedError`; bad parameters,
 actions and seeds raise :class:`InvalidParameterError`, which is also a ``ValueError``.
@@ -29,7 +30,7 @@ from thruster_biped._core import (
 )
 from thruster_biped._core import __version__ as __version__
 from thruster_biped.env import ACTION_MODES, ThrusterBipedEnv
-from thruster_biped.policies import DefaultLawPolicy, NmpcPolicy, ZeroThrustPolicy
+from thruster_biped.policies import DefaultLawPolicy, ExportedPolicy, NmpcPolicy, ZeroThrustPolicy
 from thruster_biped.vector_env import ThrusterBipedVectorEnv
 
 ENV_ID = "ThrusterBiped-v0"
@@ -38,6 +39,7 @@ __all__ = [
     "ACTION_MODES",
     "DefaultLawPolicy",
     "ENV_ID",
+    "ExportedPolicy",
     "InternalError",
     "InvalidParameterError",
     "NmpcPolicy",

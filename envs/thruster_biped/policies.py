@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -86,3 +87,121 @@ class NmpcPolicy:
         action, info = self.env.nmpc_action()
         self.last_info = info
         return (action[None, :] if obs.ndim == 2 else action), None
+
+
+#: Activations of SB3 networks the exported policy evaluates (torch module class name -> core name).
+_ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu"}
+
+
+def _dense_layers(modules: Any) -> list[tuple[np.ndarray, np.ndarray, str]]:
+    """``(weight, bias, activation)`` of a torch ``Sequential`` of Linear layers and activations."""
+    layers: list[list[Any]] = []
+    for m in modules:
+        kind = type(m).__name__
+        if kind == "Linear":
+            layers.append([m.weight.detach().cpu().double().numpy(), m.bias.detach().cpu().double().numpy(), "identity"])
+        elif kind in _ACTIVATIONS and layers and layers[-1][2] == "identity":
+            layers[-1][2] = _ACTIVATIONS[kind]
+        elif kind not in ("Flatten", "Identity"):
+            raise InvalidParameterError(f"cannot export a network with a {kind} module (Linear, Tanh and ReLU only)")
+    return [(w, b, a) for w, b, a in layers]
+
+
+class ExportedPolicy:
+    """A trained Stable-Baselines3 policy as plain weights, evaluated natively (Rust).
+
+    The deployable form of a learned DS policy: the actor network of a PPO/A2C (Gaussian, mean
+    action clipped to the bounds) or SAC (squashed) ``MlpPolicy``, with the observation
+    normalisation of its ``VecNormalize`` statistics, evaluated by ``thruster_biped._core.MlpPolicy``
+    (about a microsecond per decision, no torch). Its actions equal SB3's deterministic
+    ``predict`` to float32 rounding; :meth:`from_sb3` checks that on a probe batch.
+
+    ``predict(obs, state=None, episode_start=None, deterministic=True)`` has SB3's signature;
+    only deterministic actions are exported. :meth:`save` / :meth:`load` keep it as ``.npz``.
+    """
+
+    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray, str]], output: str, low: np.ndarray, high: np.ndarray,
+                 obs_mean: np.ndarray | None = None, obs_var: np.ndarray | None = None,
+                 obs_epsilon: float = 1e-8, obs_clip: float = 10.0) -> None:
+        from thruster_biped._core import MlpPolicy
+
+        self.layers = [(np.ascontiguousarray(w, np.float64), np.ascontiguousarray(b, np.float64), str(a)) for w, b, a in layers]
+        self.output = output
+        self.low, self.high = np.asarray(low, np.float64), np.asarray(high, np.float64)
+        self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, np.float64)
+        self.obs_var = None if obs_var is None else np.asarray(obs_var, np.float64)
+        self.obs_epsilon, self.obs_clip = float(obs_epsilon), float(obs_clip)
+        self._net = MlpPolicy(
+            self.layers, output, self.low.tolist(), self.high.tolist(),
+            None if self.obs_mean is None else self.obs_mean.tolist(),
+            None if self.obs_var is None else self.obs_var.tolist(),
+            self.obs_epsilon, self.obs_clip,
+        )
+
+    @classmethod
+    def from_sb3(cls, model: Any, vecnormalize: Any = None, check: bool = True) -> "ExportedPolicy":
+        """Exports ``model`` (PPO, A2C or SAC with an ``MlpPolicy``) and, if given, the observation
+        statistics of ``vecnormalize`` (a ``VecNormalize``). With ``check``, the exported actions
+        are compared with ``model.predict`` on 256 probe observations (``RuntimeError`` if they
+        differ by more than 1e-4)."""
+        policy = model.policy
+        space = model.action_space
+        if getattr(policy, "features_extractor", None) is not None and type(policy.features_extractor).__name__ != "FlattenExtractor":
+            raise InvalidParameterError("only policies with SB3's default FlattenExtractor can be exported")
+        if hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):  # PPO, A2C
+            if getattr(policy, "use_sde", False) or policy.squash_output:
+                raise InvalidParameterError("gSDE or squashed Gaussian policies cannot be exported")
+            layers = _dense_layers(policy.mlp_extractor.policy_net) + _dense_layers([policy.action_net])
+            output = "clip"
+        elif hasattr(policy, "actor") and hasattr(policy.actor, "latent_pi"):  # SAC
+            if policy.actor.use_sde:
+                raise InvalidParameterError("gSDE policies cannot be exported")
+            layers = _dense_layers(policy.actor.latent_pi) + _dense_layers([policy.actor.mu])
+            output = "tanh"
+        else:
+            raise InvalidParameterError(f"cannot export a {type(policy).__name__} (PPO, A2C or SAC MlpPolicy)")
+        stats = {}
+        if vecnormalize is not None and getattr(vecnormalize, "norm_obs", False):
+            stats = dict(obs_mean=vecnormalize.obs_rms.mean, obs_var=vecnormalize.obs_rms.var,
+                         obs_epsilon=vecnormalize.epsilon, obs_clip=vecnormalize.clip_obs)
+        exported = cls(layers, output, space.low, space.high, **stats)
+        if check:
+            rng = np.random.default_rng(0)
+            shape = model.observation_space.shape
+            mean = stats.get("obs_mean", np.zeros(shape))
+            std = np.sqrt(stats.get("obs_var", np.ones(shape)))
+            probe = (mean + std * rng.standard_normal((256, *shape))).astype(np.float32)
+            expected, _ = model.predict(vecnormalize.normalize_obs(probe) if stats else probe, deterministic=True)
+            got, _ = exported.predict(probe)
+            worst = float(np.max(np.abs(got - expected)))
+            if worst > 1e-4:
+                raise RuntimeError(f"the exported policy differs from SB3's predict by {worst:.2e}")
+        return exported
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        if not deterministic:
+            raise InvalidParameterError("an exported policy is deterministic (its mean action); pass deterministic=True")
+        obs = observation if type(observation) is np.ndarray and observation.dtype == np.float32 else np.asarray(observation, np.float32)
+        return self._net.act(obs), None
+
+    def save(self, path: str | Path) -> None:
+        """Writes the weights, the output map, the bounds and the normalisation to ``path`` (.npz)."""
+        arrays: dict[str, Any] = {"output": np.array(self.output), "low": self.low, "high": self.high,
+                                  "activations": np.array([a for _, _, a in self.layers]),
+                                  "obs_epsilon": self.obs_epsilon, "obs_clip": self.obs_clip}
+        for k, (w, b, _) in enumerate(self.layers):
+            arrays[f"weight_{k}"], arrays[f"bias_{k}"] = w, b
+        if self.obs_mean is not None:
+            arrays["obs_mean"], arrays["obs_var"] = self.obs_mean, self.obs_var
+        np.savez(path, **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "ExportedPolicy":
+        """Reads a policy written by :meth:`save`."""
+        with np.load(path) as z:
+            activations = [str(a) for a in z["activations"]]
+            layers = [(z[f"weight_{k}"], z[f"bias_{k}"], a) for k, a in enumerate(activations)]
+            return cls(layers, str(z["output"]), z["low"], z["high"],
+                       z["obs_mean"] if "obs_mean" in z else None, z["obs_var"] if "obs_var" in z else None,
+                       float(z["obs_epsilon"]), float(z["obs_clip"]))

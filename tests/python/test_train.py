@@ -45,6 +45,11 @@ def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
     nmpc, zero = results[1], results[2]
     assert nmpc.success_rate == 1.0 and nmpc.violation_fraction == 0.0
     assert zero.success_rate == 0.0 and zero.thrust_impulse_per_step == 0.0
+    # The deployed (exported) policy is the trained one.
+    learned = benchmark.LearnedPolicy(final)
+    probe = np.random.default_rng(0).standard_normal((32, 16)).astype(np.float32)
+    np.testing.assert_allclose(learned.predict(probe)[0], learned.sb3_predict(probe)[0], atol=2e-5)
+    assert all(np.isfinite(r.latency_single_ms) and r.latency_single_ms > 0 for r in results)  # speed: benchmarks.md
     # The paper's figures for the learned policy beside the NMPC.
     figures = load("figures")
     paths = figures.main(["--steps", "2", "--policies", "nmpc", str(final), "--out", str(tmp_path / "figures")])
@@ -93,3 +98,40 @@ def test_animation_writes_a_gif_covering_the_walk(tmp_path: Path) -> None:
     with Image.open(out) as gif:
         assert gif.size == (480, 360)
         assert gif.n_frames > 20  # one per 10 ms over a ~0.25 s gait step
+
+
+@pytest.mark.parametrize("algo", ["PPO", "A2C", "SAC"])
+def test_exported_policy_matches_sb3_predict(algo: str, tmp_path: Path) -> None:
+    """The natively evaluated export of an SB3 policy gives SB3's deterministic actions, with and
+    without VecNormalize statistics, in thrust and full mode, and survives save/load."""
+    import gymnasium as gym
+    import stable_baselines3
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import thruster_biped
+    from thruster_biped import ExportedPolicy, InvalidParameterError
+
+    for mode in ("thrust", "full"):
+        env = gym.make("ThrusterBiped-v0", action_mode=mode)
+        model = getattr(stable_baselines3, algo)("MlpPolicy", env, seed=1, device="cpu")
+        norm = VecNormalize(DummyVecEnv([lambda: gym.make("ThrusterBiped-v0", action_mode=mode)]))
+        rng = np.random.default_rng(3)
+        norm.obs_rms.mean = rng.standard_normal(env.observation_space.shape)
+        norm.obs_rms.var = rng.uniform(0.1, 4.0, env.observation_space.shape)
+        obs = (norm.obs_rms.mean + rng.standard_normal((64, *env.observation_space.shape))).astype(np.float32)
+        for stats in (None, norm):
+            exported = ExportedPolicy.from_sb3(model, stats)
+            expected, _ = model.predict(stats.normalize_obs(obs) if stats else obs, deterministic=True)
+            got, _ = exported.predict(obs)
+            assert got.shape == expected.shape == (64, env.action_space.shape[0]) and got.dtype == np.float32
+            np.testing.assert_allclose(got, expected, atol=2e-5)
+            single, _ = exported.predict(obs[0])
+            np.testing.assert_allclose(single, got[0], atol=1e-7)
+        exported.save(tmp_path / f"{algo}_{mode}.npz")
+        again = ExportedPolicy.load(tmp_path / f"{algo}_{mode}.npz")
+        np.testing.assert_array_equal(again.predict(obs)[0], exported.predict(obs)[0])
+        with pytest.raises(InvalidParameterError):
+            exported.predict(obs[0, :5])
+        with pytest.raises(InvalidParameterError):
+            exported.predict(obs, deterministic=False)
+        assert isinstance(thruster_biped.ExportedPolicy, type)

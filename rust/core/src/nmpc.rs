@@ -122,6 +122,12 @@ impl Default for NmpcParams {
     }
 }
 
+/// Hip-torque limit [N m] under which [`NmpcParams::for_system`] takes the torque-limited
+/// parameters: the settled default walk needs 1.72 N m right after the impact, so below 2 N m the
+/// limit binds in the window (docs/MODEL.md §12, "ERG presets"). The ERG's generous preset (5 N m)
+/// is above, its moderate and conservative presets (0.85, 0.75 N m) below.
+pub const TORQUE_LIMITED_BELOW: f64 = 2.0;
+
 impl NmpcParams {
     /// The parameters for a system whose hip-torque limit binds in the window and in single
     /// support (the ERG's moderate and conservative presets, `governor::TorqueLimitPreset`): the
@@ -130,6 +136,16 @@ impl NmpcParams {
     /// docs/MODEL.md §12, "ERG presets".
     pub fn torque_limited(mode: ActionMode) -> Self {
         Self { mode, weight_phase_velocity: 100.0, speed_adaptation_gain: 0.5, ..Self::default() }
+    }
+
+    /// The parameters the env and the model API use for `sys`: [`NmpcParams::torque_limited`]
+    /// when its hip-torque limit is below [`TORQUE_LIMITED_BELOW`], the defaults otherwise.
+    pub fn for_system(sys: &Biped, mode: ActionMode) -> Self {
+        if sys.model.torque_limit < TORQUE_LIMITED_BELOW {
+            Self::torque_limited(mode)
+        } else {
+            Self { mode, ..Self::default() }
+        }
     }
 
     fn validate(&self) -> Result<(), BipedError> {

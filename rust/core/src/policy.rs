@@ -35,13 +35,33 @@ impl Activation {
         }
     }
 
-    fn apply(self, x: f64) -> f64 {
+    fn apply(self, y: &mut [f32]) {
         match self {
-            Self::Identity => x,
-            Self::Tanh => x.tanh(),
-            Self::Relu => x.max(0.0),
+            Self::Identity => {}
+            Self::Tanh => y.iter_mut().for_each(|v| *v = tanh_f32(*v)),
+            Self::Relu => y.iter_mut().for_each(|v| *v = v.max(0.0)),
         }
     }
+}
+
+/// `tanh` in single precision as a 13/6 rational function of `x` clamped to about +-7.9 (Eigen's
+/// `ptanh_float` coefficients): a few multiply-adds that vectorise, within 4e-7 of `tanh`
+/// (tested), the precision the network was trained in; libm's `tanh` was most of a decision.
+fn tanh_f32(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const ALPHA: [f32; 7] = [4.893_524_6e-3, 6.372_619_3e-4, 1.485_722_4e-5, 5.122_297e-8, -8.604_672e-11, 2.000_188e-13, -2.760_768_5e-16];
+    const BETA: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_4e-6];
+    let x = x.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let mut p = ALPHA[6];
+    for a in ALPHA[..6].iter().rev() {
+        p = p * x2 + a;
+    }
+    let mut q = BETA[3];
+    for b in BETA[..3].iter().rev() {
+        q = q * x2 + b;
+    }
+    x * p / q
 }
 
 /// `y = activation(W x + b)`.
@@ -93,11 +113,51 @@ impl ObservationNormalizer {
     }
 }
 
+/// A dense layer stored for the forward pass: single precision (the precision SB3 trains in; twice
+/// the SIMD width of double) and column-major, so `W x` is a sum of columns, each a contiguous
+/// multiply-add over the outputs that the compiler vectorises without horizontal sums.
+#[derive(Clone, Debug, PartialEq)]
+struct ForwardLayer {
+    outputs: usize,
+    /// `W` column by column, `outputs * inputs` entries.
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+    activation: Activation,
+}
+
+impl ForwardLayer {
+    fn of(layer: &DenseLayer) -> Self {
+        Self {
+            outputs: layer.weight.nrows(),
+            weight: layer.weight.as_slice().iter().map(|&v| v as f32).collect(), // nalgebra is column-major
+            bias: layer.bias.iter().map(|&v| v as f32).collect(),
+            activation: layer.activation,
+        }
+    }
+
+    fn inputs(&self) -> usize {
+        self.weight.len() / self.outputs
+    }
+
+    /// `y = activation(W x + b)`.
+    fn forward(&self, x: &[f32], y: &mut [f32]) {
+        y.copy_from_slice(&self.bias);
+        for (column, &xj) in self.weight.chunks_exact(self.outputs).zip(x) {
+            for (yi, wij) in y.iter_mut().zip(column) {
+                *yi += wij * xj;
+            }
+        }
+        self.activation.apply(y);
+    }
+}
+
 /// A deterministic MLP policy: normalisation, dense layers, output map.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MlpPolicy {
     normalizer: Option<ObservationNormalizer>,
-    layers: Vec<DenseLayer>,
+    layers: Vec<ForwardLayer>,
+    /// Widest layer output (scratch size).
+    width: usize,
     output: OutputMap,
     low: Vec<f64>,
     high: Vec<f64>,
@@ -141,12 +201,13 @@ impl MlpPolicy {
         if low.iter().zip(&high).any(|(l, h)| !(l.is_finite() && h.is_finite() && l < h)) {
             return Err(bad("action bounds must be finite with low < high".into()));
         }
-        Ok(Self { normalizer, layers, output, low, high })
+        let widest = layers.iter().map(|l| l.weight.nrows().max(l.weight.ncols())).max().unwrap_or(0);
+        Ok(Self { normalizer, layers: layers.iter().map(ForwardLayer::of).collect(), width: widest, output, low, high })
     }
 
     /// Entries of the observation.
     pub fn obs_dim(&self) -> usize {
-        self.layers[0].weight.ncols()
+        self.layers[0].inputs()
     }
 
     /// Entries of the action.
@@ -165,22 +226,26 @@ impl MlpPolicy {
         if obs.iter().any(|v| !v.is_finite()) {
             return Err(BipedError::NonFinite { what: "observation" });
         }
-        let mut x = DVector::from_column_slice(obs);
-        if let Some(n) = &self.normalizer {
-            for (i, v) in x.iter_mut().enumerate() {
-                *v = ((*v - n.mean[i]) * n.inverse_std[i]).clamp(-n.clip, n.clip);
-            }
+        // Two scratch rows, each layer reading one and writing the other.
+        let mut buffers = vec![0.0f32; 2 * self.width];
+        let (mut x, mut y) = buffers.split_at_mut(self.width);
+        for (i, (xi, &v)) in x.iter_mut().zip(obs).enumerate() {
+            *xi = match &self.normalizer {
+                Some(n) => ((v - n.mean[i]) * n.inverse_std[i]).clamp(-n.clip, n.clip) as f32,
+                None => v as f32,
+            };
         }
+        let mut len = obs.len();
         for layer in &self.layers {
-            let mut y = &layer.weight * &x + &layer.bias;
-            y.apply(|v| *v = layer.activation.apply(*v));
-            x = y;
+            layer.forward(&x[..len], &mut y[..layer.outputs]);
+            std::mem::swap(&mut x, &mut y);
+            len = layer.outputs;
         }
         for (i, o) in out.iter_mut().enumerate() {
             let (low, high) = (self.low[i], self.high[i]);
             *o = match self.output {
-                OutputMap::Clip => x[i].clamp(low, high),
-                OutputMap::TanhScale => low + 0.5 * (x[i].tanh() + 1.0) * (high - low),
+                OutputMap::Clip => (x[i] as f64).clamp(low, high),
+                OutputMap::TanhScale => low + 0.5 * ((x[i] as f64).tanh() + 1.0) * (high - low),
             };
         }
         Ok(())
@@ -208,14 +273,27 @@ mod tests {
         let expected = 0.3 * h[0] - 0.6 * h[1] + 0.9 * h[2] + 0.05;
         let mut out = [0.0];
         policy.act(&obs, &mut out).unwrap();
-        assert!((out[0] - expected).abs() < 1e-15);
+        assert!((out[0] - expected).abs() < 1e-6, "single precision: {} vs {expected}", out[0]);
         // Squashed output, and clipping of a large mean.
         let squashed = MlpPolicy { output: OutputMap::TanhScale, ..policy.clone() };
         squashed.act(&obs, &mut out).unwrap();
-        assert!((out[0] - expected.tanh()).abs() < 1e-15);
-        let loud = MlpPolicy { layers: vec![layer(&[50.0, 0.0], 1, &[0.0], Activation::Relu)], ..policy.clone() };
+        assert!((out[0] - expected.tanh()).abs() < 1e-6);
+        let loud = MlpPolicy::new(None, vec![layer(&[50.0, 0.0], 1, &[0.0], Activation::Relu)], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
         loud.act(&obs, &mut out).unwrap();
         assert_eq!(out[0], 1.0);
+    }
+
+    #[test]
+    fn single_precision_tanh_matches_tanh() {
+        let mut worst: f64 = 0.0;
+        for k in -200_000..=200_000 {
+            let x = k as f32 * 1e-4;
+            worst = worst.max((tanh_f32(x) as f64 - (x as f64).tanh()).abs());
+        }
+        assert!(worst < 5e-7, "largest error {worst:e}"); // a few ulp of single precision
+        assert_eq!(tanh_f32(0.0), 0.0);
+        assert!((tanh_f32(1e3) - 1.0).abs() < 1e-6 && (tanh_f32(-1e3) + 1.0).abs() < 1e-6);
+        assert!(((tanh_f32(1e-6) as f64) - 1e-6).abs() < 1e-12);
     }
 
     #[test]

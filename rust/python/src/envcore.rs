@@ -524,7 +524,7 @@ impl EnvCore {
             return Err(BipedError::WrongPhase("the env is always inside a DS window between steps".into()));
         }
         if self.nmpc.is_none() {
-            let params = NmpcParams { mode: self.spec.config.action_mode, ..NmpcParams::default() };
+            let params = NmpcParams::for_system(&self.sys, self.spec.config.action_mode);
             self.nmpc = Some(Box::new(Nmpc::new(&self.sys, params)?));
         }
         self.nmpc.as_mut().expect("built above").decide(&self.sys, &self.state)

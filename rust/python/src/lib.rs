@@ -7,6 +7,7 @@
 
 mod envcore;
 mod model_api;
+mod policy_api;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Arc;
@@ -77,7 +78,7 @@ fn error_types(py: Python<'_>) -> PyResult<&ErrorTypes> {
 }
 
 /// Why a guarded call failed.
-enum Failure {
+pub(crate) enum Failure {
     Core(BipedError),
     Panic(String),
 }
@@ -89,7 +90,7 @@ impl From<BipedError> for Failure {
 }
 
 /// THE mapping from core errors to Python exceptions.
-fn to_pyerr(py: Python<'_>, failure: Failure) -> PyErr {
+pub(crate) fn to_pyerr(py: Python<'_>, failure: Failure) -> PyErr {
     let types = match error_types(py) {
         Ok(t) => t,
         Err(e) => return e,
@@ -121,7 +122,7 @@ pub(crate) fn invalid(py: Python<'_>, message: String) -> PyErr {
 }
 
 /// Runs `f`, turning a panic into [`Failure::Panic`].
-fn guarded<T>(f: impl FnOnce() -> Result<T, BipedError>) -> Result<T, Failure> {
+pub(crate) fn guarded<T>(f: impl FnOnce() -> Result<T, BipedError>) -> Result<T, Failure> {
     match catch_unwind(AssertUnwindSafe(f)) {
         Ok(r) => r.map_err(Failure::Core),
         Err(payload) => {
@@ -714,6 +715,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InternalError", t.internal.bind(py))?;
     m.add_class::<Simulator>()?;
     m.add_class::<VecSimulator>()?;
+    m.add_class::<policy_api::PyMlpPolicy>()?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     for f in [

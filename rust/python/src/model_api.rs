@@ -11,7 +11,7 @@ use thruster_biped_core::dynamics::{floating_dynamics, foot_jacobian, foot_posit
 use thruster_biped_core::impact::{relabel, swing_foot_impact, ImpactKind};
 use thruster_biped_core::simulation::{EventKind, PhaseTag, Trajectory};
 use thruster_biped_core::{
-    perturbed_start, seeded_rng, simulate, Biped, BipedError, ConstantThrust, ContactState, GroundForce, Nmpc, NmpcParams,
+    perturbed_start, seeded_rng, simulate, ActionMode, Biped, BipedError, ConstantThrust, ContactState, GroundForce, Nmpc, NmpcParams,
     NmpcThrustLaw, ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
 };
 
@@ -187,7 +187,7 @@ pub fn simulate_walk<'py>(
                 match name.as_str() {
                     "recovery" => Box::new(VelocityRecoveryThrust::default()),
                     "zero" => Box::new(ZeroThrust),
-                    "nmpc" => Box::new(detached(py, || NmpcThrustLaw::new(Nmpc::new(&sys, NmpcParams::default())?))?),
+                    "nmpc" => Box::new(detached(py, || NmpcThrustLaw::new(Nmpc::new(&sys, NmpcParams::for_system(&sys, ActionMode::Thrust))?))?),
                     other => {
                         return Err(invalid(py, format!("thrust_law must be \"recovery\", \"nmpc\", \"zero\" or a number [N], got {other:?}")))
                     }

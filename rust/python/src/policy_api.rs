@@ -1,0 +1,129 @@
+//! `thruster_biped._core.MlpPolicy`: a learned DS policy (weights exported from Stable-Baselines3
+//! by `thruster_biped.policies.ExportedPolicy`) evaluated by the core's [`MlpPolicy`].
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use rayon::prelude::*;
+use nalgebra::{DMatrix, DVector};
+use thruster_biped_core::{Activation, BipedError, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
+
+use crate::{guarded, invalid, to_pyerr};
+
+/// Batches at least this large are evaluated on all cores with the GIL released; smaller ones in
+/// the calling thread, where a single decision costs about a microsecond.
+const PARALLEL_BATCH: usize = 64;
+
+/// A deterministic MLP policy: `act(obs)` for one observation `(obs_dim,)` or a batch
+/// `(n, obs_dim)`, float64 in and out.
+#[pyclass(name = "MlpPolicy", module = "thruster_biped._core", frozen)]
+pub struct PyMlpPolicy {
+    policy: MlpPolicy,
+}
+
+#[pymethods]
+impl PyMlpPolicy {
+    /// `layers`: `(weight (out, in), bias (out,), activation)` with activation `"identity"`,
+    /// `"tanh"` or `"relu"`; `output`: `"clip"` (clip to `[low, high]`) or `"tanh"` (squash and
+    /// rescale to it); `obs_mean`/`obs_var` with `obs_epsilon` and `obs_clip`: the observation
+    /// normalisation (VecNormalize's), or None.
+    #[new]
+    #[pyo3(signature = (layers, output, low, high, obs_mean = None, obs_var = None, obs_epsilon = 1e-8, obs_clip = 10.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        layers: Vec<(PyReadonlyArray2<'_, f64>, PyReadonlyArray1<'_, f64>, String)>,
+        output: &str,
+        low: Vec<f64>,
+        high: Vec<f64>,
+        obs_mean: Option<Vec<f64>>,
+        obs_var: Option<Vec<f64>>,
+        obs_epsilon: f64,
+        obs_clip: f64,
+    ) -> PyResult<Self> {
+        let output = match output {
+            "clip" => OutputMap::Clip,
+            "tanh" => OutputMap::TanhScale,
+            other => return Err(invalid(py, format!("output must be \"clip\" or \"tanh\", got {other:?}"))),
+        };
+        let mut dense = Vec::with_capacity(layers.len());
+        for (weight, bias, activation) in &layers {
+            let w = weight.as_array();
+            let (rows, cols) = (w.shape()[0], w.shape()[1]);
+            dense.push(DenseLayer {
+                weight: DMatrix::from_fn(rows, cols, |i, j| w[(i, j)]),
+                bias: DVector::from_iterator(bias.len(), bias.as_array().iter().copied()),
+                activation: Activation::parse(activation).map_err(|e| to_pyerr(py, e.into()))?,
+            });
+        }
+        let normalizer = match (obs_mean, obs_var) {
+            (Some(mean), Some(var)) => Some(ObservationNormalizer::new(mean, var, obs_epsilon, obs_clip).map_err(|e| to_pyerr(py, e.into()))?),
+            (None, None) => None,
+            _ => return Err(invalid(py, "obs_mean and obs_var go together".into())),
+        };
+        let policy = MlpPolicy::new(normalizer, dense, output, low, high).map_err(|e| to_pyerr(py, e.into()))?;
+        Ok(Self { policy })
+    }
+
+    /// Entries of an observation.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.policy.obs_dim()
+    }
+
+    /// Entries of an action.
+    #[getter]
+    fn act_dim(&self) -> usize {
+        self.policy.act_dim()
+    }
+
+    /// The action for one observation (a 1-D array) or the actions for a batch (2-D, one row each),
+    /// float32 (as SB3's `predict`); observations may be float32 or float64.
+    fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let policy = &self.policy;
+        let (act, dim) = (policy.act_dim(), policy.obs_dim());
+        let (flat, width, batch) = observations(py, obs)?;
+        if width != dim {
+            return Err(to_pyerr(py, BipedError::WrongLength { what: "observation", expected: dim, got: width }.into()));
+        }
+        let rows = flat.len() / dim;
+        let mut out = vec![0.0; rows * act];
+        let run = |out: &mut [f64]| -> Result<(), BipedError> {
+            if rows >= PARALLEL_BATCH {
+                out.par_chunks_mut(act).zip(flat.par_chunks(dim)).try_for_each(|(o, x)| policy.act(x, o))
+            } else {
+                out.chunks_mut(act).zip(flat.chunks(dim)).try_for_each(|(o, x)| policy.act(x, o))
+            }
+        };
+        if rows >= PARALLEL_BATCH {
+            py.detach(|| guarded(|| run(&mut out))).map_err(|e| to_pyerr(py, e))?;
+        } else {
+            guarded(|| run(&mut out)).map_err(|e| to_pyerr(py, e))?;
+        }
+        let out: Vec<f32> = out.into_iter().map(|v| v as f32).collect();
+        if batch {
+            Ok(Array2::from_shape_vec((rows, act), out).expect("shape matches").into_pyarray(py).into_any())
+        } else {
+            Ok(out.into_pyarray(py).into_any())
+        }
+    }
+}
+
+/// The entries of a float32 or float64 array of shape `(obs_dim,)` or `(n, obs_dim)`, row by row,
+/// the length of a row, and whether it was a batch.
+fn observations(py: Python<'_>, obs: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, usize, bool)> {
+    let bad = || invalid(py, format!("observations must be a float32 or float64 array of shape (obs_dim,) or (n, obs_dim), got {obs}"));
+    if let Ok(a) = obs.cast::<PyArray1<f32>>() {
+        return Ok((a.readonly().as_array().iter().map(|&v| v as f64).collect(), a.len(), false));
+    }
+    if let Ok(a) = obs.cast::<PyArray1<f64>>() {
+        return Ok((a.readonly().as_array().to_vec(), a.len(), false));
+    }
+    if let Ok(a) = obs.cast::<PyArray2<f32>>() {
+        return Ok((a.readonly().as_array().iter().map(|&v| v as f64).collect(), a.shape()[1], true));
+    }
+    if let Ok(a) = obs.cast::<PyArray2<f64>>() {
+        return Ok((a.readonly().as_array().iter().copied().collect(), a.shape()[1], true));
+    }
+    Err(bad())
+}
