@@ -25,4 +25,8 @@ fi
 
 # Import the installed package, never the source tree (envs/ has no compiled _core).
 "$PYTHON" -c "import thruster_biped, sys; print('thruster_biped', thruster_biped.__version__, 'from', thruster_biped.__file__)"
-"$PYTHON" -m pytest tests/python -p no:cacheprovider "$@"
+# With xvfb-run on the machine, the tests get a virtual display and exercise render_mode="human";
+# without it they check its headless error instead.
+runner=()
+if command -v xvfb-run >/dev/null; then runner=(xvfb-run -a); fi
+"${runner[@]}" "$PYTHON" -m pytest tests/python -p no:cacheprovider "$@"

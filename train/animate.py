@@ -17,7 +17,7 @@ from PIL import Image
 
 import thruster_biped
 from thruster_biped import model
-from thruster_biped.render import draw_frame
+from thruster_biped.render import sample_frame
 
 LAWS = {"nmpc": "nmpc", "default": "recovery", "zero": "zero"}
 
@@ -30,14 +30,7 @@ def frames(steps: int, law: str, frame_ms: float, seed: int = 0) -> list[np.ndar
         if t + 1e-12 < next_time:
             continue
         next_time = t + frame_ms * 1e-3
-        stance, rear = walk["stance_force"][i], walk["rear_force"][i]
-        info = {
-            # The recorded thrust is the net force magnitude: drawn as the default single thruster's.
-            "thrust": [walk["thrust"][i]],
-            "stance_force": np.nan_to_num(stance),
-            "rear_force": np.nan_to_num(rear),
-        }
-        out.append(draw_frame({"qe": walk["qe"][i]}, spec, info))
+        out.append(sample_frame(walk, i, spec))
     return out
 
 

@@ -1,5 +1,5 @@
 """Redraw the paper's result figures from recorded walks, for the NMPC and any other policies
-side by side (default: the NMPC alone, 10 gait steps).
+side by side (default: the full-mode NMPC alone, 10 gait steps).
 
     python train/figures.py --steps 10 --policies nmpc runs/main/final_model.zip --out runs/figures
 
@@ -201,8 +201,8 @@ def fig_erg(presets: list[tuple[str, float, list[tuple[str, dict]]]], path: Path
 def main(argv: list[str] | None = None) -> list[Path]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--steps", type=int, default=10, help="gait steps to simulate (default: 10)")
-    p.add_argument("--policies", nargs="+", default=["nmpc"],
-                   help="nmpc, nmpc-full, default, zero or SB3 checkpoint paths, drawn side by side (default: nmpc)")
+    p.add_argument("--policies", nargs="+", default=["nmpc-full"],
+                   help="nmpc, nmpc-full, default, zero or SB3 checkpoint paths, drawn side by side (default: nmpc-full, the paper's NMPC of thrust and hip torques)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbed start (default: 0)")
     p.add_argument("--noise", type=float, default=0.05, help="relative noise on the initial joint velocities (default: 0.05)")
     p.add_argument("--out", type=Path, default=Path("runs/figures"), help="output folder (default: runs/figures)")

@@ -14,7 +14,7 @@ from thruster_biped._core import InvalidParameterError
 #: Valid values of the ``action_mode`` keyword.
 ACTION_MODES = ("thrust", "full")
 #: Valid values of the ``render_mode`` keyword.
-RENDER_MODES: tuple[str | None, ...] = (None, "rgb_array")
+RENDER_MODES: tuple[str | None, ...] = (None, "rgb_array", "human")
 
 
 def valid_keywords() -> list[str]:
@@ -222,7 +222,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``push_probability``        | 0.0       | chance of a push on the hip in each single support      |
     | ``push_impulse``            | 0.01      | largest horizontal push impulse [N s] (drawn ``U(-1, 1)`` times it, at a phase in [0.2, 0.8]) |
     | ``action_mode``             | "thrust"  | ``"thrust"`` or ``"full"`` (thrust and hip torques)      |
-    | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces  |
+    | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces; ``"human"``: the same in a window, in real time |
     | ``record_trajectory``       | False     | record every integration step of each episode for ``env.unwrapped.trajectory()`` |
 
     ``gymnasium.make_vec("ThrusterBiped-v0", num_envs=N, **kwargs)`` returns the native Rust vector
@@ -234,7 +234,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     - v0: initial version (thrust or thrust-and-torque actions, DS-interval steps).
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
 
     def __init__(
         self,
@@ -247,7 +247,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         if not isinstance(record_trajectory, (bool, np.bool_)):
             raise InvalidParameterError(f"record_trajectory must be True or False, got {record_trajectory!r}")
         self._sim = _core.Simulator(action_mode=action_mode, **kwargs)
-        self._sim.set_recording(bool(record_trajectory))
+        # Human rendering plays the recorded integration steps back in real time.
+        self._sim.set_recording(bool(record_trajectory) or render_mode == "human")
         self._spec = self._sim.spec()
         self.observation_space, self.action_space = spaces_from_spec(self._spec)
         self.render_mode = render_mode
@@ -258,6 +259,11 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         self.obs_names: list[str] = list(self._spec["obs_names"])
         self._seeded = False
         self._last_info: dict[str, Any] | None = None
+        self._viewer: Any = None
+        if render_mode == "human":
+            from thruster_biped.render import HumanViewer
+
+            self._viewer = HumanViewer("ThrusterBiped-v0", self.metadata["render_fps"])
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -270,23 +276,38 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         self._seeded = True
         obs = self._sim.reset(seed)
         self._last_info = None
+        if self._viewer is not None:
+            self._viewer.reset()
+            self.render()
         return obs, {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         a = as_action(action, self.action_space.shape)
         obs, reward, terminated, truncated, info = self._sim.step(a)
         self._last_info = info
+        if self._viewer is not None:
+            self.render()
         return obs, reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: a ``(360, 480, 3)`` uint8 stick figure of the current state with the last
-        step's thrust as an exhaust plume (orange) and its ground forces (green); ``None`` when
-        ``render_mode`` is None."""
+        step's thrust as an exhaust plume (orange) and its ground forces (green). ``human``: the
+        same frames in a window, called by ``reset`` and ``step``; a step's integration steps
+        (the whole single support after a window) are played back in real time at
+        ``render_fps``; returns ``None``. ``None`` when ``render_mode`` is None."""
+        if self.render_mode == "human" and self._viewer is not None:
+            self._viewer.play(self._sim.trajectory(), self._spec)
+            return None
         if self.render_mode != "rgb_array":
             return None
         from thruster_biped.render import draw_frame
 
         return draw_frame(self._sim.state(), self._spec, self._last_info)
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
 
     def trajectory(self) -> dict[str, Any]:
         """Every integration step of the episode so far (``record_trajectory=True``), as numpy

@@ -1,7 +1,10 @@
-"""``render_mode="rgb_array"``: a stick figure drawn with numpy (no display, no extra dependency)."""
+"""Rendering: ``render_mode="rgb_array"`` draws a stick figure with numpy (no display, no extra
+dependency); ``render_mode="human"`` shows those frames in a Tk window (the standard library's
+tkinter), played back in real time from the recorded integration steps."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -84,3 +87,79 @@ def draw_frame(state: dict[str, Any], spec: dict[str, Any], info: dict[str, Any]
                 p = foot(which)
                 _line(img, px(p), px(p + metres_per_newton * f), _FORCE, 3)
     return img
+
+
+def sample_frame(walk: dict[str, Any], i: int, spec: dict[str, Any]) -> np.ndarray:
+    """The frame of sample ``i`` of a recorded trajectory (``env.trajectory()`` or
+    ``model.simulate_walk``), with that sample's thrust and ground forces."""
+    info = {
+        # The recorded thrust is the net force magnitude: drawn as the default single thruster's.
+        "thrust": [walk["thrust"][i]],
+        "stance_force": np.nan_to_num(walk["stance_force"][i]),
+        "rear_force": np.nan_to_num(walk["rear_force"][i]),
+    }
+    return draw_frame({"qe": walk["qe"][i]}, spec, info)
+
+
+class HumanViewer:
+    """A Tk window that plays recorded samples in real time, one frame per ``1 / fps`` s of
+    simulated time. Closing the window stops the display, not the env."""
+
+    def __init__(self, title: str, fps: float) -> None:
+        import tkinter
+
+        from thruster_biped._core import InvalidParameterError
+
+        try:
+            self._root = tkinter.Tk()
+        except tkinter.TclError as e:
+            raise InvalidParameterError(
+                f"render_mode='human' needs a display ({e}); use render_mode='rgb_array' without one"
+            ) from e
+        self._root.title(title)
+        self._label = tkinter.Label(self._root)
+        self._label.pack()
+        self._tk = tkinter
+        self._period = 1.0 / fps
+        self._image: Any = None
+        self._wall = 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: its samples start at index 0."""
+        self._shown = 0
+        self._next_time = -np.inf
+
+    def play(self, walk: dict[str, Any], spec: dict[str, Any]) -> None:
+        """Shows the samples recorded since the last call, paced to real time."""
+        times = walk["time"]
+        for i in range(self._shown, len(times)):
+            if times[i] + 1e-12 >= self._next_time:
+                self._next_time = times[i] + self._period
+                self.show(sample_frame(walk, i, spec))
+        self._shown = len(times)
+
+    def show(self, frame: np.ndarray) -> None:
+        if self._root is None:
+            return
+        height, width, _ = frame.shape
+        try:
+            ppm = b"P6 %d %d 255 " % (width, height) + frame.tobytes()
+            self._image = self._tk.PhotoImage(master=self._root, data=ppm, format="PPM")
+            self._label.configure(image=self._image)
+            self._root.update()
+        except self._tk.TclError:  # the window was closed
+            self._root = None
+            return
+        wait = self._wall + self._period - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        self._wall = time.perf_counter()
+
+    def close(self) -> None:
+        if self._root is not None:
+            try:
+                self._root.destroy()
+            except self._tk.TclError:
+                pass
+            self._root = None

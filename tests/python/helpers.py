@@ -21,3 +21,14 @@ def run_episodes(env: gym.Env, seed: int, steps: int, action_seed: int = 0) -> t
             obs, _ = env.reset()
             observations.append(obs)
     return observations, rewards
+
+
+def display_available() -> bool:
+    """Whether a window can be opened (``render_mode="human"``); False on a headless machine."""
+    import tkinter
+
+    try:
+        tkinter.Tk().destroy()
+    except tkinter.TclError:
+        return False
+    return True

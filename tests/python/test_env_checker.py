@@ -10,12 +10,16 @@ from gymnasium.utils.env_checker import check_env
 
 import thruster_biped
 
+from helpers import display_available
+
 
 def test_check_env_passes_without_warnings() -> None:
     env = gym.make(thruster_biped.ENV_ID)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(env.unwrapped)
+        # check_env makes the env in every render mode; "human" needs a display (test_render.py
+        # checks the rgb_array frames either way).
+        check_env(env.unwrapped, skip_render_check=not display_available())
     env.close()
 
 

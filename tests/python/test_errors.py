@@ -109,7 +109,7 @@ def test_bad_modes_list_the_valid_values() -> None:
     with pytest.raises(ValueError, match="'thrust'"):
         thruster_biped.ThrusterBipedEnv(action_mode="torque")
     with pytest.raises(ValueError, match="render_mode"):
-        thruster_biped.ThrusterBipedEnv(render_mode="human")
+        thruster_biped.ThrusterBipedEnv(render_mode="depth_array")
 
 
 def test_bad_seeds(env: thruster_biped.ThrusterBipedEnv) -> None:

@@ -1,4 +1,4 @@
-"""render_mode="rgb_array"."""
+"""render_mode="rgb_array" and "human"."""
 
 from __future__ import annotations
 
@@ -6,13 +6,17 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 import thruster_biped
+
+from helpers import display_available
 
 
 def test_rgb_array_frames_show_the_robot_and_change_as_it_moves() -> None:
     env = gym.make(thruster_biped.ENV_ID, render_mode="rgb_array").unwrapped
-    check_env(env)  # includes gymnasium's render checks
+    check_env(env, skip_render_check=not display_available())  # with a display: every render mode
+    env_render_passive_checker(env)
     env.reset(seed=0)
     first = env.render()
     assert first.shape == (360, 480, 3) and first.dtype == np.uint8
@@ -32,3 +36,31 @@ def test_render_is_none_without_a_render_mode_and_the_vector_env_refuses() -> No
     assert env.render() is None
     with pytest.raises(ValueError):
         thruster_biped.ThrusterBipedVectorEnv(num_envs=2, render_mode="rgb_array")
+
+
+def test_human_mode_plays_the_walk_in_real_time_or_says_it_needs_a_display() -> None:
+    """With a display (e.g. under ``xvfb-run``): the window shows one frame per 20 ms of simulated
+    time, paced to real time, and closes with the env. Without one: a clear error at ``make``."""
+    if not display_available():
+        with pytest.raises(thruster_biped.InvalidParameterError, match="needs a display"):
+            gym.make(thruster_biped.ENV_ID, render_mode="human")
+        return
+    import time
+
+    env = gym.make(thruster_biped.ENV_ID, render_mode="human")
+    viewer = env.unwrapped._viewer
+    shown = []
+    show = viewer.show
+    viewer.show = lambda frame: (shown.append(frame.copy()), show(frame))
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(10):  # one window and the single support after it (~0.25 s simulated)
+        assert env.step(np.array([-0.1], np.float32))[0].shape == env.observation_space.shape
+    elapsed = time.perf_counter() - t0
+    simulated = env.unwrapped.state()["time"]
+    assert env.render() is None
+    assert abs(len(shown) - (simulated / 0.02 + 1)) <= 2  # one frame per 1 / render_fps of simulated time
+    assert all(f.shape == (360, 480, 3) for f in shown) and not np.array_equal(shown[0], shown[-1])
+    assert elapsed > 0.8 * simulated  # paced to real time, not as fast as possible
+    env.close()
+    assert env.unwrapped._viewer is None
