@@ -72,9 +72,7 @@ class LearnedPolicy:
         self.normalizer = pickle.loads(stats.read_bytes()) if stats.exists() else None
         self.action_dim = self.model.action_space.shape[0]
         self.exported = ExportedPolicy.from_sb3(self.model, self.normalizer)
-
-    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True):
-        return self.exported.predict(obs, deterministic=deterministic)
+        self.predict = self.exported.predict  # SB3's predict signature, without a wrapper call
 
     def sb3_predict(self, obs: np.ndarray, deterministic: bool = True):
         if self.normalizer is not None:

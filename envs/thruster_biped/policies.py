@@ -137,6 +137,8 @@ class ExportedPolicy:
             None if self.obs_var is None else self.obs_var.tolist(),
             self.obs_epsilon, self.obs_clip,
         )
+        # The Rust method itself serves predict: no Python frame in the microsecond-long call.
+        self.predict = self._net.predict  # type: ignore[method-assign]
 
     @classmethod
     def from_sb3(cls, model: Any, vecnormalize: Any = None, check: bool = True) -> "ExportedPolicy":
@@ -180,10 +182,10 @@ class ExportedPolicy:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
-        if not deterministic:
-            raise InvalidParameterError("an exported policy is deterministic (its mean action); pass deterministic=True")
-        obs = observation if type(observation) is np.ndarray and observation.dtype == np.float32 else np.asarray(observation, np.float32)
-        return self._net.act(obs), None
+        """SB3's ``predict`` for a float32 or float64 array of shape ``(obs_dim,)`` or
+        ``(n, obs_dim)``: ``(float32 actions, None)`` (served by the Rust method, bound in
+        ``__init__``; this definition documents it)."""
+        return self._net.predict(observation, state, episode_start, deterministic)
 
     def save(self, path: str | Path) -> None:
         """Writes the weights, the output map, the bounds and the normalisation to ``path`` (.npz)."""

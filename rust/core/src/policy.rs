@@ -35,6 +35,7 @@ impl Activation {
         }
     }
 
+    #[inline(always)]
     fn apply(self, y: &mut [f32]) {
         match self {
             Self::Identity => {}
@@ -47,6 +48,7 @@ impl Activation {
 /// `tanh` in single precision as a 13/6 rational function of `x` clamped to about +-7.9 (Eigen's
 /// `ptanh_float` coefficients): a few multiply-adds that vectorise, within 4e-7 of `tanh`
 /// (tested), the precision the network was trained in; libm's `tanh` was most of a decision.
+#[inline(always)]
 fn tanh_f32(x: f32) -> f32 {
     const CLAMP: f32 = 7.905_311;
     const ALPHA: [f32; 7] = [4.893_524_6e-3, 6.372_619_3e-4, 1.485_722_4e-5, 5.122_297e-8, -8.604_672e-11, 2.000_188e-13, -2.760_768_5e-16];
@@ -151,6 +153,9 @@ impl ForwardLayer {
     }
 }
 
+/// Layer widths up to which [`MlpPolicy::act`] keeps its scratch rows on the stack.
+const STACK_WIDTH: usize = 256;
+
 /// A deterministic MLP policy: normalisation, dense layers, output map.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MlpPolicy {
@@ -226,8 +231,16 @@ impl MlpPolicy {
         if obs.iter().any(|v| !v.is_finite()) {
             return Err(BipedError::NonFinite { what: "observation" });
         }
-        // Two scratch rows, each layer reading one and writing the other.
-        let mut buffers = vec![0.0f32; 2 * self.width];
+        // Two scratch rows, each layer reading one and writing the other (on the stack for the
+        // usual widths: an allocation is a noticeable part of a microsecond).
+        let mut stack = [0.0f32; 2 * STACK_WIDTH];
+        let mut heap = Vec::new();
+        let buffers: &mut [f32] = if self.width <= STACK_WIDTH {
+            &mut stack[..2 * self.width]
+        } else {
+            heap.resize(2 * self.width, 0.0);
+            &mut heap
+        };
         let (mut x, mut y) = buffers.split_at_mut(self.width);
         for (i, (xi, &v)) in x.iter_mut().zip(obs).enumerate() {
             *xi = match &self.normalizer {

@@ -10,8 +10,8 @@ use thruster_biped_core::{Activation, BipedError, DenseLayer, MlpPolicy, Observa
 
 use crate::{guarded, invalid, to_pyerr};
 
-/// Batches at least this large are evaluated on all cores with the GIL released; smaller ones in
-/// the calling thread, where a single decision costs about a microsecond.
+/// Batches at least this large are evaluated on all cores with the GIL released (rayon's hand-off
+/// costs a few microseconds); smaller ones in the calling thread, at about a microsecond per row.
 const PARALLEL_BATCH: usize = 64;
 
 /// A deterministic MLP policy: `act(obs)` for one observation `(obs_dim,)` or a batch
@@ -77,6 +77,24 @@ impl PyMlpPolicy {
         self.policy.act_dim()
     }
 
+    /// Stable-Baselines3's `predict(observation, state=None, episode_start=None,
+    /// deterministic=True) -> (actions, None)`; only deterministic actions exist.
+    #[pyo3(signature = (observation, state = None, episode_start = None, deterministic = true))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        observation: &Bound<'py, PyAny>,
+        state: Option<&Bound<'py, PyAny>>,
+        episode_start: Option<&Bound<'py, PyAny>>,
+        deterministic: bool,
+    ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
+        let _ = (state, episode_start); // no recurrent state
+        if !deterministic {
+            return Err(invalid(py, "an exported policy is deterministic (its mean action); pass deterministic=True".into()));
+        }
+        Ok((self.act(py, observation)?, None))
+    }
+
     /// The action for one observation (a 1-D array) or the actions for a batch (2-D, one row each),
     /// float32 (as SB3's `predict`); observations may be float32 or float64.
     fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
@@ -113,11 +131,15 @@ impl PyMlpPolicy {
 /// the length of a row, and whether it was a batch.
 fn observations(py: Python<'_>, obs: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, usize, bool)> {
     let bad = || invalid(py, format!("observations must be a float32 or float64 array of shape (obs_dim,) or (n, obs_dim), got {obs}"));
+    // `to_vec` copies under the GIL without numpy's borrow tracking (a noticeable share of a
+    // microsecond-long call); non-contiguous arrays take the element-wise path.
     if let Ok(a) = obs.cast::<PyArray1<f32>>() {
-        return Ok((a.readonly().as_array().iter().map(|&v| v as f64).collect(), a.len(), false));
+        let v = a.to_vec().unwrap_or_else(|_| a.readonly().as_array().to_vec());
+        return Ok((v.into_iter().map(f64::from).collect(), a.len(), false));
     }
     if let Ok(a) = obs.cast::<PyArray1<f64>>() {
-        return Ok((a.readonly().as_array().to_vec(), a.len(), false));
+        let v = a.to_vec().unwrap_or_else(|_| a.readonly().as_array().to_vec());
+        return Ok((v, a.len(), false));
     }
     if let Ok(a) = obs.cast::<PyArray2<f32>>() {
         return Ok((a.readonly().as_array().iter().map(|&v| v as f64).collect(), a.shape()[1], true));
