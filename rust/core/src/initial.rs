@@ -50,7 +50,7 @@ pub fn perturbed_start(sys: &Biped, rng: &mut impl Rng, noise_scale: f64) -> Res
 fn rear_foot_at_rest(sys: &Biped, q: &Vector3<f64>, qd: &Vector3<f64>) -> Result<Vector3<f64>, BipedError> {
     let model = &sys.model;
     let (qe, _) = pinned_to_floating(model, q, &Vector3::zeros(), 0.0);
-    let (s, c) = q[0].sin_cos();
+    let (s, c) = crate::dynamics::sin_cos(q[0]);
     let mut e = SMatrix::<f64, 5, 3>::zeros();
     e[(0, 0)] = 1.0;
     e[(1, 1)] = 1.0;

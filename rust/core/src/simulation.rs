@@ -1004,7 +1004,7 @@ pub struct Push {
 /// The velocity jump of a push on the pinned model: `dq' = D_s^-1 J_hip^T P`.
 fn push_velocity_change(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>, impulse: &Vector2<f64>) -> Result<Vector3<f64>, BipedError> {
     let l = model.leg_length;
-    let (s, c) = q[0].sin_cos();
+    let (s, c) = crate::dynamics::sin_cos(q[0]);
     // d hip / d q on the pinned manifold: only q1 moves the hip.
     let generalized = Vector3::new(l * (c * impulse[0] - s * impulse[1]), 0.0, 0.0);
     let mass = pinned_dynamics(model, q, qd).mass;
