@@ -375,6 +375,42 @@ pub fn evaluate(
     qd: &Vector3<f64>,
     w: &Vector2<f64>,
 ) -> Result<GovernorEval, BipedError> {
+    let (mut eval, rows) = evaluate_law(params, gains, gait, u_max, pinned, q, qd, w)?;
+    let x_a = Vector4::new(q[1], q[2], qd[1], qd[2]);
+    for (m, r) in eval.margins.iter_mut().zip(&rows) {
+        *m = r.value(&x_a);
+    }
+    Ok(eval)
+}
+
+/// [`evaluate`] without the margins `c_i(x_a)` (left NaN): the law alone, which is all the
+/// integrator's intermediate stages need.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_law_only(
+    params: &GovernorParams,
+    gains: &ControlParams,
+    gait: &Gait,
+    u_max: f64,
+    pinned: &PinnedDynamics,
+    q: &Vector3<f64>,
+    qd: &Vector3<f64>,
+    w: &Vector2<f64>,
+) -> Result<GovernorEval, BipedError> {
+    evaluate_law(params, gains, gait, u_max, pinned, q, qd, w).map(|(eval, _)| eval)
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn evaluate_law(
+    params: &GovernorParams,
+    gains: &ControlParams,
+    gait: &Gait,
+    u_max: f64,
+    pinned: &PinnedDynamics,
+    q: &Vector3<f64>,
+    qd: &Vector3<f64>,
+    w: &Vector2<f64>,
+) -> Result<(GovernorEval, [ConstraintRow; N_CONSTRAINTS]), BipedError> {
     let part = CollocatedDynamics::new(pinned)?;
     let theta = gait.phase(q[0]);
     let span = gait.phase_span();
@@ -403,11 +439,7 @@ pub fn evaluate(
     let torque = crate::control::saturate(&desired, u_max);
     let beta1_inv = part.beta1.try_inverse().ok_or(BipedError::Singular { what: "beta_1" })?;
     let qa_dd = beta1_inv * (torque - part.beta2);
-    let mut margins = [0.0; N_CONSTRAINTS];
-    for (m, r) in margins.iter_mut().zip(&rows) {
-        *m = r.value(&x_a);
-    }
-    Ok(GovernorEval {
+    let eval = GovernorEval {
         target: OutputTarget { coupling: Vector2::zeros(), accel: qa_dd },
         torque,
         desired_torque: desired,
@@ -417,8 +449,9 @@ pub fn evaluate(
         gamma,
         lyapunov: v_lyap,
         margin,
-        margins,
-    })
+        margins: [f64::NAN; N_CONSTRAINTS],
+    };
+    Ok((eval, rows))
 }
 
 /// Governor state at the start of a single support: the designed reference `r = h_d'(theta) theta'`

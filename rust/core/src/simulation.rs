@@ -856,17 +856,23 @@ type SsRhs = (Vector8, Vector3<f64>, Vector2<f64>, Vector2<f64>, Option<Governor
 /// the plain HZD law with saturation and `w' = 0` (the `(q, q')` part is then exactly the
 /// ungoverned simulator's).
 fn ss_rhs(sys: &Biped, x: &Vector8) -> Result<SsRhs, BipedError> {
-    ss_rhs_at(sys, x, &Angles::of(&Vector3::new(x[0], x[1], x[2])))
+    ss_rhs_at(sys, x, &Angles::of(&Vector3::new(x[0], x[1], x[2])), false)
 }
 
-/// [`ss_rhs`] with the configuration's angles already evaluated.
-fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles) -> Result<SsRhs, BipedError> {
+/// [`ss_rhs`] with the configuration's angles already evaluated; `margins`: also the governor's
+/// constraint margins at the state (the probes report them; the RK4 stages do not need them).
+fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool) -> Result<SsRhs, BipedError> {
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
     let pinned = pinned_dynamics_at(&sys.model, angles, &qd);
     let (torque, commanded, qdd, eval) = if sys.governor.enabled {
         let w = Vector2::new(x[6], x[7]);
-        let ev = governor::evaluate(&sys.governor, &sys.control, &sys.gait, sys.model.torque_limit, &pinned, &q, &qd, &w)?;
+        let (params, gains, gait, u_max) = (&sys.governor, &sys.control, &sys.gait, sys.model.torque_limit);
+        let ev = if margins {
+            governor::evaluate(params, gains, gait, u_max, &pinned, &q, &qd, &w)?
+        } else {
+            governor::evaluate_law_only(params, gains, gait, u_max, &pinned, &q, &qd, &w)?
+        };
         // `ev.torque` is within the limit already and `ev.target.accel` is the `q_a''` it produces;
         // the unactuated row `D1 q1'' + D2 q_a'' + H1 = 0` completes `q''` (no second solve).
         let torque = ev.torque;
@@ -919,7 +925,7 @@ fn ss_probe(sys: &Biped, x: &Vector8) -> Result<SsProbe, BipedError> {
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
     let angles = Angles::of(&q);
-    let (derivative, qdd, torque, commanded, governor) = ss_rhs_at(sys, x, &angles)?;
+    let (derivative, qdd, torque, commanded, governor) = ss_rhs_at(sys, x, &angles, true)?;
     let (qe, qde) = pinned_to_floating_at(&sys.model, &angles, &q, &qd, 0.0);
     let swing = foot_position_at(&sys.model, &angles, &qe, Foot::Swing);
     Ok(SsProbe {
