@@ -78,7 +78,6 @@ type Trig = Angles;
 /// (Cody-Waite, exact for `|x| < 1e5`) and fdlibm's minimax kernels `__kernel_sin` and
 /// `__kernel_cos`. Larger or non-finite arguments (never a joint angle) go to libm.
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
-    const FRAC_2_PI: f64 = 6.366_197_723_675_813_4e-1;
     const PIO2_HI: f64 = 1.570_796_326_734_125_6; // the first 33 bits of pi/2: n PIO2_HI is exact
     const PIO2_LO: f64 = 6.077_100_506_506_192e-11; // pi/2 - PIO2_HI
     const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding and subtracting it rounds to an integer
@@ -98,10 +97,10 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
         2.087_572_321_298_175e-9,
         -1.135_964_755_778_819_5e-11,
     ];
-    if !(x.abs() < 1e5) {
+    if x.is_nan() || x.abs() >= 1e5 {
         return x.sin_cos();
     }
-    let n = (x * FRAC_2_PI + ROUND) - ROUND;
+    let n = (x * std::f64::consts::FRAC_2_PI + ROUND) - ROUND;
     let r = (x - n * PIO2_HI) - n * PIO2_LO;
     let z = r * r;
     let ps = S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * S[5]))));
