@@ -383,25 +383,11 @@ pub fn evaluate(
     Ok(eval)
 }
 
-/// [`evaluate`] without the margins `c_i(x_a)` (left NaN): the law alone, which is all the
-/// integrator's intermediate stages need.
-#[allow(clippy::too_many_arguments)]
-pub fn evaluate_law_only(
-    params: &GovernorParams,
-    gains: &ControlParams,
-    gait: &Gait,
-    u_max: f64,
-    pinned: &PinnedDynamics,
-    q: &Vector3<f64>,
-    qd: &Vector3<f64>,
-    w: &Vector2<f64>,
-) -> Result<GovernorEval, BipedError> {
-    evaluate_law(params, gains, gait, u_max, pinned, q, qd, w).map(|(eval, _)| eval)
-}
-
+/// [`evaluate`] without the margins `c_i(x_a)` (left NaN), and the constraint rows: the law
+/// alone is all the integrator's intermediate stages need.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn evaluate_law(
+pub(crate) fn evaluate_law(
     params: &GovernorParams,
     gains: &ControlParams,
     gait: &Gait,

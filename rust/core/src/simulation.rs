@@ -871,7 +871,7 @@ fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool) -> Result
         let ev = if margins {
             governor::evaluate(params, gains, gait, u_max, &pinned, &q, &qd, &w)?
         } else {
-            governor::evaluate_law_only(params, gains, gait, u_max, &pinned, &q, &qd, &w)?
+            governor::evaluate_law(params, gains, gait, u_max, &pinned, &q, &qd, &w)?.0
         };
         // `ev.torque` is within the limit already and `ev.target.accel` is the `q_a''` it produces;
         // the unactuated row `D1 q1'' + D2 q_a'' + H1 = 0` completes `q''` (no second solve).

@@ -173,3 +173,28 @@ fn threshold_implies_constraints_along_scenarios() {
         assert!(inside >= 20, "{preset:?}: only {inside} of {total} samples inside the threshold");
     }
 }
+
+/// Why the NMPC cannot restore the nominal orbit under the conservative preset (docs/MODEL.md
+/// §12, "ERG presets"): holding the outputs on the default gait's nominal single-support orbit
+/// (`y = 0` at the orbit's phase velocity) needs a hip torque `|u2|` above 0.75 N m near the end
+/// of the step, while the moderate preset's 0.85 N m covers the whole orbit.
+#[test]
+fn nominal_orbit_torque_lies_between_the_conservative_and_moderate_limits() {
+    use nalgebra::Vector3;
+    use thruster_biped_core::control::{feedback_linearizing_torque, hzd_target};
+    use thruster_biped_core::dynamics::pinned_dynamics;
+
+    let sys = Biped::default();
+    let (mut peak, mut at) = (0.0f64, 0.0);
+    for k in 0..=1000 {
+        let theta = k as f64 / 1000.0;
+        let (q, qd) = sys.gait.state_on_manifold(theta, sys.orbit().stance_velocity(theta));
+        let pinned = pinned_dynamics(&sys.model, &q, &qd);
+        let u = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &hzd_target(&sys.gait, &sys.control, &q, &qd)).unwrap();
+        if u.amax() > peak {
+            (peak, at) = (u.amax(), theta);
+        }
+    }
+    assert!(peak > TorqueLimitPreset::Conservative.torque_limit() && peak < TorqueLimitPreset::Moderate.torque_limit(), "peak {peak} at {at}");
+    assert!(at > 0.9, "the peak is at the end of the step, theta {at}");
+}
