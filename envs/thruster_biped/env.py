@@ -296,7 +296,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         (the whole single support after a window) are played back in real time at
         ``render_fps``; returns ``None``. ``None`` when ``render_mode`` is None."""
         if self.render_mode == "human" and self._viewer is not None:
-            self._viewer.play(self._sim.trajectory(), self._spec)
+            self._viewer.play(self._sim.trajectory(self._viewer.shown), self._spec)
             return None
         if self.render_mode != "rgb_array":
             return None

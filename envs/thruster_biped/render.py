@@ -130,14 +130,19 @@ class HumanViewer:
         self._shown = 0
         self._next_time = -np.inf
 
-    def play(self, walk: dict[str, Any], spec: dict[str, Any]) -> None:
-        """Shows the samples recorded since the last call, paced to real time."""
-        times = walk["time"]
-        for i in range(self._shown, len(times)):
+    @property
+    def shown(self) -> int:
+        """Samples of the episode played so far (the next call starts there)."""
+        return self._shown
+
+    def play(self, new: dict[str, Any], spec: dict[str, Any]) -> None:
+        """Shows the samples ``new`` recorded since the last call, paced to real time."""
+        times = new["time"]
+        for i in range(len(times)):
             if times[i] + 1e-12 >= self._next_time:
                 self._next_time = times[i] + self._period
-                self.show(sample_frame(walk, i, spec))
-        self._shown = len(times)
+                self.show(sample_frame(new, i, spec))
+        self._shown += len(times)
 
     def show(self, frame: np.ndarray) -> None:
         if self._root is None:

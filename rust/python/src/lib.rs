@@ -377,14 +377,17 @@ impl Simulator {
     }
 
     /// The episode recorded so far as numpy arrays, in the layout of `model.simulate_walk`
-    /// (`completed_steps` and `termination_reason` included), or None while recording is off.
-    fn trajectory<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+    /// (`completed_steps` and `termination_reason` included), or None while recording is off;
+    /// `start`: only the samples from that index on (a viewer fetching what is new).
+    #[pyo3(signature = (start = 0))]
+    fn trajectory<'py>(&self, py: Python<'py>, start: usize) -> PyResult<Option<Bound<'py, PyDict>>> {
         let Some(t) = self.core.trajectory() else { return Ok(None) };
         let termination = t.events.iter().rev().find_map(|e| match e.kind {
             EventKind::Termination(r) => Some(r.as_str()),
             _ => None,
         });
-        model_api::trajectory_dict(py, t, self.core.state().gait_steps as usize, termination).map(Some)
+        let from = start.min(t.samples.len());
+        model_api::trajectory_dict(py, &t.samples[from..], &t.events, self.core.state().gait_steps as usize, termination).map(Some)
     }
 
     /// The simulator state: floating coordinates `qe`, velocities `qde`, anchors, phase, time,

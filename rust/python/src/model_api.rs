@@ -9,7 +9,7 @@ use pyo3::types::{PyDict, PyList};
 use thruster_biped_core::contact::{constrained_dynamics, Anchors};
 use thruster_biped_core::dynamics::{floating_dynamics, foot_jacobian, foot_position, pinned_dynamics, Foot, Vector5};
 use thruster_biped_core::impact::{relabel, swing_foot_impact, ImpactKind};
-use thruster_biped_core::simulation::{EventKind, PhaseTag, Trajectory};
+use thruster_biped_core::simulation::{Event, EventKind, PhaseTag, Sample};
 use thruster_biped_core::{
     perturbed_start, seeded_rng, simulate, ActionMode, Biped, BipedError, ConstantThrust, ContactState, GroundForce, Nmpc, NmpcParams,
     NmpcThrustLaw, ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
@@ -207,20 +207,20 @@ pub fn simulate_walk<'py>(
     })?;
     let completed = result.completed_steps();
     let traj = result.trajectory.as_ref().expect("recorded");
-    trajectory_dict(py, traj, completed, result.termination.map(|r| r.as_str()))
+    trajectory_dict(py, &traj.samples, &traj.events, completed, result.termination.map(|r| r.as_str()))
 }
 
-/// The recorded samples of a rollout as numpy arrays (`time`, `in_window`, `gait_step`, `qe`,
+/// Recorded samples of a rollout as numpy arrays (`time`, `in_window`, `gait_step`, `qe`,
 /// `qde`, `torque`, `thrust_force`, `stance_force`, `rear_force` (NaN off contact),
 /// `stance_anchor`, `thrust`), its `events` as `(time, gait_step, name)` and the given
 /// `completed_steps` and `termination_reason`.
 pub(crate) fn trajectory_dict<'py>(
     py: Python<'py>,
-    traj: &Trajectory,
+    s: &[Sample],
+    events: &[Event],
     completed: usize,
     termination: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let s = &traj.samples;
     let n = s.len();
     let d = PyDict::new(py);
     let rows = |f: &dyn Fn(usize) -> Vec<f64>, w: usize| -> Bound<'py, PyArray2<f64>> {
@@ -238,8 +238,8 @@ pub(crate) fn trajectory_dict<'py>(
     d.set_item("rear_force", rows(&|i| nan2(s[i].forces.swing), 2))?;
     d.set_item("stance_anchor", s.iter().map(|x| x.stance_anchor).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("thrust", s.iter().map(|x| x.thrust_force.norm()).collect::<Vec<_>>().into_pyarray(py))?;
-    let events = PyList::empty(py);
-    for e in &traj.events {
+    let listed = PyList::empty(py);
+    for e in events {
         let name = match &e.kind {
             EventKind::SwingTouchdown(_) => "swing_touchdown".to_string(),
             EventKind::RearLiftoff => "rear_liftoff".to_string(),
@@ -248,9 +248,9 @@ pub(crate) fn trajectory_dict<'py>(
             EventKind::Push(_) => "push".to_string(),
             EventKind::Termination(r) => format!("termination:{}", r.as_str()),
         };
-        events.append((e.time, e.gait_step, name))?;
+        listed.append((e.time, e.gait_step, name))?;
     }
-    d.set_item("events", events)?;
+    d.set_item("events", listed)?;
     d.set_item("completed_steps", completed)?;
     d.set_item("termination_reason", termination)?;
     Ok(d)
