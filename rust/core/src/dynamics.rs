@@ -66,6 +66,8 @@ fn pinned_moments(model: &BipedModel) -> (Matrix3<f64>, Vector3<f64>) {
 pub struct Angles {
     s: [f64; 3],
     c: [f64; 3],
+    cos_diff: [[f64; 3]; 3],
+    sin_diff: [[f64; 3]; 3],
 }
 
 /// Shorter name inside this module.
@@ -130,7 +132,20 @@ impl Angles {
         let (s0, c0) = sin_cos(phi[0]);
         let (s1, c1) = sin_cos(phi[1]);
         let (s2, c2) = sin_cos(phi[2]);
-        Self { s: [s0, s1, s2], c: [c0, c1, c2] }
+        let (s, c) = ([s0, s1, s2], [c0, c1, c2]);
+        // The differences once per configuration: every mass-matrix and bias evaluation of it
+        // (floating and pinned) reads all nine.
+        let mut cos_diff = [[1.0; 3]; 3];
+        let mut sin_diff = [[0.0; 3]; 3];
+        for k in 0..3 {
+            for j in 0..k {
+                cos_diff[k][j] = c[k] * c[j] + s[k] * s[j];
+                cos_diff[j][k] = cos_diff[k][j];
+                sin_diff[k][j] = s[k] * c[j] - c[k] * s[j];
+                sin_diff[j][k] = -sin_diff[k][j];
+            }
+        }
+        Self { s, c, cos_diff, sin_diff }
     }
 
     /// `(sin, cos)` of the absolute angle of a foot's leg.
@@ -140,11 +155,11 @@ impl Angles {
     }
     /// `cos(phi_k - phi_j)`.
     fn cos_diff(&self, k: usize, j: usize) -> f64 {
-        self.c[k] * self.c[j] + self.s[k] * self.s[j]
+        self.cos_diff[k][j]
     }
     /// `sin(phi_k - phi_j)`.
     fn sin_diff(&self, k: usize, j: usize) -> f64 {
-        self.s[k] * self.c[j] - self.c[k] * self.s[j]
+        self.sin_diff[k][j]
     }
 }
 
@@ -498,7 +513,7 @@ pub fn thrust_load_at(model: &BipedModel, tr: &Angles, thrust: &[f64]) -> Thrust
     let normal = Vector2::new(c, -s);
     let mut load = ThrustLoad::default();
     for (thruster, &magnitude) in model.thrusters.iter().zip(thrust) {
-        let (ds, dc) = thruster.direction.sin_cos();
+        let (ds, dc) = sin_cos(thruster.direction);
         let force = magnitude * (dc * axis + ds * normal);
         // d r / d phi_torso for r = hip + axial * axis + lateral * normal.
         let lever = thruster.mount_axial * normal - thruster.mount_normal * axis;
