@@ -9,9 +9,9 @@ for ThrusterBiped, both through the public `step` (observation, reward and info 
 - *walking*: the default thrust law's actions, recorded beforehand (untimed) and replayed from
   the same seeded reset, so the robot walks its episodes to truncation like a trained policy's
   (the law's root finding is not timed);
-- *random*: uniform random actions in [-0.3, 0.1] around that thrust level; the robot stalls
-  within a few gait steps (a stalled single support is simulated until the phase stops advancing,
-  so this workload is heavier per step), like an untrained policy's.
+- *random*: uniform random actions in [-0.3, 0.1] around that thrust level, open loop; the robot
+  slows down and stalls within a few gait steps, like an untrained policy's (its single supports
+  last longer, so this workload is heavier per step).
 
 Hopper-v5 takes uniform random actions in its action space. Episodes that end are reset inside
 the timed loop (the vector env autoresets). Needs `gymnasium[mujoco]` for Hopper.
