@@ -86,6 +86,7 @@ impl GaitDesign {
             q3_coefficients: q3,
             nominal_stance_velocity: self.nominal_stance_velocity,
             design: Some(self.clone()),
+            taylor: TaylorCache::default(),
         };
         gait.validate()?;
         Ok(gait)
@@ -101,15 +102,18 @@ pub struct Gait {
     pub q1_start: f64,
     /// `q1` at the end of a step, `theta = 1` [rad].
     pub q1_end: f64,
-    /// Bezier coefficients of `h_d` for `q2` [rad].
-    pub q2_coefficients: Vec<f64>,
-    /// Bezier coefficients of `h_d` for `q3` [rad].
-    pub q3_coefficients: Vec<f64>,
+    /// Bezier coefficients of `h_d` for `q2` [rad] (read-only: the evaluator caches a form of them).
+    q2_coefficients: Vec<f64>,
+    /// Bezier coefficients of `h_d` for `q3` [rad] (read-only, as `q2_coefficients`).
+    q3_coefficients: Vec<f64>,
     /// Stance-leg velocity `q1'` at `theta = 0` on the nominal orbit [rad/s].
     pub nominal_stance_velocity: f64,
     /// The design parameters that produced the gait, if it came from [`GaitDesign`].
     #[serde(default)]
     pub design: Option<GaitDesign>,
+    /// The constraints in Taylor form, built on first use (see [`TaylorForm`]).
+    #[serde(skip)]
+    taylor: TaylorCache,
 }
 
 const DEFAULT_GAIT_JSON: &str = include_str!("../data/default_gait.json");
@@ -152,6 +156,16 @@ impl Gait {
         Ok(())
     }
 
+    /// Bezier coefficients of `h_d` for `q2` [rad].
+    pub fn q2_coefficients(&self) -> &[f64] {
+        &self.q2_coefficients
+    }
+
+    /// Bezier coefficients of `h_d` for `q3` [rad].
+    pub fn q3_coefficients(&self) -> &[f64] {
+        &self.q3_coefficients
+    }
+
     /// `q1_end - q1_start` [rad].
     pub fn phase_span(&self) -> f64 {
         self.q1_end - self.q1_start
@@ -165,17 +179,19 @@ impl Gait {
     /// Evaluates `h_d` and its derivatives at `theta` (the polynomial extends past [0, 1]).
     pub fn constraints(&self, theta: f64) -> ConstraintEval {
         let (a, b) = (&self.q2_coefficients[..], &self.q3_coefficients[..]);
-        // A validated gait has equal lengths in 2..=17: one fixed-size (unrolled) evaluation of both
-        // outputs with one shared basis; anything else takes the general path.
-        macro_rules! fixed {
-            ($($n:literal)*) => {
-                match a.len() {
-                    $($n if b.len() == $n => return bezier_pair::<$n>(a, b, theta),)*
-                    _ => {}
-                }
-            };
+        // A gait with equal lengths in 2..=17 (every validated one) in Taylor form, unrolled for
+        // its length; the coefficients are private, so the cached form cannot go stale.
+        if let Some(taylor) = self.taylor.0.get_or_init(|| TaylorForm::of(a, b)) {
+            macro_rules! fixed {
+                ($($n:literal)*) => {
+                    match taylor.len {
+                        $($n => return taylor.evaluate::<$n>(theta),)*
+                        _ => {}
+                    }
+                };
+            }
+            fixed!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17);
         }
-        fixed!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17);
         let (v2, d2a, d2b) = bezier(a, theta);
         let (v3, d3a, d3b) = bezier(b, theta);
         ConstraintEval { value: [v2, v3], d1: [d2a, d3a], d2: [d2b, d3b] }
@@ -241,36 +257,87 @@ fn bezier(coeffs: &[f64], s: f64) -> (f64, f64, f64) {
     (value, m as f64 * d1, (m * m.saturating_sub(1)) as f64 * d2)
 }
 
-/// [`bezier`] of two polynomials with `N` coefficients each at the same `s`: the Bernstein bases
-/// are shared and, with `N` known at compile time, the loops unroll (this is the controller's
-/// inner loop).
-fn bezier_pair<const N: usize>(a: &[f64], b: &[f64], s: f64) -> ConstraintEval {
-    let m = N - 1;
-    let mut pow_s = [1.0; N];
-    let mut pow_r = [1.0; N];
-    for k in 1..N {
-        pow_s[k] = pow_s[k - 1] * s;
-        pow_r[k] = pow_r[k - 1] * (1.0 - s);
+/// Both virtual constraints as polynomials in `u = theta - 1/2`, their Taylor expansions about the
+/// middle of the step (exact: a polynomial is its own Taylor series), evaluated by Horner's rule
+/// unrolled for the gait's length: about half the work of the Bernstein form for the value and two
+/// derivatives of both outputs, and well conditioned over the step (`|u| <= 1/2`).
+#[derive(Clone, Debug, PartialEq)]
+struct TaylorForm {
+    len: usize,
+    /// `h^(k)(1/2) / k!` of each output, `k < len`.
+    value: [[f64; MAX_BEZIER_DEGREE + 1]; 2],
+    /// The same for `h'` (`len - 1` entries).
+    first: [[f64; MAX_BEZIER_DEGREE + 1]; 2],
+    /// The same for `h''` (`len - 2` entries).
+    second: [[f64; MAX_BEZIER_DEGREE + 1]; 2],
+}
+
+impl TaylorForm {
+    /// `None` unless both outputs have the same number (2 to 17) of coefficients.
+    fn of(a: &[f64], b: &[f64]) -> Option<Self> {
+        let len = a.len();
+        if len != b.len() || !(2..=MAX_BEZIER_DEGREE + 1).contains(&len) {
+            return None;
+        }
+        let m = len - 1;
+        let mut form = Self {
+            len,
+            value: [[0.0; MAX_BEZIER_DEGREE + 1]; 2],
+            first: [[0.0; MAX_BEZIER_DEGREE + 1]; 2],
+            second: [[0.0; MAX_BEZIER_DEGREE + 1]; 2],
+        };
+        for (o, c) in [a, b].into_iter().enumerate() {
+            // h^(k)(1/2) = m!/(m-k)! sum_i (Delta^k c)_i B_{m-k,i}(1/2), B_{n,i}(1/2) = C(n, i) / 2^n.
+            let mut diff = [0.0; MAX_BEZIER_DEGREE + 1];
+            diff[..len].copy_from_slice(c);
+            let (mut falling, mut factorial) = (1.0, 1.0); // m!/(m-k)!, k!
+            for k in 0..=m {
+                let n = m - k;
+                let at_half: f64 = (0..=n).map(|i| diff[i] * BINOMIAL[n][i]).sum::<f64>() / 2f64.powi(n as i32);
+                form.value[o][k] = falling * at_half / factorial;
+                for i in 0..n {
+                    diff[i] = diff[i + 1] - diff[i];
+                }
+                falling *= n as f64;
+                factorial *= (k + 1) as f64;
+            }
+            for k in 0..m {
+                form.first[o][k] = (k + 1) as f64 * form.value[o][k + 1];
+            }
+            for k in 0..m.saturating_sub(1) {
+                form.second[o][k] = (k + 1) as f64 * form.first[o][k + 1];
+            }
+        }
+        Some(form)
     }
-    let basis = |n: usize, k: usize| BINOMIAL[n][k] * pow_s[k] * pow_r[n - k];
-    let (mut value, mut d1, mut d2) = ([0.0; 2], [0.0; 2], [0.0; 2]);
-    for k in 0..N {
-        let w = basis(m, k);
-        value[0] += a[k] * w;
-        value[1] += b[k] * w;
+
+    /// Value and derivatives at `theta`; `N` must be `self.len`.
+    fn evaluate<const N: usize>(&self, theta: f64) -> ConstraintEval {
+        let u = theta - 0.5;
+        let horner = |t: &[f64; MAX_BEZIER_DEGREE + 1], terms: usize| (0..terms).rev().fold(0.0, |acc, k| acc * u + t[k]);
+        ConstraintEval {
+            value: [horner(&self.value[0], N), horner(&self.value[1], N)],
+            d1: [horner(&self.first[0], N - 1), horner(&self.first[1], N - 1)],
+            d2: [horner(&self.second[0], N.saturating_sub(2)), horner(&self.second[1], N.saturating_sub(2))],
+        }
     }
-    for k in 0..m {
-        let w = basis(m - 1, k);
-        d1[0] += (a[k + 1] - a[k]) * w;
-        d1[1] += (b[k + 1] - b[k]) * w;
+}
+
+/// [`Gait`]'s lazily built [`TaylorForm`] (`None` for an invalid gait); not part of a gait's
+/// identity (always equal) nor of its JSON.
+#[derive(Clone, Default)]
+struct TaylorCache(std::sync::OnceLock<Option<TaylorForm>>);
+
+impl PartialEq for TaylorCache {
+    fn eq(&self, _: &Self) -> bool {
+        true
     }
-    for k in 0..m.saturating_sub(1) {
-        let w = basis(m - 2, k);
-        d2[0] += (a[k + 2] - 2.0 * a[k + 1] + a[k]) * w;
-        d2[1] += (b[k + 2] - 2.0 * b[k + 1] + b[k]) * w;
+}
+
+impl std::fmt::Debug for TaylorCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("TaylorCache")
     }
-    let (f1, f2) = (m as f64, (m * m.saturating_sub(1)) as f64);
-    ConstraintEval { value, d1: [f1 * d1[0], f1 * d1[1]], d2: [f2 * d2[0], f2 * d2[1]] }
 }
 
 /// The nominal orbit in single support: the zero dynamics (the robot held exactly on the
@@ -387,18 +454,22 @@ mod tests {
         }
     }
 
-    /// The fixed-size pair evaluator agrees with the general one.
+    /// The Taylor form agrees with the Bernstein form.
     #[test]
-    fn bezier_pair_matches_bezier() {
-        let a = [0.3, -0.2, 0.5, 0.1, -0.4, 0.25, 0.0];
-        let b = [-0.1, 0.4, 0.2, -0.3, 0.6, 0.05, 0.9];
-        for &s in &[-0.1, 0.0, 0.37, 1.0, 1.2] {
-            let h = bezier_pair::<7>(&a, &b, s);
-            for (i, c) in [&a, &b].into_iter().enumerate() {
+    fn taylor_form_matches_bezier() {
+        let gait = Gait::default_gait();
+        for &s in &[-0.1, 0.0, 0.37, 0.5, 1.0, 1.2] {
+            let h = gait.constraints(s);
+            for (i, c) in [&gait.q2_coefficients, &gait.q3_coefficients].into_iter().enumerate() {
                 let (v, d1, d2) = bezier(c, s);
-                assert!((h.value[i] - v).abs() < 1e-14 && (h.d1[i] - d1).abs() < 1e-12 && (h.d2[i] - d2).abs() < 1e-11);
+                assert!((h.value[i] - v).abs() < 1e-14 && (h.d1[i] - d1).abs() < 1e-13 && (h.d2[i] - d2).abs() < 1e-12, "at {s}");
             }
         }
+        assert_eq!(Gait::default_gait(), gait, "the cache does not take part in equality");
+        let short = [0.3, -0.2];
+        let form = TaylorForm::of(&short, &short).unwrap();
+        let h = form.evaluate::<2>(0.8);
+        assert!((h.value[0] - (0.3 - 0.5 * 0.8)).abs() < 1e-15 && (h.d1[0] + 0.5).abs() < 1e-15 && h.d2[0] == 0.0);
     }
 
     /// Endpoint interpolation, and a linear control polygon gives a straight line.

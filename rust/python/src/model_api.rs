@@ -142,8 +142,8 @@ pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> 
     let d = PyDict::new(py);
     d.set_item("q1_start", g.q1_start)?;
     d.set_item("q1_end", g.q1_end)?;
-    d.set_item("q2_coefficients", g.q2_coefficients.clone().into_pyarray(py))?;
-    d.set_item("q3_coefficients", g.q3_coefficients.clone().into_pyarray(py))?;
+    d.set_item("q2_coefficients", g.q2_coefficients().to_vec().into_pyarray(py))?;
+    d.set_item("q3_coefficients", g.q3_coefficients().to_vec().into_pyarray(py))?;
     d.set_item("nominal_stance_velocity", g.nominal_stance_velocity)?;
     d.set_item("nominal_step_period", sys.orbit().step_period)?;
     if let Some(theta) = theta {
