@@ -108,7 +108,6 @@ def test_exported_policy_matches_sb3_predict(algo: str, tmp_path: Path) -> None:
     import stable_baselines3
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    import thruster_biped
     from thruster_biped import ExportedPolicy, InvalidParameterError
 
     for mode in ("thrust", "full"):
@@ -134,4 +133,3 @@ def test_exported_policy_matches_sb3_predict(algo: str, tmp_path: Path) -> None:
             exported.predict(obs[0, :5])
         with pytest.raises(InvalidParameterError):
             exported.predict(obs, deterministic=False)
-        assert isinstance(thruster_biped.ExportedPolicy, type)

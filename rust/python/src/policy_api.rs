@@ -105,19 +105,17 @@ impl PyMlpPolicy {
             return Err(to_pyerr(py, BipedError::WrongLength { what: "observation", expected: dim, got: width }.into()));
         }
         let rows = flat.len() / dim;
-        let mut out = vec![0.0; rows * act];
-        let run = |out: &mut [f64]| -> Result<(), BipedError> {
-            if rows >= PARALLEL_BATCH {
-                out.par_chunks_mut(act).zip(flat.par_chunks(dim)).try_for_each(|(o, x)| policy.act(x, o))
+        let parallel = rows >= PARALLEL_BATCH;
+        let run = || -> Result<Vec<f64>, BipedError> {
+            let mut out = vec![0.0; rows * act];
+            if parallel {
+                out.par_chunks_mut(act).zip(flat.par_chunks(dim)).try_for_each(|(o, x)| policy.act(x, o))?;
             } else {
-                out.chunks_mut(act).zip(flat.chunks(dim)).try_for_each(|(o, x)| policy.act(x, o))
+                out.chunks_mut(act).zip(flat.chunks(dim)).try_for_each(|(o, x)| policy.act(x, o))?;
             }
+            Ok(out)
         };
-        if rows >= PARALLEL_BATCH {
-            py.detach(|| guarded(|| run(&mut out))).map_err(|e| to_pyerr(py, e))?;
-        } else {
-            guarded(|| run(&mut out)).map_err(|e| to_pyerr(py, e))?;
-        }
+        let out = if parallel { py.detach(|| guarded(run)) } else { guarded(run) }.map_err(|e| to_pyerr(py, e))?;
         let out: Vec<f32> = out.into_iter().map(|v| v as f32).collect();
         if batch {
             Ok(Array2::from_shape_vec((rows, act), out).expect("shape matches").into_pyarray(py).into_any())
