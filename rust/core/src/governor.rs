@@ -309,6 +309,40 @@ pub fn threshold(rows: &[ConstraintRow; N_CONSTRAINTS], p_diag: &Vector4, x_w: &
     gamma
 }
 
+/// [`threshold`] of the rows [`constraint_rows`] builds, in closed form (the integrator's stages
+/// evaluate it four times per step, and building twelve rows was a sixth of single support). At the
+/// reference point `x_w = (h_d, w)` the rows of each pair `+-` differ only in sign: the angle and
+/// velocity rows read `q_max - |h_d,j|` and `qd_max - |w_j|` with `|g|^2_{P^-1} = 1 / P_jj`, and the
+/// torque rows read `u_max - |offset_j|` (the torque at `x_a = x_w`) with
+/// `|g|^2_{P^-1} = K_P^2 (b_1^2 / P_11 + b_2^2 / P_22) + K_D^2 (b_1^2 / P_33 + b_2^2 / P_44)`, `b` row `j`
+/// of the map's gain. Equal to [`threshold`] up to rounding (tested).
+pub fn threshold_closed_form(
+    params: &GovernorParams,
+    gains: &ControlParams,
+    u_max: f64,
+    map: &TorqueMap,
+    p_diag: &Vector4,
+    x_w: &Vector4,
+) -> f64 {
+    let mut gamma = f64::INFINITY;
+    for j in 0..2 {
+        let angle = params.q_max - x_w[j].abs();
+        let speed = params.qd_max - x_w[2 + j].abs();
+        let torque = u_max - map.offset[j].abs();
+        // NaN compares false: like `threshold`, a NaN row is passed over.
+        if angle < 0.0 || speed < 0.0 || torque < 0.0 {
+            return 0.0; // the reference point itself violates a row
+        }
+        gamma = gamma.min(angle * angle * p_diag[j]).min(speed * speed * p_diag[2 + j]);
+        let (b1, b2) = (map.gain[(j, 0)] * map.gain[(j, 0)], map.gain[(j, 1)] * map.gain[(j, 1)]);
+        let norm2 = gains.kp * gains.kp * (b1 / p_diag[0] + b2 / p_diag[1]) + gains.kd * gains.kd * (b1 / p_diag[2] + b2 / p_diag[3]);
+        if norm2 > 0.0 {
+            gamma = gamma.min(torque * torque / norm2);
+        }
+    }
+    gamma
+}
+
 /// Smoothed attraction towards the designed reference: `rho = (r - w) / max(|r - w|, eta)`,
 /// `|rho| <= 1`, linear within `eta` of `r`.
 pub fn attraction(reference: &Vector2<f64>, w: &Vector2<f64>, eta: f64) -> Vector2<f64> {
@@ -375,7 +409,8 @@ pub fn evaluate(
     qd: &Vector3<f64>,
     w: &Vector2<f64>,
 ) -> Result<GovernorEval, BipedError> {
-    let (mut eval, rows) = evaluate_law(params, gains, gait, u_max, pinned, q, qd, w)?;
+    let (mut eval, map, h_d) = evaluate_law(params, gains, gait, u_max, pinned, q, qd, w)?;
+    let rows = constraint_rows(params, gains, u_max, &map, &h_d, w);
     let x_a = Vector4::new(q[1], q[2], qd[1], qd[2]);
     for (m, r) in eval.margins.iter_mut().zip(&rows) {
         *m = r.value(&x_a);
@@ -383,8 +418,8 @@ pub fn evaluate(
     Ok(eval)
 }
 
-/// [`evaluate`] without the margins `c_i(x_a)` (left NaN), and the constraint rows: the law
-/// alone is all the integrator's intermediate stages need.
+/// [`evaluate`] without the margins `c_i(x_a)` (left NaN), and the torque map and `h_d` the
+/// constraint rows are built from: the law alone is all the integrator's intermediate stages need.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn evaluate_law(
@@ -396,7 +431,7 @@ pub(crate) fn evaluate_law(
     q: &Vector3<f64>,
     qd: &Vector3<f64>,
     w: &Vector2<f64>,
-) -> Result<(GovernorEval, [ConstraintRow; N_CONSTRAINTS]), BipedError> {
+) -> Result<(GovernorEval, TorqueMap, Vector2<f64>), BipedError> {
     let part = CollocatedDynamics::new(pinned)?;
     let theta = gait.phase(q[0]);
     let span = gait.phase_span();
@@ -410,8 +445,7 @@ pub(crate) fn evaluate_law(
     let x_a = Vector4::new(q[1], q[2], qd[1], qd[2]);
     let x_w = Vector4::new(h_d[0], h_d[1], w[0], w[1]);
     let p = lyapunov_weights(gains);
-    let rows = constraint_rows(params, gains, u_max, &map, &h_d, w);
-    let gamma = threshold(&rows, &p, &x_w);
+    let gamma = threshold_closed_form(params, gains, u_max, &map, &p, &x_w);
     let v_lyap = lyapunov(&p, &x_a, &x_w);
     let y = Vector2::new(x_a[0] - h_d[0], x_a[1] - h_d[1]);
     let e = Vector2::new(x_a[2] - w[0], x_a[3] - w[1]);
@@ -437,7 +471,7 @@ pub(crate) fn evaluate_law(
         margin,
         margins: [f64::NAN; N_CONSTRAINTS],
     };
-    Ok((eval, rows))
+    Ok((eval, map, h_d))
 }
 
 /// Governor state at the start of a single support: the designed reference `r = h_d'(theta) theta'`
@@ -658,6 +692,44 @@ mod tests {
             assert!((rows[8].value(&x) - (u_max - u[0])).abs() < 1e-9);
             assert!((rows[11].value(&x) - (u_max + u[1])).abs() < 1e-9);
         }
+    }
+
+    /// The closed form agrees with the twelve rows over random maps and reference points, each of
+    /// the three kinds of row binding, and returns 0 where the reference point violates a row.
+    #[test]
+    fn closed_form_threshold_matches_the_rows() {
+        let params = GovernorParams::default();
+        let gains = ControlParams::default();
+        let p = lyapunov_weights(&gains);
+        let mut seed = 7u64;
+        let mut uniform = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut binding = [0usize; 3];
+        let mut violated = 0;
+        for _ in 0..20_000 {
+            let gain = Matrix2::new(uniform(), uniform(), uniform(), uniform()) * 0.02;
+            let map = TorqueMap { gain, offset: Vector2::new(uniform(), uniform()) * 1.2 };
+            let h_d = Vector2::new(uniform(), uniform()) * 1.6;
+            let w = Vector2::new(uniform(), uniform()) * 13.0;
+            let u_max = 1.0;
+            let rows = constraint_rows(&params, &gains, u_max, &map, &h_d, &w);
+            let x_w = Vector4::new(h_d[0], h_d[1], w[0], w[1]);
+            let rows_gamma = threshold(&rows, &p, &x_w);
+            let closed = threshold_closed_form(&params, &gains, u_max, &map, &p, &x_w);
+            assert!((closed - rows_gamma).abs() <= 1e-12 * rows_gamma.max(1.0), "{closed} vs {rows_gamma}");
+            if rows_gamma == 0.0 {
+                violated += 1;
+                assert_eq!(closed, 0.0);
+                continue;
+            }
+            let tightest = (0..N_CONSTRAINTS)
+                .min_by(|&a, &b| rows[a].distance(&x_w, &p).total_cmp(&rows[b].distance(&x_w, &p)))
+                .unwrap();
+            binding[tightest / 4] += 1;
+        }
+        assert!(violated > 100 && binding.iter().all(|&n| n > 100), "violated {violated}, binding {binding:?}");
     }
 
     #[test]
