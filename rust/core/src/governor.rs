@@ -211,12 +211,34 @@ impl CollocatedDynamics {
     /// The torque realising the target `q_a'' - coupling q1'' = feedforward + v`, as a map of `v`:
     /// with `q1'' = -(D2 q_a'' + H1) / D1` the target reads `N q_a'' = feedforward + v - coupling H1 / D1`,
     /// `N = I + coupling D2^T / D1`, so `u = beta_1 N^-1 (feedforward + v - coupling H1 / D1) + beta_2`.
+    ///
+    /// `N = I + c v^T` (`v = D2 / D1`) is a rank-one update of the identity, inverted by
+    /// Sherman-Morrison: `N^-1 = I - c v^T / (1 + v . c)`, singular where `1 + v . c = 0`.
     pub fn torque_map(&self, coupling: &Vector2<f64>, feedforward: &Vector2<f64>) -> Result<TorqueMap, BipedError> {
-        let n = Matrix2::identity() + coupling * self.d2.transpose() / self.d1;
-        let n_inv = n.try_inverse().ok_or(BipedError::Singular { what: "decoupling matrix LgLfh" })?;
-        let gain = self.beta1 * n_inv;
+        let v = self.d2 / self.d1;
+        let denominator = self.decoupling_determinant(coupling)?;
+        let beta1_c = self.beta1 * coupling;
+        let gain = self.beta1 - beta1_c * v.transpose() / denominator;
         let offset = gain * (feedforward - coupling * (self.h1 / self.d1)) + self.beta2;
         Ok(TorqueMap { gain, offset })
+    }
+
+    /// The actuated acceleration `q_a''` that meets the target `q_a'' - coupling q1'' = accel`
+    /// (with `q1''` from the unactuated row): `N^-1 (accel - coupling H1 / D1)`, what the torque
+    /// `torque_map(coupling, feedforward).torque(v)` produces for `accel = feedforward + v`.
+    pub fn joint_acceleration(&self, coupling: &Vector2<f64>, accel: &Vector2<f64>) -> Result<Vector2<f64>, BipedError> {
+        let denominator = self.decoupling_determinant(coupling)?;
+        let rhs = accel - coupling * (self.h1 / self.d1);
+        Ok(rhs - coupling * (self.d2.dot(&rhs) / self.d1 / denominator))
+    }
+
+    /// `det N = 1 + D2 . coupling / D1`, checked.
+    fn decoupling_determinant(&self, coupling: &Vector2<f64>) -> Result<f64, BipedError> {
+        let det = 1.0 + self.d2.dot(coupling) / self.d1;
+        if det == 0.0 || !det.is_finite() {
+            return Err(BipedError::Singular { what: "decoupling matrix LgLfh" });
+        }
+        Ok(det)
     }
 }
 
@@ -324,6 +346,10 @@ pub fn threshold_closed_form(
     p_diag: &Vector4,
     x_w: &Vector4,
 ) -> f64 {
+    // |g|^2 of a torque row is b_1^2 w_1 + b_2^2 w_2.
+    let kp2 = gains.kp * gains.kp;
+    let kd2 = gains.kd * gains.kd;
+    let weights = [kp2 / p_diag[0] + kd2 / p_diag[2], kp2 / p_diag[1] + kd2 / p_diag[3]];
     let mut gamma = f64::INFINITY;
     for j in 0..2 {
         let angle = params.q_max - x_w[j].abs();
@@ -334,8 +360,8 @@ pub fn threshold_closed_form(
             return 0.0; // the reference point itself violates a row
         }
         gamma = gamma.min(angle * angle * p_diag[j]).min(speed * speed * p_diag[2 + j]);
-        let (b1, b2) = (map.gain[(j, 0)] * map.gain[(j, 0)], map.gain[(j, 1)] * map.gain[(j, 1)]);
-        let norm2 = gains.kp * gains.kp * (b1 / p_diag[0] + b2 / p_diag[1]) + gains.kd * gains.kd * (b1 / p_diag[2] + b2 / p_diag[3]);
+        let (b1, b2) = (map.gain[(j, 0)], map.gain[(j, 1)]);
+        let norm2 = b1 * b1 * weights[0] + b2 * b2 * weights[1];
         if norm2 > 0.0 {
             gamma = gamma.min(torque * torque / norm2);
         }
@@ -455,10 +481,16 @@ pub(crate) fn evaluate_law(
     // Desired: follow r (w' = r') and close the gap at the margin's rate, i.e. the HZD target
     // q_a'' - c q1'' = h_d'' theta'^2 + v + Delta rho; its torque, kept within the limit, then fixes
     // q_a'' and w' = q_a'' - v.
-    let desired = map.torque(&(pd + margin * rho));
+    let v = pd + margin * rho;
+    let desired = map.torque(&v);
     let torque = crate::control::saturate(&desired, u_max);
-    let beta1_inv = part.beta1.try_inverse().ok_or(BipedError::Singular { what: "beta_1" })?;
-    let qa_dd = beta1_inv * (torque - part.beta2);
+    let qa_dd = if torque == desired {
+        // Within the limit (the common case): the target's acceleration, without inverting beta_1.
+        part.joint_acceleration(&coupling, &(feedforward + v))?
+    } else {
+        let beta1_inv = part.beta1.try_inverse().ok_or(BipedError::Singular { what: "beta_1" })?;
+        beta1_inv * (torque - part.beta2)
+    };
     let eval = GovernorEval {
         target: OutputTarget { coupling: Vector2::zeros(), accel: qa_dd },
         torque,
@@ -612,6 +644,17 @@ mod tests {
         let target = OutputTarget { coupling, accel: ff + v };
         let reference = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &target).unwrap();
         assert!((map.torque(&v) - reference).amax() < 1e-12, "{:?} {:?}", map.torque(&v), reference);
+        // And `joint_acceleration` is the q_a'' that torque produces, meeting the target.
+        let qa_dd = part.joint_acceleration(&coupling, &(ff + v)).unwrap();
+        let qdd = pinned.mass.lu().solve(&(Vector3::new(0.0, reference[0], reference[1]) - pinned.bias)).unwrap();
+        assert!((Vector2::new(qdd[1], qdd[2]) - qa_dd).amax() < 1e-10);
+        assert!((qa_dd - coupling * qdd[0] - (ff + v)).amax() < 1e-10);
+        // The Sherman-Morrison gain is beta_1 N^-1 with N inverted directly.
+        let n = Matrix2::identity() + coupling * part.d2.transpose() / part.d1;
+        assert!((map.gain - part.beta1 * n.try_inverse().unwrap()).amax() < 1e-12);
+        // A coupling that makes N singular is a typed error, not a NaN.
+        let singular = Vector2::new(-part.d1 / part.d2[0], 0.0);
+        assert!(matches!(part.torque_map(&singular, &ff), Err(BipedError::Singular { .. })));
     }
 
     #[test]
