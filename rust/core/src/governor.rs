@@ -232,6 +232,13 @@ impl CollocatedDynamics {
         Ok(rhs - coupling * (self.d2.dot(&rhs) / self.d1 / denominator))
     }
 
+    /// Hip torques that realise `target` exactly (`q_a'' - coupling q1'' = accel`), before
+    /// saturation [N m]: [`feedback_linearizing_torque`](crate::control::feedback_linearizing_torque)
+    /// without factorising the mass matrix.
+    pub fn torque_for(&self, target: &OutputTarget) -> Result<Vector2<f64>, BipedError> {
+        Ok(self.torque(&self.joint_acceleration(&target.coupling, &target.accel)?))
+    }
+
     /// `det N = 1 + D2 . coupling / D1`, checked.
     fn decoupling_determinant(&self, coupling: &Vector2<f64>) -> Result<f64, BipedError> {
         let det = 1.0 + self.d2.dot(coupling) / self.d1;
@@ -338,6 +345,7 @@ pub fn threshold(rows: &[ConstraintRow; N_CONSTRAINTS], p_diag: &Vector4, x_w: &
 /// torque rows read `u_max - |offset_j|` (the torque at `x_a = x_w`) with
 /// `|g|^2_{P^-1} = K_P^2 (b_1^2 / P_11 + b_2^2 / P_22) + K_D^2 (b_1^2 / P_33 + b_2^2 / P_44)`, `b` row `j`
 /// of the map's gain. Equal to [`threshold`] up to rounding (tested).
+#[inline(always)]
 pub fn threshold_closed_form(
     params: &GovernorParams,
     gains: &ControlParams,
@@ -435,17 +443,23 @@ pub fn evaluate(
     qd: &Vector3<f64>,
     w: &Vector2<f64>,
 ) -> Result<GovernorEval, BipedError> {
-    let (mut eval, map, h_d) = evaluate_law(params, gains, gait, u_max, pinned, q, qd, w)?;
-    let rows = constraint_rows(params, gains, u_max, &map, &h_d, w);
-    let x_a = Vector4::new(q[1], q[2], qd[1], qd[2]);
-    for (m, r) in eval.margins.iter_mut().zip(&rows) {
-        *m = r.value(&x_a);
+    let (mut eval, map) = evaluate_law(params, gains, gait, u_max, pinned, q, qd, w)?;
+    // The rows of `constraint_rows` at x_a, in closed form: the torque rows read `u_max -+ u_PD`
+    // with `u_PD` the torque of the PD term alone (without the margin's pull); tested against the rows.
+    let e = Vector2::new(qd[1] - w[0], qd[2] - w[1]);
+    let u_pd = map.torque(&(-gains.kp * eval.y - gains.kd * e));
+    for j in 0..2 {
+        for (s, sign) in [1.0, -1.0].into_iter().enumerate() {
+            eval.margins[2 * j + s] = params.q_max - sign * q[1 + j];
+            eval.margins[4 + 2 * j + s] = params.qd_max - sign * qd[1 + j];
+            eval.margins[8 + 2 * j + s] = u_max - sign * u_pd[j];
+        }
     }
     Ok(eval)
 }
 
-/// [`evaluate`] without the margins `c_i(x_a)` (left NaN), and the torque map and `h_d` the
-/// constraint rows are built from: the law alone is all the integrator's intermediate stages need.
+/// [`evaluate`] without the margins `c_i(x_a)` (left NaN), and the torque map the margins are
+/// computed from: the law alone is all the integrator's intermediate stages need.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn evaluate_law(
@@ -457,7 +471,7 @@ pub(crate) fn evaluate_law(
     q: &Vector3<f64>,
     qd: &Vector3<f64>,
     w: &Vector2<f64>,
-) -> Result<(GovernorEval, TorqueMap, Vector2<f64>), BipedError> {
+) -> Result<(GovernorEval, TorqueMap), BipedError> {
     let part = CollocatedDynamics::new(pinned)?;
     let theta = gait.phase(q[0]);
     let span = gait.phase_span();
@@ -503,7 +517,7 @@ pub(crate) fn evaluate_law(
         margin,
         margins: [f64::NAN; N_CONSTRAINTS],
     };
-    Ok((eval, map, h_d))
+    Ok((eval, map))
 }
 
 /// Governor state at the start of a single support: the designed reference `r = h_d'(theta) theta'`
@@ -644,6 +658,12 @@ mod tests {
         let target = OutputTarget { coupling, accel: ff + v };
         let reference = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &target).unwrap();
         assert!((map.torque(&v) - reference).amax() < 1e-12, "{:?} {:?}", map.torque(&v), reference);
+        assert!((part.torque_for(&target).unwrap() - reference).amax() < 1e-12);
+        // With an external force (the thrust) folded into the bias, as the DS window does.
+        let external = Vector3::new(0.3, -0.2, 0.7);
+        let with_thrust = CollocatedDynamics::new(&PinnedDynamics { mass: pinned.mass, bias: pinned.bias - external }).unwrap();
+        let reference_thrust = feedback_linearizing_torque(&pinned, &external, &target).unwrap();
+        assert!((with_thrust.torque_for(&target).unwrap() - reference_thrust).amax() < 1e-12);
         // And `joint_acceleration` is the q_a'' that torque produces, meeting the target.
         let qa_dd = part.joint_acceleration(&coupling, &(ff + v)).unwrap();
         let qdd = pinned.mass.lu().solve(&(Vector3::new(0.0, reference[0], reference[1]) - pinned.bias)).unwrap();
@@ -773,6 +793,28 @@ mod tests {
             binding[tightest / 4] += 1;
         }
         assert!(violated > 100 && binding.iter().all(|&n| n > 100), "violated {violated}, binding {binding:?}");
+    }
+
+    /// `evaluate` reports the margins in closed form: they are the rows' values at `x_a`, for the
+    /// torque rows too (far from and at the limit).
+    #[test]
+    fn margins_are_the_rows_at_the_state() {
+        let model = BipedModel::default();
+        let gait = Gait::default_gait();
+        let gains = ControlParams::default();
+        let params = GovernorParams::default();
+        let (q, qd) = sample_state();
+        let pinned = pinned_dynamics(&model, &q, &qd);
+        for (w, u_max) in [(Vector2::new(0.5, -1.0), 5.0), (Vector2::new(4.0, -4.0), 0.3), (Vector2::new(-2.0, 1.0), 0.8)] {
+            let ev = evaluate(&params, &gains, &gait, u_max, &pinned, &q, &qd, &w).unwrap();
+            let (_, map) = evaluate_law(&params, &gains, &gait, u_max, &pinned, &q, &qd, &w).unwrap();
+            let h_d = Vector2::new(q[1] - ev.y[0], q[2] - ev.y[1]);
+            let rows = constraint_rows(&params, &gains, u_max, &map, &h_d, &w);
+            let x_a = Vector4::new(q[1], q[2], qd[1], qd[2]);
+            for (i, r) in rows.iter().enumerate() {
+                assert!((ev.margins[i] - r.value(&x_a)).abs() < 1e-9, "row {i}: {} vs {}", ev.margins[i], r.value(&x_a));
+            }
+        }
     }
 
     #[test]

@@ -14,11 +14,11 @@ use crate::control::{hzd_target, output_error, saturate, ControlParams, PinnedRe
 use crate::dynamics::{
     actuation_floating, com_acceleration_at, foot_jacobian_at, foot_position, foot_position_at, foot_velocity,
     pinned_accel_to_floating_at, pinned_dynamics, pinned_dynamics_at, pinned_to_floating, pinned_to_floating_at, restrict_to_pinned_at, thrust_load,
-    thrust_load_at, Angles, Foot, Vector5,
+    thrust_load_at, Angles, Foot, PinnedDynamics, Vector5,
 };
 use crate::error::BipedError;
 use crate::gait::{Gait, NominalOrbit};
-use crate::governor::{self, GovernorEval, GovernorParams, GovernorSample};
+use crate::governor::{self, CollocatedDynamics, GovernorEval, GovernorParams, GovernorSample};
 use crate::impact::{relabel, swing_foot_impact, ImpactKind, ImpactOutcome};
 use crate::integrate::{locate_event, rk4_step_with_slope};
 use crate::model::BipedModel;
@@ -509,7 +509,9 @@ fn window_rhs(
             let pinned = pinned_dynamics_at(model, &angles, &qd);
             let external = restrict_to_pinned_at(model, &angles, &load.generalized);
             let target = hzd_target(&sys.gait, &sys.control, &q, &qd);
-            saturate(&PinnedResponse::new(&pinned, &external)?.torque_for(&target)?, model.torque_limit)
+            // The thrust enters as an external force: fold it into the bias.
+            let loaded = PinnedDynamics { mass: pinned.mass, bias: pinned.bias - external };
+            saturate(&CollocatedDynamics::new(&loaded)?.torque_for(&target)?, model.torque_limit)
         }
     };
     let generalized = actuation_floating() * torque + load.generalized;
