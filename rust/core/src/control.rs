@@ -11,18 +11,48 @@ use crate::dynamics::{actuation_pinned, PinnedDynamics};
 use crate::error::BipedError;
 use crate::gait::{ConstraintEval, Gait};
 
-/// Gains of the output PD loop `v = kp y + kd y'`, the same for both outputs.
+/// Parameters of the single-support joint controller: the gains of the output PD loop
+/// `v = kp y + kd y'` (the same for both outputs) and its hip-torque limit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControlParams {
     /// Proportional gain [1/s^2] (default: 400, natural frequency 20 rad/s).
     pub kp: f64,
     /// Derivative gain [1/s] (default: 40, critical damping).
     pub kd: f64,
+    /// Hip-torque limit of the single-support controller [N m], each of u2, u3: the saturation of
+    /// the plain law and the governor's `u_max` (default: `f64::INFINITY`, i.e. the actuator limit
+    /// `BipedModel::torque_limit` alone applies). The effective single-support limit is
+    /// `min(single_support_torque_limit, BipedModel::torque_limit)`
+    /// ([`crate::Biped::single_support_torque_limit`]); the DS window is held to the actuator limit
+    /// only. Read it as the actuator's continuous rating (the ~0.23 s stance) against its peak
+    /// rating for the 20 ms window: the ERG presets of the paper's Fig. 9 set this field
+    /// (`governor::preset_system`, docs/MODEL.md §12, "ERG presets"). Must be > 0 (not NaN).
+    pub single_support_torque_limit: f64,
 }
 
 impl Default for ControlParams {
     fn default() -> Self {
-        Self { kp: 400.0, kd: 40.0 }
+        Self { kp: 400.0, kd: 40.0, single_support_torque_limit: f64::INFINITY }
+    }
+}
+
+impl ControlParams {
+    /// Checks the gains (finite, > 0) and the single-support torque limit (> 0, not NaN; `inf` means
+    /// no limit beyond the actuator's).
+    pub fn validate(&self) -> Result<(), BipedError> {
+        for (name, v) in [("kp", self.kp), ("kd", self.kd)] {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
+            }
+        }
+        let u = self.single_support_torque_limit;
+        if u.is_nan() || u <= 0.0 {
+            return Err(BipedError::InvalidParameter {
+                name: "single_support_torque_limit",
+                reason: format!("must be > 0 [N m] (inf: the actuator limit torque_limit applies), got {u}"),
+            });
+        }
+        Ok(())
     }
 }
 

@@ -133,11 +133,7 @@ impl Biped {
         model.validate()?;
         gait.validate()?;
         settings.validate()?;
-        for (name, v) in [("kp", control.kp), ("kd", control.kd)] {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
-            }
-        }
+        control.validate()?;
         let orbit = NominalOrbit::new(&model, &gait);
         Ok(Self { model, gait, control, settings, governor: GovernorParams::default(), orbit })
     }
@@ -147,6 +143,15 @@ impl Biped {
         governor.validate()?;
         self.governor = governor;
         Ok(self)
+    }
+
+    /// Effective hip-torque limit of the single-support controller [N m]:
+    /// `min(control.single_support_torque_limit, model.torque_limit)`. The plain law saturates at it
+    /// and the governor takes it as `u_max`; the DS window (built-in controller and decoded
+    /// full-mode torques) is held to `model.torque_limit` only.
+    #[inline]
+    pub fn single_support_torque_limit(&self) -> f64 {
+        self.control.single_support_torque_limit.min(self.model.torque_limit)
     }
 
     /// The nominal orbit (zero dynamics through the gait's nominal start).
@@ -867,7 +872,7 @@ fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool) -> Result
     let pinned = pinned_dynamics_at(&sys.model, angles, &qd);
     let (torque, commanded, qdd, eval) = if sys.governor.enabled {
         let w = Vector2::new(x[6], x[7]);
-        let (params, gains, gait, u_max) = (&sys.governor, &sys.control, &sys.gait, sys.model.torque_limit);
+        let (params, gains, gait, u_max) = (&sys.governor, &sys.control, &sys.gait, sys.single_support_torque_limit());
         let ev = if margins {
             governor::evaluate(params, gains, gait, u_max, &pinned, &q, &qd, &w)?
         } else {
@@ -883,7 +888,7 @@ fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool) -> Result
     } else {
         let response = PinnedResponse::new(&pinned, &Vector3::zeros())?;
         let commanded = response.torque_for(&hzd_target(&sys.gait, &sys.control, &q, &qd))?;
-        let torque = saturate(&commanded, sys.model.torque_limit);
+        let torque = saturate(&commanded, sys.single_support_torque_limit());
         (torque, commanded, response.accel(&torque), None)
     };
     let mut dx = Vector8::zeros();
@@ -1037,6 +1042,7 @@ pub fn single_support_with_push(
     let model = &sys.model;
     let anchor = state.stance_anchor;
     sys.governor.validate()?;
+    sys.control.validate()?;
     // The governor state restarts with each single support (see `governor::initial_reference`).
     let w0 = governor::initial_reference(&sys.governor, &sys.gait, &state.q(), &state.qd());
     let mut x = Vector8::from_column_slice(&[state.qe[0], state.qe[1], state.qe[2], state.qde[0], state.qde[1], state.qde[2], w0[0], w0[1]]);

@@ -1019,6 +1019,29 @@ fn bad_inputs_are_typed_errors() {
         f(&mut m);
         assert!(matches!(new(m), Err(BipedError::InvalidParameter { .. })), "{label} accepted");
     }
+
+    // Controller parameters, the single-support torque limit among them (inf: the actuator's).
+    let with = |c: ControlParams| Biped::new(BipedModel::default(), Gait::default_gait(), c, SimSettings::default());
+    let sys = with(ControlParams::default()).unwrap();
+    assert_eq!(sys.single_support_torque_limit(), sys.model.torque_limit);
+    let sys = with(ControlParams { single_support_torque_limit: 0.75, ..ControlParams::default() }).unwrap();
+    assert_eq!(sys.single_support_torque_limit(), 0.75);
+    let sys = with(ControlParams { single_support_torque_limit: 9.0, ..ControlParams::default() }).unwrap();
+    assert_eq!(sys.single_support_torque_limit(), 5.0, "never above the actuator limit");
+    for (label, c) in [
+        ("kp=0", ControlParams { kp: 0.0, ..ControlParams::default() }),
+        ("kd NaN", ControlParams { kd: f64::NAN, ..ControlParams::default() }),
+        ("ss limit 0", ControlParams { single_support_torque_limit: 0.0, ..ControlParams::default() }),
+        ("ss limit<0", ControlParams { single_support_torque_limit: -1.0, ..ControlParams::default() }),
+        ("ss limit NaN", ControlParams { single_support_torque_limit: f64::NAN, ..ControlParams::default() }),
+    ] {
+        assert!(matches!(with(c), Err(BipedError::InvalidParameter { .. })), "{label} accepted");
+    }
+    // Set on a built system, the single support checks it.
+    let mut sys = Biped::default();
+    sys.control.single_support_torque_limit = f64::NAN;
+    let start = sys.state_on_manifold(0.2, 1.8);
+    assert!(matches!(single_support(&sys, &start, None), Err(BipedError::InvalidParameter { name: "single_support_torque_limit", .. })));
 }
 
 #[test]
