@@ -3,9 +3,12 @@
 //! (`VelocityRecoveryThrust`), with the explicit reference governor on and, for comparison, with
 //! plain saturation.
 //!
-//! `cargo run --release --example erg_scenarios -- [seed] [scale]` (defaults: seed 0, scale 0.5 rad/s).
+//! `cargo run --release --example erg_scenarios -- [seed] [scale] [both|ss]` (defaults: seed 0,
+//! scale 0.5 rad/s, `both`). `both`: the presets limit the window too
+//! (`governor::preset_system_both_phases`, the table of docs/MODEL.md §13); `ss`: single support
+//! only (`governor::preset_system`, the window keeps the 5 N m actuator limit).
 
-use thruster_biped_core::governor::{scenario_start, preset_system, run_scenario, TorqueLimitPreset};
+use thruster_biped_core::governor::{preset_system, preset_system_both_phases, run_scenario, scenario_start, TorqueLimitPreset};
 use thruster_biped_core::simulation::PhaseTag;
 use thruster_biped_core::{simulate, Biped, VelocityRecoveryThrust};
 
@@ -13,14 +16,22 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let seed: u64 = args.get(1).map_or(0, |s| s.parse().expect("seed"));
     let scale: f64 = args.get(2).map_or(0.5, |s| s.parse().expect("scale [rad/s]"));
+    let both = match args.get(3).map(String::as_str) {
+        None | Some("both") => true,
+        Some("ss") => false,
+        Some(other) => panic!("third argument must be `both` or `ss`, got {other:?}"),
+    };
     let steps = 10;
     let base = Biped::default();
-    println!("10 steps from scenario_start(seed {seed}, scale {scale} rad/s), default thrust law");
+    println!(
+        "10 steps from scenario_start(seed {seed}, scale {scale} rad/s), default thrust law, presets limit {}",
+        if both { "both phases" } else { "single support only (window: 5 N m)" }
+    );
     println!("| preset | u_max [N m] | controller | peak SS |u| cmd [N m] | peak SS |u| applied [N m] | peak DS |u| [N m] | peak |y| [rad] | max |w - dh_d/dt| [rad/s] | V <= Gamma | survived | steps |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for preset in TorqueLimitPreset::ALL {
         for governed in [true, false] {
-            let sys = preset_system(&base, preset, governed);
+            let sys = if both { preset_system_both_phases(&base, preset, governed) } else { preset_system(&base, preset, governed) };
             let start = scenario_start(&sys, seed, scale);
             let f = run_scenario(&sys, &start, steps, &mut VelocityRecoveryThrust::default()).expect("simulation");
             let rec = simulate(&sys, &start, steps, &mut VelocityRecoveryThrust::default(), true).expect("simulation");

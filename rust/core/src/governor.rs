@@ -58,20 +58,30 @@ pub const CONSTRAINT_NAMES: [&str; N_CONSTRAINTS] = [
     "u3 >= -u_max",
 ];
 
-/// Named hip-torque limits for the paper's Fig. 9 comparison (generous, moderate, conservative),
-/// scaled to this 0.7 kg robot: the paper's 30/15/10 N m would never bind here. Measured on the
-/// default gait (docs/MODEL-erg.md): the settled walk needs 0.74 N m in single support (at the end
-/// of the step) and 1.72 N m in the DS window right after the impact; from the perturbed starts of
-/// the scenarios, single support commands up to 0.79 N m with a generous limit.
+/// Named single-support hip-torque limits for the paper's Fig. 9 comparison (generous, moderate,
+/// conservative), scaled to this 0.7 kg robot: the paper's 30/15/10 N m would never bind here.
+///
+/// The paper limits "the joint control actions during the SS phase" (the ERG is a single-support
+/// construct; the DS window's NMPC has its own input bound `eta_max`), so [`preset_system`] sets
+/// the preset as the single-support limit `ControlParams::single_support_torque_limit` and leaves
+/// the actuator limit `BipedModel::torque_limit` (5 N m by default, the window's bound) alone: a
+/// continuous rating for the ~0.23 s stance and a peak rating for the 20 ms window.
+/// [`preset_system_both_phases`] limits the window too (the earlier reading, kept for comparison).
+///
+/// Measured on the default gait (docs/MODEL.md §12 and §13): holding the nominal single-support
+/// orbit needs 0.804 N m at the end of the step (so the conservative preset forces the state off
+/// the orbit before every impact, the moderate one does not), the settled walk's window needs
+/// 1.72 N m right after the impact, and from the perturbed starts of the scenarios single support
+/// commands up to 0.79 N m with a generous limit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum TorqueLimitPreset {
     /// 5.0 N m: never binds (the model's default torque limit).
     Generous,
-    /// 0.85 N m: binds in every DS window after the impact, and in single support once the gait
-    /// has been slowed (the plain controller commands up to 0.92 N m in the scenarios).
+    /// 0.85 N m: binds in single support once the gait has been perturbed or slowed (the plain
+    /// controller commands up to 0.92 N m in the scenarios); covers the nominal orbit (0.804 N m).
     Moderate,
-    /// 0.75 N m: binds in every DS window and at the end of single support once the gait has slowed
-    /// (the plain controller commands up to 1.13 N m in the scenarios).
+    /// 0.75 N m: below the nominal orbit's 0.804 N m, so it binds at the end of every single
+    /// support (the plain controller commands up to 1.13 N m in the scenarios).
     Conservative,
 }
 
@@ -79,7 +89,7 @@ impl TorqueLimitPreset {
     /// The three presets, generous first.
     pub const ALL: [Self; 3] = [Self::Generous, Self::Moderate, Self::Conservative];
 
-    /// Hip-torque limit `u_max` of the preset [N m].
+    /// Single-support hip-torque limit `u_max` of the preset [N m].
     pub fn torque_limit(self) -> f64 {
         match self {
             Self::Generous => 5.0,
@@ -98,8 +108,9 @@ impl TorqueLimitPreset {
     }
 }
 
-/// Parameters of the explicit reference governor. The torque limit `u_max` is the actuator limit
-/// `BipedModel::torque_limit` (one number for the ERG and the saturation behind it).
+/// Parameters of the explicit reference governor. The torque limit `u_max` is not one of them: it
+/// is the effective single-support limit `Biped::single_support_torque_limit`, one number for the
+/// ERG and the saturation behind it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GovernorParams {
     /// Whether the single-support controller is governed (default: true). Off: the plain HZD law
@@ -479,7 +490,7 @@ pub fn scenario_start(sys: &Biped, seed: u64, scale: f64) -> BipedState {
 /// Figures of one scenario run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScenarioFigures {
-    /// Hip-torque limit `u_max` of the run [N m].
+    /// Single-support hip-torque limit `u_max` of the run [N m] (`Biped::single_support_torque_limit`).
     pub torque_limit: f64,
     /// Largest commanded (pre-saturation) single-support torque `max |u|` [N m].
     pub peak_commanded_torque: f64,
@@ -510,7 +521,7 @@ impl ScenarioFigures {
 pub fn run_scenario(sys: &Biped, start: &BipedState, steps: u32, law: &mut dyn ThrustLaw) -> Result<ScenarioFigures, BipedError> {
     let result = simulate(sys, start, steps, law, false)?;
     let mut figures = ScenarioFigures {
-        torque_limit: sys.model.torque_limit,
+        torque_limit: sys.single_support_torque_limit(),
         peak_commanded_torque: 0.0,
         peak_torque: 0.0,
         peak_output_error: 0.0,
@@ -538,11 +549,24 @@ pub fn run_scenario(sys: &Biped, start: &BipedState, steps: u32, law: &mut dyn T
     Ok(figures)
 }
 
-/// The system `base` with the torque limit of `preset` and the governor on or off.
+/// The system `base` with the preset as its single-support torque limit
+/// (`ControlParams::single_support_torque_limit`) and the governor on or off; the actuator limit
+/// `BipedModel::torque_limit`, which holds the DS window, is `base`'s (the paper's reading of
+/// Fig. 9: the presets limit the SS phase).
 pub fn preset_system(base: &Biped, preset: TorqueLimitPreset, governed: bool) -> Biped {
     let mut sys = base.clone();
-    sys.model.torque_limit = preset.torque_limit();
+    sys.control.single_support_torque_limit = preset.torque_limit();
     sys.governor.enabled = governed;
+    sys
+}
+
+/// [`preset_system`] with the preset as the actuator limit too (`BipedModel::torque_limit`), so
+/// that it holds the DS window as well: the built-in window controller saturates at it and
+/// full-mode torques decode to `± u_max`. The earlier reading of the presets, kept because its
+/// measurements are findings of their own (docs/MODEL.md §12, "Both phases limited").
+pub fn preset_system_both_phases(base: &Biped, preset: TorqueLimitPreset, governed: bool) -> Biped {
+    let mut sys = preset_system(base, preset, governed);
+    sys.model.torque_limit = preset.torque_limit();
     sys
 }
 

@@ -1,7 +1,9 @@
 //! Explicit reference governor (issue 3): torque limits, agreement with the plain controller far
 //! from the limits, the comparison with plain saturation, and the threshold `V <= Gamma`.
 
-use thruster_biped_core::governor::{self, scenario_start, preset_system, run_scenario, GovernorParams, TorqueLimitPreset};
+use thruster_biped_core::governor::{
+    self, preset_system, preset_system_both_phases, run_scenario, scenario_start, GovernorParams, TorqueLimitPreset,
+};
 use thruster_biped_core::simulation::PhaseTag;
 use thruster_biped_core::{simulate, single_support, Biped, VelocityRecoveryThrust};
 
@@ -21,11 +23,14 @@ fn governor_is_on_by_default_and_switchable() {
 /// many seeded perturbed starts. Tolerance 1e-9 N m: the governor bounds the reference
 /// acceleration so that the commanded torque is inside the limit at every evaluation; the frozen
 /// torque rows of the Lyapunov threshold alone would not guarantee it (see docs/MODEL-erg.md).
+/// Both readings of the presets: single support only (`preset_system`) and both phases.
 #[test]
 fn commanded_torque_within_the_limit() {
     let base = Biped::default();
-    for preset in TorqueLimitPreset::ALL {
-        let sys = preset_system(&base, preset, true);
+    for (preset, sys) in TorqueLimitPreset::ALL.into_iter().flat_map(|p| {
+        [(p, preset_system(&base, p, true)), (p, preset_system_both_phases(&base, p, true))]
+    }) {
+        assert_eq!(sys.single_support_torque_limit(), preset.torque_limit());
         let mut ran = 0;
         for seed in 0..12 {
             let start = scenario_start(&sys, seed, SCALE);
@@ -77,18 +82,20 @@ fn far_from_the_limits_matches_the_plain_controller() {
     }
 }
 
-/// Conservative limit: plain saturation commands far more than u_max (the limit is violated by
+/// Conservative limit in both phases (`preset_system_both_phases`, the case of the scenario table
+/// in docs/MODEL.md §13): plain saturation commands far more than u_max (the limit is violated by
 /// the controller and clipped by the actuator); the ERG keeps the command inside, the governed
 /// reference leaves dh_d/dt to do so, and the deviation from the zero-dynamics manifold stays that
 /// of plain saturation within 2 % (the DS window, which the ERG does not govern, saturates first
-/// and sets most of it; docs/MODEL-erg.md).
+/// and sets most of it). Both phases, because with the single-support-only preset and the default
+/// thrust law the limit hardly binds (the settled walk commands 0.744 N m < 0.75).
 #[test]
 fn conservative_limit_erg_against_plain_saturation() {
     let base = Biped::default();
     let preset = TorqueLimitPreset::Conservative;
     let u_max = preset.torque_limit();
-    let erg = preset_system(&base, preset, true);
-    let plain = preset_system(&base, preset, false);
+    let erg = preset_system_both_phases(&base, preset, true);
+    let plain = preset_system_both_phases(&base, preset, false);
     for seed in [0, 1, 2] {
         let start = scenario_start(&erg, seed, SCALE);
         let fe = run_scenario(&erg, &start, 10, &mut VelocityRecoveryThrust::default()).unwrap();
@@ -154,11 +161,14 @@ fn lyapunov_below_threshold_once_feasible() {
 }
 
 /// Along the perturbed scenarios, wherever V <= Gamma holds, every constraint row holds at the
-/// state (the implication the ERG rests on); the threshold is a conservative bound.
+/// state (the implication the ERG rests on); the threshold is a conservative bound. Presets in
+/// both phases (the §13 scenario table's case): with the single-support-only presets the default
+/// law leaves an output error at each window's end that keeps `V` above the small `Gamma` of the
+/// torque rows (moderate: no sample inside), and the implication would not be exercised.
 #[test]
 fn threshold_implies_constraints_along_scenarios() {
     for preset in TorqueLimitPreset::ALL {
-        let sys = preset_system(&Biped::default(), preset, true);
+        let sys = preset_system_both_phases(&Biped::default(), preset, true);
         let start = scenario_start(&sys, 5, SCALE);
         let r = simulate(&sys, &start, 3, &mut VelocityRecoveryThrust::default(), true).unwrap();
         let (mut inside, mut total) = (0, 0);
