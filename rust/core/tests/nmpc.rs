@@ -2,14 +2,15 @@
 //! never fails on a solver problem.
 
 use thruster_biped_core::action::decode_action;
-use thruster_biped_core::governor::{preset_system, scenario_start, TorqueLimitPreset};
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
+use thruster_biped_core::governor::{preset_system, preset_system_both_phases, scenario_start, TorqueLimitPreset};
+use thruster_biped_core::simulation::{ds_interval, single_support, DsAction, PhaseTag};
 use thruster_biped_core::{
     invariance_error, perturbed_start, seeded_rng, ActionMode, Biped, BipedError, BipedState, Nmpc, NmpcParams, Phase,
-    ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
+    ThrustLaw, Trajectory, VelocityRecoveryThrust, ZeroThrust,
 };
 
-/// Outcome of a walk: completed steps, window-end invariance errors, smallest window margins.
+/// Outcome of a walk: completed steps, window-end invariance errors, smallest window margins,
+/// pre-impact invariance errors and the peak single-support torques.
 struct Walk {
     steps: u32,
     terminated: bool,
@@ -17,6 +18,12 @@ struct Walk {
     min_friction_margin: f64,
     min_normal: f64,
     fallbacks: usize,
+    /// Invariance error of each completed single support's pre-impact state.
+    pre_impact: Vec<f64>,
+    /// Largest commanded (= applied, under the governor) single-support hip torque [N m].
+    peak_ss_torque: f64,
+    /// Smallest single-support stance friction margin [N].
+    min_ss_margin: f64,
 }
 
 enum Policy<'a> {
@@ -25,7 +32,17 @@ enum Policy<'a> {
 }
 
 fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: Policy) -> Walk {
-    let mut w = Walk { steps: 0, terminated: false, errors: vec![], min_friction_margin: f64::INFINITY, min_normal: f64::INFINITY, fallbacks: 0 };
+    let mut w = Walk {
+        steps: 0,
+        terminated: false,
+        errors: vec![],
+        min_friction_margin: f64::INFINITY,
+        min_normal: f64::INFINITY,
+        fallbacks: 0,
+        pre_impact: vec![],
+        peak_ss_torque: 0.0,
+        min_ss_margin: f64::INFINITY,
+    };
     let mut s = start.clone();
     for _ in 0..steps {
         while let Phase::Window { .. } = s.phase {
@@ -53,11 +70,20 @@ fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: Policy) -> Walk
             s = out.state;
         }
         w.errors.push(invariance_error(sys, &s).total);
-        let ss = single_support(sys, &s, None).unwrap();
+        let mut traj = Trajectory::default();
+        let ss = single_support(sys, &s, Some(&mut traj)).unwrap();
+        w.peak_ss_torque = w.peak_ss_torque.max(ss.peak_commanded_torque).max(ss.peak_torque);
+        w.min_ss_margin = w.min_ss_margin.min(ss.min_friction_margin);
         if ss.termination.is_some() {
             w.terminated = true;
             return w;
         }
+        // The last single-support sample is the pre-impact state (recorded at the located event).
+        let last = traj.samples.iter().rev().find(|x| x.phase == PhaseTag::SingleSupport).unwrap();
+        let mut pre = s.clone();
+        pre.qe = last.qe;
+        pre.qde = last.qde;
+        w.pre_impact.push(invariance_error(sys, &pre).total);
         s = ss.state;
         w.steps += 1;
     }
@@ -119,15 +145,17 @@ fn thrust_mode_matches_the_default_law_and_beats_zero_thrust() {
     }
 }
 
-/// The paper's Fig. 9 claim under the ERG's conservative preset (0.75 N m in the window and in the
-/// governed single support): with the torque-limited parameters (phase velocity weighted like the
+/// The ERG's conservative preset applied to BOTH phases (`preset_system_both_phases`: 0.75 N m in
+/// the window too, the earlier reading of Fig. 9; docs/MODEL.md §12, "Both phases limited"): with
+/// the torque-limited parameters (phase velocity weighted like the
 /// outputs, window-end speed target adapted step to step) the full-mode NMPC walks 10 steps from
 /// the scenario starts inside the cone, with a bounded window-end invariance error well below the
 /// default law's. Measured (seeds 0, 1, 2): mean 0.341 / 0.290 / 0.295, last step 0.178 / 0.267 /
 /// 0.247; default law mean 0.535 / 0.452 / 0.467. With the default parameters it stalls in step 3-5.
 #[test]
 fn conservative_preset_full_mode_walks_with_bounded_error() {
-    let sys = preset_system(&Biped::default(), TorqueLimitPreset::Conservative, true);
+    let sys = preset_system_both_phases(&Biped::default(), TorqueLimitPreset::Conservative, true);
+    assert_eq!(sys.model.torque_limit, 0.75, "the window is limited too");
     let steps = 10;
     for seed in 0..3 {
         let start = scenario_start(&sys, seed, 0.5);
@@ -139,6 +167,67 @@ fn conservative_preset_full_mode_walks_with_bounded_error() {
         let (en, ed, last) = (mean(&n.errors), mean(&d.errors), *n.errors.last().unwrap());
         assert!(en < 0.40 && last < 0.32, "seed {seed}: mean {en}, last {last}");
         assert!(en < 0.75 * ed, "seed {seed}: nmpc {en} vs default {ed}");
+    }
+}
+
+/// The paper's Fig. 9 claim, with the presets limiting single support as the paper says ("a
+/// generous limit on the joint control actions during the SS phase ... a conservative
+/// limitation"; `preset_system`, the window keeps the 5 N m actuator limit): under the
+/// conservative preset the governed single support cannot follow the orbit (it needs 0.804 N m at
+/// the end of the step), and the full-mode NMPC steers each post-impact state back so that every
+/// window ends as close to the orbit as under the generous preset. Also at 0.60 N m, where single
+/// support leaves the orbit much further. Measured (scenario starts 0-2 and the nominal start,
+/// 20 steps; docs/MODEL.md §12, "ERG presets"):
+///
+/// | SS limit | pre-impact error, mean | window-end error, steps 2-20 | ratio to generous | SS peak torque |
+/// |---|---|---|---|---|
+/// | 5.00 (generous) | 0.0030 | 0.0227 | 1 | 0.80 N m |
+/// | 0.75 (conservative) | 0.0083 | 0.0229 | 1.01 | 0.75 N m |
+/// | 0.60 | 0.111 | 0.0361 | 1.59 | 0.60 N m |
+///
+/// So at 0.75 N m the window removes 96 % of the extra deviation single support hands it
+/// (window-end excess over generous 0.0002 against the pre-impact excess 0.0053), at 0.60 N m 83 %
+/// (0.013 against 0.108), and at 0.60 the window-end error is a third of the pre-impact error.
+#[test]
+fn fig9_single_support_limit_nmpc_restores_the_orbit_each_window() {
+    let steps = 20;
+    let base = Biped::default();
+    let generous = preset_system(&base, TorqueLimitPreset::Generous, true);
+    let conservative = preset_system(&base, TorqueLimitPreset::Conservative, true);
+    assert_eq!(conservative.model.torque_limit, base.model.torque_limit, "the window keeps the actuator limit");
+    assert_eq!(conservative.single_support_torque_limit(), 0.75);
+    let mut tight = base.clone();
+    tight.control.single_support_torque_limit = 0.60;
+    let starts: Vec<BipedState> =
+        (0..3).map(|seed| scenario_start(&base, seed, 0.5)).chain(std::iter::once(base.nominal_start())).collect();
+    let full = |sys: &Biped, start: &BipedState| {
+        let mut nmpc = Nmpc::new(sys, NmpcParams::for_system(sys, ActionMode::Full)).unwrap();
+        walk(sys, start, steps, Policy::Nmpc(&mut nmpc))
+    };
+    for (k, start) in starts.iter().enumerate() {
+        let g = full(&generous, start);
+        assert!(!g.terminated && g.steps == steps, "start {k}: generous walked {}", g.steps);
+        for (sys, u_max, window_factor, removed, pre_over_end) in [(&conservative, 0.75, 1.05, 0.75, 0.0), (&tight, 0.60, 1.8, 0.70, 2.0)] {
+            let n = full(sys, start);
+            let label = format!("start {k}, SS limit {u_max}");
+            assert!(!n.terminated && n.steps == steps, "{label}: walked {}", n.steps);
+            assert!(n.min_friction_margin >= 0.0 && n.min_normal > 0.0, "{label}: margin {} normal {}", n.min_friction_margin, n.min_normal);
+            assert!(n.min_ss_margin >= 0.0, "{label}: single-support margin {}", n.min_ss_margin);
+            // The limit holds in single support, and binds there (else nothing is tested).
+            assert!(n.peak_ss_torque <= u_max + 1e-9, "{label}: SS torque {}", n.peak_ss_torque);
+            assert!(n.peak_ss_torque >= u_max - 1e-9, "{label}: the SS limit never bound ({})", n.peak_ss_torque);
+            // Single support leaves the orbit further than under the generous preset ...
+            let (pre_n, pre_g) = (mean(&n.pre_impact), mean(&g.pre_impact));
+            assert!(pre_n > 2.0 * pre_g, "{label}: pre-impact error {pre_n} vs generous {pre_g}");
+            // ... and every window from the second on (the first follows the start's perturbation,
+            // not a single support) ends within a factor of the generous preset's window-end error.
+            for (i, (en, eg)) in n.errors.iter().zip(&g.errors).enumerate().skip(1) {
+                assert!(*en <= window_factor * eg, "{label}, step {}: window-end error {en} vs generous {eg}", i + 1);
+            }
+            let (end_n, end_g) = (mean(&n.errors[1..]), mean(&g.errors[1..]));
+            assert!(end_n - end_g < (1.0 - removed) * (pre_n - pre_g), "{label}: window-end excess {} vs pre-impact excess {}", end_n - end_g, pre_n - pre_g);
+            assert!(pre_n > pre_over_end * end_n, "{label}: pre-impact {pre_n} vs window-end {end_n}");
+        }
     }
 }
 
