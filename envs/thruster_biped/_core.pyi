@@ -89,5 +89,10 @@ def ground_forces(
 def impact_map(qe: npt.NDArray[np.float64], qde: npt.NDArray[np.float64]) -> dict[str, Any]: ...
 def gait(theta: npt.NDArray[np.float64] | None = None) -> dict[str, Any]: ...
 def simulate_walk(
-    steps: int, thrust_law: str | float | None = None, seed: int = 0, noise: float = 0.0, torque_limit: float | None = None
+    steps: int,
+    thrust_law: str | float | None = None,
+    seed: int = 0,
+    noise: float = 0.0,
+    torque_limit: float | None = None,
+    single_support_torque_limit: float | None = None,
 ) -> dict[str, Any]: ...

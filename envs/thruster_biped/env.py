@@ -214,7 +214,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``step_bonus``              | 1.0       | reward per completed gait step                          |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
     | ``max_thrust``              | 60.0      | thrust limit [N] (``+1`` of the action)                  |
-    | ``torque_limit``            | 5.0       | hip-torque saturation [N m] (``+1`` in ``"full"`` mode)  |
+    | ``torque_limit``            | 5.0       | actuator hip-torque limit, both phases [N m] (``+1`` in ``"full"`` mode) |
+    | ``single_support_torque_limit`` | inf | hip-torque limit of the single-support controller and its ERG only [N m] (the paper's Fig. 9 presets 5.0 / 0.85 / 0.75); ``inf`` or ``None``: ``torque_limit`` alone |
     | ``randomize_masses``        | 0.0       | domain randomisation per reset: each point mass x ``1 + r U(-1, 1)``, ``r`` in [0, 0.5) |
     | ``randomize_lengths``       | 0.0       | leg and torso lengths x ``1 + r U(-1, 1)``              |
     | ``randomize_friction``      | 0.0       | ``mu`` x ``1 + r U(-1, 1)``                              |

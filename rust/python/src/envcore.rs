@@ -12,7 +12,7 @@
 
 use std::sync::Arc;
 
-use thruster_biped_core::control::output_error;
+use thruster_biped_core::control::{output_error, ControlParams};
 use thruster_biped_core::dynamics::{foot_position, Foot};
 use rand::RngExt;
 use thruster_biped_core::action::normalise_thrust;
@@ -64,8 +64,13 @@ pub struct EnvConfig {
     pub friction: f64,
     /// Largest thrust of the (default) thruster [N] (the model's `max_thrust`).
     pub max_thrust: f64,
-    /// Saturation of the hip torques [N m] (the model's `torque_limit`).
+    /// Saturation of the hip torques in both phases, the actuator limit [N m] (the model's
+    /// `torque_limit`; `+1` of a torque action in `"full"` mode).
     pub torque_limit: f64,
+    /// Hip-torque limit of the single-support controller and its ERG [N m] (the control's
+    /// `single_support_torque_limit`; `inf`: the actuator limit `torque_limit` alone). The paper's
+    /// Fig. 9 presets (5.0, 0.85, 0.75) set this one; the DS window keeps `torque_limit`.
+    pub single_support_torque_limit: f64,
     /// Domain randomisation at each reset: every point mass scaled by `1 + r U(-1, 1)`, each drawn
     /// independently (0: off).
     pub randomize_masses: f64,
@@ -96,6 +101,7 @@ impl Default for EnvConfig {
             friction: 0.3,
             max_thrust: 60.0,
             torque_limit: 5.0,
+            single_support_torque_limit: f64::INFINITY,
             randomize_masses: 0.0,
             randomize_lengths: 0.0,
             randomize_friction: 0.0,
@@ -125,7 +131,8 @@ impl EnvConfig {
         model.hip_mass = leg.hip_mass * masses[1];
         model.leg_mass = leg.leg_mass * 0.5 * (masses[2] + masses[3]);
         let governor = base.governor.clone();
-        Biped::new(model, base.gait.clone(), base.control, base.settings.clone())?.with_governor(governor)
+        let control = ControlParams { single_support_torque_limit: self.single_support_torque_limit, ..base.control };
+        Biped::new(model, base.gait.clone(), control, base.settings.clone())?.with_governor(governor)
     }
 
     /// Whether any domain randomisation is on.
@@ -176,6 +183,13 @@ impl EnvConfig {
             return Err(BipedError::InvalidParameter {
                 name: "reset_noise_scale",
                 reason: format!("must be < 1 (relative noise), got {}", self.reset_noise_scale),
+            });
+        }
+        let u = self.single_support_torque_limit;
+        if u.is_nan() || u <= 0.0 {
+            return Err(BipedError::InvalidParameter {
+                name: "single_support_torque_limit",
+                reason: format!("must be > 0 [N m] (inf or None: the actuator limit torque_limit applies), got {u}"),
             });
         }
         let t = self.friction_margin_threshold;

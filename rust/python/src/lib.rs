@@ -144,7 +144,7 @@ pub(crate) fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, Bi
 // ---------------------------------------------------------------------------------------------
 // Configuration
 
-const CONFIG_KEYS: [&str; 17] = [
+const CONFIG_KEYS: [&str; 18] = [
     "max_gait_steps",
     "reset_noise_scale",
     "action_mode",
@@ -156,6 +156,7 @@ const CONFIG_KEYS: [&str; 17] = [
     "friction",
     "max_thrust",
     "torque_limit",
+    "single_support_torque_limit",
     "randomize_masses",
     "randomize_lengths",
     "randomize_friction",
@@ -177,6 +178,7 @@ fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDic
     d.set_item("friction", c.friction)?;
     d.set_item("max_thrust", c.max_thrust)?;
     d.set_item("torque_limit", c.torque_limit)?;
+    d.set_item("single_support_torque_limit", c.single_support_torque_limit)?;
     d.set_item("randomize_masses", c.randomize_masses)?;
     d.set_item("randomize_lengths", c.randomize_lengths)?;
     d.set_item("randomize_friction", c.randomize_friction)?;
@@ -221,6 +223,9 @@ fn parse_config(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<
             "friction" => c.friction = real(&value)?,
             "max_thrust" => c.max_thrust = real(&value)?,
             "torque_limit" => c.torque_limit = real(&value)?,
+            "single_support_torque_limit" => {
+                c.single_support_torque_limit = if value.is_none() { f64::INFINITY } else { real(&value)? }
+            }
             "randomize_masses" => c.randomize_masses = real(&value)?,
             "randomize_lengths" => c.randomize_lengths = real(&value)?,
             "randomize_friction" => c.randomize_friction = real(&value)?,

@@ -162,11 +162,13 @@ pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> 
 
 /// Runs the hybrid simulator for `steps` gait steps from the nominal start (perturbed by `noise`
 /// with `seed`) under a DS thrust law: `"recovery"` (default), `"nmpc"` (the reference NMPC,
-/// thrust channels), `"zero"` or a constant thrust [N]. `torque_limit` [N m] replaces the hip-torque
-/// limit (the ERG presets: 5.0, 0.85, 0.75). Returns every integration step as numpy arrays plus the
-/// events and the termination reason.
+/// thrust channels), `"zero"` or a constant thrust [N]. `torque_limit` [N m] replaces the actuator's
+/// hip-torque limit, which holds both phases (default 5.0); `single_support_torque_limit` [N m]
+/// limits the single-support controller and its ERG only (default: none beyond the actuator's),
+/// the way the paper's Fig. 9 presets do (5.0, 0.85, 0.75). Returns every integration step as
+/// numpy arrays plus the events and the termination reason.
 #[pyfunction]
-#[pyo3(signature = (steps, thrust_law = None, seed = 0, noise = 0.0, torque_limit = None))]
+#[pyo3(signature = (steps, thrust_law = None, seed = 0, noise = 0.0, torque_limit = None, single_support_torque_limit = None))]
 pub fn simulate_walk<'py>(
     py: Python<'py>,
     steps: u32,
@@ -174,11 +176,16 @@ pub fn simulate_walk<'py>(
     seed: u64,
     noise: f64,
     torque_limit: Option<f64>,
+    single_support_torque_limit: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mut sys = Biped::default();
     if let Some(u) = torque_limit {
         sys.model.torque_limit = u;
         detached(py, || sys.model.validate())?;
+    }
+    if let Some(u) = single_support_torque_limit {
+        sys.control.single_support_torque_limit = u;
+        detached(py, || sys.control.validate())?;
     }
     let mut law: Box<dyn ThrustLaw + Send> = match thrust_law {
         None => Box::new(VelocityRecoveryThrust::default()),
