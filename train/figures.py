@@ -11,7 +11,10 @@ side by side (default: the full-mode NMPC alone, 10 gait steps).
 - ``fig7_thrust.png``: the thrust inside the DS windows, the same way.
 - ``fig9_erg_phase_portraits.png``: for the ERG presets generous / moderate / conservative
   (5.0 / 0.85 / 0.75 N m), the hip torques of every policy and, per policy, the ``q1`` phase
-  portrait with single support (blue), DS window (red) and impacts (green).
+  portrait with single support (blue), DS window (red) and impacts (green). As in the paper the
+  presets limit the single-support controller (env keyword ``single_support_torque_limit``); the
+  DS window keeps the actuator limit ``torque_limit`` (5 N m), a peak rating for 20 ms against
+  the continuous one of the stance (docs/MODEL.md §12, "ERG presets").
 
 Every policy drives the same env (``ThrusterBiped-v0`` with ``record_trajectory=True``, every
 integration step recorded) from the same seeded reset: ``nmpc`` / ``nmpc-full`` (the reference
@@ -46,15 +49,20 @@ def label_of(policy: str) -> str:
     return Path(policy).stem if policy.endswith(".zip") else policy
 
 
-def record_walk(policy: str, steps: int, seed: int, noise: float, torque_limit: float = 5.0) -> dict:
+def record_walk(
+    policy: str, steps: int, seed: int, noise: float, torque_limit: float = 5.0, single_support_torque_limit: float | None = None
+) -> dict:
     """One episode of ``policy`` for ``steps`` gait steps (or until it fails), every integration
-    step recorded (:meth:`thruster_biped.ThrusterBipedEnv.trajectory`)."""
+    step recorded (:meth:`thruster_biped.ThrusterBipedEnv.trajectory`). ``torque_limit``: the
+    actuator's hip-torque limit (both phases) [N m]; ``single_support_torque_limit``: the
+    single-support controller's (``None``: the actuator's) [N m]."""
     env = gym.make(
         thruster_biped.ENV_ID,
         record_trajectory=True,
         max_gait_steps=steps,
         reset_noise_scale=noise,
         torque_limit=torque_limit,
+        single_support_torque_limit=single_support_torque_limit,
         action_mode=action_mode_of(policy),
     )
     controller = make_policy(policy, env)
@@ -162,8 +170,10 @@ def fig_thrust(walks: list[tuple[str, dict]], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def fig_erg(presets: list[tuple[str, float, list[tuple[str, dict]]]], path: Path, title: str) -> None:
-    """Rows: presets; columns: u2, u3 (every policy), then one q1 phase portrait per policy."""
+def fig_erg(presets: list[tuple[str, float, list[tuple[str, dict]]]], path: Path, title: str, window_limit: float = 5.0) -> None:
+    """Rows: presets (single-support torque limits); columns: u2, u3 (every policy; the first
+    policy's DS windows shaded, where the actuator limit ``window_limit`` applies instead), then one
+    q1 phase portrait per policy."""
     columns = 2 + len(presets[0][2])
     fig, axes = plt.subplots(len(presets), columns, figsize=(4.6 * columns, 3.2 * len(presets)), squeeze=False)
     for row, (preset, limit, walks) in enumerate(presets):
@@ -171,11 +181,12 @@ def fig_erg(presets: list[tuple[str, float, list[tuple[str, dict]]]], path: Path
             ax = axes[row, j]
             for name, walk in walks:
                 ax.plot(walk["time"], walk["torque"][:, j], lw=1.0, label=name)
+            shade_windows(ax, walks[0][1])
             ax.axhline(limit, color="k", ls="--", lw=0.8)
             ax.axhline(-limit, color="k", ls="--", lw=0.8)
-            ax.set_ylim(-1.2 * min(limit, 2.0), 1.2 * min(limit, 2.0))
+            ax.set_ylim(-2.0, 2.0)
             ax.set_ylabel(f"u{j + 2} [N m]")
-            ax.set_title(f"{preset} (u_max = {limit} N m)", fontsize=9)
+            ax.set_title(f"{preset}: SS limit {limit} N m (dashed), DS window {window_limit:g} N m (shaded)", fontsize=9)
         if len(walks) > 1:
             axes[row, 0].legend(fontsize=7)
         for col, (name, walk) in enumerate(walks, start=2):
@@ -187,12 +198,12 @@ def fig_erg(presets: list[tuple[str, float, list[tuple[str, dict]]]], path: Path
             for k in np.flatnonzero(win[1:] & ~win[:-1]) + 1:
                 ax.plot(q1[k - 1 : k + 1], q1d[k - 1 : k + 1], color="tab:green", lw=1.5)
             ending = walk["termination_reason"] or f"{walk['completed_steps']} steps"
-            ax.set_title(f"{name}, {preset}: {ending}", fontsize=9)
+            ax.set_title(f"{name}, {preset} (SS {limit} N m): {ending}", fontsize=9)
             ax.set_xlabel("q1 [rad]")
             ax.set_ylabel("q1' [rad/s]")
             if row == 0 and col == 2:
                 ax.legend(fontsize=8, loc="lower right")
-    fig.suptitle(f"ERG presets: hip torques and q1 phase portraits ({title}; impacts in green)")
+    fig.suptitle(f"ERG presets on the single-support torques: hip torques and q1 phase portraits ({title}; impacts in green)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -215,13 +226,13 @@ def main(argv: list[str] | None = None) -> list[Path]:
     fig_ground_forces(walks, 0.3, paths[1], title)
     fig_thrust(walks, paths[2], title)
     presets = [
-        (preset, u, [(label_of(q), record_walk(q, args.steps, args.seed, args.noise, torque_limit=u)) for q in args.policies])
+        (preset, u, [(label_of(q), record_walk(q, args.steps, args.seed, args.noise, single_support_torque_limit=u)) for q in args.policies])
         for preset, u in PRESETS
     ]
     fig_erg(presets, paths[3], title)
     for preset, u, runs in presets:
         for name, w in runs:
-            print(f"{name:>16} {preset:12} u_max {u:4.2f} N m: {w['completed_steps']} gait steps, termination {w['termination_reason']}")
+            print(f"{name:>16} {preset:12} SS limit {u:4.2f} N m (window 5 N m): {w['completed_steps']} gait steps, termination {w['termination_reason']}")
     print("wrote " + ", ".join(str(p) for p in paths))
     return paths
 
