@@ -80,21 +80,6 @@ type Trig = Angles;
 /// (Cody-Waite, exact for `|x| < 1e5`) and fdlibm's minimax kernels `__kernel_sin` and
 /// `__kernel_cos`. Larger or non-finite arguments (never a joint angle) go to libm.
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
-    if x.is_nan() || x.abs() >= 1e5 {
-        return x.sin_cos();
-    }
-    let (sin, cos, quadrant) = sin_cos_kernel(x);
-    match quadrant & 3 {
-        0 => (sin, cos),
-        1 => (cos, -sin),
-        2 => (-sin, -cos),
-        _ => (-cos, sin),
-    }
-}
-
-/// The reduction and the kernels of [`sin_cos`]: `(sin r, cos r, n)` with `x = n pi/2 + r`.
-#[inline(always)]
-fn sin_cos_kernel(x: f64) -> (f64, f64, i64) {
     const PIO2_HI: f64 = 1.570_796_326_734_125_6; // the first 33 bits of pi/2: n PIO2_HI is exact
     const PIO2_LO: f64 = 6.077_100_506_506_192e-11; // pi/2 - PIO2_HI
     const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding and subtracting it rounds to an integer
@@ -114,41 +99,22 @@ fn sin_cos_kernel(x: f64) -> (f64, f64, i64) {
         2.087_572_321_298_175e-9,
         -1.135_964_755_778_819_5e-11,
     ];
+    if x.is_nan() || x.abs() >= 1e5 {
+        return x.sin_cos();
+    }
     let n = (x * std::f64::consts::FRAC_2_PI + ROUND) - ROUND;
     let r = (x - n * PIO2_HI) - n * PIO2_LO;
     let z = r * r;
     let ps = S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * S[5]))));
     let pc = C[0] + z * (C[1] + z * (C[2] + z * (C[3] + z * (C[4] + z * C[5]))));
-    (r + r * z * ps, 1.0 - 0.5 * z + z * z * pc, n as i64)
-}
-
-/// [`sin_cos`] of three angles at once, to the last bit the same: the three evaluations are
-/// independent, and written lane by lane they overlap in the pipeline (and vectorise) instead of
-/// waiting on one polynomial at a time.
-#[inline]
-fn sin_cos3(x: [f64; 3]) -> ([f64; 3], [f64; 3]) {
-    if x.iter().any(|v| v.is_nan() || v.abs() >= 1e5) {
-        let [a, b, c] = x.map(sin_cos);
-        return ([a.0, b.0, c.0], [a.1, b.1, c.1]);
+    let sin = r + r * z * ps;
+    let cos = 1.0 - 0.5 * z + z * z * pc;
+    match (n as i64) & 3 {
+        0 => (sin, cos),
+        1 => (cos, -sin),
+        2 => (-sin, -cos),
+        _ => (-cos, sin),
     }
-    let mut sin = [0.0; 3];
-    let mut cos = [0.0; 3];
-    let mut quadrant = [0i64; 3];
-    for k in 0..3 {
-        let (s, c, q) = sin_cos_kernel(x[k]);
-        sin[k] = s;
-        cos[k] = c;
-        quadrant[k] = q;
-    }
-    for k in 0..3 {
-        (sin[k], cos[k]) = match quadrant[k] & 3 {
-            0 => (sin[k], cos[k]),
-            1 => (cos[k], -sin[k]),
-            2 => (-sin[k], -cos[k]),
-            _ => (-cos[k], sin[k]),
-        };
-    }
-    (sin, cos)
 }
 
 impl Angles {
@@ -163,7 +129,10 @@ impl Angles {
     }
 
     fn new(phi: &Vector3<f64>) -> Self {
-        let (s, c) = sin_cos3([phi[0], phi[1], phi[2]]);
+        let (s0, c0) = sin_cos(phi[0]);
+        let (s1, c1) = sin_cos(phi[1]);
+        let (s2, c2) = sin_cos(phi[2]);
+        let (s, c) = ([s0, s1, s2], [c0, c1, c2]);
         // The differences once per configuration: every mass-matrix and bias evaluation of it
         // (floating and pinned) reads all nine.
         let mut cos_diff = [[1.0; 3]; 3];
