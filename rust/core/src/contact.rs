@@ -5,7 +5,7 @@
 //! `J q'' = -J' q' - (2/tau) J q' - (1/tau^2) (p - p_anchor)` (Baumgarte stabilisation, the paper's
 //! "damping term" made explicit). Solved by the Schur complement `J D^-1 J^T`.
 
-use nalgebra::{Const, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 
 use crate::dynamics::{
     floating_dynamics_at, foot_bias_acceleration_at, foot_jacobian_at, foot_position_at, Angles, FloatingSolver, Foot,
@@ -104,13 +104,10 @@ fn solve_kkt<const N: usize>(
     free_accel: &Vector5,
     jac: &SMatrix<f64, N, 5>,
     gamma: &SVector<f64, N>,
-) -> Option<(Vector5, SVector<f64, N>)>
-where
-    Const<N>: nalgebra::DimMin<Const<N>, Output = Const<N>>,
-{
+) -> Option<(Vector5, SVector<f64, N>)> {
     let dinv_jt = chol.solve(&jac.transpose());
     let schur = jac * dinv_jt;
-    let lambda = schur.cholesky()?.solve(&(gamma - jac * free_accel));
+    let lambda = crate::linalg::Cholesky::new(&schur)?.solve(&(gamma - jac * free_accel));
     Some((free_accel + dinv_jt * lambda, lambda))
 }
 

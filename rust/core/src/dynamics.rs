@@ -259,9 +259,10 @@ pub fn floating_dynamics_at(model: &BipedModel, tr: &Angles, qde: &Vector5) -> F
 /// factorisation, and this is the inner loop of the window dynamics and the impacts.
 #[derive(Clone, Copy, Debug)]
 pub struct FloatingSolver {
-    schur: nalgebra::Cholesky<f64, nalgebra::U3>,
+    schur: crate::linalg::Cholesky<3>,
     coupling: SMatrix<f64, 3, 2>,
-    total_mass: f64,
+    /// `1 / M` [1/kg].
+    inv_total_mass: f64,
 }
 
 impl FloatingSolver {
@@ -274,16 +275,17 @@ impl FloatingSolver {
         }
         let a: Matrix3<f64> = mass.fixed_view::<3, 3>(0, 0).into_owned();
         let coupling: SMatrix<f64, 3, 2> = mass.fixed_view::<3, 2>(0, 3).into_owned();
-        let schur = (a - coupling * coupling.transpose() / total_mass).cholesky()?;
-        Some(Self { schur, coupling, total_mass })
+        let inv_total_mass = 1.0 / total_mass;
+        let schur = crate::linalg::Cholesky::new(&(a - coupling * coupling.transpose() * inv_total_mass))?;
+        Some(Self { schur, coupling, inv_total_mass })
     }
 
     /// `D_e^-1 r` for `N` right-hand sides.
     pub fn solve<const N: usize>(&self, r: &SMatrix<f64, 5, N>) -> SMatrix<f64, 5, N> {
         let ra: SMatrix<f64, 3, N> = r.fixed_rows::<3>(0).into_owned();
         let rb: SMatrix<f64, 2, N> = r.fixed_rows::<2>(3).into_owned();
-        let xa = self.schur.solve(&(ra - self.coupling * rb / self.total_mass));
-        let xb = (rb - self.coupling.transpose() * xa) / self.total_mass;
+        let xa = self.schur.solve(&(ra - self.coupling * rb * self.inv_total_mass));
+        let xb = (rb - self.coupling.transpose() * xa) * self.inv_total_mass;
         let mut x = SMatrix::<f64, 5, N>::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(&xa);
         x.fixed_rows_mut::<2>(3).copy_from(&xb);

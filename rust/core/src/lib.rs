@@ -18,6 +18,7 @@
 //! - [`action`]: the env's normalised DS action and its decoding;
 //! - [`initial`]: nominal and seeded perturbed starting states;
 //! - [`invariance`]: distance of a state to the nominal orbit on the zero-dynamics manifold;
+//! - [`linalg`]: a fixed-size Cholesky that solves without divisions (the window's inner loop);
 //! - [`nmpc`]: the reference NMPC of the DS window (Clarabel QP), the baseline policy;
 //! - [`policy`]: learned DS policies (an MLP exported from Stable-Baselines3) evaluated natively.
 
@@ -33,6 +34,7 @@ pub mod impact;
 pub mod initial;
 pub mod integrate;
 pub mod invariance;
+pub mod linalg;
 pub mod model;
 pub mod nmpc;
 pub mod policy;
