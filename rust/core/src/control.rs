@@ -86,8 +86,9 @@ pub fn output_error(gait: &Gait, q: &Vector3<f64>, qd: &Vector3<f64>) -> OutputE
 /// The outputs together with the constraint evaluation they used (the controller needs both;
 /// evaluating the Bezier polynomials once is worth it in the inner loop).
 fn output_with_constraints(gait: &Gait, q: &Vector3<f64>, qd: &Vector3<f64>) -> (OutputError, ConstraintEval) {
-    let theta = gait.phase(q[0]);
-    let theta_dot = qd[0] / gait.phase_span();
+    let inv_span = 1.0 / gait.phase_span();
+    let theta = (q[0] - gait.q1_start) * inv_span;
+    let theta_dot = qd[0] * inv_span;
     let h = gait.constraints(theta);
     let out = OutputError {
         theta,
@@ -101,10 +102,10 @@ fn output_with_constraints(gait: &Gait, q: &Vector3<f64>, qd: &Vector3<f64>) -> 
 /// The paper's HZD law: `y'' = -kp y - kd y'`, with `y'' = q_a'' - h_d' theta'' - h_d'' theta'^2`.
 pub fn hzd_target(gait: &Gait, gains: &ControlParams, q: &Vector3<f64>, qd: &Vector3<f64>) -> OutputTarget {
     let (out, h) = output_with_constraints(gait, q, qd);
-    let span = gait.phase_span();
+    let inv_span = 1.0 / gait.phase_span();
     let td2 = out.theta_dot * out.theta_dot;
     OutputTarget {
-        coupling: Vector2::new(h.d1[0], h.d1[1]) / span,
+        coupling: Vector2::new(h.d1[0], h.d1[1]) * inv_span,
         accel: Vector2::new(h.d2[0], h.d2[1]) * td2 - gains.kp * out.y - gains.kd * out.y_dot,
     }
 }

@@ -173,7 +173,8 @@ impl Gait {
 
     /// Normalised phase of a stance-leg angle.
     pub fn phase(&self, q1: f64) -> f64 {
-        (q1 - self.q1_start) / self.phase_span()
+        // Times the reciprocal, as the controllers compute it (they reuse `1 / span`).
+        (q1 - self.q1_start) * (1.0 / self.phase_span())
     }
 
     /// Evaluates `h_d` and its derivatives at `theta` (the polynomial extends past [0, 1]).

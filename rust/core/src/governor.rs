@@ -179,6 +179,10 @@ pub struct CollocatedDynamics {
     pub d2: Vector2<f64>,
     /// `H1` [N m].
     pub h1: f64,
+    /// `D2 / D1` [1] and `H1 / D1` [rad/s^2]: one division per partition instead of one per use
+    /// (divisions are the slowest instructions of the inner loop).
+    d2_over_d1: Vector2<f64>,
+    h1_over_d1: f64,
 }
 
 /// The torque of a joint law as an affine map of its PD term: `u = gain v + offset` [N m].
@@ -209,9 +213,12 @@ impl CollocatedDynamics {
         let d2 = Vector2::new(d[(0, 1)], d[(0, 2)]); // row
         let d3 = Vector2::new(d[(1, 0)], d[(2, 0)]); // column
         let d4 = Matrix2::new(d[(1, 1)], d[(1, 2)], d[(2, 1)], d[(2, 2)]);
-        let beta1 = d4 - d3 * d2.transpose() / d1;
-        let beta2 = Vector2::new(h[1], h[2]) - d3 * (h[0] / d1);
-        Ok(Self { beta1, beta2, d1, d2, h1: h[0] })
+        let inv_d1 = 1.0 / d1;
+        let d2_over_d1 = d2 * inv_d1;
+        let h1_over_d1 = h[0] * inv_d1;
+        let beta1 = d4 - d3 * d2_over_d1.transpose();
+        let beta2 = Vector2::new(h[1], h[2]) - d3 * h1_over_d1;
+        Ok(Self { beta1, beta2, d1, d2, h1: h[0], d2_over_d1, h1_over_d1 })
     }
 
     /// Torque producing the actuated acceleration `qa_dd` [N m].
@@ -226,11 +233,10 @@ impl CollocatedDynamics {
     /// `N = I + c v^T` (`v = D2 / D1`) is a rank-one update of the identity, inverted by
     /// Sherman-Morrison: `N^-1 = I - c v^T / (1 + v . c)`, singular where `1 + v . c = 0`.
     pub fn torque_map(&self, coupling: &Vector2<f64>, feedforward: &Vector2<f64>) -> Result<TorqueMap, BipedError> {
-        let v = self.d2 / self.d1;
-        let denominator = self.decoupling_determinant(coupling)?;
-        let beta1_c = self.beta1 * coupling;
-        let gain = self.beta1 - beta1_c * v.transpose() / denominator;
-        let offset = gain * (feedforward - coupling * (self.h1 / self.d1)) + self.beta2;
+        let inv_det = 1.0 / self.decoupling_determinant(coupling)?;
+        let beta1_c = self.beta1 * coupling * inv_det;
+        let gain = self.beta1 - beta1_c * self.d2_over_d1.transpose();
+        let offset = gain * (feedforward - coupling * self.h1_over_d1) + self.beta2;
         Ok(TorqueMap { gain, offset })
     }
 
@@ -238,9 +244,9 @@ impl CollocatedDynamics {
     /// (with `q1''` from the unactuated row): `N^-1 (accel - coupling H1 / D1)`, what the torque
     /// `torque_map(coupling, feedforward).torque(v)` produces for `accel = feedforward + v`.
     pub fn joint_acceleration(&self, coupling: &Vector2<f64>, accel: &Vector2<f64>) -> Result<Vector2<f64>, BipedError> {
-        let denominator = self.decoupling_determinant(coupling)?;
-        let rhs = accel - coupling * (self.h1 / self.d1);
-        Ok(rhs - coupling * (self.d2.dot(&rhs) / self.d1 / denominator))
+        let det = self.decoupling_determinant(coupling)?;
+        let rhs = accel - coupling * self.h1_over_d1;
+        Ok(rhs - coupling * (self.d2_over_d1.dot(&rhs) / det))
     }
 
     /// Hip torques that realise `target` exactly (`q_a'' - coupling q1'' = accel`), before
@@ -250,10 +256,11 @@ impl CollocatedDynamics {
         Ok(self.torque(&self.joint_acceleration(&target.coupling, &target.accel)?))
     }
 
-    /// `det N = 1 + D2 . coupling / D1`, checked.
+    /// `det N = 1 + D2 . coupling / D1`, checked: dimensionless, 1 without coupling; below 1e-9 in
+    /// magnitude (rounding of an exactly singular `N`) the torque would be rounding noise times 1e9.
     fn decoupling_determinant(&self, coupling: &Vector2<f64>) -> Result<f64, BipedError> {
-        let det = 1.0 + self.d2.dot(coupling) / self.d1;
-        if det == 0.0 || !det.is_finite() {
+        let det = 1.0 + self.d2_over_d1.dot(coupling);
+        if det.abs() < 1e-9 || !det.is_finite() {
             return Err(BipedError::Singular { what: "decoupling matrix LgLfh" });
         }
         Ok(det)
@@ -392,7 +399,7 @@ pub fn threshold_closed_form(
 /// `|rho| <= 1`, linear within `eta` of `r`.
 pub fn attraction(reference: &Vector2<f64>, w: &Vector2<f64>, eta: f64) -> Vector2<f64> {
     let d = reference - w;
-    d / d.norm().max(eta)
+    d * (1.0 / d.norm().max(eta))
 }
 
 /// Everything the governor computes at one state.
@@ -484,12 +491,13 @@ pub(crate) fn evaluate_law(
     w: &Vector2<f64>,
 ) -> Result<(GovernorEval, TorqueMap), BipedError> {
     let part = CollocatedDynamics::new(pinned)?;
-    let theta = gait.phase(q[0]);
-    let span = gait.phase_span();
-    let theta_dot = qd[0] / span;
+    // One division for the phase, its rate and the coupling.
+    let inv_span = 1.0 / gait.phase_span();
+    let theta = (q[0] - gait.q1_start) * inv_span;
+    let theta_dot = qd[0] * inv_span;
     let h = gait.constraints(theta);
     let h_d = Vector2::new(h.value[0], h.value[1]);
-    let coupling = Vector2::new(h.d1[0], h.d1[1]) / span;
+    let coupling = Vector2::new(h.d1[0], h.d1[1]) * inv_span;
     let feedforward = Vector2::new(h.d2[0], h.d2[1]) * (theta_dot * theta_dot);
     let reference = Vector2::new(h.d1[0], h.d1[1]) * theta_dot;
     let map = part.torque_map(&coupling, &feedforward)?;
