@@ -868,6 +868,7 @@ fn ss_rhs(sys: &Biped, x: &Vector8) -> Result<SsRhs, BipedError> {
 
 /// [`ss_rhs`] with the configuration's angles already evaluated; `margins`: also the governor's
 /// constraint margins at the state (the probes report them; the RK4 stages do not need them).
+#[inline(always)]
 fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool) -> Result<SsRhs, BipedError> {
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
