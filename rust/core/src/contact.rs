@@ -124,9 +124,8 @@ fn constraint_row(
     let jac = foot_jacobian_at(model, angles, foot);
     let position_error = foot_position_at(model, angles, qe, foot) - nalgebra::Vector2::new(anchor_x, 0.0);
     let velocity = jac * qde;
-    let gamma = -foot_bias_acceleration_at(model, angles, qde, foot)
-        - (2.0 / time_constant) * velocity
-        - position_error / (time_constant * time_constant);
+    let rate = 1.0 / time_constant;
+    let gamma = -foot_bias_acceleration_at(model, angles, qde, foot) - (2.0 * rate) * velocity - position_error * (rate * rate);
     (jac, gamma)
 }
 

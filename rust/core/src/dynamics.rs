@@ -412,9 +412,10 @@ pub fn com_acceleration_at(model: &BipedModel, tr: &Angles, qde: &Vector5, qdde:
     let dphi = absolute_angles(&qde.fixed_rows::<3>(0).into_owned());
     let ddphi = absolute_angles(&qdde.fixed_rows::<3>(0).into_owned());
     let mut a = Vector2::new(qdde[3], qdde[4]);
+    let inv_mass = 1.0 / model.total_mass();
     for k in 0..3 {
         let (s, c) = (tr.s[k], tr.c[k]);
-        let w = ma[k] / model.total_mass();
+        let w = ma[k] * inv_mass;
         a += w * (Vector2::new(c, -s) * ddphi[k] - Vector2::new(s, c) * dphi[k] * dphi[k]);
     }
     a
