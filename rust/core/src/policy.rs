@@ -141,17 +141,59 @@ impl ForwardLayer {
         self.weight.len() / self.outputs
     }
 
-    /// `y = activation(W x + b)`.
+    /// `y = activation(W x + b)`, with AVX2 and fused multiply-adds where the CPU has them
+    /// (detected once and cached by std), else in the build's baseline instructions (SSE2).
     fn forward(&self, x: &[f32], y: &mut [f32]) {
-        y.copy_from_slice(&self.bias);
-        for (column, &xj) in self.weight.chunks_exact(self.outputs).zip(x) {
-            for (yi, wij) in y.iter_mut().zip(column) {
-                *yi += wij * xj;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the two features the function is compiled for were detected on this CPU.
+            return unsafe { self.forward_avx2_fma(x, y) };
+        }
+        self.forward_with::<false>(x, y);
+    }
+
+    /// [`Self::forward_with`] compiled for AVX2 + FMA: 8 lanes instead of 4, one fused
+    /// instruction per multiply-add (a third of the portable version's time).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forward_avx2_fma(&self, x: &[f32], y: &mut [f32]) {
+        self.forward_with::<true>(x, y);
+    }
+
+    /// The forward pass; `FUSED`: `mul_add` (one rounding; only fast where FMA is enabled).
+    /// Outputs in blocks of [`OUTPUT_BLOCK`], each block's sums held in registers over all the
+    /// inputs (a sum of weight columns per block), then the rest of the outputs one by one.
+    #[inline(always)]
+    fn forward_with<const FUSED: bool>(&self, x: &[f32], y: &mut [f32]) {
+        let n = self.outputs;
+        let blocks = n / OUTPUT_BLOCK;
+        for block in 0..blocks {
+            let start = block * OUTPUT_BLOCK;
+            let mut acc = [0.0f32; OUTPUT_BLOCK];
+            acc.copy_from_slice(&self.bias[start..start + OUTPUT_BLOCK]);
+            for (j, &xj) in x.iter().enumerate() {
+                let column = &self.weight[j * n + start..j * n + start + OUTPUT_BLOCK];
+                for (a, &w) in acc.iter_mut().zip(column) {
+                    *a = if FUSED { w.mul_add(xj, *a) } else { *a + w * xj };
+                }
             }
+            y[start..start + OUTPUT_BLOCK].copy_from_slice(&acc);
+        }
+        for i in blocks * OUTPUT_BLOCK..n {
+            let mut a = self.bias[i];
+            for (j, &xj) in x.iter().enumerate() {
+                let w = self.weight[j * n + i];
+                a = if FUSED { w.mul_add(xj, a) } else { a + w * xj };
+            }
+            y[i] = a;
         }
         self.activation.apply(y);
     }
 }
+
+/// Outputs per register block of the forward pass: 32 single-precision sums, four AVX registers
+/// (eight SSE ones), enough independent chains to hide the multiply-add latency.
+const OUTPUT_BLOCK: usize = 32;
 
 /// Layer widths up to which [`MlpPolicy::act`] keeps its scratch rows on the stack.
 const STACK_WIDTH: usize = 256;
@@ -294,6 +336,38 @@ mod tests {
         let loud = MlpPolicy::new(None, vec![layer(&[50.0, 0.0], 1, &[0.0], Activation::Relu)], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
         loud.act(&obs, &mut out).unwrap();
         assert_eq!(out[0], 1.0);
+    }
+
+    /// Wide layers run through the register blocks and the remainder (70 = 2 x 32 + 6 outputs),
+    /// on the dispatched (AVX2 + FMA where present) and the portable path alike.
+    #[test]
+    fn blocked_forward_pass_matches_double_precision() {
+        let mut seed = 11u64;
+        let mut uniform = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let (n_in, n_hidden, n_out) = (5, 70, 3);
+        let w1: Vec<f64> = (0..n_in * n_hidden).map(|_| uniform() * 0.5).collect();
+        let b1: Vec<f64> = (0..n_hidden).map(|_| uniform() * 0.1).collect();
+        let w2: Vec<f64> = (0..n_hidden * n_out).map(|_| uniform() * 0.3).collect();
+        let b2: Vec<f64> = (0..n_out).map(|_| uniform() * 0.1).collect();
+        let (l1, l2) = (layer(&w1, n_hidden, &b1, Activation::Tanh), layer(&w2, n_out, &b2, Activation::Identity));
+        let obs: Vec<f64> = (0..n_in).map(|_| uniform() * 2.0).collect();
+        let x = DVector::from_column_slice(&obs);
+        let h = (&l1.weight * &x + &l1.bias).map(f64::tanh);
+        let expected = &l2.weight * &h + &l2.bias;
+        let policy = MlpPolicy::new(None, vec![l1, l2], OutputMap::Clip, vec![-10.0; n_out], vec![10.0; n_out]).unwrap();
+        let mut out = vec![0.0; n_out];
+        policy.act(&obs, &mut out).unwrap();
+        let x32: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
+        let (mut hidden, mut portable) = (vec![0.0f32; n_hidden], vec![0.0f32; n_out]);
+        policy.layers[0].forward_with::<false>(&x32, &mut hidden);
+        policy.layers[1].forward_with::<false>(&hidden, &mut portable);
+        for i in 0..n_out {
+            assert!((out[i] - expected[i]).abs() < 1e-5, "output {i}: {} vs {}", out[i], expected[i]);
+            assert!((portable[i] as f64 - expected[i]).abs() < 1e-5);
+        }
     }
 
     #[test]

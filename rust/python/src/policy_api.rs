@@ -14,6 +14,9 @@ use crate::{guarded, invalid, to_pyerr};
 /// costs a few microseconds); smaller ones in the calling thread, at about a microsecond per row.
 const PARALLEL_BATCH: usize = 64;
 
+/// Observation and action sizes up to which a single observation is served from stack buffers.
+const SMALL: usize = 64;
+
 /// A deterministic MLP policy: `act(obs)` for one observation `(obs_dim,)` or a batch
 /// `(n, obs_dim)`, float64 in and out.
 #[pyclass(name = "MlpPolicy", module = "thruster_biped._core", frozen)]
@@ -100,6 +103,20 @@ impl PyMlpPolicy {
     fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let policy = &self.policy;
         let (act, dim) = (policy.act_dim(), policy.obs_dim());
+        // One float32 observation of a usual size (the single-env call): stack buffers and one
+        // numpy allocation instead of four heap ones; the batch path below is the general one.
+        if let Ok(a) = obs.cast::<PyArray1<f32>>() {
+            if a.len() == dim && dim <= SMALL && act <= SMALL {
+                if let Ok(v) = a.to_vec() {
+                    let mut x = [0.0f64; SMALL];
+                    x[..dim].iter_mut().zip(&v).for_each(|(xi, &vi)| *xi = f64::from(vi));
+                    let mut out = [0.0f64; SMALL];
+                    guarded(|| policy.act(&x[..dim], &mut out[..act])).map_err(|e| to_pyerr(py, e))?;
+                    let out32: [f32; SMALL] = out.map(|v| v as f32);
+                    return Ok(PyArray1::from_slice(py, &out32[..act]).into_any());
+                }
+            }
+        }
         let (flat, width, batch) = observations(py, obs)?;
         if width != dim {
             return Err(to_pyerr(py, BipedError::WrongLength { what: "observation", expected: dim, got: width }.into()));
