@@ -31,7 +31,7 @@ type Vector10 = SVector<f64, 10>;
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimSettings {
     /// Runge-Kutta step in single support [s] (default: 2e-3; the step-size study in docs/MODEL.md §7
-    /// puts its impact-time error at 2e-9 s).
+    /// puts its impact-time error at 1.1e-8 s with the ERG on).
     pub ss_step: f64,
     /// Length of one DS control interval, the env's step [s] (default: 2e-3).
     pub ds_interval: f64,
