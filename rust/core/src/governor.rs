@@ -357,7 +357,7 @@ pub fn threshold(rows: &[ConstraintRow; N_CONSTRAINTS], p_diag: &Vector4, x_w: &
 }
 
 /// [`threshold`] of the rows [`constraint_rows`] builds, in closed form (the integrator's stages
-/// evaluate it four times per step, and building twelve rows was a sixth of single support). At the
+/// evaluate it four times per step, and building twelve rows was a fifth of single support). At the
 /// reference point `x_w = (h_d, w)` the rows of each pair `+-` differ only in sign: the angle and
 /// velocity rows read `q_max - |h_d,j|` and `qd_max - |w_j|` with `|g|^2_{P^-1} = 1 / P_jj`, and the
 /// torque rows read `u_max - |offset_j|` (the torque at `x_a = x_w`) with
