@@ -21,7 +21,7 @@ use nalgebra::{DMatrix, DVector, SMatrix, Vector3};
 
 use crate::action::{decode_action, normalise_thrust, ActionMode};
 use crate::contact::ContactForces;
-use crate::control::output_error;
+use crate::control::{output_error, saturate};
 use crate::dynamics::pinned_to_floating;
 use crate::error::BipedError;
 use crate::simulation::{ds_interval, window_forces, Biped, BipedState, DsAction, Phase};
@@ -562,12 +562,20 @@ impl Nmpc {
         // Hand-off: when the horizon reaches the window's end, the single-support controller (thrust
         // off, built-in torques) must be able to take over inside the friction cone: its forces at
         // the predicted final state, linearised in that state, are constrained like the others.
+        // Single support starts from the law the window runs, held to its own torque limit (which
+        // may be below the window's, the ERG presets).
         if k + n == total {
             let end = &values[n - 1].next;
+            let ss_limit = sys.single_support_torque_limit();
             let handoff = |s: &BipedState| -> Result<Vec<f64>, BipedError> {
                 let zero = vec![0.0; sys.model.thrusters.len()];
+                let (mut forces, torque) = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: None })?;
+                if ss_limit < sys.model.torque_limit && torque.amax() > ss_limit {
+                    let held = saturate(&torque, ss_limit);
+                    forces = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: Some(held) })?.0;
+                }
                 let mut m = Vec::with_capacity(6);
-                force_margins(&window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: None })?.0, mu_eff, nmin, &mut m);
+                force_margins(&forces, mu_eff, nmin, &mut m);
                 Ok(m)
             };
             let base = handoff(end)?;
