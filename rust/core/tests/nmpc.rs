@@ -123,6 +123,61 @@ fn full_mode_walks_in_the_cone_and_beats_the_simple_laws() {
     }
 }
 
+/// The acceptance run in full (`examples/nmpc_acceptance.rs` prints the same walks with
+/// timings): the nominal start and 50 seeded perturbed starts (joint velocities x (1 +- 0.05), seeds
+/// 1000-1049), 100 gait steps each. Both NMPC modes walk every start with no friction-cone or
+/// normal-force violation and no solver fallback. Full mode's mean window-end invariance error is
+/// far below the default law's and zero thrust's (measured 0.0227 / 0.0986 / 0.117,
+/// docs/benchmarks.md); thrust only ties the default law, which is all thrust can do (docs/MODEL.md
+/// §12). Zero thrust fails every start. Two threads over interleaved starts.
+#[test]
+fn acceptance_nominal_and_fifty_perturbed_starts_walk_a_hundred_steps() {
+    let sys = Biped::default();
+    let steps = 100;
+    let mut inits = vec![sys.nominal_start()];
+    for seed in 0..50 {
+        inits.push(perturbed_start(&sys, &mut seeded_rng(1000 + seed), 0.05).unwrap());
+    }
+    // Per start: (full NMPC, thrust NMPC, default law, zero thrust).
+    let walks: Vec<(Walk, Walk, Walk, Walk)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..2)
+            .map(|t| {
+                let (sys, inits) = (&sys, &inits);
+                scope.spawn(move || {
+                    let mut full = Nmpc::new(sys, NmpcParams { mode: ActionMode::Full, ..NmpcParams::default() }).unwrap();
+                    let mut thrust = Nmpc::new(sys, NmpcParams::default()).unwrap();
+                    let mut out = Vec::new();
+                    for start in inits.iter().skip(t).step_by(2) {
+                        full.reset();
+                        thrust.reset();
+                        out.push((
+                            walk(sys, start, steps, Policy::Nmpc(&mut full)),
+                            walk(sys, start, steps, Policy::Nmpc(&mut thrust)),
+                            walk(sys, start, steps, Policy::Law(&mut VelocityRecoveryThrust::default())),
+                            walk(sys, start, steps, Policy::Law(&mut ZeroThrust)),
+                        ));
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    assert_eq!(walks.len(), 51);
+    let all = |pick: fn(&(Walk, Walk, Walk, Walk)) -> &Walk| -> Vec<f64> { walks.iter().flat_map(|w| pick(w).errors.clone()).collect() };
+    for (k, (full, thrust, default, zero)) in walks.iter().enumerate() {
+        for (name, w) in [("full", full), ("thrust", thrust), ("default law", default)] {
+            assert!(!w.terminated && w.steps == steps, "start {k}, {name}: walked {} of {steps}", w.steps);
+            assert!(w.min_friction_margin >= 0.0 && w.min_normal > 0.0, "start {k}, {name}: margin {} normal {}", w.min_friction_margin, w.min_normal);
+        }
+        assert_eq!(full.fallbacks + thrust.fallbacks, 0, "start {k}: solver fallbacks");
+        assert!(zero.terminated, "start {k}: zero thrust walked {} steps", zero.steps);
+    }
+    let (full, thrust, default, zero) = (mean(&all(|w| &w.0)), mean(&all(|w| &w.1)), mean(&all(|w| &w.2)), mean(&all(|w| &w.3)));
+    assert!(full < 0.3 * default && full < 0.3 * zero, "full {full} vs default {default}, zero {zero}");
+    assert!((thrust - default).abs() < 0.01 * default && thrust < zero, "thrust {thrust} vs default {default}, zero {zero}");
+}
+
 /// Thrust only: the built-in controller linearises the joint outputs exactly, so y and y' in the
 /// window do not depend on the thrust; the phase velocity is the one part of the invariance error
 /// the thrust controls, and the default law zeroes it by construction. The NMPC must match it (to
