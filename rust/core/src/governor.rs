@@ -661,6 +661,7 @@ pub fn preset_system_both_phases(base: &Biped, preset: TorqueLimitPreset, govern
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::RngExt;
     use crate::control::feedback_linearizing_torque;
     use crate::dynamics::pinned_dynamics;
     use crate::model::BipedModel;
@@ -769,11 +770,8 @@ mod tests {
         assert!(gamma > 0.0);
         // Random points on the ellipsoid V = Gamma: every row >= 0, and the torque rows agree with
         // the PD torque computed directly.
-        let mut seed = 7u64;
-        let mut uniform = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::seeded_rng(7);
+        let mut uniform = || rng.random_range(-1.0..1.0);
         for _ in 0..2000 {
             let z = Vector4::new(uniform(), uniform(), uniform(), uniform());
             let scale = (gamma / lyapunov(&p, &z, &Vector4::zeros())).sqrt();
@@ -796,11 +794,8 @@ mod tests {
         let params = GovernorParams::default();
         let gains = ControlParams::default();
         let p = lyapunov_weights(&gains);
-        let mut seed = 7u64;
-        let mut uniform = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::seeded_rng(7);
+        let mut uniform = || rng.random_range(-1.0..1.0);
         let mut binding = [0usize; 3];
         let mut violated = 0;
         for _ in 0..20_000 {

@@ -74,22 +74,18 @@ impl<const N: usize> Cholesky<N> {
 mod tests {
     use super::*;
     use nalgebra::{Matrix3, Matrix4};
-
-    fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (*seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
+    use rand::RngExt;
 
     /// Agrees with nalgebra's factorisation and solve on random well- and ill-conditioned
     /// positive definite matrices.
     #[test]
     fn solves_like_nalgebra() {
-        let mut seed = 3;
+        let mut rng = crate::seeded_rng(3);
         for trial in 0..2000 {
-            let g = Matrix4::from_fn(|_, _| lcg(&mut seed));
+            let g = Matrix4::from_fn(|_, _| rng.random_range(-1.0..1.0));
             let shift = if trial % 2 == 0 { 1.0 } else { 1e-6 };
             let a = g * g.transpose() + Matrix4::identity() * shift;
-            let b = SMatrix::<f64, 4, 5>::from_fn(|_, _| lcg(&mut seed));
+            let b = SMatrix::<f64, 4, 5>::from_fn(|_, _| rng.random_range(-1.0..1.0));
             let ours = Cholesky::new(&a).unwrap().solve(&b);
             let reference = a.cholesky().unwrap().solve(&b);
             let scale = reference.amax().max(1.0);

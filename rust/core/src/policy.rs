@@ -310,6 +310,7 @@ impl MlpPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::RngExt;
 
     fn layer(w: &[f64], rows: usize, b: &[f64], activation: Activation) -> DenseLayer {
         DenseLayer { weight: DMatrix::from_row_slice(rows, w.len() / rows, w), bias: DVector::from_column_slice(b), activation }
@@ -342,11 +343,8 @@ mod tests {
     /// on the dispatched (AVX2 + FMA where present) and the portable path alike.
     #[test]
     fn blocked_forward_pass_matches_double_precision() {
-        let mut seed = 11u64;
-        let mut uniform = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::seeded_rng(11);
+        let mut uniform = || rng.random_range(-1.0..1.0);
         let (n_in, n_hidden, n_out) = (5, 70, 3);
         let w1: Vec<f64> = (0..n_in * n_hidden).map(|_| uniform() * 0.5).collect();
         let b1: Vec<f64> = (0..n_hidden).map(|_| uniform() * 0.1).collect();

@@ -262,7 +262,9 @@ fn fig9_single_support_limit_nmpc_restores_the_orbit_each_window() {
     for (k, start) in starts.iter().enumerate() {
         let g = full(&generous, start);
         assert!(!g.terminated && g.steps == steps, "start {k}: generous walked {}", g.steps);
-        for (sys, u_max, window_factor, removed, pre_over_end) in [(&conservative, 0.75, 1.05, 0.75, 0.0), (&tight, 0.60, 1.8, 0.70, 2.0)] {
+        // `pre_over_end`: how far the pre-impact error must exceed the window-end one (None at
+        // 0.75 N m, where the window's 0.0227 floor is above the pre-impact error; docs/MODEL.md §12).
+        for (sys, u_max, window_factor, removed, pre_over_end) in [(&conservative, 0.75, 1.05, 0.75, None), (&tight, 0.60, 1.8, 0.70, Some(2.0))] {
             let n = full(sys, start);
             let label = format!("start {k}, SS limit {u_max}");
             assert!(!n.terminated && n.steps == steps, "{label}: walked {}", n.steps);
@@ -281,7 +283,9 @@ fn fig9_single_support_limit_nmpc_restores_the_orbit_each_window() {
             }
             let (end_n, end_g) = (mean(&n.errors[1..]), mean(&g.errors[1..]));
             assert!(end_n - end_g < (1.0 - removed) * (pre_n - pre_g), "{label}: window-end excess {} vs pre-impact excess {}", end_n - end_g, pre_n - pre_g);
-            assert!(pre_n > pre_over_end * end_n, "{label}: pre-impact {pre_n} vs window-end {end_n}");
+            if let Some(factor) = pre_over_end {
+                assert!(pre_n > factor * end_n, "{label}: pre-impact {pre_n} vs window-end {end_n}");
+            }
         }
     }
 }

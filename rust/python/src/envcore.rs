@@ -185,13 +185,6 @@ impl EnvConfig {
                 reason: format!("must be < 1 (relative noise), got {}", self.reset_noise_scale),
             });
         }
-        let u = self.single_support_torque_limit;
-        if u.is_nan() || u <= 0.0 {
-            return Err(BipedError::InvalidParameter {
-                name: "single_support_torque_limit",
-                reason: format!("must be > 0 [N m] (inf or None: the actuator limit torque_limit applies), got {u}"),
-            });
-        }
         let t = self.friction_margin_threshold;
         if !t.is_finite() || t <= 0.0 {
             return Err(BipedError::InvalidParameter {
