@@ -4,18 +4,25 @@ thrust law and zero thrust.
     python train/benchmark.py --policies runs/ppo/final_model.zip nmpc default zero --seeds 50 --gait-steps 20
 
 Per policy, over one episode per seed (sub-env ``i`` seeded ``seed_base + i``, reset noise 0.05):
-success rate (episodes that reach ``--gait-steps`` gait steps), mean and 95th percentile of the
-window-end invariance error (docs/MODEL.md §9, rad), minimum friction margin [N], fraction of
-windows with a violation (friction margin < 0 or stance normal force <= 0 anywhere in the window,
-or a window that ended the episode), thrust impulse per completed gait step [N s], and decision
-latency: per action in the batched rollout (``ms/action``: the predict call for all seeds divided
-by their number) and for one call with one observation of a single env (``ms/call``, the median of
-100). A checkpoint is deployed as :class:`thruster_biped.ExportedPolicy` (its network evaluated
+success rate (episodes that reach ``--gait-steps`` gait steps) and the failures by termination
+reason; mean and 95th percentile of the window-end invariance error (docs/MODEL.md §9, rad) and
+the means of its two parts, the output part ``sqrt(|y|^2 + (0.1 s |y'|)^2)`` [rad] and the
+phase-velocity error ``|q1' - q1'_nominal|`` [rad/s]; the walking speed (mean hip speed of the
+completed gait steps) [m/s] and its error against the nominal gait's (the env's
+``nominal_speed``); the cost of transport (hip-motor work plus thrust energy over weight times
+distance, and each part, docs/MODEL.md §15); the minimum friction margin [N]; the fraction of windows with a
+violation (friction margin < 0 or stance normal force <= 0 anywhere in the window, or a window
+that ended the episode); thrust impulse per completed gait step [N s]; and decision latency: per
+action in the batched rollout (``ms/action``: the predict call for all seeds divided by their
+number) and for one call with one observation of a single env (``ms/call``, the median of 100).
+A policy that never ends a window gets blank (NaN in the JSON: null) error and speed entries. A checkpoint is deployed as :class:`thruster_biped.ExportedPolicy` (its network evaluated
 natively; its actions equal SB3's ``predict`` to float32 rounding, checked at load). Prints a table,
 writes ``results.json``, ``results.csv`` and ``benchmark.png`` into ``--out``.
 
 Policy names: ``nmpc`` (thrust channels), ``nmpc-full`` (thrust and hip torques), ``default``,
-``zero``, or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it).
+``zero``, or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
+the env keywords it was trained with in the ``run.json`` of its run folder, written by
+train/train.py: residual actions, action mode).
 """
 
 from __future__ import annotations
@@ -25,9 +32,11 @@ import csv
 import json
 import pickle
 import sys
+import math
 import time
 import zipfile
-from dataclasses import asdict, dataclass
+from collections import Counter
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -49,11 +58,19 @@ class Result:
     success_rate: float
     mean_invariance: float
     p95_invariance: float
+    mean_output_error: float
+    mean_phase_velocity_error: float
+    speed: float
+    speed_error: float
+    cost_of_transport: float
+    cot_hip: float
+    cot_thrust: float
     min_friction_margin: float
     violation_fraction: float
     thrust_impulse_per_step: float
     latency_ms: float
     latency_single_ms: float
+    failures: dict[str, int] = field(default_factory=dict)
 
 
 class LearnedPolicy:
@@ -71,6 +88,7 @@ class LearnedPolicy:
         stats = vecnormalize_path(path)
         self.normalizer = pickle.loads(stats.read_bytes()) if stats.exists() else None
         self.action_dim = self.model.action_space.shape[0]
+        self.env_kwargs = run_env_kwargs(path, self.action_dim)
         self.exported = ExportedPolicy.from_sb3(self.model, self.normalizer)
         self.predict = self.exported.predict  # SB3's predict signature, without a wrapper call
 
@@ -78,6 +96,20 @@ class LearnedPolicy:
         if self.normalizer is not None:
             obs = self.normalizer.normalize_obs(obs)
         return self.model.predict(obs, deterministic=deterministic)
+
+
+def run_env_kwargs(path: Path, action_dim: int) -> dict[str, Any]:
+    """The env keywords a checkpoint was trained with: ``env_kwargs`` of the ``run.json`` in its
+    folder or the one above (checkpoints/); without one, absolute actions in the mode its action
+    size implies (one thruster)."""
+    for folder in (path.parent, path.parent.parent):
+        run = folder / "run.json"
+        if run.exists():
+            kwargs = json.loads(run.read_text()).get("env_kwargs")
+            if kwargs is not None:
+                return {k: v for k, v in kwargs.items() if k in ("action_mode", "residual_actions", "residual_thrust_scale",
+                                                               "residual_torque_scale")}
+    return {"action_mode": "full" if action_dim == 3 else "thrust"}
 
 
 def make_policy(name: str, envs: Any) -> Any:
@@ -90,19 +122,20 @@ def make_policy(name: str, envs: Any) -> Any:
     return LearnedPolicy(Path(name))
 
 
-def action_mode_of(name: str) -> str:
+def policy_env_kwargs(name: str) -> dict[str, Any]:
+    """The env keywords of the channels a policy drives."""
     if name == "nmpc-full":
-        return "full"
+        return {"action_mode": "full"}
     if name.endswith(".zip"):
-        return "full" if LearnedPolicy(Path(name)).action_dim == 3 else "thrust"
-    return "thrust"
+        return LearnedPolicy(Path(name)).env_kwargs
+    return {"action_mode": "thrust"}
 
 
 def single_call_latency(name: str, seed: int, calls: int = 100,
                         policy_factory: Callable[[Any], Any] | None = None) -> float:
     """Median time [s] of one ``predict`` for one observation of a single env (the episode's
     first ``calls`` decisions; episodes that end are reset)."""
-    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, action_mode=action_mode_of(name))
+    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, **policy_env_kwargs(name))
     policy = policy_factory(env) if policy_factory else make_policy(name, env)
     obs, _ = env.reset(seed=seed)
     times = []
@@ -120,8 +153,9 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
              policy_factory: Callable[[Any], Any] | None = None) -> Result:
     """One episode per seed of the policy called ``name`` (or built by ``policy_factory``)."""
     envs = thruster_biped.ThrusterBipedVectorEnv(
-        num_envs=seeds, max_gait_steps=gait_steps, reset_noise_scale=0.05, action_mode=action_mode_of(name)
+        num_envs=seeds, max_gait_steps=gait_steps, reset_noise_scale=0.05, **policy_env_kwargs(name)
     )
+    weight, nominal_speed = envs.robot_weight, envs.nominal_speed
     policy = policy_factory(envs) if policy_factory else make_policy(name, envs)
     obs, _ = envs.reset(seed=seed_base)
     active = np.ones(seeds, bool)
@@ -132,6 +166,11 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
     windows = violating = 0
     min_margin = np.inf
     errors: list[float] = []
+    output_errors: list[float] = []
+    phase_errors: list[float] = []
+    speeds: list[float] = []
+    hip_work = thrust_energy = distance = 0.0
+    failures: Counter[str] = Counter()
     latency = []
     while active.any():
         t0 = time.perf_counter()
@@ -142,6 +181,9 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         min_margin = min(min_margin, float(info["min_friction_margin"][a].min()))
         window_bad |= a & ((info["min_friction_margin"] < 0) | (info["min_stance_normal"] <= 0))
         impulse += np.where(a, np.abs(info["thrust"]).sum(axis=1) * DT, 0.0)
+        hip_work += float(info["hip_work"][a].sum())
+        thrust_energy += float(info["thrust_energy"][a].sum())
+        distance += float(info["hip_advance"][a].sum())
         ended_window = a & (info["window_end"] | terminated)
         windows += int(ended_window.sum())
         # A termination in a window-end step happened in the single support after it (stall, fall).
@@ -150,34 +192,92 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         window_bad[ended_window] = False
         at_window_end = a & info["window_end"]
         errors.extend(np.sqrt(info["invariance_error"][at_window_end]).tolist())
+        output_errors.extend(info["invariance_output_error"][at_window_end].tolist())
+        phase_errors.extend(np.abs(info["phase_velocity_error"][at_window_end]).tolist())
+        speeds.extend(info["gait_step_speed"][a & info["step_completed"]].tolist())
         completed = np.where(a, info["gait_steps"], completed)
         done = a & (terminated | truncated)
+        for i in np.flatnonzero(done & terminated):
+            failures[str(info["termination_reason"][i])] += 1
         success |= done & truncated & ~terminated
         active &= ~done
-    errors_a = np.asarray(errors) if errors else np.array([np.nan])
+    mean = lambda v: float(np.mean(v)) if v else math.nan  # noqa: E731
+    speed = mean(speeds)
+    work = hip_work + thrust_energy
+    per_weight_distance = weight * distance if distance > 0 else math.nan
     return Result(
         policy=name,
         episodes=seeds,
         success_rate=float(success.mean()),
-        mean_invariance=float(errors_a.mean()),
-        p95_invariance=float(np.percentile(errors_a, 95)),
+        mean_invariance=mean(errors),
+        p95_invariance=float(np.percentile(errors, 95)) if errors else math.nan,
+        mean_output_error=mean(output_errors),
+        mean_phase_velocity_error=mean(phase_errors),
+        speed=speed,
+        speed_error=(speed - nominal_speed) / nominal_speed,
+        cost_of_transport=work / per_weight_distance,
+        cot_hip=hip_work / per_weight_distance,
+        cot_thrust=thrust_energy / per_weight_distance,
         min_friction_margin=float(min_margin),
         violation_fraction=violating / max(windows, 1),
         thrust_impulse_per_step=float((impulse / np.maximum(completed, 1)).mean()),
         latency_ms=float(np.median(latency) * 1e3),
         latency_single_ms=single_call_latency(name, seed_base, policy_factory=policy_factory) * 1e3,
+        failures=dict(failures),
     )
 
 
+def _fmt(value: float, width: int, digits: int) -> str:
+    """A table cell, blank for a figure the policy never produced (NaN)."""
+    return f"{'':>{width}}" if not math.isfinite(value) else f"{value:{width}.{digits}f}"
+
+
+#: Table columns: (header, Result field, width, digits, scale).
+COLUMNS = [
+    ("success", "success_rate", 8, 2, 1.0),
+    ("mean inv", "mean_invariance", 9, 4, 1.0),
+    ("p95 inv", "p95_invariance", 9, 4, 1.0),
+    ("inv y", "mean_output_error", 8, 4, 1.0),
+    ("|dq1'|", "mean_phase_velocity_error", 8, 4, 1.0),
+    ("speed", "speed", 7, 3, 1.0),
+    ("spd err%", "speed_error", 9, 1, 100.0),
+    ("CoT", "cost_of_transport", 7, 2, 1.0),
+    ("CoT hip", "cot_hip", 8, 3, 1.0),
+    ("min margin", "min_friction_margin", 11, 3, 1.0),
+    ("viol. win", "violation_fraction", 10, 3, 1.0),
+    ("impulse/step", "thrust_impulse_per_step", 13, 4, 1.0),
+    ("ms/action", "latency_ms", 10, 4, 1.0),
+    ("ms/call", "latency_single_ms", 9, 4, 1.0),
+]
+
+
 def table(results: list[Result]) -> str:
-    head = (f"{'policy':28} {'success':>8} {'mean inv':>9} {'p95 inv':>9} {'min margin':>11} {'viol. win':>10} "
-            f"{'impulse/step':>13} {'ms/action':>10} {'ms/call':>9}")
+    head = f"{'policy':28} " + " ".join(f"{h:>{w}}" for h, _, w, _, _ in COLUMNS) + "  failures"
     rows = [head, "-" * len(head)]
     for r in results:
-        rows.append(f"{r.policy[-28:]:28} {r.success_rate:8.2f} {r.mean_invariance:9.4f} {r.p95_invariance:9.4f} "
-                    f"{r.min_friction_margin:11.3f} {r.violation_fraction:10.3f} {r.thrust_impulse_per_step:13.4f} "
-                    f"{r.latency_ms:10.4f} {r.latency_single_ms:9.4f}")
+        cells = " ".join(_fmt(getattr(r, key) * scale, w, d) for _, key, w, d, scale in COLUMNS)
+        failures = ", ".join(f"{k} {v}" for k, v in sorted(r.failures.items())) or "-"
+        rows.append(f"{r.policy[-28:]:28} {cells}  {failures}")
     return "\n".join(rows)
+
+
+def _json_ready(r: Result) -> dict[str, Any]:
+    """``asdict`` with NaN as None (JSON has no NaN)."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(r).items()}
+
+
+def write_results(results: list[Result], out: Path) -> None:
+    """``results.json``, ``results.csv`` (blank cells for figures a policy never produced) and
+    ``benchmark.png`` in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [_json_ready(r) for r in results]
+    (out / "results.json").write_text(json.dumps(rows, indent=2))
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: ("" if v is None else json.dumps(v) if isinstance(v, dict) else v) for k, v in row.items()})
+    plot(results, out / "benchmark.png")
 
 
 def plot(results: list[Result], path: Path) -> None:
@@ -186,16 +286,25 @@ def plot(results: list[Result], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = [Path(r.policy).stem if r.policy.endswith(".zip") else r.policy for r in results]
-    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
-    for ax, (key, label) in zip(axes, [("success_rate", "success rate"), ("mean_invariance", "mean invariance error [rad]"),
-                                       ("violation_fraction", "windows with a violation"), ("latency_ms", "decision latency per action [ms]")]):
-        values = [getattr(r, key) for r in results]
-        ax.bar(names, values, color="tab:blue")
+    names = [Path(r.policy).parent.name or Path(r.policy).stem if r.policy.endswith(".zip") else r.policy for r in results]
+    panels = [("success_rate", "success rate"), ("mean_invariance", "mean invariance error [rad]"),
+              ("speed", "walking speed [m/s]"), ("cost_of_transport", "cost of transport"),
+              ("violation_fraction", "windows with a violation"), ("latency_ms", "decision latency per action [ms]")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.4 * len(panels), 3.8))
+    for ax, (key, label) in zip(axes, panels):
+        values = np.array([getattr(r, key) for r in results], float)
+        shown = np.where(np.isfinite(values), values, 0.0)
+        bars = ax.bar(names, shown, color="tab:blue")
+        for bar, v in zip(bars, values):
+            if not np.isfinite(v):  # a policy that never produced the figure
+                ax.annotate("n/a", (bar.get_x() + bar.get_width() / 2, 0), ha="center", va="bottom", fontsize=8)
+        finite = values[np.isfinite(values)]
         if key == "latency_ms":
-            ax.set_yscale("log")  # the NMPC and a network differ by orders of magnitude
+            if finite.size and finite.min() > 0:
+                ax.set_yscale("log")  # the NMPC and a network differ by orders of magnitude
         else:
-            ax.set_ylim(0, 1.15 * max(max(values), 0.05 if key == "violation_fraction" else 1e-9))
+            top = float(finite.max()) if finite.size else 0.0
+            ax.set_ylim(0, 1.15 * max(top, 0.05 if key == "violation_fraction" else 1e-9))
         ax.set_title(label, fontsize=10)
         ax.tick_params(axis="x", rotation=30, labelsize=8)
     fig.tight_layout()
@@ -214,12 +323,7 @@ def main(argv: list[str] | None = None) -> list[Result]:
     args.out.mkdir(parents=True, exist_ok=True)
     results = [evaluate(name, args.seeds, args.gait_steps, args.seed_base) for name in args.policies]
     print(table(results))
-    (args.out / "results.json").write_text(json.dumps([asdict(r) for r in results], indent=2))
-    with open(args.out / "results.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(asdict(results[0])))
-        w.writeheader()
-        w.writerows(asdict(r) for r in results)
-    plot(results, args.out / "benchmark.png")
+    write_results(results, args.out)
     return results
 
 

@@ -1,7 +1,7 @@
 """Redraw the paper's result figures from recorded walks, for the NMPC and any other policies
 side by side (default: the full-mode NMPC alone, 10 gait steps).
 
-    python train/figures.py --steps 10 --policies nmpc runs/main/final_model.zip --out runs/figures
+    python train/figures.py --steps 10 --policies nmpc runs/main/full/final_model.zip --out runs/figures
 
 - ``fig5_joints.png``: joint angles (top) and velocities (bottom) over the walk, one curve per
   policy, the first policy's DS windows shaded.
@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 import thruster_biped  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from benchmark import action_mode_of, make_policy  # noqa: E402
+from benchmark import make_policy, policy_env_kwargs  # noqa: E402
 
 PRESETS = (("generous", 5.0), ("moderate", 0.85), ("conservative", 0.75))
 
@@ -63,7 +63,7 @@ def record_walk(
         reset_noise_scale=noise,
         torque_limit=torque_limit,
         single_support_torque_limit=single_support_torque_limit,
-        action_mode=action_mode_of(policy),
+        **policy_env_kwargs(policy),
     )
     controller = make_policy(policy, env)
     obs, _ = env.reset(seed=seed)

@@ -18,6 +18,7 @@ import importlib.util
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import CheckpointCallback
@@ -34,7 +35,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--timesteps", type=int, default=200_000, help="environment steps to train for (default: 200000)")
     p.add_argument("--num-envs", type=int, default=16, help="sub-environments of the native vector env (default: 16)")
     p.add_argument("--seed", type=int, default=0, help="seed of the envs and the learner (default: 0)")
-    p.add_argument("--action-mode", choices=["thrust", "full"], default="thrust", help="env action channels (default: thrust)")
+    p.add_argument("--action-mode", choices=["thrust", "full"], default="full",
+                   help="env action channels: thrust and hip torques (full, the paper's) or thrust only (default: full)")
+    p.add_argument("--residual-actions", action=argparse.BooleanOptionalAction, default=True,
+                   help="actions are corrections around the built-in reference (default law thrust, virtual-constraint "
+                        "torques) rather than absolute inputs (default: on)")
+    p.add_argument("--residual-thrust-scale", type=float, default=None, help="largest thrust correction [N] (default: the env's)")
+    p.add_argument("--residual-torque-scale", type=float, default=None, help="largest hip-torque correction [N m] (default: the env's)")
+    p.add_argument("--log-std-init", type=float, default=None,
+                   help="initial log standard deviation of the Gaussian policy (default: -1 for PPO, so that the untrained "
+                        "policy's corrections spread over a third of their range; SB3's -3 for SAC)")
     p.add_argument("--max-gait-steps", type=int, default=20, help="gait steps per episode before truncation (default: 20)")
     p.add_argument("--reset-noise-scale", type=float, default=0.05, help="relative noise on the initial joint velocities (default: 0.05)")
     p.add_argument("--learning-rate", type=float, default=3e-4, help="learning rate (default: 3e-4)")
@@ -59,14 +69,19 @@ def vecnormalize_path(model_path: Path) -> Path:
     return model_path.with_name(f"{stem}_vecnormalize.pkl")
 
 
+def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The env keywords of a run (saved in run.json, so the benchmark rebuilds the same env)."""
+    kwargs: dict[str, Any] = dict(action_mode=args.action_mode, max_gait_steps=args.max_gait_steps,
+                                  reset_noise_scale=args.reset_noise_scale, residual_actions=args.residual_actions)
+    if args.residual_thrust_scale is not None:
+        kwargs["residual_thrust_scale"] = args.residual_thrust_scale
+    if args.residual_torque_scale is not None:
+        kwargs["residual_torque_scale"] = args.residual_torque_scale
+    return kwargs
+
+
 def make_env(args: argparse.Namespace) -> ThrusterBipedVecEnv:
-    return ThrusterBipedVecEnv(
-        num_envs=args.num_envs,
-        seed=args.seed,
-        action_mode=args.action_mode,
-        max_gait_steps=args.max_gait_steps,
-        reset_noise_scale=args.reset_noise_scale,
-    )
+    return ThrusterBipedVecEnv(num_envs=args.num_envs, seed=args.seed, **env_kwargs(args))
 
 
 def train(args: argparse.Namespace) -> Path:
@@ -83,6 +98,9 @@ def train(args: argparse.Namespace) -> Path:
                       device=args.device, tensorboard_log=tensorboard, verbose=0)
         if args.algo == "ppo":
             kwargs["n_steps"] = args.n_steps
+        log_std_init = args.log_std_init if args.log_std_init is not None else (-1.0 if args.algo == "ppo" else None)
+        if log_std_init is not None:
+            kwargs["policy_kwargs"] = dict(log_std_init=log_std_init)
         model = algo("MlpPolicy", env, **kwargs)
     checkpoints = CheckpointCallback(
         save_freq=max(args.checkpoint_every // args.num_envs, 1),
@@ -90,6 +108,10 @@ def train(args: argparse.Namespace) -> Path:
         name_prefix=args.algo,
         save_vecnormalize=True,
     )
+    record: dict[str, Any] = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    record["env_kwargs"] = env_kwargs(args)
+    # Written before training too, so that checkpoints can be benchmarked while it runs.
+    (args.out / "run.json").write_text(json.dumps(record, indent=2))
     progress = args.progress_bar and all(importlib.util.find_spec(m) for m in ("tqdm", "rich"))
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=checkpoints, progress_bar=progress,
@@ -98,7 +120,6 @@ def train(args: argparse.Namespace) -> Path:
     final = args.out / "final_model.zip"
     model.save(final)
     env.save(str(vecnormalize_path(final)))
-    record = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     record.update(train_seconds=elapsed, total_timesteps=int(model.num_timesteps))
     (args.out / "run.json").write_text(json.dumps(record, indent=2))
     print(f"trained {args.algo} for {model.num_timesteps} env steps in {elapsed:.0f} s -> {final}")

@@ -112,10 +112,21 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     a wrong shape raise ``InvalidParameterError`` (a ``ValueError``). The decoding is the core's
     ``decode_action``, the same the NMPC baseline uses.
 
+    **Residual actions** (``residual_actions=True``): each entry is a bounded correction around
+    the built-in reference instead of an absolute input. Thruster entry ``i`` adds ``a_i *
+    residual_thrust_scale`` newtons to the default thrust law's thrust for the window (the level
+    that returns the nominal stance velocity at the window's end, docs/MODEL.md §10), within the
+    thruster's range; in ``"full"`` mode the torque entries add ``a * residual_torque_scale`` to the
+    built-in virtual-constraint controller's hip torques (evaluated continuously, with the thrust),
+    saturated together at ``torque_limit``. A zero action is exactly the default law with the
+    built-in controller (:class:`thruster_biped.DefaultLawPolicy` on the absolute thrust env, bit
+    for bit). The NMPC decides absolute inputs and refuses a residual env. docs/MODEL.md §15.
+
     ## Observation Space
 
     ``Box(low, high, (15 + n_thrusters,), float32)`` with finite bounds; every entry is clipped
-    into its bounds (NaN is reported as 0). Angles are measured from the vertical, clockwise
+    into its bounds (NaN is reported as 0). With ``observation_noise_scale`` > 0 the entries are
+    measurements: see Arguments. Angles are measured from the vertical, clockwise
     positive (``q1 > 0``: hip ahead of the stance foot); ``q2`` and ``q3`` are relative angles.
 
     | Num | Observation                                                         | Min     | Max    | Unit  |
@@ -144,15 +155,18 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    ``reward = reward_invariance + reward_friction + reward_thrust + reward_step``; each term is in
-    ``info`` (already weighted).
+    ``reward = reward_invariance + reward_friction + reward_thrust + reward_step + reward_speed +
+    reward_termination``; each term is in ``info`` (already weighted). The choices behind the
+    speed and termination terms are in docs/MODEL.md §15.
 
     - ``reward_invariance = -invariance_weight * e_inv``, only in the step that ends a window
       (else 0), with ``e_inv = min(e^2, 1)`` [rad^2] and ``e = sqrt(|y|^2 + (0.1 s)^2 (|y'|^2 +
       e_v^2))`` the core's invariance error at the window's last state (docs/MODEL.md §9), ``y``,
       ``y'`` and ``e_v`` as in observation entries 10-14. It is zero exactly when the window hands
       single support a state on the zero-dynamics manifold at the nominal phase velocity.
-      ``info["invariance_error"]`` is ``e_inv`` (0 outside window ends).
+      ``info["invariance_error"]`` is ``e_inv`` (0 outside window ends); its two parts are
+      ``info["invariance_output_error"]`` = ``sqrt(|y|^2 + (0.1 s |y'|)^2)`` [rad] and
+      ``info["phase_velocity_error"]`` = ``e_v`` [rad/s] (both 0 outside window ends).
     - ``reward_friction = -friction_weight * (p(m_f) + p(N_min))`` every step, with
       ``p(m) = clip(1 - m / (c W), 0, 2)^2``, ``W = M g`` the robot's weight, ``c =
       friction_margin_threshold``, ``m_f`` the smallest friction margin ``mu N - |T|`` over the feet
@@ -163,6 +177,14 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``reward_thrust = -thrust_weight * sum_i (F_i / F_max,i)^2`` every step (effort; ``F_i`` the
       applied thrust).
     - ``reward_step = step_bonus`` in each step that completes a gait step (a swing-foot impact).
+    - ``reward_speed = -speed_weight * clip((v - v_nom) / v_nom, -1, 1)^2`` in each step that
+      completes a gait step, ``v`` = ``info["gait_step_speed"]`` the gait step's mean hip speed
+      (hip displacement since the previous impact or the reset, over its duration) and ``v_nom``
+      = ``env.unwrapped.nominal_speed``, the speed of the gait whose windows end on the nominal
+      orbit. It keeps a policy from lowering the invariance error by walking slower.
+    - ``reward_termination = -termination_penalty`` in the step that terminates the episode (not
+      at a truncation), so that ending an episode early never pays: every other term but the
+      step bonus is a cost.
 
     ## Starting State
 
@@ -191,12 +213,17 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Info
 
-    ``reward_*`` (the four terms), ``stance_force`` and ``rear_force`` (``[tangential, normal]`` at
+    ``reward_*`` (the six terms), ``stance_force`` and ``rear_force`` (``[tangential, normal]`` at
     the end of the DS interval [N]; the rear force is zero when that foot is up), ``rear_contact``,
     ``min_friction_margin`` [N] and ``min_stance_normal`` [N] (as above; bounded by ``-W`` after a
-    termination), ``push`` (horizontal impulse of this step's push [N s], 0 without), ``window_end``, ``invariance_error``, ``gait_steps`` (completed in the episode),
-    ``step_completed``, ``time`` [s], ``thrust`` (applied [N]) and, when terminated,
-    ``termination_reason``.
+    termination), ``push`` (horizontal impulse of this step's push [N s], 0 without),
+    ``window_end``, ``invariance_error``, ``invariance_output_error`` [rad] and
+    ``phase_velocity_error`` [rad/s] (as above), ``gait_steps`` (completed in the episode),
+    ``step_completed``, ``gait_step_speed`` [m/s] (0 unless a gait step was completed),
+    ``hip_advance`` (forward hip displacement in the step [m]), ``hip_work`` (hip motors'
+    mechanical work ``integral |u2 q2'| + |u3 q3'| dt`` in the step [J]), ``thrust_energy`` (the
+    thrusters' energy in the step by the fan model ``|F|^1.5 / (FM sqrt(2 rho A))``, docs/MODEL.md
+    §4 [J]), ``time`` [s], ``thrust`` (applied [N]) and, when terminated, ``termination_reason``.
 
     ## Arguments
 
@@ -212,6 +239,13 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
     | ``thrust_weight``           | 0.05      | weight of the thrust effort                             |
     | ``step_bonus``              | 1.0       | reward per completed gait step                          |
+    | ``speed_weight``            | 10.0      | weight of the speed-tracking penalty per gait step      |
+    | ``termination_penalty``     | 10.0      | penalty in the step that terminates the episode         |
+    | ``residual_actions``        | False     | actions are corrections around the built-in reference (default law thrust; in ``"full"`` mode also the built-in torques) |
+    | ``residual_thrust_scale``   | 20.0      | thrust correction of ``+1`` with residual actions [N], > 0 |
+    | ``residual_torque_scale``   | 1.0       | hip-torque correction of ``+1`` with residual actions [N m], > 0 |
+    | ``observation_noise_scale`` | 0.0       | Gaussian sensor noise: std on the observed joint angles [rad], ten times it on the joint velocities [rad/s]; outputs, phase-velocity error and foot height follow from the noisy values; in [0, 0.1] |
+    | ``action_delay``            | 0         | control intervals between an action and its application, 0 or 1 (with 1 the first step after a reset applies its own action) |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
     | ``max_thrust``              | 60.0      | thrust limit [N] (``+1`` of the action)                  |
     | ``torque_limit``            | 5.0       | actuator hip-torque limit, both phases [N m] (``+1`` in ``"full"`` mode) |
@@ -232,7 +266,12 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    - v0: initial version (thrust or thrust-and-torque actions, DS-interval steps).
+    - v0: initial version (thrust or thrust-and-torque actions, DS-interval steps). Before the
+      first release the v0 reward gained ``reward_speed`` and ``reward_termination`` (defaults
+      ``speed_weight=10``, ``termination_penalty=10``; pass 0 for the earlier reward) and the
+      keywords ``residual_actions``, ``residual_thrust_scale``, ``residual_torque_scale``,
+      ``observation_noise_scale`` and ``action_delay`` (off by default: the dynamics, the
+      observations and the default action map are unchanged).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
@@ -258,6 +297,10 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         self.config: dict[str, Any] = dict(self._spec["config"])
         #: Names of the observation entries.
         self.obs_names: list[str] = list(self._spec["obs_names"])
+        #: Mean hip speed of the nominal gait [m/s], the reference of ``reward_speed`` (docs/MODEL.md §9).
+        self.nominal_speed: float = float(self._spec["nominal_speed"])
+        #: Weight of the robot ``M g`` [N], the scale of the friction penalty and the cost of transport.
+        self.robot_weight: float = float(self._spec["total_mass"] * self._spec["gravity"])
         self._seeded = False
         self._last_info: dict[str, Any] | None = None
         self._viewer: Any = None

@@ -24,7 +24,9 @@ def _bind(env: Any, name: str) -> tuple[Any, bool]:
 class DefaultLawPolicy:
     """The default DS thrust law (the constant thrust per window that returns the nominal stance
     velocity at the window's end, docs/MODEL.md §10) with SB3's ``predict``; bound to its env like
-    :class:`NmpcPolicy` (thrust-only mode)."""
+    :class:`NmpcPolicy`. With absolute actions it needs ``action_mode="thrust"``; with
+    ``residual_actions=True`` (either mode) its action is zero, the residual's reference. The
+    actions are float64, so that the env decodes exactly the law's thrust."""
 
     def __init__(self, env: Any) -> None:
         self.env, self.vectorized = _bind(env, "DefaultLawPolicy")
@@ -32,8 +34,8 @@ class DefaultLawPolicy:
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
         if self.vectorized:
-            return self.env._sim.default_law_actions().astype(np.float32), None
-        action = self.env._sim.default_law_action().astype(np.float32)
+            return self.env._sim.default_law_actions(), None
+        action = self.env._sim.default_law_action()
         return (action[None, :] if np.asarray(observation).ndim == 2 else action), None
 
 

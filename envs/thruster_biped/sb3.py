@@ -27,8 +27,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from thruster_biped.vector_env import ThrusterBipedVectorEnv
 
 #: Scalar entries of the native info copied into each sub-env's SB3 info dict.
-_INFO_KEYS = ("reward_invariance", "reward_friction", "reward_thrust", "reward_step", "invariance_error",
-              "min_friction_margin", "window_end", "gait_steps")
+_INFO_KEYS = ("reward_invariance", "reward_friction", "reward_thrust", "reward_step", "reward_speed",
+              "reward_termination", "invariance_error", "invariance_output_error", "phase_velocity_error",
+              "gait_step_speed", "min_friction_margin", "window_end", "gait_steps")
 
 
 class ThrusterBipedVecEnv(VecEnv):

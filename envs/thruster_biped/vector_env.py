@@ -26,6 +26,8 @@ _STEP_KEYS = (
     "reward_friction",
     "reward_thrust",
     "reward_step",
+    "reward_speed",
+    "reward_termination",
     "stance_force",
     "rear_force",
     "rear_contact",
@@ -34,6 +36,12 @@ _STEP_KEYS = (
     "push",
     "window_end",
     "invariance_error",
+    "invariance_output_error",
+    "phase_velocity_error",
+    "gait_step_speed",
+    "hip_advance",
+    "hip_work",
+    "thrust_energy",
     "gait_steps",
     "step_completed",
     "time",
@@ -94,6 +102,10 @@ class ThrusterBipedVectorEnv(VectorEnv):
         self.action_mode = action_mode
         self.config: dict[str, Any] = dict(self._spec["config"])
         self.obs_names: list[str] = list(self._spec["obs_names"])
+        #: Mean hip speed of the nominal gait [m/s], the reference of ``reward_speed`` (docs/MODEL.md §9).
+        self.nominal_speed: float = float(self._spec["nominal_speed"])
+        #: Weight of the robot ``M g`` [N], the scale of the friction penalty and the cost of transport.
+        self.robot_weight: float = float(self._spec["total_mass"] * self._spec["gravity"])
         self._seeded = False
 
     def reset(

@@ -47,7 +47,7 @@ def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
     assert zero.success_rate == 0.0 and zero.thrust_impulse_per_step == 0.0
     # The deployed (exported) policy is the trained one.
     learned = benchmark.LearnedPolicy(final)
-    probe = np.random.default_rng(0).standard_normal((32, 16)).astype(np.float32)
+    probe = np.random.default_rng(0).standard_normal((32, *learned.model.observation_space.shape)).astype(np.float32)
     np.testing.assert_allclose(learned.predict(probe)[0], learned.sb3_predict(probe)[0], atol=2e-5)
     assert all(np.isfinite(r.latency_single_ms) and r.latency_single_ms > 0 for r in results)  # speed: benchmarks.md
     # The paper's figures for the learned policy beside the NMPC.
@@ -133,3 +133,35 @@ def test_exported_policy_matches_sb3_predict(algo: str, tmp_path: Path) -> None:
             exported.predict(obs[0, :5])
         with pytest.raises(InvalidParameterError):
             exported.predict(obs, deterministic=False)
+
+
+def test_full_mode_training_with_the_defaults_beats_falling_at_once(tmp_path: Path) -> None:
+    """train.py's defaults (the paper's channels, residual actions): a short run gives a policy
+    whose return is far above that of a policy that falls at once, and that completes gait steps."""
+    import thruster_biped
+
+    train, benchmark = load("train"), load("benchmark")
+    args = train.parse_args(["--timesteps", "8192", "--num-envs", "8", "--out", str(tmp_path / "full"),
+                             "--no-progress-bar", "--max-gait-steps", "5"])
+    assert args.action_mode == "full" and args.residual_actions
+    final = train.train(args)
+    learned = benchmark.LearnedPolicy(final)
+    assert learned.env_kwargs["residual_actions"] and learned.env_kwargs["action_mode"] == "full"
+
+    def episode_return(policy, env, seed: int) -> tuple[float, int]:
+        obs, _ = env.reset(seed=seed)
+        total, done, info = 0.0, False, {}
+        while not done:
+            action, _ = policy(obs)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += reward
+            done = terminated or truncated
+        return total, info["gait_steps"]
+
+    env = thruster_biped.ThrusterBipedEnv(max_gait_steps=5, reset_noise_scale=0.05, **learned.env_kwargs)
+    absolute = thruster_biped.ThrusterBipedEnv(max_gait_steps=5, action_mode="full")
+    learned_runs = [episode_return(learned.predict, env, s) for s in range(4)]
+    falling = [episode_return(lambda o: (np.array([-1.0, 1.0, 1.0]), None), absolute, s) for s in range(4)]
+    assert max(r for r, _ in falling) < -5.0  # the termination penalty
+    assert np.mean([r for r, _ in learned_runs]) > np.mean([r for r, _ in falling]) + 5.0
+    assert np.mean([steps for _, steps in learned_runs]) >= 2

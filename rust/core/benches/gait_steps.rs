@@ -9,6 +9,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+use thruster_biped_core::HipTorque;
 use thruster_biped_core::{
     ds_interval, simulate, single_support, Biped, BipedState, DsAction, Phase, ThrustLaw, VelocityRecoveryThrust,
 };
@@ -41,7 +42,7 @@ fn main() {
     let window = |start: &BipedState, thrust: &[f64]| -> BipedState {
         let mut s = start.clone();
         while let Phase::Window { .. } = s.phase {
-            s = ds_interval(&sys, &s, &DsAction { thrust, hip_torque: None }, None).unwrap().state;
+            s = ds_interval(&sys, &s, &DsAction { thrust, hip_torque: HipTorque::Builtin }, None).unwrap().state;
         }
         s
     };

@@ -79,7 +79,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: usize, mut policy: Policy) -> Wa
                 Policy::Law(law) => {
                     let mut t = vec![0.0; sys.model.thrusters.len()];
                     law.window_thrust(sys, &s, &mut t).unwrap();
-                    (t, None)
+                    (t, thruster_biped_core::HipTorque::Builtin)
                 }
             };
             let out = ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque: torque }, None).unwrap();

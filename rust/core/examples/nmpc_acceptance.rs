@@ -51,7 +51,7 @@ fn run(sys: &Biped, start: &BipedState, steps: u32, policy: &mut Policy, tally: 
                 Policy::Law(l) => {
                     let mut t = vec![0.0; sys.model.thrusters.len()];
                     l.window_thrust(sys, &s, &mut t).expect("law");
-                    (t, None)
+                    (t, thruster_biped_core::HipTorque::Builtin)
                 }
             };
             let out = ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque: torque }, None).expect("interval");

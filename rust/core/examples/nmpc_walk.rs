@@ -10,7 +10,7 @@ use thruster_biped_core::{
 };
 
 /// A policy's choice for one DS interval: thrust [N] and optional hip torques [N m].
-type Choice = Result<(Vec<f64>, Option<nalgebra::Vector2<f64>>), BipedError>;
+type Choice = Result<(Vec<f64>, thruster_biped_core::HipTorque), BipedError>;
 
 struct Walk {
     steps: u32,
@@ -49,7 +49,7 @@ fn law_policy<'a>(sys: &'a Biped, law: &'a mut dyn ThrustLaw) -> impl FnMut(&Bip
     move |s| {
         let mut thrust = vec![0.0; sys.model.thrusters.len()];
         law.window_thrust(sys, s, &mut thrust)?;
-        Ok((thrust, None))
+        Ok((thrust, thruster_biped_core::HipTorque::Builtin))
     }
 }
 

@@ -1,6 +1,7 @@
 //! Runs DS windows and single-support phases in a loop for profiling:
 //! `cargo build --profile profiling --example profile_window && perf record target/profiling/examples/profile_window [window|ss] [repeats]`
 //! (or `valgrind --tool=cachegrind` with a few hundred repeats: instruction counts do not depend on the machine's load).
+use thruster_biped_core::HipTorque;
 use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
 use thruster_biped_core::{Biped, Phase};
 fn main() {
@@ -8,7 +9,7 @@ fn main() {
     let sys = Biped::default();
     let mut end = sys.nominal_start();
     while let Phase::Window { .. } = end.phase {
-        end = ds_interval(&sys, &end, &DsAction { thrust: &[27.0], hip_torque: None }, None).unwrap().state;
+        end = ds_interval(&sys, &end, &DsAction { thrust: &[27.0], hip_torque: HipTorque::Builtin }, None).unwrap().state;
     }
     let mut n = 0.0;
     let repeats: usize = std::env::args().nth(2).map_or(10000, |v| v.parse().expect("repeats: a count"));
@@ -18,7 +19,7 @@ fn main() {
         } else {
             let mut s = sys.nominal_start();
             while let Phase::Window { .. } = s.phase {
-                s = ds_interval(&sys, &s, &DsAction { thrust: &[27.0], hip_torque: None }, None).unwrap().state;
+                s = ds_interval(&sys, &s, &DsAction { thrust: &[27.0], hip_torque: HipTorque::Builtin }, None).unwrap().state;
             }
             n += s.qde[0];
         }

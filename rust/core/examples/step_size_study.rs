@@ -3,6 +3,7 @@
 //! much finer reference run. RK4 should show errors shrinking ~16x per halving.
 //! `cargo run --release --example step_size_study`
 
+use thruster_biped_core::HipTorque;
 use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
 use thruster_biped_core::{Biped, Phase, SimSettings, VelocityRecoveryThrust};
 
@@ -21,7 +22,7 @@ fn main() {
         let mut s = s0.clone();
         let mut force = None;
         while let Phase::Window { .. } = s.phase {
-            let o = ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque: None }, None).unwrap();
+            let o = ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin }, None).unwrap();
             s = o.state;
             force = o.forces.stance;
         }

@@ -43,13 +43,32 @@ impl ActionMode {
     }
 }
 
+/// Source of the hip torques `(u2, u3)` [N m] in a DS interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HipTorque {
+    /// The built-in virtual-constraint controller, evaluated continuously with the thrust included.
+    Builtin,
+    /// These torques, held over the interval.
+    Held(Vector2<f64>),
+    /// The built-in controller's torques plus this held correction, saturated together to the
+    /// actuator limit (a residual action; a zero correction is exactly [`HipTorque::Builtin`]).
+    BuiltinPlus(Vector2<f64>),
+}
+
+impl From<Option<Vector2<f64>>> for HipTorque {
+    /// `Some(u)`: held torques; `None`: the built-in controller.
+    fn from(u: Option<Vector2<f64>>) -> Self {
+        u.map_or(Self::Builtin, Self::Held)
+    }
+}
+
 /// Physical input of a DS interval decoded from a normalised action.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DecodedAction {
     /// Thrust per thruster [N].
     pub thrust: Vec<f64>,
-    /// Hip torques [N m] in [`ActionMode::Full`], else `None` (built-in controller).
-    pub hip_torque: Option<Vector2<f64>>,
+    /// Held hip torques in [`ActionMode::Full`], else the built-in controller.
+    pub hip_torque: HipTorque,
 }
 
 /// Decodes a normalised action: each entry is clipped to `[-1, 1]`; thruster entries map affinely
@@ -75,10 +94,10 @@ pub fn decode_action(model: &BipedModel, mode: ActionMode, action: &[f64]) -> Re
         })
         .collect();
     let hip_torque = match mode {
-        ActionMode::Thrust => None,
+        ActionMode::Thrust => HipTorque::Builtin,
         ActionMode::Full => {
             let n = model.thrusters.len();
-            Some(Vector2::new(clip(action[n]), clip(action[n + 1])) * model.torque_limit)
+            HipTorque::Held(Vector2::new(clip(action[n]), clip(action[n + 1])) * model.torque_limit)
         }
     };
     Ok(DecodedAction { thrust, hip_torque })

@@ -41,7 +41,7 @@ pub mod policy;
 pub mod simulation;
 pub mod thrust;
 
-pub use action::{decode_action, ActionMode};
+pub use action::{decode_action, ActionMode, HipTorque};
 pub use contact::{ContactForces, ContactState, GroundForce};
 pub use control::ControlParams;
 pub use error::BipedError;

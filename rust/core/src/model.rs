@@ -24,11 +24,28 @@ pub struct Thruster {
     pub max_thrust: f64,
     /// Whether the thrust may take both signs (`[-max, max]`) or only `[0, max]` (default: false).
     pub bidirectional: bool,
+    /// Disk area of the fan, for the energy model only [m^2] (default: 3.85e-3, a 70 mm ducted
+    /// fan as on the paper's robot Harpy).
+    pub disk_area: f64,
+    /// Figure of merit of the fan, ideal induced power over shaft power, for the energy model only
+    /// [1] (default: 0.7).
+    pub figure_of_merit: f64,
 }
+
+/// Density of air for the thrusters' energy model [kg/m^3] (sea level, 15 C).
+pub const AIR_DENSITY: f64 = 1.225;
 
 impl Default for Thruster {
     fn default() -> Self {
-        Self { mount_axial: 0.30, mount_normal: 0.0, direction: std::f64::consts::PI, max_thrust: 60.0, bidirectional: false }
+        Self {
+            mount_axial: 0.30,
+            mount_normal: 0.0,
+            direction: std::f64::consts::PI,
+            max_thrust: 60.0,
+            bidirectional: false,
+            disk_area: std::f64::consts::PI * 0.035 * 0.035,
+            figure_of_merit: 0.7,
+        }
     }
 }
 
@@ -40,6 +57,14 @@ impl Thruster {
         } else {
             0.0
         }
+    }
+
+    /// Electrical-side power to hold a static thrust `|thrust|` [W], by momentum theory:
+    /// `|F|^(3/2) / (FM sqrt(2 rho A))` (docs/MODEL.md §4, energy). A model of what thrust costs,
+    /// not part of the dynamics.
+    pub fn power(&self, thrust: f64) -> f64 {
+        let f = thrust.abs();
+        f * f.sqrt() / (self.figure_of_merit * (2.0 * AIR_DENSITY * self.disk_area).sqrt())
     }
 
     /// Thrust saturated to this thruster's range [N].
@@ -129,6 +154,13 @@ impl BipedModel {
                 return Err(BipedError::InvalidParameter {
                     name: "thrusters",
                     reason: format!("thruster parameters must be finite with max_thrust >= 0, got {t:?}"),
+                });
+            }
+            let energy_model_valid = t.disk_area.is_finite() && t.disk_area > 0.0 && t.figure_of_merit > 0.0 && t.figure_of_merit <= 1.0;
+            if !energy_model_valid {
+                return Err(BipedError::InvalidParameter {
+                    name: "thrusters",
+                    reason: format!("disk_area must be finite and > 0, figure_of_merit in (0, 1], got {t:?}"),
                 });
             }
         }

@@ -19,7 +19,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use nalgebra::{DMatrix, DVector, SMatrix, Vector3};
 
-use crate::action::{decode_action, normalise_thrust, ActionMode};
+use crate::action::{decode_action, normalise_thrust, ActionMode, HipTorque};
 use crate::contact::ContactForces;
 use crate::control::{output_error, saturate};
 use crate::dynamics::pinned_to_floating;
@@ -420,7 +420,7 @@ impl Nmpc {
             let mut guess = self.previous_window_first.clone().unwrap_or_else(|| self.initial_guess.clone());
             if self.params.mode == ActionMode::Full && self.previous_window_first.is_none() {
                 let thrust = decode_action(&sys.model, ActionMode::Thrust, &guess[..sys.model.thrusters.len()])?.thrust;
-                let (_, torque) = window_forces(sys, state, &DsAction { thrust: &thrust, hip_torque: None })?;
+                let (_, torque) = window_forces(sys, state, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin })?;
                 let n = sys.model.thrusters.len();
                 guess[n] = (torque[0] / sys.model.torque_limit).clamp(-1.0, 1.0);
                 guess[n + 1] = (torque[1] / sys.model.torque_limit).clamp(-1.0, 1.0);
@@ -569,10 +569,10 @@ impl Nmpc {
             let ss_limit = sys.single_support_torque_limit();
             let handoff = |s: &BipedState| -> Result<Vec<f64>, BipedError> {
                 let zero = vec![0.0; sys.model.thrusters.len()];
-                let (mut forces, torque) = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: None })?;
+                let (mut forces, torque) = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Builtin })?;
                 if ss_limit < sys.model.torque_limit && torque.amax() > ss_limit {
                     let held = saturate(&torque, ss_limit);
-                    forces = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: Some(held) })?.0;
+                    forces = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Held(held) })?.0;
                 }
                 let mut m = Vec::with_capacity(6);
                 force_margins(&forces, mu_eff, nmin, &mut m);

@@ -9,6 +9,7 @@
 
 use nalgebra::{SVector, Vector2, Vector3};
 
+use crate::action::HipTorque;
 use crate::contact::{constrained_dynamics_at, Anchors, ContactForces, ContactState, GroundForce};
 use crate::control::{hzd_target, output_error, saturate, ControlParams, PinnedResponse};
 use crate::dynamics::{
@@ -279,9 +280,14 @@ impl TerminationReason {
 pub struct DsAction<'a> {
     /// Thrust of each thruster [N]; saturated to each thruster's range.
     pub thrust: &'a [f64],
-    /// Hip torques `(u2, u3)` [N m] held over the interval, or `None` for the built-in
-    /// virtual-constraint controller (evaluated continuously, with the thrust included).
-    pub hip_torque: Option<Vector2<f64>>,
+    /// Where the hip torques `(u2, u3)` come from.
+    pub hip_torque: HipTorque,
+}
+
+/// Mechanical power of the hip motors `|u2 q2'| + |u3 q3'|` [W]: motors that do not recover
+/// energy, so negative work costs as much as positive (docs/MODEL.md, cost of transport).
+fn hip_power(torque: &Vector2<f64>, qd2: f64, qd3: f64) -> f64 {
+    (torque[0] * qd2).abs() + (torque[1] * qd3).abs()
 }
 
 /// Discrete events of a DS interval.
@@ -310,6 +316,9 @@ pub struct IntervalOutcome {
     pub torque: Vector2<f64>,
     /// Thrust actually applied, after saturation [N] (one per thruster).
     pub thrust: Vec<f64>,
+    /// Mechanical work of the hip motors over the interval, `integral |u2 q2'| + |u3 q3'| dt` [J]
+    /// (trapezoidal over the integration steps).
+    pub hip_work: f64,
     /// Discrete events.
     pub events: IntervalEvents,
     /// Impact of the rear foot coming down, if it happened.
@@ -341,6 +350,9 @@ pub struct SsOutcome {
     pub min_friction_margin: f64,
     /// Step length, landing foot minus stance foot [m].
     pub step_length: f64,
+    /// Mechanical work of the hip motors over the phase, `integral |u2 q2'| + |u3 q3'| dt` [J]
+    /// (trapezoidal over the integration steps).
+    pub hip_work: f64,
 }
 
 /// Governor figures of one single-support phase, over its integration steps.
@@ -496,7 +508,7 @@ fn window_rhs(
     sys: &Biped,
     x: &Vector10,
     thrust: &[f64],
-    hip_torque: Option<Vector2<f64>>,
+    hip_torque: HipTorque,
     contacts: ContactState,
     anchors: &Anchors,
 ) -> Result<(Vector10, ContactForces, Vector2<f64>), BipedError> {
@@ -507,8 +519,8 @@ fn window_rhs(
     let angles = Angles::of_floating(&qe);
     let load = thrust_load_at(model, &angles, thrust);
     let torque = match hip_torque {
-        Some(u) => u,
-        None => {
+        HipTorque::Held(u) => u,
+        HipTorque::Builtin | HipTorque::BuiltinPlus(_) => {
             let q = Vector3::new(qe[0], qe[1], qe[2]);
             let qd = Vector3::new(qde[0], qde[1], qde[2]);
             let pinned = pinned_dynamics_at(model, &angles, &qd);
@@ -516,7 +528,11 @@ fn window_rhs(
             let target = hzd_target(&sys.gait, &sys.control, &q, &qd);
             // The thrust enters as an external force: fold it into the bias.
             let loaded = PinnedDynamics { mass: pinned.mass, bias: pinned.bias - external };
-            saturate(&CollocatedDynamics::new(&loaded)?.torque_for(&target)?, model.torque_limit)
+            let builtin = CollocatedDynamics::new(&loaded)?.torque_for(&target)?;
+            match hip_torque {
+                HipTorque::BuiltinPlus(correction) => saturate(&(builtin + correction), model.torque_limit),
+                _ => saturate(&builtin, model.torque_limit),
+            }
         }
     };
     let generalized = actuation_floating() * torque + load.generalized;
@@ -544,7 +560,7 @@ fn window_probe(
     sys: &Biped,
     x: &Vector10,
     thrust: &[f64],
-    hip_torque: Option<Vector2<f64>>,
+    hip_torque: HipTorque,
     contacts: ContactState,
     anchors: &Anchors,
 ) -> Result<WindowProbe, BipedError> {
@@ -604,7 +620,7 @@ fn validate_window_input(sys: &Biped, state: &BipedState, action: &DsAction) -> 
     if action.thrust.iter().any(|v| !v.is_finite()) {
         return Err(BipedError::NonFinite { what: "thrust" });
     }
-    if let Some(u) = action.hip_torque {
+    if let HipTorque::Held(u) | HipTorque::BuiltinPlus(u) = action.hip_torque {
         if u.iter().any(|v| !v.is_finite()) {
             return Err(BipedError::NonFinite { what: "hip torque" });
         }
@@ -653,6 +669,7 @@ pub fn ds_interval(
     let mut rear_impact = None;
     let mut min_margin = f64::INFINITY;
     let mut min_normal = f64::INFINITY;
+    let mut hip_work = 0.0;
     let h = settings.ds_interval / settings.ds_substeps as f64;
     let thrust_force = |x: &Vector10| thrust_load(model, &x.fixed_rows::<5>(0).into_owned(), &thrust).force;
 
@@ -724,6 +741,7 @@ pub fn ds_interval(
                 }
             }
             let tau = fired.map_or(remaining, |(_, t)| t);
+            hip_work += 0.5 * tau * (hip_power(&probe.torque, x[6], x[7]) + hip_power(&probe_end.torque, x_end[6], x_end[7]));
             x = x_end;
             probe = probe_end;
             elapsed_in_substep += tau;
@@ -746,6 +764,7 @@ pub fn ds_interval(
                     let mut out = terminated(next, probe.forces, probe.torque, thrust, events, rear_impact, reason, &mut recorder);
                     out.min_friction_margin = min_margin;
                     out.min_stance_normal = min_normal;
+                    out.hip_work = hip_work;
                     return Ok(out);
                 }
                 WindowEvent::RearRelease => {
@@ -818,6 +837,7 @@ pub fn ds_interval(
         min_stance_normal: min_normal,
         torque: probe.torque,
         thrust,
+        hip_work,
         events,
         rear_impact,
         termination: None,
@@ -846,6 +866,7 @@ fn terminated(
         min_stance_normal: forces.stance.map_or(f64::NEG_INFINITY, |f| f.normal),
         torque,
         thrust,
+        hip_work: 0.0,
         events,
         rear_impact,
         termination: Some(reason),
@@ -1070,6 +1091,7 @@ pub fn single_support_with_push(
         governor: if sys.governor.enabled { Some(GovernorSummary::new()) } else { None },
         min_friction_margin: f64::INFINITY,
         step_length: 0.0,
+        hip_work: 0.0,
     };
     let start = state.time;
     let h = sys.settings.ss_step;
@@ -1133,6 +1155,8 @@ pub fn single_support_with_push(
             }
             _ => (x_end, probe_end, start + (k + 1) as f64 * h),
         };
+        let step_time = time - (start + outcome.duration);
+        outcome.hip_work += 0.5 * step_time * (hip_power(&probe.torque, x[4], x[5]) + hip_power(&probe_next.torque, x_next[4], x_next[5]));
         x = x_next;
         probe = probe_next;
         armed |= arms_touchdown(&probe, &sys.settings);
@@ -1278,7 +1302,7 @@ pub fn gait_step(
     let mut thrust = vec![0.0; sys.model.thrusters.len()];
     while let Phase::Window { .. } = current.phase {
         law.window_thrust(sys, &current, &mut thrust)?;
-        let out = ds_interval(sys, &current, &DsAction { thrust: &thrust, hip_torque: None }, recorder.as_deref_mut())?;
+        let out = ds_interval(sys, &current, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin }, recorder.as_deref_mut())?;
         window.min_friction_margin = window.min_friction_margin.min(out.min_friction_margin);
         window.min_stance_normal = window.min_stance_normal.min(out.min_stance_normal);
         for f in [out.forces.stance, out.forces.swing].iter().flatten() {

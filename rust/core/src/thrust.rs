@@ -1,5 +1,6 @@
 //! Thrust laws for the DS window: what a policy does, as a Rust trait, plus the simple baselines.
 
+use crate::action::HipTorque;
 use crate::error::BipedError;
 use crate::simulation::{ds_interval, Biped, BipedState, DsAction, Phase};
 
@@ -61,7 +62,7 @@ impl VelocityRecoveryThrust {
         let thrust: Vec<f64> = sys.model.thrusters.iter().map(|t| s * t.max_thrust).collect();
         let mut current = state.clone();
         while let Phase::Window { .. } = current.phase {
-            let out = ds_interval(sys, &current, &DsAction { thrust: &thrust, hip_torque: None }, None)?;
+            let out = ds_interval(sys, &current, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin }, None)?;
             if out.termination.is_some() {
                 return Ok(f64::INFINITY);
             }

@@ -57,7 +57,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: Policy) -> Walk
                 Policy::Law(l) => {
                     let mut t = vec![0.0; sys.model.thrusters.len()];
                     l.window_thrust(sys, &s, &mut t).unwrap();
-                    (t, None)
+                    (t, thruster_biped_core::HipTorque::Builtin)
                 }
             };
             let out = ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque }, None).unwrap();

@@ -13,8 +13,8 @@ use thruster_biped_core::dynamics::{
 };
 use thruster_biped_core::impact::{relabel, relabel_joints, swing_foot_impact, ImpactKind};
 use thruster_biped_core::integrate::rk4_step;
-use thruster_biped_core::simulation::{ds_interval, single_support, Biped, DsAction, Phase};
-use thruster_biped_core::{BipedError, BipedModel, ContactState, ControlParams, Gait, SimSettings, Thruster};
+use thruster_biped_core::simulation::{ds_interval, single_support, window_forces, Biped, DsAction, Phase};
+use thruster_biped_core::{BipedError, BipedModel, ContactState, ControlParams, Gait, HipTorque, SimSettings, Thruster, Trajectory};
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
@@ -68,8 +68,8 @@ fn odd_model() -> BipedModel {
         friction: 0.5,
         torque_limit: 7.0,
         thrusters: vec![
-            Thruster { mount_axial: 0.22, mount_normal: 0.07, direction: 2.1, max_thrust: 40.0, bidirectional: true },
-            Thruster { mount_axial: -0.05, mount_normal: -0.11, direction: -0.6, max_thrust: 25.0, bidirectional: false },
+            Thruster { mount_axial: 0.22, mount_normal: 0.07, direction: 2.1, max_thrust: 40.0, bidirectional: true, ..Thruster::default() },
+            Thruster { mount_axial: -0.05, mount_normal: -0.11, direction: -0.6, max_thrust: 25.0, bidirectional: false, ..Thruster::default() },
         ],
     }
 }
@@ -877,7 +877,7 @@ fn double_support_window_thrust_along_the_torso_only_loads_the_ground() {
         let mut state = start.clone();
         let mut outs = Vec::new();
         while let Phase::Window { .. } = state.phase {
-            let out = ds_interval(&sys, &state, &DsAction { thrust: &[thrust], hip_torque: Some(u) }, None).unwrap();
+            let out = ds_interval(&sys, &state, &DsAction { thrust: &[thrust], hip_torque: HipTorque::Held(u) }, None).unwrap();
             assert_eq!(out.termination, None, "thrust {thrust}: {:?}", out.termination);
             assert!(!out.events.rear_liftoff && out.state.rear_anchor.is_some());
             state = out.state.clone();
@@ -908,7 +908,7 @@ fn double_support_window_thrust_along_the_torso_only_loads_the_ground() {
 fn rear_foot_pulled_at_the_interval_start_lifts_off_instead_of_slipping() {
     let sys = Biped::default();
     let start = double_support_state(&sys, -0.8);
-    let out = ds_interval(&sys, &start, &DsAction { thrust: &[10.0], hip_torque: Some(Vector2::zeros()) }, None).unwrap();
+    let out = ds_interval(&sys, &start, &DsAction { thrust: &[10.0], hip_torque: HipTorque::Held(Vector2::zeros()) }, None).unwrap();
     let rear = out.forces.swing.map(|f| f.normal);
     assert!(
         out.events.rear_liftoff,
@@ -925,15 +925,15 @@ fn bad_inputs_are_typed_errors() {
     let sys = Biped::default();
     let start = sys.nominal_start();
     assert!(matches!(start.phase, Phase::Window { interval: 0 }));
-    let ok = DsAction { thrust: &[10.0], hip_torque: None };
+    let ok = DsAction { thrust: &[10.0], hip_torque: HipTorque::Builtin };
     assert!(ds_interval(&sys, &start, &ok, None).is_ok());
 
-    let nan_thrust = DsAction { thrust: &[f64::NAN], hip_torque: None };
+    let nan_thrust = DsAction { thrust: &[f64::NAN], hip_torque: HipTorque::Builtin };
     assert!(matches!(ds_interval(&sys, &start, &nan_thrust, None), Err(BipedError::NonFinite { .. })));
-    let inf_thrust = DsAction { thrust: &[f64::INFINITY], hip_torque: None };
+    let inf_thrust = DsAction { thrust: &[f64::INFINITY], hip_torque: HipTorque::Builtin };
     assert!(matches!(ds_interval(&sys, &start, &inf_thrust, None), Err(BipedError::NonFinite { .. })));
     for thrust in [&[][..], &[1.0, 2.0][..]] {
-        let a = DsAction { thrust, hip_torque: None };
+        let a = DsAction { thrust, hip_torque: HipTorque::Builtin };
         assert!(
             matches!(ds_interval(&sys, &start, &a, None), Err(BipedError::WrongLength { expected: 1, got, .. }) if got == thrust.len())
         );
@@ -953,7 +953,7 @@ fn bad_inputs_are_typed_errors() {
     bad.rear_anchor = Some(f64::INFINITY);
     assert!(matches!(ds_interval(&sys, &bad, &ok, None), Err(BipedError::NonFinite { .. })));
     for u in [Vector2::new(f64::INFINITY, 0.0), Vector2::new(0.0, f64::NAN)] {
-        let a = DsAction { thrust: &[10.0], hip_torque: Some(u) };
+        let a = DsAction { thrust: &[10.0], hip_torque: HipTorque::Held(u) };
         assert!(matches!(ds_interval(&sys, &start, &a, None), Err(BipedError::NonFinite { .. })), "torque {u:?}");
     }
 
@@ -1075,7 +1075,7 @@ fn wild_finite_states_never_panic() {
         let torque = if i % 5 == 0 { Some(Vector2::new(rng.uniform(-1e3, 1e3), rng.uniform(-1e3, 1e3))) } else { None };
         let result = std::panic::catch_unwind(|| {
             if window {
-                ds_interval(&sys, &state, &DsAction { thrust: &thrust, hip_torque: torque }, None).map(|o| o.termination.is_some())
+                ds_interval(&sys, &state, &DsAction { thrust: &thrust, hip_torque: torque.into() }, None).map(|o| o.termination.is_some())
             } else {
                 single_support(&sys, &state, None).map(|o| o.termination.is_some())
             }
@@ -1090,4 +1090,77 @@ fn wild_finite_states_never_panic() {
     eprintln!("wild states: {} ran, {} terminated, {} errors", counts[0], counts[1], counts[2]);
     assert_eq!(counts.iter().sum::<usize>(), 300);
     assert!(counts[0] > 0, "no state ran normally: the near-gait states should");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Residual torques and the hip motors' work
+
+/// A zero correction on the built-in controller is the built-in controller, bit for bit; a
+/// non-zero one moves the state.
+#[test]
+fn zero_torque_correction_is_the_builtin_controller() {
+    let sys = Biped::default();
+    let mut builtin = sys.nominal_start();
+    let mut residual = builtin.clone();
+    let mut corrected = builtin.clone();
+    for _ in 0..sys.settings.window_intervals {
+        builtin = ds_interval(&sys, &builtin, &DsAction { thrust: &[25.0], hip_torque: HipTorque::Builtin }, None).unwrap().state;
+        residual = ds_interval(&sys, &residual, &DsAction { thrust: &[25.0], hip_torque: HipTorque::BuiltinPlus(Vector2::zeros()) }, None)
+            .unwrap()
+            .state;
+        corrected =
+            ds_interval(&sys, &corrected, &DsAction { thrust: &[25.0], hip_torque: HipTorque::BuiltinPlus(Vector2::new(0.3, -0.3)) }, None)
+                .unwrap()
+                .state;
+    }
+    assert_eq!(builtin, residual);
+    assert!((corrected.qde - builtin.qde).amax() > 1e-3);
+}
+
+/// Trapezoid of `|u2 q2'| + |u3 q3'|` over the recorded integration steps.
+fn recorded_hip_work(t: &Trajectory) -> f64 {
+    let power = |k: usize| {
+        let s = &t.samples[k];
+        (s.torque[0] * s.qde[1]).abs() + (s.torque[1] * s.qde[2]).abs()
+    };
+    (1..t.samples.len()).map(|k| 0.5 * (t.samples[k].time - t.samples[k - 1].time) * (power(k - 1) + power(k))).sum()
+}
+
+/// The hip work the window and single support report is the integral of the motors' power over
+/// the recorded integration steps, and it converges as the steps halve.
+#[test]
+fn hip_work_is_the_integral_of_the_motor_power() {
+    let sys = Biped::default();
+    let start = sys.nominal_start();
+    let action = DsAction { thrust: &[30.0], hip_torque: HipTorque::Builtin };
+    let mut s = start.clone();
+    let mut window_work = 0.0;
+    let mut window_trace = Trajectory::default();
+    while let Phase::Window { .. } = s.phase {
+        let out = ds_interval(&sys, &s, &action, Some(&mut window_trace)).unwrap();
+        window_work += out.hip_work;
+        s = out.state;
+    }
+    // The recording starts at the end of the first substep: the first piece from the start state.
+    let (_, u0) = window_forces(&sys, &start, &action).unwrap();
+    let first = &window_trace.samples[0];
+    let p0 = (u0[0] * start.qde[1]).abs() + (u0[1] * start.qde[2]).abs();
+    let p1 = (first.torque[0] * first.qde[1]).abs() + (first.torque[1] * first.qde[2]).abs();
+    let recorded_window = 0.5 * (first.time - start.time) * (p0 + p1) + recorded_hip_work(&window_trace);
+    assert!(window_work > 0.0 && (window_work - recorded_window).abs() <= 1e-12 * window_work, "{window_work} vs {recorded_window}");
+    let mut ss_trace = Trajectory::default();
+    let ss = single_support(&sys, &s, Some(&mut ss_trace)).unwrap();
+    assert!(ss.impact.is_some());
+    let recorded = recorded_hip_work(&ss_trace);
+    assert!((ss.hip_work - recorded).abs() <= 1e-12 * recorded.max(1e-9), "{} vs {recorded}", ss.hip_work);
+    assert!(ss.hip_work > 0.0 && ss.hip_work < 5.0, "{}", ss.hip_work);
+
+    // Step halving: the single-support work converges (second order or better).
+    let work_at = |h: f64| {
+        let mut fine = sys.clone();
+        fine.settings = SimSettings { ss_step: h, ..sys.settings.clone() };
+        single_support(&fine, &s, None).unwrap().hip_work
+    };
+    let (w1, w2, w4) = (work_at(sys.settings.ss_step), work_at(sys.settings.ss_step / 2.0), work_at(sys.settings.ss_step / 4.0));
+    assert!((w2 - w4).abs() < 0.5 * (w1 - w2).abs() + 1e-9, "{w1} {w2} {w4}");
 }

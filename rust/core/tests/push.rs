@@ -1,6 +1,7 @@
 //! External pushes in single support.
 
 use nalgebra::Vector2;
+use thruster_biped_core::HipTorque;
 use thruster_biped_core::dynamics::{floating_energy, foot_position, Foot};
 use thruster_biped_core::simulation::{ds_interval, DsAction, EventKind};
 use thruster_biped_core::{single_support, single_support_with_push, Biped, BipedState, Phase, Push, Trajectory};
@@ -8,7 +9,7 @@ use thruster_biped_core::{single_support, single_support_with_push, Biped, Biped
 fn window_end(sys: &Biped) -> BipedState {
     let mut s = sys.nominal_start();
     while let Phase::Window { .. } = s.phase {
-        s = ds_interval(sys, &s, &DsAction { thrust: &[27.0], hip_torque: None }, None).unwrap().state;
+        s = ds_interval(sys, &s, &DsAction { thrust: &[27.0], hip_torque: HipTorque::Builtin }, None).unwrap().state;
     }
     s
 }

@@ -17,8 +17,9 @@ use thruster_biped_core::dynamics::{foot_position, Foot};
 use rand::RngExt;
 use thruster_biped_core::action::normalise_thrust;
 use thruster_biped_core::initial::SeededRng;
+use thruster_biped_core::invariance::INVARIANCE_TIME_SCALE;
 use thruster_biped_core::{
-    decode_action, ds_interval, invariance_error, perturbed_start, seeded_rng, single_support_with_push, ActionMode, Biped,
+    decode_action, ds_interval, invariance_error, single_support, HipTorque, perturbed_start, seeded_rng, single_support_with_push, ActionMode, Biped,
     BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, Push, TerminationReason, ThrustLaw,
     Trajectory, VelocityRecoveryThrust,
 };
@@ -60,6 +61,28 @@ pub struct EnvConfig {
     pub thrust_weight: f64,
     /// Bonus per completed gait step.
     pub step_bonus: f64,
+    /// Penalty charged once, in the step that terminates the episode (a fall, slip, lift-off,
+    /// stall or numerical failure), so that ending an episode early never pays.
+    pub termination_penalty: f64,
+    /// Weight of the speed-tracking penalty `((v - v_nominal) / v_nominal)^2`, charged at each
+    /// completed gait step with `v` that step's mean hip speed [1].
+    pub speed_weight: f64,
+    /// Actions are bounded corrections around the built-in reference (the default thrust law's
+    /// thrust; in `"full"` mode also the window's virtual-constraint controller's hip torques)
+    /// instead of absolute inputs.
+    pub residual_actions: bool,
+    /// Largest thrust correction of a residual action, `+1` of a thruster entry [N].
+    pub residual_thrust_scale: f64,
+    /// Largest hip-torque correction of a residual action, `+1` of a torque entry [N m].
+    pub residual_torque_scale: f64,
+    /// Standard deviation of the Gaussian sensor noise on the observed joint angles [rad]; the
+    /// observed joint velocities get ten times it [rad/s] (the invariance error's 0.1 s time
+    /// scale), and the derived entries (outputs, phase-velocity error, foot height) are computed
+    /// from the noisy values (0: exact observations).
+    pub observation_noise_scale: f64,
+    /// Control intervals between a policy's action and its application (0 or 1): with 1, each
+    /// step applies the previous step's action, and the first step after a reset its own.
+    pub action_delay: u32,
     /// Static friction coefficient of the ground (the model's `friction`).
     pub friction: f64,
     /// Largest thrust of the (default) thruster [N] (the model's `max_thrust`).
@@ -98,6 +121,13 @@ impl Default for EnvConfig {
             friction_margin_threshold: 0.1,
             thrust_weight: 0.05,
             step_bonus: 1.0,
+            termination_penalty: 10.0,
+            speed_weight: 10.0,
+            residual_actions: false,
+            residual_thrust_scale: 20.0,
+            residual_torque_scale: 1.0,
+            observation_noise_scale: 0.0,
+            action_delay: 0,
             friction: 0.3,
             max_thrust: 60.0,
             torque_limit: 5.0,
@@ -151,6 +181,8 @@ impl EnvConfig {
             ("friction_weight", self.friction_weight),
             ("thrust_weight", self.thrust_weight),
             ("step_bonus", self.step_bonus),
+            ("termination_penalty", self.termination_penalty),
+            ("speed_weight", self.speed_weight),
         ];
         for (name, v) in non_negative {
             if !v.is_finite() || v < 0.0 {
@@ -185,6 +217,18 @@ impl EnvConfig {
                 reason: format!("must be < 1 (relative noise), got {}", self.reset_noise_scale),
             });
         }
+        for (name, v) in [("residual_thrust_scale", self.residual_thrust_scale), ("residual_torque_scale", self.residual_torque_scale)] {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
+            }
+        }
+        let noise = self.observation_noise_scale;
+        if !noise.is_finite() || !(0.0..=0.1).contains(&noise) {
+            return Err(BipedError::InvalidParameter { name: "observation_noise_scale", reason: format!("must be in [0, 0.1] rad, got {noise}") });
+        }
+        if self.action_delay > 1 {
+            return Err(BipedError::InvalidParameter { name: "action_delay", reason: format!("must be 0 or 1 control intervals, got {}", self.action_delay) });
+        }
         let t = self.friction_margin_threshold;
         if !t.is_finite() || t <= 0.0 {
             return Err(BipedError::InvalidParameter {
@@ -211,6 +255,9 @@ pub struct EnvSpec {
     pub obs_high: Vec<f32>,
     /// Thrust range of each thruster `(min, max)` [N].
     pub thrust_range: Vec<(f64, f64)>,
+    /// Mean hip speed of the nominal gait [m/s]: the reference of the speed penalty and of the
+    /// benchmark's speed error (see [`nominal_speed`]).
+    pub nominal_speed: f64,
 }
 
 impl EnvSpec {
@@ -228,6 +275,7 @@ impl EnvSpec {
         high.extend(std::iter::repeat_n(1.0, n));
         low.extend(std::iter::repeat_n(-1.0, n));
         let thrust_range = sys.model.thrusters.iter().map(|t| (t.min_thrust(), t.max_thrust)).collect();
+        let nominal_speed = nominal_speed(&sys)?;
         Ok(Self {
             sys,
             config,
@@ -235,6 +283,7 @@ impl EnvSpec {
             obs_low: low.iter().map(|&x| x as f32).collect(),
             obs_high: high.iter().map(|&x| x as f32).collect(),
             thrust_range,
+            nominal_speed,
         })
     }
 
@@ -267,6 +316,10 @@ pub struct StepInfo {
     pub reward_thrust: f64,
     /// Step bonus.
     pub reward_step: f64,
+    /// Termination penalty (non-zero only in the step that terminates).
+    pub reward_termination: f64,
+    /// Speed-tracking penalty (non-zero only in a step that completes a gait step).
+    pub reward_speed: f64,
     /// The episode ended in a failure.
     pub terminated: bool,
     /// The episode reached `max_gait_steps`.
@@ -289,6 +342,20 @@ pub struct StepInfo {
     pub window_end: bool,
     /// Invariance error at the window end (0 when `window_end` is false).
     pub invariance_error: f64,
+    /// Output part of the invariance error at the window end, `sqrt(|y|^2 + (t_s |y'|)^2)` [rad]
+    /// (0 when `window_end` is false).
+    pub invariance_output_error: f64,
+    /// Phase-velocity part at the window end, `q1' - q1'_nominal(theta)` [rad/s] (0 when
+    /// `window_end` is false; +-[`VELOCITY_BOUND`] where the nominal orbit is undefined).
+    pub phase_velocity_error: f64,
+    /// Mean hip speed of the gait step completed in this env step [m/s] (0 when none was).
+    pub gait_step_speed: f64,
+    /// Forward displacement of the hip in this env step [m].
+    pub hip_advance: f64,
+    /// Mechanical work of the hip motors in this env step [J] (`|u q'|` integrated).
+    pub hip_work: f64,
+    /// Energy the thrusters drew in this env step by their power model [J] (`Thruster::power`).
+    pub thrust_energy: f64,
     /// Completed gait steps in the episode.
     pub gait_steps: u32,
     /// A gait step was completed in this env step.
@@ -316,6 +383,12 @@ pub struct EnvCore {
     done: bool,
     /// Every integration step of the current episode, when recording is on (for plots).
     recording: Option<Trajectory>,
+    /// Time [s] and hip x [m] at the start of the current gait step (the last impact, or the reset).
+    gait_step_start: (f64, f64),
+    /// The action waiting for its application under `action_delay = 1` (clipped).
+    delayed_action: Option<Vec<f64>>,
+    /// The observation of the current state, as last written (noise drawn once per state).
+    observation: Vec<f32>,
 }
 
 /// Error of [`EnvCore::step`] when called before `reset` or after the episode ended.
@@ -328,8 +401,22 @@ impl EnvCore {
     pub fn new(spec: Arc<EnvSpec>, seed: u64) -> Self {
         let state = spec.start.clone();
         let last_action = vec![0.0; spec.act_dim()];
+        let spec_obs_dim = spec.obs_dim();
         let sys = Arc::new(spec.sys.clone());
-        Self { spec, sys, state, rng: seeded_rng(seed), nmpc: None, default_law: VelocityRecoveryThrust::default(), last_action, done: true, recording: None }
+        Self {
+            spec,
+            sys,
+            state,
+            rng: seeded_rng(seed),
+            nmpc: None,
+            default_law: VelocityRecoveryThrust::default(),
+            last_action,
+            done: true,
+            recording: None,
+            gait_step_start: (0.0, 0.0),
+            delayed_action: None,
+            observation: vec![0.0; spec_obs_dim],
+        }
     }
 
     /// Turns the recording of every integration step on or off; it restarts at each reset.
@@ -378,9 +465,12 @@ impl EnvCore {
         }
         self.last_action.fill(0.0);
         self.done = false;
+        self.gait_step_start = (self.state.time, self.state.qe[3]);
+        self.delayed_action = None;
         if let Some(t) = self.recording.as_mut() {
             *t = Trajectory::default();
         }
+        self.write_observation();
         self.observe(obs);
         Ok(())
     }
@@ -398,17 +488,31 @@ impl EnvCore {
             return Err(needs_reset_error());
         }
         let clipped: Vec<f64> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
-        let thrust = decoded.thrust;
+        let delayed = if cfg.action_delay > 0 { self.delayed_action.replace(clipped.clone()) } else { None };
+        let applied = delayed.as_deref().unwrap_or(&clipped);
+        let (thrust, hip_torque) = if cfg.residual_actions {
+            self.residual_input(sys, applied)?
+        } else if delayed.is_some() {
+            let d = decode_action(&sys.model, cfg.action_mode, applied)?;
+            (d.thrust, d.hip_torque)
+        } else {
+            (decoded.thrust, decoded.hip_torque)
+        };
+        let (start_time, start_hip_x) = (self.state.time, self.state.qe[3]);
 
         let mut info = StepInfo { thrust: thrust.clone(), ..Default::default() };
         let mut termination;
         let mut state = self.state.clone();
-        match numerical(ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque: decoded.hip_torque }, self.recording.as_mut()))? {
+        // The thrusters are on for the DS interval only, up to a termination inside it.
+        let mut thrust_duration = 0.0;
+        match numerical(ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque }, self.recording.as_mut()))? {
             None => termination = Some(TerminationReason::Numerical),
             Some(out) => {
                 info.thrust = out.thrust.clone();
                 info.min_friction_margin = out.min_friction_margin;
                 info.min_stance_normal = out.min_stance_normal;
+                info.hip_work = out.hip_work;
+                thrust_duration = out.state.time - start_time;
                 let stance = out.forces.stance.unwrap_or_default();
                 info.stance_force = [stance.tangential, stance.normal];
                 if let Some(rear) = out.forces.swing {
@@ -419,13 +523,14 @@ impl EnvCore {
                 state = out.state;
                 if termination.is_none() && out.events.window_end {
                     info.window_end = true;
-                    info.invariance_error = self.invariance_error(&state);
+                    self.record_invariance(&state, &mut info);
                     let push = self.draw_push();
                     info.push = push.map_or(0.0, |p| p.impulse[0]);
                     match numerical(single_support_with_push(sys, &state, push, self.recording.as_mut()))? {
                         None => termination = Some(TerminationReason::Numerical),
                         Some(ss) => {
                             info.min_friction_margin = info.min_friction_margin.min(ss.min_friction_margin);
+                            info.hip_work += ss.hip_work;
                             termination = ss.termination;
                             info.step_completed = ss.impact.is_some() && ss.termination.is_none();
                             state = ss.state;
@@ -436,6 +541,14 @@ impl EnvCore {
         }
         self.state = state;
         self.last_action = clipped;
+        info.thrust_energy = sys.model.thrusters.iter().zip(&info.thrust).map(|(t, &f)| t.power(f) * thrust_duration).sum();
+        info.hip_advance = self.state.qe[3] - start_hip_x;
+        if info.step_completed {
+            let (t0, x0) = self.gait_step_start;
+            let duration = self.state.time - t0;
+            info.gait_step_speed = if duration > 0.0 { (self.state.qe[3] - x0) / duration } else { 0.0 };
+            self.gait_step_start = (self.state.time, self.state.qe[3]);
+        }
 
         // Rewards.
         info.reward_invariance = -cfg.invariance_weight * info.invariance_error;
@@ -455,7 +568,17 @@ impl EnvCore {
             .sum();
         info.reward_thrust = -cfg.thrust_weight * effort;
         info.reward_step = if info.step_completed { cfg.step_bonus } else { 0.0 };
-        info.reward = info.reward_invariance + info.reward_friction + info.reward_thrust + info.reward_step;
+        if info.step_completed {
+            let relative = (info.gait_step_speed - spec.nominal_speed) / spec.nominal_speed;
+            info.reward_speed = -cfg.speed_weight * relative.clamp(-1.0, 1.0).powi(2);
+        }
+        info.reward_termination = if termination.is_some() { -cfg.termination_penalty } else { 0.0 };
+        info.reward = info.reward_invariance
+            + info.reward_friction
+            + info.reward_thrust
+            + info.reward_step
+            + info.reward_speed
+            + info.reward_termination;
         if !info.min_friction_margin.is_finite() {
             // -inf when the interval ended in a termination: report the bounded value used above.
             info.min_friction_margin = if info.min_friction_margin > 0.0 { f64::MAX } else { -spec.weight() };
@@ -470,6 +593,7 @@ impl EnvCore {
         info.truncated = !info.terminated && self.state.gait_steps >= cfg.max_gait_steps;
         info.time = self.state.time;
         self.done = info.terminated || info.truncated;
+        self.write_observation();
         self.observe(obs);
         Ok(info)
     }
@@ -497,15 +621,44 @@ impl EnvCore {
         (u[0] < cfg.push_probability).then(|| Push { theta: 0.2 + 0.6 * u[1], impulse: nalgebra::Vector2::new(cfg.push_impulse * u[2], 0.0) })
     }
 
-    /// Squared invariance error of the core (`invariance_error(..).total`, docs/MODEL.md §9) at
-    /// `state` [rad^2], capped at [`INVARIANCE_CAP`] (also where the nominal orbit is undefined).
-    fn invariance_error(&self, state: &BipedState) -> f64 {
-        let e = invariance_error(&self.sys, state).total;
-        if e.is_finite() {
-            (e * e).min(INVARIANCE_CAP)
-        } else {
-            INVARIANCE_CAP
+    /// The window-end invariance figures of `state` into `info`: the squared invariance error of
+    /// the core (`invariance_error(..).total`, docs/MODEL.md §9) [rad^2], capped at
+    /// [`INVARIANCE_CAP`] (also where the nominal orbit is undefined), and its two parts.
+    fn record_invariance(&self, state: &BipedState, info: &mut StepInfo) {
+        let e = invariance_error(&self.sys, state);
+        info.invariance_error = if e.total.is_finite() { (e.total * e.total).min(INVARIANCE_CAP) } else { INVARIANCE_CAP };
+        let ts = INVARIANCE_TIME_SCALE;
+        let output = e.output.hypot(ts * e.output_rate);
+        info.invariance_output_error = if output.is_finite() { output.min(INVARIANCE_CAP.sqrt()) } else { INVARIANCE_CAP.sqrt() };
+        info.phase_velocity_error =
+            if e.phase_velocity.is_nan() { VELOCITY_BOUND } else { e.phase_velocity.clamp(-VELOCITY_BOUND, VELOCITY_BOUND) };
+    }
+
+    /// The physical input of a residual action (entries already clipped to [-1, 1]): the default
+    /// thrust law's thrust (normalised) plus `a_i * residual_thrust_scale`, decoded like an
+    /// absolute action, and in `"full"` mode the built-in controller's torques plus `a * residual_torque_scale`.
+    fn residual_input(&mut self, sys: &Biped, action: &[f64]) -> Result<(Vec<f64>, HipTorque), BipedError> {
+        let cfg = &self.spec.config;
+        let n = sys.model.thrusters.len();
+        let mut reference = vec![0.0; n];
+        // A reference law that meets singular dynamics leaves the thrusters off: the interval itself
+        // then reports the failure.
+        if numerical(self.default_law.window_thrust(sys, &self.state, &mut reference))?.is_none() {
+            reference.fill(0.0);
         }
+        let normalised: Vec<f64> = (0..n)
+            .map(|i| {
+                let (lo, hi) = (sys.model.thrusters[i].min_thrust(), sys.model.thrusters[i].max_thrust);
+                let per_unit = if hi > lo { 2.0 * cfg.residual_thrust_scale / (hi - lo) } else { 0.0 };
+                normalise_thrust(&sys.model, i, reference[i]) + action[i] * per_unit
+            })
+            .collect();
+        let thrust = decode_action(&sys.model, ActionMode::Thrust, &normalised)?.thrust;
+        let hip_torque = match cfg.action_mode {
+            ActionMode::Thrust => HipTorque::Builtin,
+            ActionMode::Full => HipTorque::BuiltinPlus(nalgebra::Vector2::new(action[n], action[n + 1]) * cfg.residual_torque_scale),
+        };
+        Ok((thrust, hip_torque))
     }
 
     /// The default thrust law's action (thrust-only mode) for the current state: the level that
@@ -514,8 +667,15 @@ impl EnvCore {
         if self.done {
             return Err(needs_reset_error());
         }
+        if self.spec.config.residual_actions {
+            // The reference of a residual action is the default law (and the built-in torques).
+            return Ok(vec![0.0; self.spec.act_dim()]);
+        }
         if self.spec.config.action_mode != ActionMode::Thrust {
-            return Err(BipedError::InvalidParameter { name: "action_mode", reason: "the default thrust law drives the thrusters only (action_mode=\"thrust\")".into() });
+            return Err(BipedError::InvalidParameter {
+                name: "action_mode",
+                reason: "the default thrust law drives the thrusters only (action_mode=\"thrust\", or residual_actions=True)".into(),
+            });
         }
         let mut thrust = vec![0.0; self.sys.model.thrusters.len()];
         self.default_law.window_thrust(&self.sys, &self.state, &mut thrust)?;
@@ -529,6 +689,12 @@ impl EnvCore {
         }
         if !matches!(self.state.phase, Phase::Window { .. }) {
             return Err(BipedError::WrongPhase("the env is always inside a DS window between steps".into()));
+        }
+        if self.spec.config.residual_actions {
+            return Err(BipedError::InvalidParameter {
+                name: "residual_actions",
+                reason: "the NMPC decides absolute inputs: bind it to an env with residual_actions=False".into(),
+            });
         }
         if self.nmpc.is_none() {
             let params = NmpcParams::for_system(&self.sys, self.spec.config.action_mode);
@@ -566,17 +732,68 @@ impl EnvCore {
         v
     }
 
-    /// Writes the observation of the current state.
-    pub fn observe(&self, obs: &mut [f32]) {
-        let v = self.raw_observation(&self.state);
+    /// Computes the observation of the current state (drawing its sensor noise, if any).
+    fn write_observation(&mut self) {
+        let noise = self.spec.config.observation_noise_scale;
+        let v = if noise > 0.0 {
+            let mut measured = self.state.clone();
+            for i in 0..3 {
+                measured.qe[i] += noise * standard_normal(&mut self.rng);
+                measured.qde[i] += 10.0 * noise * standard_normal(&mut self.rng);
+            }
+            self.raw_observation(&measured)
+        } else {
+            self.raw_observation(&self.state)
+        };
         let spec = &self.spec;
         for i in 0..OBS_BASE {
-            obs[i] = (v[i] as f32).clamp(spec.obs_low[i], spec.obs_high[i]);
+            self.observation[i] = (v[i] as f32).clamp(spec.obs_low[i], spec.obs_high[i]);
         }
         for (k, a) in self.last_action.iter().enumerate() {
-            obs[OBS_BASE + k] = (*a as f32).clamp(-1.0, 1.0);
+            self.observation[OBS_BASE + k] = (*a as f32).clamp(-1.0, 1.0);
         }
     }
+
+    /// Writes the observation of the current state (the same on every call until the next step
+    /// or reset, noise included).
+    pub fn observe(&self, obs: &mut [f32]) {
+        obs.copy_from_slice(&self.observation);
+    }
+}
+
+/// Mean hip speed of the nominal gait of `sys` [m/s]: the gait step from the nominal start whose
+/// window (default thrust law, built-in torques) ends on the nominal orbit, `(theta_end,
+/// q1'_nominal(theta_end))` with `y = y' = 0`, followed by single support on the zero dynamics to
+/// the next impact: hip displacement over duration (docs/MODEL.md §9). It is the speed of the
+/// paper's target behaviour, the window handing single support the nominal orbit's state.
+pub fn nominal_speed(sys: &Biped) -> Result<f64, BipedError> {
+    let mut state = sys.nominal_start();
+    let mut law = VelocityRecoveryThrust::default();
+    let mut thrust = vec![0.0; sys.model.thrusters.len()];
+    while let Phase::Window { .. } = state.phase {
+        law.window_thrust(sys, &state, &mut thrust)?;
+        let out = ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin }, None)?;
+        if let Some(reason) = out.termination {
+            return Err(BipedError::InvalidParameter { name: "model", reason: format!("the nominal gait's window fails ({})", reason.as_str()) });
+        }
+        state = out.state;
+    }
+    let theta = sys.gait.phase(state.qe[0]);
+    let on_orbit = sys.state_on_manifold(theta, sys.orbit().stance_velocity(theta));
+    let window_advance = state.qe[3] - sys.nominal_start().qe[3];
+    let ss = single_support(sys, &on_orbit, None)?;
+    if let Some(reason) = ss.termination {
+        return Err(BipedError::InvalidParameter { name: "model", reason: format!("the nominal gait's single support fails ({})", reason.as_str()) });
+    }
+    let ss_advance = ss.state.qe[3] - on_orbit.qe[3];
+    Ok((window_advance + ss_advance) / (sys.settings.window_duration() + ss.duration))
+}
+
+/// A standard normal draw (Box-Muller on two uniforms of the env's generator).
+fn standard_normal(rng: &mut SeededRng) -> f64 {
+    let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 /// Singular dynamics and non-finite states reached while simulating are a `numerical`
@@ -664,7 +881,7 @@ mod tests {
         let mut s = start;
         while s.gait_steps < 2 {
             s = match s.phase {
-                Phase::Window { .. } => ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque: None }, Some(&mut reference)).unwrap().state,
+                Phase::Window { .. } => ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin }, Some(&mut reference)).unwrap().state,
                 Phase::SingleSupport => single_support_with_push(sys, &s, None, Some(&mut reference)).unwrap().state,
             };
         }

@@ -144,7 +144,7 @@ pub(crate) fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, Bi
 // ---------------------------------------------------------------------------------------------
 // Configuration
 
-const CONFIG_KEYS: [&str; 18] = [
+const CONFIG_KEYS: [&str; 25] = [
     "max_gait_steps",
     "reset_noise_scale",
     "action_mode",
@@ -153,6 +153,13 @@ const CONFIG_KEYS: [&str; 18] = [
     "friction_margin_threshold",
     "thrust_weight",
     "step_bonus",
+    "termination_penalty",
+    "speed_weight",
+    "residual_actions",
+    "residual_thrust_scale",
+    "residual_torque_scale",
+    "observation_noise_scale",
+    "action_delay",
     "friction",
     "max_thrust",
     "torque_limit",
@@ -175,6 +182,13 @@ fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDic
     d.set_item("friction_margin_threshold", c.friction_margin_threshold)?;
     d.set_item("thrust_weight", c.thrust_weight)?;
     d.set_item("step_bonus", c.step_bonus)?;
+    d.set_item("termination_penalty", c.termination_penalty)?;
+    d.set_item("speed_weight", c.speed_weight)?;
+    d.set_item("residual_actions", c.residual_actions)?;
+    d.set_item("residual_thrust_scale", c.residual_thrust_scale)?;
+    d.set_item("residual_torque_scale", c.residual_torque_scale)?;
+    d.set_item("observation_noise_scale", c.observation_noise_scale)?;
+    d.set_item("action_delay", c.action_delay)?;
     d.set_item("friction", c.friction)?;
     d.set_item("max_thrust", c.max_thrust)?;
     d.set_item("torque_limit", c.torque_limit)?;
@@ -220,6 +234,24 @@ fn parse_config(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<
             "friction_margin_threshold" => c.friction_margin_threshold = real(&value)?,
             "thrust_weight" => c.thrust_weight = real(&value)?,
             "step_bonus" => c.step_bonus = real(&value)?,
+            "termination_penalty" => c.termination_penalty = real(&value)?,
+            "speed_weight" => c.speed_weight = real(&value)?,
+            "residual_actions" => {
+                if !value.is_instance_of::<pyo3::types::PyBool>() {
+                    return Err(invalid(py, format!("`residual_actions` must be a bool, got {value}")));
+                }
+                c.residual_actions = value.extract::<bool>()?;
+            }
+            "residual_thrust_scale" => c.residual_thrust_scale = real(&value)?,
+            "residual_torque_scale" => c.residual_torque_scale = real(&value)?,
+            "observation_noise_scale" => c.observation_noise_scale = real(&value)?,
+            "action_delay" => {
+                let bad = || invalid(py, format!("`action_delay` must be the integer 0 or 1, got {value}"));
+                if value.is_instance_of::<pyo3::types::PyBool>() {
+                    return Err(bad());
+                }
+                c.action_delay = value.extract::<u32>().map_err(|_| bad())?;
+            }
             "friction" => c.friction = real(&value)?,
             "max_thrust" => c.max_thrust = real(&value)?,
             "torque_limit" => c.torque_limit = real(&value)?,
@@ -275,6 +307,7 @@ fn spec_summary<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyD
     d.set_item("thruster_direction", spec.sys.model.thrusters.iter().map(|t| t.direction).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("thruster_mount", spec.sys.model.thrusters.iter().map(|t| t.mount_axial).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("total_mass", spec.sys.model.total_mass())?;
+    d.set_item("nominal_speed", spec.nominal_speed)?;
     d.set_item("gravity", spec.sys.model.gravity)?;
     d.set_item("config", config_dict(py, &spec.config)?)?;
     Ok(d)
@@ -286,6 +319,8 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>>
     d.set_item("reward_friction", i.reward_friction)?;
     d.set_item("reward_thrust", i.reward_thrust)?;
     d.set_item("reward_step", i.reward_step)?;
+    d.set_item("reward_speed", i.reward_speed)?;
+    d.set_item("reward_termination", i.reward_termination)?;
     d.set_item("stance_force", i.stance_force.to_vec().into_pyarray(py))?;
     d.set_item("rear_force", i.rear_force.to_vec().into_pyarray(py))?;
     d.set_item("rear_contact", i.rear_contact)?;
@@ -294,6 +329,12 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>>
     d.set_item("push", i.push)?;
     d.set_item("window_end", i.window_end)?;
     d.set_item("invariance_error", i.invariance_error)?;
+    d.set_item("invariance_output_error", i.invariance_output_error)?;
+    d.set_item("phase_velocity_error", i.phase_velocity_error)?;
+    d.set_item("gait_step_speed", i.gait_step_speed)?;
+    d.set_item("hip_advance", i.hip_advance)?;
+    d.set_item("hip_work", i.hip_work)?;
+    d.set_item("thrust_energy", i.thrust_energy)?;
     d.set_item("gait_steps", i.gait_steps)?;
     d.set_item("step_completed", i.step_completed)?;
     d.set_item("time", i.time)?;
@@ -603,6 +644,8 @@ impl VecSimulator {
         d.set_item("reward_friction", col(&|i| i.reward_friction))?;
         d.set_item("reward_thrust", col(&|i| i.reward_thrust))?;
         d.set_item("reward_step", col(&|i| i.reward_step))?;
+        d.set_item("reward_speed", col(&|i| i.reward_speed))?;
+        d.set_item("reward_termination", col(&|i| i.reward_termination))?;
         d.set_item("stance_force", pair(&|i| i.stance_force))?;
         d.set_item("rear_force", pair(&|i| i.rear_force))?;
         d.set_item("rear_contact", flag(&|i| i.rear_contact))?;
@@ -611,6 +654,12 @@ impl VecSimulator {
         d.set_item("push", col(&|i| i.push))?;
         d.set_item("window_end", flag(&|i| i.window_end))?;
         d.set_item("invariance_error", col(&|i| i.invariance_error))?;
+        d.set_item("invariance_output_error", col(&|i| i.invariance_output_error))?;
+        d.set_item("phase_velocity_error", col(&|i| i.phase_velocity_error))?;
+        d.set_item("gait_step_speed", col(&|i| i.gait_step_speed))?;
+        d.set_item("hip_advance", col(&|i| i.hip_advance))?;
+        d.set_item("hip_work", col(&|i| i.hip_work))?;
+        d.set_item("thrust_energy", col(&|i| i.thrust_energy))?;
         d.set_item("gait_steps", infos.iter().map(|v| v.info.gait_steps as i64).collect::<Vec<i64>>().into_pyarray(py))?;
         d.set_item("step_completed", flag(&|i| i.step_completed))?;
         d.set_item("time", col(&|i| i.time))?;
