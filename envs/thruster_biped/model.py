@@ -11,11 +11,22 @@ leg.
     walk = model.simulate_walk(10)                  # default thrust law, 10 gait steps
     walk["qe"].shape, walk["events"][:3]
     model.mass_matrix(walk["qe"][0])                # D_e(q_e), 5x5
+
+Limits: every entry of a state, velocity or force given to these functions must be finite with
+magnitude <= ``MODEL_INPUT_BOUND`` (1e6, SI units; larger ones overflow the dynamics), the gait
+phase ``theta`` in [0, 1]; otherwise ``InvalidParameterError``. ``simulate_walk`` records every
+integration step (about 160 per gait step, 60 kB): at most ``MAX_RECORDED_WALK_STEPS`` (10,000)
+gait steps, or ``MAX_WALK_STEPS`` (1,000,000) with ``record=False``, which returns only
+``completed_steps``, ``termination_reason`` and the final ``final_time``, ``final_qe``,
+``final_qde``. Ctrl-C interrupts a walk between gait steps (``KeyboardInterrupt``).
 """
 
 from __future__ import annotations
 
 from thruster_biped._core import (
+    MAX_RECORDED_WALK_STEPS,
+    MAX_WALK_STEPS,
+    MODEL_INPUT_BOUND,
     bias_forces,
     contact_jacobian,
     gait,
@@ -27,6 +38,9 @@ from thruster_biped._core import (
 )
 
 __all__ = [
+    "MAX_RECORDED_WALK_STEPS",
+    "MAX_WALK_STEPS",
+    "MODEL_INPUT_BOUND",
     "bias_forces",
     "contact_jacobian",
     "gait",

@@ -81,11 +81,19 @@ fn error_types(py: Python<'_>) -> PyResult<&ErrorTypes> {
 pub(crate) enum Failure {
     Core(BipedError),
     Panic(String),
+    /// Already a Python exception (raised by the binding's own checks or conversions).
+    Python(PyErr),
 }
 
 impl From<BipedError> for Failure {
     fn from(e: BipedError) -> Self {
         Failure::Core(e)
+    }
+}
+
+impl From<PyErr> for Failure {
+    fn from(e: PyErr) -> Self {
+        Failure::Python(e)
     }
 }
 
@@ -96,6 +104,7 @@ pub(crate) fn to_pyerr(py: Python<'_>, failure: Failure) -> PyErr {
         Err(e) => return e,
     };
     let (ty, message) = match failure {
+        Failure::Python(e) => return e,
         Failure::Panic(msg) => (&types.internal, format!("internal error in the Rust core (panic): {msg}")),
         Failure::Core(e) => {
             let ty = match &e {
@@ -123,8 +132,14 @@ pub(crate) fn invalid(py: Python<'_>, message: String) -> PyErr {
 
 /// Runs `f`, turning a panic into [`Failure::Panic`].
 pub(crate) fn guarded<T>(f: impl FnOnce() -> Result<T, BipedError>) -> Result<T, Failure> {
+    catch_panic(f)
+}
+
+/// THE place where Rust panics are caught (for [`guarded`] and [`shielded`]), so none reaches
+/// Python as pyo3's `PanicException` (a `BaseException`).
+fn catch_panic<T, E: Into<Failure>>(f: impl FnOnce() -> Result<T, E>) -> Result<T, Failure> {
     match catch_unwind(AssertUnwindSafe(f)) {
-        Ok(r) => r.map_err(Failure::Core),
+        Ok(r) => r.map_err(Into::into),
         Err(payload) => {
             let msg = payload
                 .downcast_ref::<&str>()
@@ -134,6 +149,12 @@ pub(crate) fn guarded<T>(f: impl FnOnce() -> Result<T, BipedError>) -> Result<T,
             Err(Failure::Panic(msg))
         }
     }
+}
+
+/// [`guarded`] for a whole Python entry point (a method body that holds the GIL): a panic in the
+/// binding's own code becomes `InternalError` too.
+pub(crate) fn shielded<T>(py: Python<'_>, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    catch_panic(f).map_err(|e| to_pyerr(py, e))
 }
 
 /// [`guarded`] with the GIL released.
@@ -251,7 +272,26 @@ fn make_spec(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Arc
 }
 
 fn seed_value(py: Python<'_>, seed: &Bound<'_, PyAny>) -> PyResult<u64> {
-    seed.extract::<u64>().map_err(|_| invalid(py, format!("seed must be an integer in [0, 2**64), got {seed}")))
+    let bad = || invalid(py, format!("seed must be an integer in [0, 2**64), got {seed}"));
+    if seed.is_instance_of::<pyo3::types::PyBool>() {
+        return Err(bad());
+    }
+    seed.extract::<u64>().map_err(|_| bad())
+}
+
+/// Most sub-environments of one vector env (about 6.5 kB of state each, so 0.4 GB at the limit):
+/// a larger `num_envs` is an `InvalidParameterError`, not an allocation that aborts the process.
+pub const MAX_NUM_ENVS: usize = 1 << 16;
+
+fn num_envs_value(py: Python<'_>, num_envs: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let bad = || invalid(py, format!("num_envs must be an integer in [1, {MAX_NUM_ENVS}], got {num_envs}"));
+    if num_envs.is_instance_of::<pyo3::types::PyBool>() {
+        return Err(bad());
+    }
+    match num_envs.extract::<u64>() {
+        Ok(n) if (1..=MAX_NUM_ENVS as u64).contains(&n) => Ok(n as usize),
+        _ => Err(bad()),
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -322,19 +362,23 @@ impl Simulator {
     #[new]
     #[pyo3(signature = (seed = None, **kwargs))]
     fn new(py: Python<'_>, seed: Option<&Bound<'_, PyAny>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let seed = seed.map(|s| seed_value(py, s)).transpose()?.unwrap_or(0);
-        let spec = make_spec(py, kwargs)?;
-        Ok(Self { core: EnvCore::new(spec, seed) })
+        shielded(py, || {
+            let seed = seed.map(|s| seed_value(py, s)).transpose()?.unwrap_or(0);
+            let spec = make_spec(py, kwargs)?;
+            Ok(Self { core: EnvCore::new(spec, seed) })
+        })
     }
 
     /// Starts an episode; reseeds the generator when `seed` is given. Returns the observation.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let seed = seed.map(|s| seed_value(py, s)).transpose()?;
-        let mut obs = vec![0.0f32; self.core.spec().obs_dim()];
-        let core = &mut self.core;
-        detached(py, || core.reset(seed, &mut obs))?;
-        Ok(obs.into_pyarray(py))
+        shielded(py, || {
+            let seed = seed.map(|s| seed_value(py, s)).transpose()?;
+            let mut obs = vec![0.0f32; self.core.spec().obs_dim()];
+            let core = &mut self.core;
+            detached(py, || core.reset(seed, &mut obs))?;
+            Ok(obs.into_pyarray(py))
+        })
     }
 
     /// One env step. Returns `(obs, reward, terminated, truncated, info)`.
@@ -343,12 +387,14 @@ impl Simulator {
         py: Python<'py>,
         action: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<SingleStep<'py>> {
-        let action = action.as_array().to_vec();
-        let mut obs = vec![0.0f32; self.core.spec().obs_dim()];
-        let core = &mut self.core;
-        let info = detached(py, || core.step(&action, &mut obs))?;
-        let d = info_dict(py, &info)?;
-        Ok((obs.into_pyarray(py), info.reward, info.terminated, info.truncated, d))
+        shielded(py, || {
+            let action = action.as_array().to_vec();
+            let mut obs = vec![0.0f32; self.core.spec().obs_dim()];
+            let core = &mut self.core;
+            let info = detached(py, || core.step(&action, &mut obs))?;
+            let d = info_dict(py, &info)?;
+            Ok((obs.into_pyarray(py), info.reward, info.terminated, info.truncated, d))
+        })
     }
 
     /// Sizes, bounds, names and the validated configuration.
@@ -437,14 +483,14 @@ struct VecInfo {
 impl VecSimulator {
     #[new]
     #[pyo3(signature = (num_envs, seed = None, **kwargs))]
-    fn new(py: Python<'_>, num_envs: usize, seed: Option<&Bound<'_, PyAny>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        if num_envs == 0 {
-            return Err(invalid(py, "num_envs must be >= 1".into()));
-        }
-        let seed = seed.map(|s| seed_value(py, s)).transpose()?.unwrap_or(0);
-        let spec = make_spec(py, kwargs)?;
-        let envs = (0..num_envs).map(|i| EnvCore::new(Arc::clone(&spec), seed.wrapping_add(i as u64))).collect();
-        Ok(Self { envs, pending_reset: vec![false; num_envs] })
+    fn new(py: Python<'_>, num_envs: &Bound<'_, PyAny>, seed: Option<&Bound<'_, PyAny>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        shielded(py, || {
+            let num_envs = num_envs_value(py, num_envs)?;
+            let seed = seed.map(|s| seed_value(py, s)).transpose()?.unwrap_or(0);
+            let spec = make_spec(py, kwargs)?;
+            let envs = (0..num_envs).map(|i| EnvCore::new(Arc::clone(&spec), seed.wrapping_add(i as u64))).collect();
+            Ok(Self { envs, pending_reset: vec![false; num_envs] })
+        })
     }
 
     /// Number of sub-environments.
@@ -699,10 +745,15 @@ impl VecSimulator {
 // ---------------------------------------------------------------------------------------------
 // Module
 
-/// Test hook: panics inside the guarded, GIL-released path (checks that a Rust panic becomes
-/// `InternalError` instead of taking the interpreter down).
+/// Test hook: panics inside the guarded, GIL-released path, or with `in_binding` in the binding's
+/// own code holding the GIL (checks that a Rust panic becomes `InternalError` either way instead
+/// of taking the interpreter down or raising pyo3's `PanicException`).
 #[pyfunction]
-fn _panic_for_tests(py: Python<'_>) -> PyResult<()> {
+#[pyo3(signature = (in_binding = false))]
+fn _panic_for_tests(py: Python<'_>, in_binding: bool) -> PyResult<()> {
+    if in_binding {
+        return shielded(py, || -> PyResult<()> { panic!("deliberate panic in the binding for the tests") });
+    }
     detached(py, || -> Result<(), BipedError> { panic!("deliberate panic for the tests") })
 }
 
@@ -738,6 +789,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     ] {
         m.add_function(f)?;
     }
+    m.add("MAX_NUM_ENVS", MAX_NUM_ENVS)?;
+    m.add("MAX_WALK_STEPS", model_api::MAX_WALK_STEPS)?;
+    m.add("MAX_RECORDED_WALK_STEPS", model_api::MAX_RECORDED_WALK_STEPS)?;
+    m.add("MODEL_INPUT_BOUND", model_api::MODEL_INPUT_BOUND)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -9,28 +9,44 @@ use pyo3::types::{PyDict, PyList};
 use thruster_biped_core::contact::{constrained_dynamics, Anchors};
 use thruster_biped_core::dynamics::{floating_dynamics, foot_jacobian, foot_position, pinned_dynamics, Foot, Vector5};
 use thruster_biped_core::impact::{relabel, swing_foot_impact, ImpactKind};
-use thruster_biped_core::simulation::{Event, EventKind, PhaseTag, Sample};
+use thruster_biped_core::simulation::{gait_step, Event, EventKind, PhaseTag, Sample, Trajectory};
 use thruster_biped_core::{
-    perturbed_start, seeded_rng, simulate, ActionMode, Biped, BipedError, ConstantThrust, ContactState, GroundForce, Nmpc, NmpcParams,
+    perturbed_start, seeded_rng, ActionMode, Biped, ConstantThrust, ContactState, GroundForce, Nmpc, NmpcParams,
     NmpcThrustLaw, ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
 };
 
-use crate::{detached, invalid};
+use crate::{detached, invalid, shielded};
+
+/// Largest magnitude of an entry of a state, velocity or force given to the model functions [SI
+/// units]: the dynamics square velocities, so unbounded finite inputs (>= 1e155) overflow to
+/// infinity or NaN; well beyond any state the walker reaches.
+pub const MODEL_INPUT_BOUND: f64 = 1e6;
+
+/// Most gait steps of one `simulate_walk` without recording (about two minutes of simulation).
+pub const MAX_WALK_STEPS: u32 = 1_000_000;
+
+/// Most gait steps of a recorded `simulate_walk`: about 160 samples and 60 kB (Rust and numpy
+/// copies) per gait step, so at most 0.6 GB instead of an allocation failure that aborts.
+pub const MAX_RECORDED_WALK_STEPS: u32 = 10_000;
+
+/// The entries of `a` when it holds `N` finite numbers of magnitude <= [`MODEL_INPUT_BOUND`].
+fn bounded<const N: usize>(py: Python<'_>, name: &str, a: &PyReadonlyArray1<'_, f64>, layout: &str) -> PyResult<[f64; N]> {
+    let v = a.as_slice().map_err(|_| invalid(py, format!("`{name}` must be a contiguous float array")))?;
+    if v.len() != N || v.iter().any(|x| !x.is_finite() || x.abs() > MODEL_INPUT_BOUND) {
+        return Err(invalid(
+            py,
+            format!("`{name}` must hold {N} finite numbers ({layout}) of magnitude <= {MODEL_INPUT_BOUND:e}, got {v:?}"),
+        ));
+    }
+    Ok(std::array::from_fn(|i| v[i]))
+}
 
 fn vec5(py: Python<'_>, name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector5> {
-    let v = a.as_slice().map_err(|_| invalid(py, format!("`{name}` must be a contiguous float array")))?;
-    if v.len() != 5 || v.iter().any(|x| !x.is_finite()) {
-        return Err(invalid(py, format!("`{name}` must hold 5 finite numbers (q1, q2, q3, x_hip, y_hip), got {v:?}")));
-    }
-    Ok(Vector5::from_column_slice(v))
+    Ok(Vector5::from(bounded::<5>(py, name, a, "q1, q2, q3, x_hip, y_hip")?))
 }
 
 fn vec3(py: Python<'_>, name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<nalgebra::Vector3<f64>> {
-    let v = a.as_slice().map_err(|_| invalid(py, format!("`{name}` must be a contiguous float array")))?;
-    if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
-        return Err(invalid(py, format!("`{name}` must hold 3 finite numbers (q1, q2, q3), got {v:?}")));
-    }
-    Ok(nalgebra::Vector3::from_column_slice(v))
+    Ok(nalgebra::Vector3::from(bounded::<3>(py, name, a, "q1, q2, q3")?))
 }
 
 fn matrix<'py, const R: usize, const C: usize>(py: Python<'py>, m: &nalgebra::SMatrix<f64, R, C>) -> Bound<'py, PyArray2<f64>> {
@@ -148,6 +164,9 @@ pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> 
     d.set_item("nominal_step_period", sys.orbit().step_period)?;
     if let Some(theta) = theta {
         let t = theta.as_array().to_vec();
+        if let Some(bad) = t.iter().find(|x| !(0.0..=1.0).contains(*x)) {
+            return Err(invalid(py, format!("the gait phase `theta` must be in [0, 1] (no NaN), got {bad}")));
+        }
         let n = t.len();
         let evals: Vec<_> = t.iter().map(|&x| g.constraints(x)).collect();
         let col = |f: &dyn Fn(usize) -> [f64; 2]| Array2::from_shape_fn((n, 2), |(i, j)| f(i)[j]).into_pyarray(py);
@@ -166,55 +185,96 @@ pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> 
 /// hip-torque limit, which holds both phases (default 5.0); `single_support_torque_limit` [N m]
 /// limits the single-support controller and its ERG only (default: none beyond the actuator's),
 /// the way the paper's Fig. 9 presets do (5.0, 0.85, 0.75). Returns every integration step as
-/// numpy arrays plus the events and the termination reason.
+/// numpy arrays plus the events and the termination reason; with `record=False` only
+/// `completed_steps`, `termination_reason` and the final `final_time`, `final_qe`, `final_qde`
+/// (those three are in the recorded result too). `steps` is at most [`MAX_RECORDED_WALK_STEPS`]
+/// recorded, [`MAX_WALK_STEPS`] without; Ctrl-C interrupts the walk between gait steps.
 #[pyfunction]
-#[pyo3(signature = (steps, thrust_law = None, seed = 0, noise = 0.0, torque_limit = None, single_support_torque_limit = None))]
+#[pyo3(signature = (steps, thrust_law = None, seed = None, noise = 0.0, torque_limit = None, single_support_torque_limit = None, record = true))]
+#[allow(clippy::too_many_arguments)]
 pub fn simulate_walk<'py>(
     py: Python<'py>,
-    steps: u32,
+    steps: &Bound<'py, PyAny>,
     thrust_law: Option<&Bound<'py, PyAny>>,
-    seed: u64,
+    seed: Option<&Bound<'py, PyAny>>,
     noise: f64,
     torque_limit: Option<f64>,
     single_support_torque_limit: Option<f64>,
+    record: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut sys = Biped::default();
-    if let Some(u) = torque_limit {
-        sys.model.torque_limit = u;
-        detached(py, || sys.model.validate())?;
-    }
-    if let Some(u) = single_support_torque_limit {
-        sys.control.single_support_torque_limit = u;
-        detached(py, || sys.control.validate())?;
-    }
-    let mut law: Box<dyn ThrustLaw + Send> = match thrust_law {
-        None => Box::new(VelocityRecoveryThrust::default()),
-        Some(v) => {
-            if let Ok(name) = v.extract::<String>() {
-                match name.as_str() {
-                    "recovery" => Box::new(VelocityRecoveryThrust::default()),
-                    "zero" => Box::new(ZeroThrust),
-                    "nmpc" => Box::new(detached(py, || NmpcThrustLaw::new(Nmpc::new(&sys, NmpcParams::for_system(&sys, ActionMode::Thrust))?))?),
-                    other => {
-                        return Err(invalid(py, format!("thrust_law must be \"recovery\", \"nmpc\", \"zero\" or a number [N], got {other:?}")))
+    shielded(py, || {
+        let limit = if record { MAX_RECORDED_WALK_STEPS } else { MAX_WALK_STEPS };
+        let bad_steps = || {
+            let hint = if record { format!(" (record=False allows up to {MAX_WALK_STEPS})") } else { String::new() };
+            invalid(py, format!("steps must be an integer in [0, {limit}]{hint}, got {steps}"))
+        };
+        if steps.is_instance_of::<pyo3::types::PyBool>() {
+            return Err(bad_steps());
+        }
+        let steps = match steps.extract::<u64>() {
+            Ok(n) if n <= u64::from(limit) => n as u32,
+            _ => return Err(bad_steps()),
+        };
+        let seed = seed.map(|s| crate::seed_value(py, s)).transpose()?.unwrap_or(0);
+        let mut sys = Biped::default();
+        if let Some(u) = torque_limit {
+            sys.model.torque_limit = u;
+            detached(py, || sys.model.validate())?;
+        }
+        if let Some(u) = single_support_torque_limit {
+            sys.control.single_support_torque_limit = u;
+            detached(py, || sys.control.validate())?;
+        }
+        let mut law: Box<dyn ThrustLaw + Send> = match thrust_law {
+            None => Box::new(VelocityRecoveryThrust::default()),
+            Some(v) => {
+                if let Ok(name) = v.extract::<String>() {
+                    match name.as_str() {
+                        "recovery" => Box::new(VelocityRecoveryThrust::default()),
+                        "zero" => Box::new(ZeroThrust),
+                        "nmpc" => Box::new(detached(py, || NmpcThrustLaw::new(Nmpc::new(&sys, NmpcParams::for_system(&sys, ActionMode::Thrust))?))?),
+                        other => {
+                            return Err(invalid(py, format!("thrust_law must be \"recovery\", \"nmpc\", \"zero\" or a number [N], got {other:?}")))
+                        }
                     }
+                } else {
+                    let f: f64 = v.extract().map_err(|_| invalid(py, format!("thrust_law must be \"recovery\", \"zero\" or a number [N], got {v}")))?;
+                    if !f.is_finite() {
+                        return Err(invalid(py, "a constant thrust must be finite".into()));
+                    }
+                    Box::new(ConstantThrust(vec![f; sys.model.thrusters.len()]))
                 }
-            } else {
-                let f: f64 = v.extract().map_err(|_| invalid(py, format!("thrust_law must be \"recovery\", \"zero\" or a number [N], got {v}")))?;
-                if !f.is_finite() {
-                    return Err(invalid(py, "a constant thrust must be finite".into()));
-                }
-                Box::new(ConstantThrust(vec![f; sys.model.thrusters.len()]))
+            }
+        };
+        let mut state = detached(py, || perturbed_start(&sys, &mut seeded_rng(seed), noise))?;
+        let mut trajectory = record.then(Trajectory::default);
+        let (mut completed, mut termination) = (0usize, None);
+        // One gait step per GIL release (about 0.1 ms each), so Ctrl-C is seen between them.
+        for _ in 0..steps {
+            let (step_record, next, term) = detached(py, || gait_step(&sys, &state, law.as_mut(), trajectory.as_mut()))?;
+            completed += usize::from(step_record.single_support.as_ref().is_some_and(|ss| ss.impact.is_some()));
+            state = next;
+            py.check_signals()?;
+            if term.is_some() {
+                termination = term;
+                break;
             }
         }
-    };
-    let result = detached(py, move || -> Result<_, BipedError> {
-        let start = perturbed_start(&sys, &mut seeded_rng(seed), noise)?;
-        simulate(&sys, &start, steps, law.as_mut(), true)
-    })?;
-    let completed = result.completed_steps();
-    let traj = result.trajectory.as_ref().expect("recorded");
-    trajectory_dict(py, &traj.samples, &traj.events, completed, result.termination.map(|r| r.as_str()))
+        let termination = termination.map(|r| r.as_str());
+        let d = match &trajectory {
+            Some(t) => trajectory_dict(py, &t.samples, &t.events, completed, termination)?,
+            None => {
+                let d = PyDict::new(py);
+                d.set_item("completed_steps", completed)?;
+                d.set_item("termination_reason", termination)?;
+                d
+            }
+        };
+        d.set_item("final_time", state.time)?;
+        d.set_item("final_qe", state.qe.as_slice().to_vec().into_pyarray(py))?;
+        d.set_item("final_qde", state.qde.as_slice().to_vec().into_pyarray(py))?;
+        Ok(d)
+    })
 }
 
 /// Recorded samples of a rollout as numpy arrays (`time`, `in_window`, `gait_step`, `qe`,
