@@ -89,6 +89,29 @@ class NmpcPolicy:
         return (action[None, :] if obs.ndim == 2 else action), None
 
 
+def _real(value: Any, ndim: int, what: str) -> np.ndarray:
+    """``value`` as a contiguous float64 array with ``ndim`` dimensions, else ``InvalidParameterError``."""
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"dtype {a.dtype} is not a real number type")
+        a = np.ascontiguousarray(a, np.float64)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise InvalidParameterError(f"{what} must be an array of real numbers: {e}") from e
+    if a.ndim != ndim:
+        raise InvalidParameterError(f"{what} must have {ndim} dimension(s), got shape {a.shape}")
+    return a
+
+
+def _checked_layer(k: int, layer: Any) -> tuple[np.ndarray, np.ndarray, str]:
+    """``(weight (out, in), bias (out,), activation)`` of layer ``k``; sizes and values are checked by the core."""
+    try:
+        w, b, a = layer
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(f"layer {k} must be a (weight, bias, activation) triple") from e
+    return _real(w, 2, f"layer {k} weight"), _real(b, 1, f"layer {k} bias"), str(a)
+
+
 #: Activations of SB3 networks the exported policy evaluates (torch module class name -> core name).
 _ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu"}
 
@@ -125,7 +148,7 @@ class ExportedPolicy:
                  obs_epsilon: float = 1e-8, obs_clip: float = 10.0) -> None:
         from thruster_biped._core import MlpPolicy
 
-        self.layers = [(np.ascontiguousarray(w, np.float64), np.ascontiguousarray(b, np.float64), str(a)) for w, b, a in layers]
+        self.layers = [_checked_layer(k, layer) for k, layer in enumerate(layers)]
         self.output = output
         self.low, self.high = np.asarray(low, np.float64), np.asarray(high, np.float64)
         self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, np.float64)
@@ -200,10 +223,21 @@ class ExportedPolicy:
 
     @classmethod
     def load(cls, path: str | Path) -> "ExportedPolicy":
-        """Reads a policy written by :meth:`save`."""
-        with np.load(path) as z:
-            activations = [str(a) for a in z["activations"]]
-            layers = [(z[f"weight_{k}"], z[f"bias_{k}"], a) for k, a in enumerate(activations)]
-            return cls(layers, str(z["output"]), z["low"], z["high"],
-                       z["obs_mean"] if "obs_mean" in z else None, z["obs_var"] if "obs_var" in z else None,
-                       float(z["obs_epsilon"]), float(z["obs_clip"]))
+        """Reads a policy written by :meth:`save`. A missing or unreadable file raises the usual
+        ``OSError`` (``FileNotFoundError``, ...); a file that is not such a policy (not an ``.npz``,
+        corrupt, entries missing or of the wrong kind, a network the core refuses) raises
+        :class:`thruster_biped.InvalidParameterError` naming the file. Pickled data is never loaded."""
+        with open(path, "rb") as file:  # ours to close: np.load leaks the handle of a corrupt zip
+            try:
+                with np.load(file, allow_pickle=False) as z:
+                    activations = [str(a) for a in np.atleast_1d(z["activations"])]
+                    layers = [(z[f"weight_{k}"], z[f"bias_{k}"], a) for k, a in enumerate(activations)]
+                    return cls(layers, str(z["output"]), z["low"], z["high"],
+                               z["obs_mean"] if "obs_mean" in z else None, z["obs_var"] if "obs_var" in z else None,
+                               float(z["obs_epsilon"]), float(z["obs_clip"]))
+            except InvalidParameterError as e:
+                raise InvalidParameterError(f"{path}: not a valid exported policy: {e}") from e
+            except Exception as e:  # zipfile, numpy, KeyError, ...: the file's fault, not the caller's code
+                raise InvalidParameterError(
+                    f"{path}: not a policy written by ExportedPolicy.save ({type(e).__name__}: {e})"
+                ) from e

@@ -211,8 +211,10 @@ pub struct MlpPolicy {
 }
 
 impl MlpPolicy {
-    /// Checks that the layers chain (each layer's inputs are the previous one's outputs), that
-    /// every number is finite and that the bounds `low < high` match the last layer's outputs.
+    /// Checks that the layers chain (each layer's inputs are the previous one's outputs), that no
+    /// layer is empty, that every number is finite in single precision (the forward pass's; a
+    /// larger weight would become infinity) and that the bounds `low < high` match the last
+    /// layer's outputs.
     pub fn new(
         normalizer: Option<ObservationNormalizer>,
         layers: Vec<DenseLayer>,
@@ -224,6 +226,9 @@ impl MlpPolicy {
         let first = layers.first().ok_or_else(|| bad("at least one layer is needed".into()))?;
         let mut width = first.weight.ncols();
         for (k, layer) in layers.iter().enumerate() {
+            if layer.weight.nrows() == 0 || layer.weight.ncols() == 0 {
+                return Err(bad(format!("layer {k}: weight {}x{} is empty", layer.weight.nrows(), layer.weight.ncols())));
+            }
             if layer.weight.ncols() != width || layer.bias.len() != layer.weight.nrows() {
                 return Err(bad(format!(
                     "layer {k}: weight {}x{} and bias {} do not follow {width} inputs",
@@ -232,8 +237,8 @@ impl MlpPolicy {
                     layer.bias.len()
                 )));
             }
-            if layer.weight.iter().chain(layer.bias.iter()).any(|v| !v.is_finite()) {
-                return Err(bad(format!("layer {k} holds NaN or infinity")));
+            if layer.weight.iter().chain(layer.bias.iter()).any(|&v| !(v as f32).is_finite()) {
+                return Err(bad(format!("layer {k} holds NaN, infinity or a magnitude beyond single precision ({:e})", f32::MAX)));
             }
             width = layer.weight.nrows();
         }
@@ -245,8 +250,10 @@ impl MlpPolicy {
         if low.len() != width || high.len() != width {
             return Err(BipedError::WrongLength { what: "action bounds", expected: width, got: low.len().min(high.len()) });
         }
-        if low.iter().zip(&high).any(|(l, h)| !(l.is_finite() && h.is_finite() && l < h)) {
-            return Err(bad("action bounds must be finite with low < high".into()));
+        // Finite in single precision too: the actions are returned as float32.
+        let representable = |v: f64| (v as f32).is_finite();
+        if low.iter().zip(&high).any(|(&l, &h)| !(representable(l) && representable(h) && l < h)) {
+            return Err(bad(format!("action bounds must be finite with low < high and magnitudes <= {:e}", f32::MAX)));
         }
         let widest = layers.iter().map(|l| l.weight.nrows().max(l.weight.ncols())).max().unwrap_or(0);
         Ok(Self { normalizer, layers: layers.iter().map(ForwardLayer::of).collect(), width: widest, output, low, high })
@@ -289,12 +296,19 @@ impl MlpPolicy {
                 Some(n) => ((v - n.mean[i]) * n.inverse_std[i]).clamp(-n.clip, n.clip) as f32,
                 None => v as f32,
             };
+            if !xi.is_finite() {
+                return Err(BipedError::NonFinite { what: "observation in single precision (an entry beyond 3.4e38)" });
+            }
         }
         let mut len = obs.len();
         for layer in &self.layers {
             layer.forward(&x[..len], &mut y[..layer.outputs]);
             std::mem::swap(&mut x, &mut y);
             len = layer.outputs;
+        }
+        // Large finite weights can still overflow single precision inside the network.
+        if x[..out.len()].iter().any(|v| !v.is_finite()) {
+            return Err(BipedError::NonFinite { what: "policy output (the network overflowed single precision)" });
         }
         for (i, o) in out.iter_mut().enumerate() {
             let (low, high) = (self.low[i], self.high[i]);
@@ -393,5 +407,22 @@ mod tests {
         assert!(matches!(policy.act(&[0.0], &mut out), Err(BipedError::WrongLength { .. })));
         assert!(matches!(policy.act(&[f64::NAN, 0.0], &mut out), Err(BipedError::NonFinite { .. })));
         assert!(Activation::parse("gelu").is_err());
+    }
+
+    /// Empty layers (a division by zero in `inputs`), weights beyond single precision and
+    /// observations or activations that overflow it are errors, never a panic or a NaN action.
+    #[test]
+    fn degenerate_networks_are_refused_not_nan() {
+        let empty = DenseLayer { weight: DMatrix::zeros(0, 2), bias: DVector::zeros(0), activation: Activation::Identity };
+        assert!(MlpPolicy::new(None, vec![empty], OutputMap::Clip, vec![], vec![]).is_err());
+        let huge = layer(&[1e300, 0.0], 1, &[0.0], Activation::Identity);
+        assert!(MlpPolicy::new(None, vec![huge], OutputMap::Clip, vec![-1.0], vec![1.0]).is_err());
+        let unit = layer(&[1.0, 0.0], 1, &[0.0], Activation::Identity);
+        assert!(MlpPolicy::new(None, vec![unit], OutputMap::Clip, vec![-1.0], vec![1e300]).is_err());
+        let policy = MlpPolicy::new(None, vec![layer(&[1.0, 0.0], 1, &[0.0], Activation::Identity)], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
+        let mut out = [0.0];
+        assert!(matches!(policy.act(&[1e39, 0.0], &mut out), Err(BipedError::NonFinite { .. })));
+        let loud = MlpPolicy::new(None, vec![layer(&[3e38, 3e38], 1, &[0.0], Activation::Identity)], OutputMap::TanhScale, vec![-1.0], vec![1.0]).unwrap();
+        assert!(matches!(loud.act(&[10.0, -10.0], &mut out), Err(BipedError::NonFinite { .. })));
     }
 }

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use nalgebra::{DMatrix, DVector};
 use thruster_biped_core::{Activation, BipedError, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
 
-use crate::{guarded, invalid, to_pyerr};
+use crate::{guarded, invalid, shielded, to_pyerr};
 
 /// Batches at least this large are evaluated on all cores with the GIL released (rayon's hand-off
 /// costs a few microseconds); smaller ones in the calling thread, at about a microsecond per row.
@@ -44,28 +44,30 @@ impl PyMlpPolicy {
         obs_epsilon: f64,
         obs_clip: f64,
     ) -> PyResult<Self> {
-        let output = match output {
-            "clip" => OutputMap::Clip,
-            "tanh" => OutputMap::TanhScale,
-            other => return Err(invalid(py, format!("output must be \"clip\" or \"tanh\", got {other:?}"))),
-        };
-        let mut dense = Vec::with_capacity(layers.len());
-        for (weight, bias, activation) in &layers {
-            let w = weight.as_array();
-            let (rows, cols) = (w.shape()[0], w.shape()[1]);
-            dense.push(DenseLayer {
-                weight: DMatrix::from_fn(rows, cols, |i, j| w[(i, j)]),
-                bias: DVector::from_iterator(bias.len(), bias.as_array().iter().copied()),
-                activation: Activation::parse(activation).map_err(|e| to_pyerr(py, e.into()))?,
-            });
-        }
-        let normalizer = match (obs_mean, obs_var) {
-            (Some(mean), Some(var)) => Some(ObservationNormalizer::new(mean, var, obs_epsilon, obs_clip).map_err(|e| to_pyerr(py, e.into()))?),
-            (None, None) => None,
-            _ => return Err(invalid(py, "obs_mean and obs_var go together".into())),
-        };
-        let policy = MlpPolicy::new(normalizer, dense, output, low, high).map_err(|e| to_pyerr(py, e.into()))?;
-        Ok(Self { policy })
+        shielded(py, || {
+            let output = match output {
+                "clip" => OutputMap::Clip,
+                "tanh" => OutputMap::TanhScale,
+                other => return Err(invalid(py, format!("output must be \"clip\" or \"tanh\", got {other:?}"))),
+            };
+            let mut dense = Vec::with_capacity(layers.len());
+            for (weight, bias, activation) in &layers {
+                let w = weight.as_array();
+                let (rows, cols) = (w.shape()[0], w.shape()[1]);
+                dense.push(DenseLayer {
+                    weight: DMatrix::from_fn(rows, cols, |i, j| w[(i, j)]),
+                    bias: DVector::from_iterator(bias.len(), bias.as_array().iter().copied()),
+                    activation: Activation::parse(activation).map_err(|e| to_pyerr(py, e.into()))?,
+                });
+            }
+            let normalizer = match (obs_mean, obs_var) {
+                (Some(mean), Some(var)) => Some(ObservationNormalizer::new(mean, var, obs_epsilon, obs_clip).map_err(|e| to_pyerr(py, e.into()))?),
+                (None, None) => None,
+                _ => return Err(invalid(py, "obs_mean and obs_var go together".into())),
+            };
+            let policy = MlpPolicy::new(normalizer, dense, output, low, high).map_err(|e| to_pyerr(py, e.into()))?;
+            Ok(Self { policy })
+        })
     }
 
     /// Entries of an observation.
