@@ -152,10 +152,21 @@ impl EnvConfig {
             ("thrust_weight", self.thrust_weight),
             ("step_bonus", self.step_bonus),
         ];
+        // Bounded so that every reward term stays finite (a friction cost is at most 8 per step).
+        const MAX_REWARD_WEIGHT: f64 = 1e6;
+        // [N], 17 times the default 60 N: beyond it the dynamics overflow (NaN forces at 1e20 N).
+        const MAX_THRUST_LIMIT: f64 = 1e3;
         for (name, v) in non_negative {
-            if !v.is_finite() || v < 0.0 {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and >= 0, got {v}") });
+            if !v.is_finite() || !(0.0..=MAX_REWARD_WEIGHT).contains(&v) {
+                return Err(BipedError::InvalidParameter { name, reason: format!("must be in [0, {MAX_REWARD_WEIGHT:e}], got {v}") });
             }
+        }
+        // Named here: the model's own check would name its internal field `thrusters`.
+        if !(0.0..=MAX_THRUST_LIMIT).contains(&self.max_thrust) {
+            return Err(BipedError::InvalidParameter {
+                name: "max_thrust",
+                reason: format!("must be in [0, {MAX_THRUST_LIMIT}] N, got {}", self.max_thrust),
+            });
         }
         for (name, v) in [
             ("randomize_masses", self.randomize_masses),
@@ -456,11 +467,13 @@ impl EnvCore {
         info.reward_thrust = -cfg.thrust_weight * effort;
         info.reward_step = if info.step_completed { cfg.step_bonus } else { 0.0 };
         info.reward = info.reward_invariance + info.reward_friction + info.reward_thrust + info.reward_step;
-        if !info.min_friction_margin.is_finite() {
-            // -inf when the interval ended in a termination: report the bounded value used above.
+        // -inf when the interval ended in a termination, or far below -W when a new torque action
+        // moved the ground forces out of the cone at once (no crossing to locate): report the
+        // bounded value used above.
+        if !info.min_friction_margin.is_finite() || info.min_friction_margin < -spec.weight() {
             info.min_friction_margin = if info.min_friction_margin > 0.0 { f64::MAX } else { -spec.weight() };
         }
-        if !info.min_stance_normal.is_finite() {
+        if !info.min_stance_normal.is_finite() || info.min_stance_normal < -spec.weight() {
             info.min_stance_normal = if info.min_stance_normal > 0.0 { f64::MAX } else { -spec.weight() };
         }
 
