@@ -53,18 +53,58 @@ def spaces_from_spec(spec: dict[str, Any]) -> tuple[spaces.Box, spaces.Box]:
     return observation_space, action_space
 
 
+#: numpy dtype kinds an action may have: bool, signed and unsigned integers, real floats.
+_REAL_KINDS = "biuf"
+
+
+def as_real_array(value: Any, shape: tuple[int, ...], what: str = "action") -> np.ndarray:
+    """``value`` as a contiguous float64 array of ``shape``; ``InvalidParameterError`` (a
+    ``ValueError``) for a wrong shape or anything but real numbers: strings, ``None``, complex
+    numbers (whose imaginary part would be dropped), datetimes, numbers beyond float64 and masked
+    arrays with masked entries (whose mask would be ignored)."""
+    if isinstance(value, np.ma.MaskedArray):
+        if np.ma.getmaskarray(value).any():
+            raise InvalidParameterError(f"{what} has masked entries; pass a plain array")
+        value = value.data
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind not in _REAL_KINDS:
+            if a.dtype.kind != "O":
+                raise TypeError(f"dtype {a.dtype} is not a real number type")
+            a = a.astype(np.float64)  # Python objects (e.g. huge ints): convertible or refused
+        a = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise InvalidParameterError(f"{what} must hold real numbers with shape {shape}: {e}") from e
+    if a.shape != shape:
+        raise InvalidParameterError(f"{what} has shape {a.shape}, expected {shape}")
+    return np.ascontiguousarray(a)  # after the shape check: it makes a 0-d array 1-d
+
+
 def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     """The action as a float64 array of ``shape``; ``InvalidParameterError`` (a ``ValueError``)
-    for a wrong shape, a non-numeric entry, NaN or infinity."""
-    try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise InvalidParameterError(f"action must be numeric with shape {shape}: {e}") from e
-    if a.shape != shape:
-        raise InvalidParameterError(f"action has shape {a.shape}, expected {shape}")
+    for a wrong shape, a non-real entry (see :func:`as_real_array`), NaN or infinity."""
+    a = as_real_array(action, shape)
     if not np.all(np.isfinite(a)):
         raise InvalidParameterError(f"action must be finite (no NaN or infinity), got {a.tolist()}")
     return a
+
+
+def check_seed(seed: Any) -> None:
+    """A reset seed is None or an integer in ``[0, 2**64)``; ``InvalidParameterError`` otherwise
+    (before gymnasium's own seeding, which raises its own error class)."""
+    if seed is None:
+        return
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**64:
+        raise InvalidParameterError(f"seed must be None or an integer in [0, 2**64), got {seed!r}")
+
+
+def check_reset_options(options: Any) -> None:
+    """Reset takes no options yet: ``None`` or an empty dict; ``InvalidParameterError`` otherwise."""
+    if options is None or (isinstance(options, dict) and not options):
+        return
+    if isinstance(options, dict):
+        raise InvalidParameterError(f"reset options are not supported yet, got the keys {sorted(map(str, options))}")
+    raise InvalidParameterError(f"reset options must be None or a dict (none are supported yet), got {type(options).__name__}")
 
 
 class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -207,13 +247,13 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     |-----------------------------|-----------|---------------------------------------------------------|
     | ``max_gait_steps``          | 20        | gait steps before truncation                            |
     | ``reset_noise_scale``       | 0.01      | relative noise on the initial joint velocities, [0, 1)   |
-    | ``invariance_weight``       | 20.0      | weight of the invariance penalty                        |
-    | ``friction_weight``         | 0.1       | weight of the friction penalty                          |
+    | ``invariance_weight``       | 20.0      | weight of the invariance penalty, [0, 1e6]              |
+    | ``friction_weight``         | 0.1       | weight of the friction penalty, [0, 1e6]                |
     | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
-    | ``thrust_weight``           | 0.05      | weight of the thrust effort                             |
-    | ``step_bonus``              | 1.0       | reward per completed gait step                          |
+    | ``thrust_weight``           | 0.05      | weight of the thrust effort, [0, 1e6]                   |
+    | ``step_bonus``              | 1.0       | reward per completed gait step, [0, 1e6]                |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
-    | ``max_thrust``              | 60.0      | thrust limit [N] (``+1`` of the action)                  |
+    | ``max_thrust``              | 60.0      | thrust limit [N] (``+1`` of the action), [0, 1000]       |
     | ``torque_limit``            | 5.0       | actuator hip-torque limit, both phases [N m] (``+1`` in ``"full"`` mode) |
     | ``single_support_torque_limit`` | inf | hip-torque limit of the single-support controller and its ERG only [N m] (the paper's Fig. 9 presets 5.0 / 0.85 / 0.75); ``inf`` or ``None``: ``torque_limit`` alone |
     | ``randomize_masses``        | 0.0       | domain randomisation per reset: each point mass x ``1 + r U(-1, 1)``, ``r`` in [0, 0.5) |
@@ -229,6 +269,16 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     ``gymnasium.make_vec("ThrusterBiped-v0", num_envs=N, **kwargs)`` returns the native Rust vector
     env :class:`thruster_biped.ThrusterBipedVectorEnv` (sub-env ``i`` of a vector reset with seed
     ``s`` reproduces this env reset with seed ``s + i`` exactly).
+
+    ## Errors and limits
+
+    Every error derives from ``thruster_biped.ThrusterBipedError``. Keywords out of their ranges
+    (table above), actions that are not real numbers of the right shape (strings, ``None``,
+    complex, datetimes, masked entries, numbers beyond float64, NaN, infinity), seeds outside
+    ``[0, 2**64)`` and reset ``options`` other than ``None`` or ``{}`` raise
+    ``InvalidParameterError`` (a ``ValueError``); a Rust panic raises ``InternalError`` (a
+    ``RuntimeError``), never pyo3's ``PanicException``. Every accepted configuration yields finite
+    observations, rewards and info values.
 
     ## Version History
 
@@ -269,8 +319,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        if options:
-            raise InvalidParameterError(f"reset options are not supported yet, got {sorted(options)}")
+        check_reset_options(options)
+        check_seed(seed)
         super().reset(seed=seed)
         if seed is None and not self._seeded:
             seed = int(self.np_random.integers(0, 2**63))

@@ -10,7 +10,7 @@ from gymnasium.vector.utils import batch_space
 
 from thruster_biped import _core
 from thruster_biped._core import InvalidParameterError
-from thruster_biped.env import check_keywords, spaces_from_spec
+from thruster_biped.env import as_real_array, check_keywords, check_reset_options, check_seed, spaces_from_spec
 
 try:  # gymnasium >= 1.1
     from gymnasium.vector import AutoresetMode
@@ -62,6 +62,8 @@ class ThrusterBipedVectorEnv(VectorEnv):
     - ``info`` holds one array per key of the single env's info with the Gymnasium ``_key`` masks
       (False for sub-envs reset in this step); ``termination_reason`` is an object array of
       strings, masked by ``terminated``.
+    - ``num_envs`` is at most ``thruster_biped._core.MAX_NUM_ENVS`` (65536, about 6.5 kB of state
+      per sub-env); more, or a non-integer, raises ``InvalidParameterError``.
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": _NEXT_STEP}
@@ -82,8 +84,8 @@ class ThrusterBipedVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         if render_mode is not None:
             raise InvalidParameterError("the native vector env does not render; render a single ThrusterBiped-v0 env")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise InvalidParameterError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= _core.MAX_NUM_ENVS:
+            raise InvalidParameterError(f"num_envs must be an integer in [1, {_core.MAX_NUM_ENVS}], got {num_envs!r}")
         self.num_envs = int(num_envs)
         self._sim = _core.VecSimulator(self.num_envs, action_mode=action_mode, **kwargs)
         self._spec = self._sim.spec()
@@ -99,8 +101,9 @@ class ThrusterBipedVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        if options:
-            raise InvalidParameterError(f"reset options are not supported yet, got {sorted(options)}")
+        check_reset_options(options)
+        for s in seed if isinstance(seed, (list, tuple)) else [seed]:
+            check_seed(s)
         if isinstance(seed, (list, tuple)):
             super().reset(seed=seed[0] if seed and seed[0] is not None else None)
             seeds: Any = list(seed)
@@ -116,13 +119,8 @@ class ThrusterBipedVectorEnv(VectorEnv):
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        shape = self.action_space.shape
-        try:
-            a = np.ascontiguousarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as e:
-            raise InvalidParameterError(f"actions must be numeric with shape {shape}: {e}") from e
-        if a.shape != shape:
-            raise InvalidParameterError(f"actions have shape {a.shape}, expected {shape}")
+        # Non-finite rows are refused by the core, except those of sub-envs about to autoreset.
+        a = as_real_array(actions, self.action_space.shape, "actions")
         obs, rewards, terminated, truncated, raw = self._sim.step(a)
         stepped = ~raw["reset_mask"]
         info: dict[str, Any] = {}
