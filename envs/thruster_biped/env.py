@@ -310,11 +310,10 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         self.obs_names: list[str] = list(self._spec["obs_names"])
         self._seeded = False
         self._last_info: dict[str, Any] | None = None
+        # The "human" window opens at the first render (reset's), not here: constructing the env
+        # (gymnasium's check_env does, in every render mode) needs no display.
         self._viewer: Any = None
-        if render_mode == "human":
-            from thruster_biped.render import HumanViewer
-
-            self._viewer = HumanViewer("ThrusterBiped-v0", self.metadata["render_fps"])
+        self._no_display = False
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -327,8 +326,9 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         self._seeded = True
         obs = self._sim.reset(seed)
         self._last_info = None
-        if self._viewer is not None:
-            self._viewer.reset()
+        if self.render_mode == "human":
+            if self._viewer is not None:
+                self._viewer.reset()
             self.render()
         return obs, {}
 
@@ -336,7 +336,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         a = as_action(action, self.action_space.shape)
         obs, reward, terminated, truncated, info = self._sim.step(a)
         self._last_info = info
-        if self._viewer is not None:
+        if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
 
@@ -345,9 +345,20 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         step's thrust as an exhaust plume (orange) and its ground forces (green). ``human``: the
         same frames in a window, called by ``reset`` and ``step``; a step's integration steps
         (the whole single support after a window) are played back in real time at
-        ``render_fps``; returns ``None``. ``None`` when ``render_mode`` is None."""
-        if self.render_mode == "human" and self._viewer is not None:
-            self._viewer.play(self._sim.trajectory(self._viewer.shown), self._spec)
+        ``render_fps``; returns ``None``. The window opens at the first call; without a display
+        that call warns (gymnasium's logger) and human rendering stays off. ``None`` when
+        ``render_mode`` is None."""
+        if self.render_mode == "human":
+            if self._viewer is None and not self._no_display:
+                from thruster_biped.render import HumanViewer
+
+                try:
+                    self._viewer = HumanViewer("ThrusterBiped-v0", self.metadata["render_fps"])
+                except InvalidParameterError as e:
+                    self._no_display = True
+                    gym.logger.warn(f"{e}; human rendering is off")
+            if self._viewer is not None:
+                self._viewer.play(self._sim.trajectory(self._viewer.shown), self._spec)
             return None
         if self.render_mode != "rgb_array":
             return None

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 
 import thruster_biped
@@ -20,6 +22,16 @@ def test_check_env_passes_without_warnings() -> None:
         # check_env makes the env in every render mode; "human" needs a display (test_render.py
         # checks the rgb_array frames either way).
         check_env(env.unwrapped, skip_render_check=not display_available())
+    env.close()
+
+
+def test_check_env_with_its_defaults_passes_with_or_without_a_display() -> None:
+    """check_env makes the env in every render mode: "human" opens no window before its first
+    render, and without a display that render only warns."""
+    env = gym.make(thruster_biped.ENV_ID)
+    headless = contextlib.nullcontext() if display_available() else pytest.warns(UserWarning, match="needs a display")
+    with headless:
+        check_env(env.unwrapped)
     env.close()
 
 

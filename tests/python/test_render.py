@@ -39,20 +39,27 @@ def test_render_is_none_without_a_render_mode_and_the_vector_env_refuses() -> No
 
 
 def test_human_mode_plays_the_walk_in_real_time_or_says_it_needs_a_display() -> None:
-    """With a display (e.g. under ``xvfb-run``): the window shows one frame per 20 ms of simulated
-    time, paced to real time, and closes with the env. Without one: a clear error at ``make``."""
+    """With a display (e.g. under ``xvfb-run``): the window opens at the first render (reset's),
+    shows one frame per 20 ms of simulated time, paced to real time, and closes with the env.
+    Without one: the env is made all the same (check_env makes it), the first render warns that
+    it needs a display and human rendering stays off."""
     if not display_available():
-        with pytest.raises(thruster_biped.InvalidParameterError, match="needs a display"):
-            gym.make(thruster_biped.ENV_ID, render_mode="human")
+        env = gym.make(thruster_biped.ENV_ID, render_mode="human")
+        with pytest.warns(UserWarning, match="needs a display"):
+            env.reset(seed=0)
+        env.step(np.zeros(1, np.float32))
+        assert env.render() is None and env.unwrapped._viewer is None
+        env.close()
         return
     import time
 
     env = gym.make(thruster_biped.ENV_ID, render_mode="human")
+    assert env.unwrapped._viewer is None  # no window before the first render
+    env.reset(seed=0)
     viewer = env.unwrapped._viewer
-    shown = []
+    shown: list = [None]  # reset's frame, shown before the count started
     show = viewer.show
     viewer.show = lambda frame: (shown.append(frame.copy()), show(frame))
-    env.reset(seed=0)
     t0 = time.perf_counter()
     for _ in range(10):  # one window and the single support after it (~0.25 s simulated)
         assert env.step(np.array([-0.1], np.float32))[0].shape == env.observation_space.shape
@@ -60,7 +67,7 @@ def test_human_mode_plays_the_walk_in_real_time_or_says_it_needs_a_display() -> 
     simulated = env.unwrapped.state()["time"]
     assert env.render() is None
     assert abs(len(shown) - (simulated / 0.02 + 1)) <= 2  # one frame per 1 / render_fps of simulated time
-    assert all(f.shape == (360, 480, 3) for f in shown) and not np.array_equal(shown[0], shown[-1])
+    assert all(f.shape == (360, 480, 3) for f in shown[1:]) and not np.array_equal(shown[1], shown[-1])
     assert elapsed > 0.8 * simulated  # paced to real time, not as fast as possible
     env.close()
     assert env.unwrapped._viewer is None
