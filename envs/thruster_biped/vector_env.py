@@ -60,8 +60,12 @@ class ThrusterBipedVectorEnv(VectorEnv):
       reproduces the single env reset with ``seed=s + i`` bit for bit, autoresets included (they
       match the single env's ``reset()`` without a seed).
     - ``info`` holds one array per key of the single env's info with the Gymnasium ``_key`` masks
-      (False for sub-envs reset in this step); ``termination_reason`` is an object array of
-      strings, masked by ``terminated``.
+      (False, and the value 0, for sub-envs reset in this step, whose info is the reset's, empty,
+      as in ``SyncVectorEnv`` for both autoreset modes); ``termination_reason`` is an object array
+      of strings, None (and masked out by ``_termination_reason``) where the sub-env did not
+      terminate.
+    - ``max_episode_steps`` (what ``gymnasium.make_vec(..., max_episode_steps=n)`` passes, as the
+      ``TimeLimit`` of the sync mode): a sub-env is truncated after ``n`` env steps of its episode.
     - ``num_envs`` is at most ``thruster_biped._core.MAX_NUM_ENVS`` (65536, about 6.5 kB of state
       per sub-env); more, or a non-integer, raises ``InvalidParameterError``.
     """
@@ -74,9 +78,15 @@ class ThrusterBipedVectorEnv(VectorEnv):
         render_mode: str | None = None,
         action_mode: str = "thrust",
         autoreset_mode: Any = _NEXT_STEP,
+        max_episode_steps: int | None = None,
         **kwargs: Any,
     ) -> None:
-        check_keywords(action_mode, render_mode, kwargs)
+        check_keywords(action_mode, render_mode, kwargs, extra=("num_envs", "autoreset_mode", "max_episode_steps"))
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
+        ):
+            raise InvalidParameterError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         modes = {str(_NEXT_STEP): _NEXT_STEP, str(_SAME_STEP): _SAME_STEP, "NextStep": _NEXT_STEP, "SameStep": _SAME_STEP}
         if str(autoreset_mode) not in modes:
             raise InvalidParameterError(f"autoreset_mode={autoreset_mode!r} is not supported; valid: NEXT_STEP, SAME_STEP")
@@ -97,6 +107,8 @@ class ThrusterBipedVectorEnv(VectorEnv):
         self.config: dict[str, Any] = dict(self._spec["config"])
         self.obs_names: list[str] = list(self._spec["obs_names"])
         self._seeded = False
+        #: Env steps of each sub-env's current episode (for ``max_episode_steps``).
+        self._episode_steps = np.zeros(self.num_envs, np.int64)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -114,6 +126,7 @@ class ThrusterBipedVectorEnv(VectorEnv):
             seeds = int(self.np_random.integers(0, 2**63))
         self._seeded = True
         obs = self._sim.reset(seeds)
+        self._episode_steps[:] = 0
         return obs, {}
 
     def step(
@@ -123,12 +136,17 @@ class ThrusterBipedVectorEnv(VectorEnv):
         a = as_real_array(actions, self.action_space.shape, "actions")
         obs, rewards, terminated, truncated, raw = self._sim.step(a)
         stepped = ~raw["reset_mask"]
+        self._episode_steps = np.where(stepped, self._episode_steps + 1, 0)
+        if self.max_episode_steps is not None:
+            limit = stepped & (self._episode_steps >= self.max_episode_steps)
+            self._sim.end_episodes(limit & ~(terminated | truncated))  # the core resets the others itself
+            truncated = truncated | limit
         info: dict[str, Any] = {}
         for key in _STEP_KEYS:
             info[key] = raw[key]
             info["_" + key] = stepped.copy()
-        info["termination_reason"] = np.array(raw["termination_reason"], dtype=object)
-        info["_termination_reason"] = terminated.copy()
+        reasons = np.array([r or None for r in raw["termination_reason"]], dtype=object)
+        info["termination_reason"], info["_termination_reason"] = reasons, terminated.copy()
         if self.autoreset_mode == _SAME_STEP:
             done = terminated | truncated
             if done.any():
@@ -138,11 +156,20 @@ class ThrusterBipedVectorEnv(VectorEnv):
                 final_info: dict[str, Any] = {}
                 for key, value in info.items():
                     if not key.startswith("_"):
+                        mask = done & info["_" + key]
                         final_info[key] = value.copy()
-                        final_info["_" + key] = done & info["_" + key]
+                        final_info[key][~mask] = None if value.dtype == object else 0  # as SyncVectorEnv
+                        final_info["_" + key] = mask
+                # The top-level entries of a sub-env reset here are its reset's info: none.
+                for key in list(info):
+                    if key.startswith("_"):
+                        info[key] = info[key] & ~done
+                        value = info[key[1:]]
+                        value[done] = None if value.dtype == object else 0
                 info["final_obs"], info["_final_obs"] = final_obs, done.copy()
                 info["final_info"], info["_final_info"] = final_info, done.copy()
                 obs = self._sim.reset_where(done)
+                self._episode_steps[done] = 0
         return obs, rewards, terminated, truncated, info
 
     def nmpc_actions(self) -> tuple[np.ndarray, dict[str, Any]]:

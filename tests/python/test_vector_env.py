@@ -159,3 +159,54 @@ def test_same_step_autoreset_matches_gymnasiums_sync_vector_env() -> None:
                 np.testing.assert_array_equal(a[4]["final_obs"][i], b[4]["final_obs"][i])
                 assert a[4]["final_info"]["gait_steps"][i] == b[4]["final_info"]["gait_steps"][i]
     assert ended >= n, "episodes should end within 60 steps"
+
+
+def _assert_same_info(native: dict, sync: dict) -> None:
+    """Every key of SyncVectorEnv's info is in the native one, with the same mask and values
+    (None / 0 where the mask is False); the native info has no reason where none terminated."""
+    for key, expected in sync.items():
+        if key in ("final_obs", "final_info"):
+            continue
+        assert key in native, key
+        got = native[key]
+        if expected.dtype == object:
+            assert list(got) == list(expected), (key, got, expected)
+        else:
+            np.testing.assert_array_equal(got, expected, err_msg=key)
+
+
+@pytest.mark.parametrize("mode", ["NEXT_STEP", "SAME_STEP"])
+def test_time_limit_and_info_match_gymnasiums_sync_vector_env(mode: str) -> None:
+    """`make_vec(..., max_episode_steps=n)` works in the native mode as in the sync one, and the
+    infos agree key by key: `termination_reason` absent (None) where nothing terminated, and a
+    sub-env reset in the step carries its reset's (empty) info at the top level."""
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    autoreset = getattr(AutoresetMode, mode)
+    n, limit, kwargs = 3, 7, {"max_gait_steps": 50, "action_mode": "full"}  # full: random torques can slip
+    native = gym.make_vec(thruster_biped.ENV_ID, num_envs=n, max_episode_steps=limit, autoreset_mode=autoreset, **kwargs)
+    assert native.unwrapped.max_episode_steps == limit and native.unwrapped.autoreset_mode == autoreset
+    sync = SyncVectorEnv([lambda: gym.make(thruster_biped.ENV_ID, max_episode_steps=limit, **kwargs) for _ in range(n)],
+                         autoreset_mode=autoreset)
+    obs_a, _ = native.reset(seed=9)
+    obs_b, _ = sync.reset(seed=9)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    rng = np.random.default_rng(3)
+    truncations = terminations = 0
+    for _ in range(80):
+        actions = rng.uniform(-0.6, 0.6, (n, 3)).astype(np.float32)
+        a, b = native.step(actions), sync.step(actions)
+        for x, y in zip(a[:4], b[:4]):
+            np.testing.assert_array_equal(x, y)
+        _assert_same_info(a[4], b[4])
+        if "final_info" in b[4]:
+            _assert_same_info(a[4]["final_info"], b[4]["final_info"])
+        truncations += int(np.sum(a[3] & ~a[2]))
+        terminations += int(np.sum(a[2]))
+    assert truncations > 0 and terminations > 0
+
+
+def test_max_episode_steps_is_validated() -> None:
+    for bad in [0, -1, 2.5, True]:
+        with pytest.raises(thruster_biped.InvalidParameterError, match="max_episode_steps"):
+            thruster_biped.ThrusterBipedVectorEnv(num_envs=2, max_episode_steps=bad)

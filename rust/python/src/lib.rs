@@ -576,6 +576,19 @@ impl VecSimulator {
         Ok(Array2::from_shape_vec((n, dim), obs).expect("shape matches").into_pyarray(py))
     }
 
+    /// Ends the episodes of the sub-environments where `mask` is True (a time limit kept by the
+    /// caller): their next `step` resets them and ignores their action, as after a truncation.
+    fn end_episodes(&mut self, py: Python<'_>, mask: PyReadonlyArray1<'_, bool>) -> PyResult<()> {
+        let mask = mask.as_array();
+        if mask.len() != self.envs.len() {
+            return Err(invalid(py, format!("mask has {} entries, expected num_envs = {}", mask.len(), self.envs.len())));
+        }
+        for (pending, &end) in self.pending_reset.iter_mut().zip(mask.iter()) {
+            *pending |= end;
+        }
+        Ok(())
+    }
+
     /// Steps every sub-environment with its row of `actions` `(num_envs, act_dim)`. Returns
     /// `(obs, rewards, terminated, truncated, info)`; `info` holds one array per key, plus
     /// `"reset_mask"`, True for the sub-environments that were reset by this call.
