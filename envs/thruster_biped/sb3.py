@@ -18,13 +18,17 @@ from a failure (``infos[i]["termination_reason"]`` names the failure). Reset see
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from thruster_biped.vector_env import ThrusterBipedVectorEnv
+
+ENV_ID = "ThrusterBiped-v0"
 
 #: Scalar entries of the native info copied into each sub-env's SB3 info dict.
 _INFO_KEYS = ("reward_invariance", "reward_friction", "reward_thrust", "reward_step", "invariance_error",
@@ -35,10 +39,19 @@ class ThrusterBipedVecEnv(VecEnv):
     """``num_envs`` ThrusterBiped-v0 sub-environments as an SB3 ``VecEnv``.
 
     Keyword arguments are those of ``gymnasium.make("ThrusterBiped-v0", ...)``.
+
+    The sub-environments are one native batch, not Python objects, so the per-env methods of
+    SB3's ``VecEnv`` act on that batch: ``get_attr(name)`` reads the batch's attribute (``"spec"``:
+    the registered ``ThrusterBiped-v0`` spec with this adapter's keywords) once per index,
+    ``set_attr`` sets it on the batch (shared by every sub-env), ``env_method(name, ...)`` calls the
+    batch's method once and returns its result for each index (row ``i`` of an array with one row
+    per sub-env). Unknown names raise ``AttributeError``, as for any ``VecEnv``.
     """
 
     def __init__(self, num_envs: int = 8, seed: int | None = None, **kwargs: Any) -> None:
         self.venv = ThrusterBipedVectorEnv(num_envs=num_envs, **kwargs)
+        self._spec = gym.spec(ENV_ID)
+        self._spec = dataclasses.replace(self._spec, kwargs={**self._spec.kwargs, **kwargs})
         self.render_mode = None
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         if seed is not None:
@@ -77,13 +90,20 @@ class ThrusterBipedVecEnv(VecEnv):
         self.venv.close()
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+        value = self._spec if attr_name == "spec" else getattr(self.venv, attr_name)
+        return [value] * len(self._get_indices(indices))
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise AttributeError("the sub-environments share one native batch; set attributes at construction")
+        setattr(self.venv, attr_name, value)  # one batch: every sub-env sees it
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
-        raise AttributeError(f"the native batch has no per-env method {method_name!r}")
+        selected = self._get_indices(indices)
+        if method_name == "get_wrapper_attr":  # what SB3's wrappers call on a gymnasium env
+            return self.get_attr(*method_args, indices=indices)
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        if isinstance(result, np.ndarray) and result.shape[:1] == (self.num_envs,):
+            return [result[i] for i in selected]
+        return [result for _ in selected]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False] * len(self._get_indices(indices))

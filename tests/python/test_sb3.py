@@ -64,3 +64,20 @@ def test_ppo_runs_under_vec_monitor_and_vec_normalize(tmp_path) -> None:
     actions, _ = loaded.predict(obs, deterministic=True)
     assert actions.shape == (4, 1)
     assert np.all(np.abs(actions) <= 1.0)
+
+
+def test_per_env_attribute_and_method_access() -> None:
+    venv = ThrusterBipedVecEnv(num_envs=2, seed=0, max_gait_steps=3)
+    venv.reset()
+    specs = venv.get_attr("spec")
+    assert len(specs) == 2 and specs[0].id == thruster_biped.ENV_ID and specs[0].kwargs["max_gait_steps"] == 3
+    assert venv.get_attr("config", indices=[1])[0]["max_gait_steps"] == 3
+    venv.set_attr("tag", "shared")
+    assert venv.get_attr("tag") == ["shared", "shared"]
+    assert venv.env_method("get_wrapper_attr", "config")[0]["max_gait_steps"] == 3
+    actions = venv.env_method("nmpc_actions", indices=[0, 1])
+    assert len(actions) == 2 and actions[0][0].shape == (2, 1)
+    with pytest.raises(AttributeError):
+        venv.env_method("no_such_method")
+    with pytest.raises(AttributeError):
+        venv.get_attr("no_such_attribute")
