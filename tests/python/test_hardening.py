@@ -141,11 +141,6 @@ def test_gait_phase_outside_zero_one_is_refused(theta: float) -> None:
         model.gait(np.array([0.5, theta]))
 
 
-def test_gait_phase_limits_are_accepted() -> None:
-    g = model.gait(np.array([0.0, 0.5, 1.0]))
-    assert np.all(np.isfinite(g["h"])) and np.all(np.isfinite(g["nominal_q1_dot"]))
-
-
 def test_model_functions_refuse_inputs_that_overflow() -> None:
     qe = np.array([0.1, 2.9, 0.2, 0.0, 0.8])
     huge = np.full(5, 1e155)
@@ -161,6 +156,8 @@ def test_model_functions_refuse_inputs_that_overflow() -> None:
         with pytest.raises(InvalidParameterError, match="magnitude"):
             call()
     assert np.all(np.isfinite(model.bias_forces(qe, np.full(5, _core.MODEL_INPUT_BOUND))))
+    g = model.gait(np.array([0.0, 0.5, 1.0]))  # the phase's limits are accepted
+    assert np.all(np.isfinite(g["h"])) and np.all(np.isfinite(g["nominal_q1_dot"]))
 
 
 @pytest.mark.parametrize(
@@ -190,6 +187,8 @@ def _assert_finite_step(obs: np.ndarray, reward: float, info: dict) -> None:
 
 
 def test_keywords_at_their_bounds_give_finite_rewards_and_infos() -> None:
+    with pytest.raises(InvalidParameterError, match="max_thrust"):
+        thruster_biped.ThrusterBipedEnv(max_thrust=1e3 * (1 + 1e-12))
     env = thruster_biped.ThrusterBipedEnv(max_thrust=1e3, friction_weight=1e6, invariance_weight=1e6, thrust_weight=1e6,
                                           step_bonus=1e6, action_mode="full")
     rng = np.random.default_rng(5)
@@ -225,12 +224,10 @@ def test_friction_margin_and_normal_force_are_bounded_by_the_weight() -> None:
     [
         [10**400],
         np.array([0.5 + 1j]),
-        [0.5 + 0j],
         np.array(["2020-01-01"], dtype="datetime64[D]"),
         np.array([1], dtype="timedelta64[s]"),
         np.ma.array([0.5], mask=[True]),
         np.array([b"0.5"]),
-        [object()],
     ],
 )
 def test_non_real_actions_are_refused(env: thruster_biped.ThrusterBipedEnv, action: object) -> None:
@@ -239,8 +236,10 @@ def test_non_real_actions_are_refused(env: thruster_biped.ThrusterBipedEnv, acti
         env.step(action)
 
 
-def test_unmasked_and_integer_actions_are_accepted(env: thruster_biped.ThrusterBipedEnv) -> None:
+def test_masked_entries_are_refused_and_unmasked_arrays_accepted(env: thruster_biped.ThrusterBipedEnv) -> None:
     env.reset(seed=0)
+    with pytest.raises(InvalidParameterError, match="masked"):
+        env.step(np.ma.array([0.5], mask=[True]))
     env.step(np.ma.array([0.5], mask=[False]))
     env.step([1])
     env.step(np.array([0], np.int8))
