@@ -36,8 +36,10 @@ def test_one_step_is_one_ds_interval_and_windows_chain() -> None:
     assert info["invariance_error"] > 0.0
     assert info["reward_invariance"] == pytest.approx(-20.0 * info["invariance_error"])
     assert info["reward_step"] == 1.0
-    parts = info["reward_invariance"] + info["reward_friction"] + info["reward_thrust"] + info["reward_step"]
+    parts = sum(info[k] for k in ("reward_invariance", "reward_friction", "reward_thrust", "reward_step", "reward_speed",
+                                  "reward_termination"))
     assert reward == pytest.approx(parts)
+    assert info["reward_speed"] < 0.0 and info["reward_termination"] == 0.0  # the default law walks slow
     assert env.state()["phase"] == "window:0"
 
 

@@ -19,7 +19,7 @@ use thruster_biped_core::action::normalise_thrust;
 use thruster_biped_core::initial::SeededRng;
 use thruster_biped_core::invariance::INVARIANCE_TIME_SCALE;
 use thruster_biped_core::{
-    decode_action, ds_interval, invariance_error, single_support, HipTorque, perturbed_start, seeded_rng, single_support_with_push, ActionMode, Biped,
+    decode_action, ds_interval, invariance_error, HipTorque, perturbed_start, seeded_rng, single_support_with_push, ActionMode, Biped,
     BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, Push, TerminationReason, ThrustLaw,
     Trajectory, VelocityRecoveryThrust,
 };
@@ -774,32 +774,18 @@ impl EnvCore {
     }
 }
 
-/// Mean hip speed of the nominal gait of `sys` [m/s]: the gait step from the nominal start whose
-/// window (default thrust law, built-in torques) ends on the nominal orbit, `(theta_end,
-/// q1'_nominal(theta_end))` with `y = y' = 0`, followed by single support on the zero dynamics to
-/// the next impact: hip displacement over duration (docs/MODEL.md §9). It is the speed of the
-/// paper's target behaviour, the window handing single support the nominal orbit's state.
+/// Mean hip speed of the nominal gait of `sys` [m/s]: the hip's advance over one step on the
+/// nominal orbit, `L (sin q1_end - sin q1_start)` (the hip sits at the end of the stance leg),
+/// over the orbit's step period (docs/MODEL.md §15). A property of the gait and the zero dynamics,
+/// so that every model the env accepts has one, whether or not its window can hold the orbit.
 pub fn nominal_speed(sys: &Biped) -> Result<f64, BipedError> {
-    let mut state = sys.nominal_start();
-    let mut law = VelocityRecoveryThrust::default();
-    let mut thrust = vec![0.0; sys.model.thrusters.len()];
-    while let Phase::Window { .. } = state.phase {
-        law.window_thrust(sys, &state, &mut thrust)?;
-        let out = ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin }, None)?;
-        if let Some(reason) = out.termination {
-            return Err(BipedError::InvalidParameter { name: "model", reason: format!("the nominal gait's window fails ({})", reason.as_str()) });
-        }
-        state = out.state;
+    let advance = sys.model.leg_length * (sys.gait.q1_end.sin() - sys.gait.q1_start.sin());
+    let speed = advance / sys.orbit().step_period;
+    if speed.is_finite() && speed > 0.0 {
+        Ok(speed)
+    } else {
+        Err(BipedError::InvalidParameter { name: "model", reason: "the nominal orbit does not complete a step".into() })
     }
-    let theta = sys.gait.phase(state.qe[0]);
-    let on_orbit = sys.state_on_manifold(theta, sys.orbit().stance_velocity(theta));
-    let window_advance = state.qe[3] - sys.nominal_start().qe[3];
-    let ss = single_support(sys, &on_orbit, None)?;
-    if let Some(reason) = ss.termination {
-        return Err(BipedError::InvalidParameter { name: "model", reason: format!("the nominal gait's single support fails ({})", reason.as_str()) });
-    }
-    let ss_advance = ss.state.qe[3] - on_orbit.qe[3];
-    Ok((window_advance + ss_advance) / (sys.settings.window_duration() + ss.duration))
 }
 
 /// A standard normal draw (Box-Muller on two uniforms of the env's generator).
