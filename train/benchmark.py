@@ -46,6 +46,7 @@ import thruster_biped
 from thruster_biped import DefaultLawPolicy, ExportedPolicy, NmpcPolicy, ZeroThrustPolicy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scenarios import SCENARIOS, scenario  # noqa: E402
 from train import vecnormalize_path  # noqa: E402
 
 DT = 0.002  # one env step (DS control interval) [s]
@@ -71,6 +72,8 @@ class Result:
     latency_ms: float
     latency_single_ms: float
     failures: dict[str, int] = field(default_factory=dict)
+    scenario: str = "nominal"
+    value: float = 0.0
 
 
 class LearnedPolicy:
@@ -107,8 +110,9 @@ def run_env_kwargs(path: Path, action_dim: int) -> dict[str, Any]:
         if run.exists():
             kwargs = json.loads(run.read_text()).get("env_kwargs")
             if kwargs is not None:
+                # The channels and their encoding; the evaluation conditions are the benchmark's own.
                 return {k: v for k, v in kwargs.items() if k in ("action_mode", "residual_actions", "residual_thrust_scale",
-                                                               "residual_torque_scale")}
+                                                               "residual_torque_scale", "action_delay")}
     return {"action_mode": "full" if action_dim == 3 else "thrust"}
 
 
@@ -132,10 +136,10 @@ def policy_env_kwargs(name: str) -> dict[str, Any]:
 
 
 def single_call_latency(name: str, seed: int, calls: int = 100,
-                        policy_factory: Callable[[Any], Any] | None = None) -> float:
+                        policy_factory: Callable[[Any], Any] | None = None, env_kwargs: dict[str, Any] | None = None) -> float:
     """Median time [s] of one ``predict`` for one observation of a single env (the episode's
     first ``calls`` decisions; episodes that end are reset)."""
-    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, **policy_env_kwargs(name))
+    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, **(env_kwargs or {}), **policy_env_kwargs(name))
     policy = policy_factory(env) if policy_factory else make_policy(name, env)
     obs, _ = env.reset(seed=seed)
     times = []
@@ -150,10 +154,13 @@ def single_call_latency(name: str, seed: int, calls: int = 100,
 
 
 def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
-             policy_factory: Callable[[Any], Any] | None = None) -> Result:
-    """One episode per seed of the policy called ``name`` (or built by ``policy_factory``)."""
+             policy_factory: Callable[[Any], Any] | None = None, env_kwargs: dict[str, Any] | None = None,
+             latency: bool = True, scenario: str = "nominal", value: float = 0.0) -> Result:
+    """One episode per seed of the policy called ``name`` (or built by ``policy_factory``), in the
+    env made with ``env_kwargs`` (a scenario's conditions) and the policy's own channels.
+    ``latency=False`` skips the single-call timing (NaN)."""
     envs = thruster_biped.ThrusterBipedVectorEnv(
-        num_envs=seeds, max_gait_steps=gait_steps, reset_noise_scale=0.05, **policy_env_kwargs(name)
+        num_envs=seeds, max_gait_steps=gait_steps, reset_noise_scale=0.05, **(env_kwargs or {}), **policy_env_kwargs(name)
     )
     weight, nominal_speed = envs.robot_weight, envs.nominal_speed
     policy = policy_factory(envs) if policy_factory else make_policy(name, envs)
@@ -222,8 +229,11 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         violation_fraction=violating / max(windows, 1),
         thrust_impulse_per_step=float((impulse / np.maximum(completed, 1)).mean()),
         latency_ms=float(np.median(latency) * 1e3),
-        latency_single_ms=single_call_latency(name, seed_base, policy_factory=policy_factory) * 1e3,
+        latency_single_ms=(single_call_latency(name, seed_base, policy_factory=policy_factory, env_kwargs=env_kwargs) * 1e3
+                           if latency else math.nan),
         failures=dict(failures),
+        scenario=scenario,
+        value=value,
     )
 
 
@@ -277,7 +287,8 @@ def write_results(results: list[Result], out: Path) -> None:
         w.writeheader()
         for row in rows:
             w.writerow({k: ("" if v is None else json.dumps(v) if isinstance(v, dict) else v) for k, v in row.items()})
-    plot(results, out / "benchmark.png")
+    first = results[0]
+    plot([r for r in results if (r.scenario, r.value) == (first.scenario, first.value)], out / "benchmark.png")
 
 
 def plot(results: list[Result], path: Path) -> None:
@@ -312,18 +323,79 @@ def plot(results: list[Result], path: Path) -> None:
     plt.close(fig)
 
 
+def survived_impulse(results: list[Result], policy: str, level: float = 0.9) -> float:
+    """The largest push impulse of the ``pushes`` sweep at which ``policy`` succeeds on at least
+    ``level`` of the seeds, every smaller impulse of the sweep included (0 if none)."""
+    best = 0.0
+    for r in sorted((r for r in results if r.scenario == "pushes" and r.policy == policy), key=lambda r: r.value):
+        if r.success_rate < level:
+            break
+        best = r.value
+    return best
+
+
+def plot_curves(results: list[Result], out: Path) -> list[Path]:
+    """One PNG per sweep in ``results``: success rate against the swept value, a line per policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for name, sc in SCENARIOS.items():
+        rows = [r for r in results if r.scenario == name]
+        if len(sc.points) < 2 or not rows:
+            continue
+        fig, ax = plt.subplots(figsize=(5.5, 3.8))
+        for policy in dict.fromkeys(r.policy for r in rows):
+            pts = sorted((r.value, r.success_rate) for r in rows if r.policy == policy)
+            label = Path(policy).parent.name if policy.endswith(".zip") else policy
+            ax.plot([v for v, _ in pts], [y for _, y in pts], "o-", label=label)
+        ax.set_xlabel(sc.axis)
+        ax.set_ylabel(f"success over {rows[0].episodes} seeds")
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_title(sc.description if len(sc.description) < 60 else name, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out / f"curve_{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
 def main(argv: list[str] | None = None) -> list[Result]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", nargs="+", default=["nmpc", "default", "zero"], help="policies to compare (default: nmpc default zero)")
     p.add_argument("--seeds", type=int, default=50, help="held-out seeds, one episode each (default: 50)")
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps an episode must reach to count as a success (default: 20)")
     p.add_argument("--seed-base", type=int, default=10_000, help="first held-out seed (default: 10000)")
+    p.add_argument("--scenario", nargs="+", default=["nominal"],
+                   help=f"conditions to evaluate under (default: nominal; 'all' for every one): {', '.join(SCENARIOS)}")
     p.add_argument("--out", type=Path, default=Path("runs/benchmark"), help="output folder (default: runs/benchmark)")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    results = [evaluate(name, args.seeds, args.gait_steps, args.seed_base) for name in args.policies]
-    print(table(results))
+    names = list(SCENARIOS) if "all" in args.scenario else args.scenario
+    results = []
+    for sc in (scenario(n) for n in names):
+        block = [evaluate(name, args.seeds, args.gait_steps, args.seed_base, env_kwargs=point.env_kwargs,
+                          latency=sc.name == "nominal", scenario=sc.name, value=point.value)
+                 for point in sc.points for name in args.policies]
+        print(f"\n== {sc.name}: {sc.description} ==")
+        if len(sc.points) > 1:
+            for point in sc.points:
+                print(f"-- {sc.axis} = {point.value:g}")
+                print(table([r for r in block if r.value == point.value]))
+        else:
+            print(table(block))
+        results.extend(block)
+    if any(r.scenario == "pushes" for r in results):
+        print("\nlargest push impulse survived on 90 % of seeds [N s]: "
+              + ", ".join(f"{Path(n).parent.name if n.endswith('.zip') else n} {survived_impulse(results, n):g}"
+                          for n in args.policies))
     write_results(results, args.out)
+    plot_curves(results, args.out)
     return results
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,9 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from thruster_biped.sb3 import ThrusterBipedVecEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scenarios import TRAINING  # noqa: E402
 
 ALGORITHMS = {"ppo": PPO, "sac": SAC}
 
@@ -42,6 +46,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "torques) rather than absolute inputs (default: on)")
     p.add_argument("--residual-thrust-scale", type=float, default=None, help="largest thrust correction [N] (default: the env's)")
     p.add_argument("--residual-torque-scale", type=float, default=None, help="largest hip-torque correction [N m] (default: the env's)")
+    p.add_argument("--scenario", choices=sorted(TRAINING), default="nominal",
+                   help="training conditions (train/scenarios.py): nominal; mismatch (plant masses, lengths, friction and "
+                        "thrust limit drawn per episode); pushes (a push of up to 0.04 N s each single support); robust "
+                        "(both) (default: nominal)")
+    p.add_argument("--env", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other env keyword, VALUE as JSON (e.g. --env invariance_weight=100 --env push_probability=1); repeatable")
     p.add_argument("--log-std-init", type=float, default=None,
                    help="initial log standard deviation of the Gaussian policy (default: -1 for PPO, so that the untrained "
                         "policy's corrections spread over a third of their range; SB3's -3 for SAC)")
@@ -55,6 +65,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output folder (default: runs/ppo)")
     p.add_argument("--resume", type=Path, default=None, help="continue from this model .zip (its VecNormalize statistics next to it)")
     p.add_argument("--device", default="cpu", help="torch device (default: cpu)")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch's intra-op threads (default: 1: the network is small, and more threads contend with the "
+                        "vector env's for the cores)")
     p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar (default: on)")
     return p.parse_args(argv)
 
@@ -72,11 +85,20 @@ def vecnormalize_path(model_path: Path) -> Path:
 def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     """The env keywords of a run (saved in run.json, so the benchmark rebuilds the same env)."""
     kwargs: dict[str, Any] = dict(action_mode=args.action_mode, max_gait_steps=args.max_gait_steps,
-                                  reset_noise_scale=args.reset_noise_scale, residual_actions=args.residual_actions)
+                                  reset_noise_scale=args.reset_noise_scale, residual_actions=args.residual_actions,
+                                  **TRAINING[args.scenario])
     if args.residual_thrust_scale is not None:
         kwargs["residual_thrust_scale"] = args.residual_thrust_scale
     if args.residual_torque_scale is not None:
         kwargs["residual_torque_scale"] = args.residual_torque_scale
+    for item in args.env_overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--env expects KEY=VALUE, got {item!r}")
+        try:
+            kwargs[key] = json.loads(value)
+        except json.JSONDecodeError:
+            kwargs[key] = value  # a bare string, e.g. --env action_mode=full
     return kwargs
 
 
@@ -85,6 +107,9 @@ def make_env(args: argparse.Namespace) -> ThrusterBipedVecEnv:
 
 
 def train(args: argparse.Namespace) -> Path:
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
     args.out.mkdir(parents=True, exist_ok=True)
     algo = ALGORITHMS[args.algo]
     venv = VecMonitor(make_env(args))

@@ -274,7 +274,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     |-----------------------------|-----------|---------------------------------------------------------|
     | ``max_gait_steps``          | 20        | gait steps before truncation                            |
     | ``reset_noise_scale``       | 0.01      | relative noise on the initial joint velocities, [0, 1)   |
-    | ``invariance_weight``       | 20.0      | weight of the invariance penalty, [0, 1e6]              |
+    | ``invariance_weight``       | 100.0     | weight of the invariance penalty, [0, 1e6]              |
     | ``friction_weight``         | 0.1       | weight of the friction penalty, [0, 1e6]                |
     | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
     | ``thrust_weight``           | 0.05      | weight of the thrust effort, [0, 1e6]                   |
@@ -318,7 +318,9 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     - v0: initial version (thrust or thrust-and-torque actions, DS-interval steps). Before the
       first release the v0 reward gained ``reward_speed`` and ``reward_termination`` (defaults
-      ``speed_weight=10``, ``termination_penalty=10``; pass 0 for the earlier reward) and the
+      ``speed_weight=10``, ``termination_penalty=10``) and ``invariance_weight`` went from 20 to
+      100 (``invariance_weight=20, speed_weight=0, termination_penalty=0`` give the earlier
+      reward), docs/MODEL.md §15; and the
       keywords ``residual_actions``, ``residual_thrust_scale``, ``residual_torque_scale``,
       ``observation_noise_scale`` and ``action_delay`` (off by default: the dynamics, the
       observations and the default action map are unchanged).

@@ -34,7 +34,7 @@ def test_one_step_is_one_ds_interval_and_windows_chain() -> None:
     assert obs[6] == pytest.approx(0.02)  # first observation of the next window
     assert info["time"] > 0.1  # single support ran
     assert info["invariance_error"] > 0.0
-    assert info["reward_invariance"] == pytest.approx(-20.0 * info["invariance_error"])
+    assert info["reward_invariance"] == pytest.approx(-100.0 * info["invariance_error"])
     assert info["reward_step"] == 1.0
     parts = sum(info[k] for k in ("reward_invariance", "reward_friction", "reward_thrust", "reward_step", "reward_speed",
                                   "reward_termination"))

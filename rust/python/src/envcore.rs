@@ -116,7 +116,7 @@ impl Default for EnvConfig {
             max_gait_steps: 20,
             reset_noise_scale: 0.01,
             action_mode: ActionMode::Thrust,
-            invariance_weight: 20.0,
+            invariance_weight: 100.0,
             friction_weight: 0.1,
             friction_margin_threshold: 0.1,
             thrust_weight: 0.05,
