@@ -155,10 +155,10 @@ def single_call_latency(name: str, seed: int, calls: int = 100,
 
 def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
              policy_factory: Callable[[Any], Any] | None = None, env_kwargs: dict[str, Any] | None = None,
-             latency: bool = True, scenario: str = "nominal", value: float = 0.0) -> Result:
+             time_single_call: bool = True, scenario: str = "nominal", value: float = 0.0) -> Result:
     """One episode per seed of the policy called ``name`` (or built by ``policy_factory``), in the
     env made with ``env_kwargs`` (a scenario's conditions) and the policy's own channels.
-    ``latency=False`` skips the single-call timing (NaN)."""
+    ``time_single_call=False`` skips the single-call timing (NaN)."""
     envs = thruster_biped.ThrusterBipedVectorEnv(
         num_envs=seeds, max_gait_steps=gait_steps, reset_noise_scale=0.05, **(env_kwargs or {}), **policy_env_kwargs(name)
     )
@@ -230,7 +230,7 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         thrust_impulse_per_step=float((impulse / np.maximum(completed, 1)).mean()),
         latency_ms=float(np.median(latency) * 1e3),
         latency_single_ms=(single_call_latency(name, seed_base, policy_factory=policy_factory, env_kwargs=env_kwargs) * 1e3
-                           if latency else math.nan),
+                           if time_single_call else math.nan),
         failures=dict(failures),
         scenario=scenario,
         value=value,
@@ -380,7 +380,7 @@ def main(argv: list[str] | None = None) -> list[Result]:
     results = []
     for sc in (scenario(n) for n in names):
         block = [evaluate(name, args.seeds, args.gait_steps, args.seed_base, env_kwargs=point.env_kwargs,
-                          latency=sc.name == "nominal", scenario=sc.name, value=point.value)
+                          time_single_call=sc.name == "nominal", scenario=sc.name, value=point.value)
                  for point in sc.points for name in args.policies]
         print(f"\n== {sc.name}: {sc.description} ==")
         if len(sc.points) > 1:

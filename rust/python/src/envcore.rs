@@ -654,9 +654,10 @@ impl EnvCore {
         let cfg = &self.spec.config;
         let n = sys.model.thrusters.len();
         let mut reference = vec![0.0; n];
-        // A reference law that meets singular dynamics leaves the thrusters off: the interval itself
-        // then reports the failure.
-        if numerical(self.default_law.window_thrust(sys, &self.state, &mut reference))?.is_none() {
+        // The reference law works from the nominal model, like any controller on the robot (under
+        // domain randomisation the episode's plant differs). One that meets singular dynamics leaves
+        // the thrusters off: the interval itself then reports the failure.
+        if numerical(self.default_law.window_thrust(&self.spec.sys, &self.state, &mut reference))?.is_none() {
             reference.fill(0.0);
         }
         let normalised: Vec<f64> = (0..n)
@@ -691,7 +692,8 @@ impl EnvCore {
             });
         }
         let mut thrust = vec![0.0; self.sys.model.thrusters.len()];
-        self.default_law.window_thrust(&self.sys, &self.state, &mut thrust)?;
+        // On the nominal model, as the residual reference (see `residual_input`).
+        self.default_law.window_thrust(&self.spec.sys, &self.state, &mut thrust)?;
         Ok(thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(&self.sys.model, i, f)).collect())
     }
 

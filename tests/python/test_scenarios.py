@@ -1,0 +1,74 @@
+"""The benchmark's scenarios (train/scenarios.py): each runs for a few seeds and means what its
+name says; robust training takes one."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import thruster_biped
+
+TRAIN = Path(__file__).resolve().parents[2] / "train"
+
+
+def load(name: str):
+    sys.path.insert(0, str(TRAIN))
+    spec = importlib.util.spec_from_file_location(name, TRAIN / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_scenario_point_builds_a_valid_env_and_runs(tmp_path: Path) -> None:
+    scenarios = load("scenarios")
+    benchmark = load("benchmark")
+    for sc in scenarios.SCENARIOS.values():
+        for point in sc.points:
+            env = thruster_biped.ThrusterBipedEnv(**point.env_kwargs)
+            for key, value in point.env_kwargs.items():
+                assert env.config[key] == value
+    results = benchmark.main(["--policies", "default", "zero", "--seeds", "2", "--gait-steps", "4", "--scenario", "all",
+                              "--out", str(tmp_path)])
+    expected = sum(len(sc.points) for sc in scenarios.SCENARIOS.values()) * 2
+    assert len(results) == expected
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert {r["scenario"] for r in saved} == set(scenarios.SCENARIOS)
+    for sweep in ("pushes", "masses", "friction", "fig9"):
+        assert (tmp_path / f"curve_{sweep}.png").stat().st_size > 5000
+    # A thruster-assisted gait: with the thrust off it stalls in almost every condition.
+    zero = np.mean([r.success_rate for r in results if r.policy == "zero"])
+    default = np.mean([r.success_rate for r in results if r.policy == "default"])
+    assert zero < 0.5 < default
+    assert benchmark.survived_impulse(results, "zero") < benchmark.survived_impulse(results, "default")
+
+
+def test_pushes_are_harder_than_nominal_and_friction_matters() -> None:
+    benchmark = load("benchmark")
+    strong = benchmark.evaluate("default", seeds=8, gait_steps=6, env_kwargs={"push_probability": 1.0, "push_impulse": 0.06},
+                                time_single_call=False)
+    nominal = benchmark.evaluate("default", seeds=8, gait_steps=6, time_single_call=False)
+    slippery = benchmark.evaluate("default", seeds=8, gait_steps=6, env_kwargs={"friction": 0.18}, time_single_call=False)
+    assert nominal.success_rate == 1.0
+    assert strong.success_rate < nominal.success_rate
+    assert slippery.success_rate < nominal.success_rate and "slip" in slippery.failures
+    assert np.isnan(strong.latency_single_ms)
+
+
+def test_robust_training_takes_a_scenario(tmp_path: Path) -> None:
+    train = load("train")
+    args = train.parse_args(["--scenario", "robust", "--timesteps", "256", "--num-envs", "2", "--n-steps", "128",
+                             "--batch-size", "64", "--out", str(tmp_path), "--no-progress-bar"])
+    train.train(args)
+    kwargs = json.loads((tmp_path / "run.json").read_text())["env_kwargs"]
+    assert kwargs["randomize_masses"] == 0.2 and kwargs["push_probability"] == 1.0 and kwargs["residual_actions"]
+    benchmark = load("benchmark")
+    # The benchmark rebuilds the policy's channels, not its training conditions.
+    assert "randomize_masses" not in benchmark.LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
+    with pytest.raises(SystemExit):
+        train.parse_args(["--scenario", "moon"])
