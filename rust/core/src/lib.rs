@@ -50,7 +50,7 @@ pub use governor::{GovernorParams, TorqueLimitPreset};
 pub use impact::{ImpactKind, ImpactOutcome};
 pub use initial::{perturbed_start, seeded_rng};
 pub use invariance::{invariance_error, InvarianceError};
-pub use nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw};
+pub use nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw, NmpcVariant, StepToStepModel};
 pub use policy::{Activation, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
 pub use model::{BipedModel, Thruster};
 pub use simulation::{

@@ -24,7 +24,7 @@ use crate::contact::ContactForces;
 use crate::control::{output_error, saturate};
 use crate::dynamics::pinned_to_floating;
 use crate::error::BipedError;
-use crate::simulation::{ds_interval, window_forces, Biped, BipedState, DsAction, Phase};
+use crate::simulation::{ds_interval, single_support, window_forces, Biped, BipedState, DsAction, Phase};
 use crate::thrust::VelocityRecoveryThrust;
 
 type Vector6 = nalgebra::SVector<f64, 6>;
@@ -47,6 +47,11 @@ pub struct NmpcParams {
     pub weight_output_rate: f64,
     /// Factor on the state weights at the window's last interval (default: 10).
     pub terminal_factor: f64,
+    /// Factor on the state weights at the window's intervals before its last (default: 1, the
+    /// paper's interpolated reference; [`NmpcParams::across_impact`] uses 0). The env's metric is
+    /// the window-end invariance error only, and the interpolated reference asks for an output rate
+    /// that integrates into a window-end output error.
+    pub path_factor: f64,
     /// Weight on normalised input increments (default: 0.01).
     pub weight_increment: f64,
     /// Weight on normalised input magnitude, keeps the QP strictly convex (default: 1e-4).
@@ -55,6 +60,10 @@ pub struct NmpcParams {
     pub min_normal_force: f64,
     /// Fraction of the friction cone kept in reserve for linearisation error (default: 0.05).
     pub friction_backoff: f64,
+    /// Friction margin `(1 - friction_backoff) mu lambda_N - |lambda_T|` kept at every constrained
+    /// foot force, on top of the backoff [N] (default: 0). [`NmpcParams::across_impact`] sets it so
+    /// that the variant does not buy its lower invariance error with friction.
+    pub friction_reserve: f64,
     /// Bound on predicted joint angles [rad] (default: 1.5).
     pub max_angle: f64,
     /// Bound on predicted joint velocities [rad/s] (default: 30).
@@ -93,6 +102,49 @@ pub struct NmpcParams {
     /// the previous one: the gait is periodic), while their values are re-evaluated along the new
     /// nominal rollout (multi-level real-time iteration). The first window computes all (default: 1).
     pub fresh_jacobians: usize,
+    /// What the horizon sees beyond the window (default: [`NmpcVariant::WindowOnly`], the paper's
+    /// baseline). [`NmpcVariant::AcrossImpact`] adds the step-to-step value of the window-end state
+    /// as a terminal cost (docs/MODEL.md §12, "Planning across the impact").
+    pub variant: NmpcVariant,
+    /// Weight on the normalised input corrections of every future window in the step-to-step
+    /// Riccati recursion of [`NmpcVariant::AcrossImpact`] [1 per entry and interval] (default: 0.01).
+    /// It keeps the future windows the value assumes within reach of the input box and the
+    /// friction cone, which the linear recursion does not see.
+    pub impact_input_weight: f64,
+    /// Gait steps the window-only NMPC walks from the nominal start, at construction, to settle
+    /// onto the periodic orbit about which [`NmpcVariant::AcrossImpact`] linearises (default: 12).
+    pub impact_orbit_steps: u32,
+}
+
+/// What the NMPC's prediction sees beyond the DS window it acts in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum NmpcVariant {
+    /// The window only (the paper's baseline): the cost ends at the window's end.
+    #[default]
+    WindowOnly,
+    /// The window plus the step-to-step value of its end state: the single support, the impact and
+    /// the following windows, linearised about the periodic orbit once at construction
+    /// ([`StepToStepModel`]), as an extra quadratic terminal cost.
+    AcrossImpact,
+}
+
+impl NmpcVariant {
+    /// Parses `"window"` ([`NmpcVariant::WindowOnly`]) or `"impact"` ([`NmpcVariant::AcrossImpact`]).
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        match name {
+            "window" => Ok(Self::WindowOnly),
+            "impact" => Ok(Self::AcrossImpact),
+            other => Err(BipedError::InvalidParameter { name: "variant", reason: format!("unknown NMPC variant {other:?}; valid: \"window\", \"impact\"") }),
+        }
+    }
+
+    /// Name accepted by [`NmpcVariant::parse`].
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::WindowOnly => "window",
+            Self::AcrossImpact => "impact",
+        }
+    }
 }
 
 impl Default for NmpcParams {
@@ -104,10 +156,12 @@ impl Default for NmpcParams {
             weight_phase_velocity: 1.0,
             weight_output_rate: 1.0,
             terminal_factor: 10.0,
+            path_factor: 1.0,
             weight_increment: 0.01,
             weight_effort: 1e-4,
             min_normal_force: 1.0,
             friction_backoff: 0.05,
+            friction_reserve: 0.0,
             max_angle: 1.5,
             max_velocity: 30.0,
             fd_step: 1e-6,
@@ -118,6 +172,9 @@ impl Default for NmpcParams {
             speed_adaptation_gain: 0.0,
             max_speed_offset: 1.0,
             fresh_jacobians: 1,
+            variant: NmpcVariant::WindowOnly,
+            impact_input_weight: 0.01,
+            impact_orbit_steps: 12,
         }
     }
 }
@@ -136,6 +193,16 @@ impl NmpcParams {
     /// docs/MODEL.md §12, "ERG presets".
     pub fn torque_limited(mode: ActionMode) -> Self {
         Self { mode, weight_phase_velocity: 100.0, speed_adaptation_gain: 0.5, ..Self::default() }
+    }
+
+    /// The NMPC that plans across the impact ([`NmpcVariant::AcrossImpact`]), tuned for the env's
+    /// metric, the window-end invariance error: no path cost inside the window (`path_factor` 0),
+    /// the phase velocity weighted like the outputs (`weight_phase_velocity` 100) so that the value
+    /// cannot buy a lower error with a slower gait, and a friction reserve of 3 N
+    /// (`friction_reserve`) so that the stronger window-end correction does not cost friction
+    /// margin. Measured in docs/benchmarks.md, "NMPC across the impact".
+    pub fn across_impact(mode: ActionMode) -> Self {
+        Self { mode, variant: NmpcVariant::AcrossImpact, path_factor: 0.0, weight_phase_velocity: 100.0, friction_reserve: 3.0, ..Self::default() }
     }
 
     /// The parameters the env and the model API use for `sys`: [`NmpcParams::torque_limited`]
@@ -158,17 +225,28 @@ impl NmpcParams {
             self.weight_effort,
             self.min_normal_force,
             self.friction_backoff,
+            self.friction_reserve,
             self.max_angle,
             self.max_velocity,
             self.fd_step,
             self.speed_adaptation_gain,
             self.max_speed_offset,
+            self.path_factor,
         ];
         if values.iter().any(|v| !v.is_finite() || *v < 0.0) || self.fd_step == 0.0 || self.weight_effort <= 0.0 {
-            return Err(BipedError::InvalidParameter { name: "nmpc", reason: "weights, bounds and steps must be finite and >= 0 (fd_step, weight_effort > 0)".into() });
+            return Err(BipedError::InvalidParameter {
+                name: "nmpc",
+                reason: "weights, bounds and steps must be finite and >= 0 (fd_step, weight_effort > 0)".into(),
+            });
         }
         if self.time_limit.is_nan() || self.time_limit <= 0.0 {
             return Err(BipedError::InvalidParameter { name: "time_limit", reason: "must be > 0 (may be infinite)".into() });
+        }
+        if !self.impact_input_weight.is_finite() || self.impact_input_weight <= 0.0 {
+            return Err(BipedError::InvalidParameter { name: "impact_input_weight", reason: "must be finite and > 0".into() });
+        }
+        if self.impact_orbit_steps == 0 {
+            return Err(BipedError::InvalidParameter { name: "impact_orbit_steps", reason: "must be >= 1".into() });
         }
         if self.horizon == Some(0) {
             return Err(BipedError::InvalidParameter { name: "horizon", reason: "must be >= 1".into() });
@@ -238,11 +316,224 @@ fn displaced(sys: &Biped, state: &BipedState, dx: &Vector6) -> BipedState {
 }
 
 /// Friction-cone and normal-force margins of `forces` (one entry per inequality, >= 0 is feasible).
-fn force_margins(forces: &ContactForces, mu_eff: f64, min_normal: f64, out: &mut Vec<f64>) {
+/// `reserve` [N] is kept on top of the backed-off cone.
+fn force_margins(forces: &ContactForces, mu_eff: f64, reserve: f64, min_normal: f64, out: &mut Vec<f64>) {
     for f in [forces.stance, forces.swing].iter().flatten() {
-        out.push(mu_eff * f.normal - f.tangential);
-        out.push(mu_eff * f.normal + f.tangential);
+        out.push(mu_eff * f.normal - f.tangential - reserve);
+        out.push(mu_eff * f.normal + f.tangential - reserve);
         out.push(f.normal - min_normal);
+    }
+}
+
+/// The step-to-step (Poincaré) map of the NMPC's periodic orbit, sampled at the window's end and
+/// linearised once at construction, with the Riccati value of the window-end state that
+/// [`NmpcVariant::AcrossImpact`] adds as a terminal cost. All states are reduced, `x = (q, q')`.
+///
+/// - `x_start' = x_start* + impact_map (x_end - x_end*)`: single support under the simulator's own
+///   controller ([`single_support`]), the impact and the relabelling.
+/// - `x_end' = x_end* + window_map (x_start - x_start*) + window_input (a - a*)`: the next DS
+///   window, `a` its normalised actions stacked interval by interval.
+/// - `V(x_end) = dx' value_hessian dx + 2 value_gradient' dx`, `dx = x_end - x_end*`: the optimal
+///   cost of all later windows (their window-end invariance errors, weighted like the window's
+///   terminal cost, plus `impact_input_weight |a - a*|^2`), up to a constant.
+#[derive(Clone, Debug)]
+pub struct StepToStepModel {
+    /// Post-impact state at the start of the orbit's window.
+    pub orbit_window_start: BipedState,
+    /// State at the end of the orbit's window (the start of its single support).
+    pub orbit_window_end: BipedState,
+    /// Normalised actions the window-only NMPC applied in the orbit's window, one row per interval.
+    pub orbit_actions: Vec<Vec<f64>>,
+    /// `d x_start' / d x_end`: single support, impact and relabelling.
+    pub impact_map: SMatrix<f64, 6, 6>,
+    /// `d x_end / d x_start` over one window with the orbit's actions.
+    pub window_map: SMatrix<f64, 6, 6>,
+    /// `d x_end / d a` over one window (6 rows, one column per action entry and interval).
+    pub window_input: DMatrix<f64>,
+    /// Hessian of the value of the window-end state.
+    pub value_hessian: SMatrix<f64, 6, 6>,
+    /// Gradient (half) of the value of the window-end state at the orbit.
+    pub value_gradient: nalgebra::SVector<f64, 6>,
+    /// Hessian of the stage cost `|e* + E dx|^2_W` of a window-end state, `E' W E`.
+    pub stage_hessian: SMatrix<f64, 6, 6>,
+    /// Gradient (half) of the stage cost at the orbit, `E' W e*`.
+    pub stage_gradient: nalgebra::SVector<f64, 6>,
+    /// Weight on the input corrections in the recursion (`NmpcParams::impact_input_weight`).
+    pub input_weight: f64,
+    /// Riccati iterations until the value converged.
+    pub riccati_iterations: usize,
+}
+
+/// Most Riccati iterations of [`StepToStepModel::build`] (window-to-window steps of the value).
+const RICCATI_MAX_ITERATIONS: usize = 2000;
+
+impl StepToStepModel {
+    /// Walks the window-only NMPC `helper` from the nominal start for `params.impact_orbit_steps`
+    /// gait steps, takes its last window as the periodic orbit and linearises about it.
+    fn build(sys: &Biped, helper: &mut Nmpc, params: &NmpcParams) -> Result<Self, BipedError> {
+        let not_walking = |why: &str| BipedError::InvalidParameter {
+            name: "variant",
+            reason: format!("the window-only NMPC must walk from the nominal start to find the periodic orbit: {why}"),
+        };
+        let mut s = sys.nominal_start();
+        let mut window: Vec<(BipedState, Vec<f64>)> = Vec::new();
+        for _ in 0..params.impact_orbit_steps {
+            window.clear();
+            while let Phase::Window { .. } = s.phase {
+                let action = helper.decide(sys, &s)?.action;
+                let d = decode_action(&sys.model, params.mode, &action)?;
+                let out = ds_interval(sys, &s, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque }, None)?;
+                if out.termination.is_some() {
+                    return Err(not_walking("a window terminated"));
+                }
+                window.push((s, action));
+                s = out.state;
+            }
+            let ss = single_support(sys, &s, None)?;
+            if ss.termination.is_some() {
+                return Err(not_walking("a single support terminated"));
+            }
+            if window.len() == sys.settings.window_intervals as usize {
+                // Keep the window-end state of the last window: `s` becomes the next window's start.
+                window.push((s.clone(), Vec::new()));
+            }
+            s = ss.state;
+        }
+        let (orbit_window_end, _) = window.pop().ok_or_else(|| not_walking("no window recorded"))?;
+        let orbit_window_start = window[0].0.clone();
+        let m = params.mode.dim(&sys.model);
+        let total = window.len();
+
+        // The window: A_w = A_{W-1} ... A_0, block j of B_w = A_{W-1} ... A_{j+1} B_j.
+        let mut window_map = Matrix6::identity();
+        let mut window_input = DMatrix::<f64>::zeros(6, total * m);
+        for (j, (state, action)) in window.iter().enumerate() {
+            let values = helper.evaluate(sys, state, action)?.ok_or_else(|| not_walking("the orbit's window does not evaluate"))?;
+            let jac = helper.jacobians(sys, state, action, &values)?.ok_or_else(|| not_walking("a perturbed orbit interval terminated"))?;
+            let a = DMatrix::from_iterator(6, 6, jac.a.iter().cloned());
+            let earlier = &a * &window_input;
+            window_input = earlier;
+            window_input.columns_mut(j * m, m).copy_from(&jac.b);
+            window_map = jac.a * window_map;
+        }
+
+        // Single support, impact and relabelling, by central differences.
+        let mut impact_map = Matrix6::zeros();
+        let h = params.fd_step * 10.0;
+        for i in 0..6 {
+            let mut dx = Vector6::zeros();
+            dx[i] = h;
+            let mut ends = [Vector6::zeros(); 2];
+            for (end, sign) in ends.iter_mut().zip([1.0, -1.0]) {
+                let ss = single_support(sys, &displaced(sys, &orbit_window_end, &(sign * dx)), None)?;
+                if ss.termination.is_some() || ss.impact.is_none() {
+                    return Err(not_walking("a perturbed single support terminated"));
+                }
+                *end = reduced(&ss.state);
+            }
+            impact_map.set_column(i, &((ends[0] - ends[1]) / (2.0 * h)));
+        }
+
+        // Stage cost of a later window: |e* + E dx|^2_W at its end, W the window's terminal weight.
+        let x_end = reduced(&orbit_window_end);
+        let (e_orbit, e_jac) = helper.reference_error(sys, &x_end, &x_end, 1.0);
+        let e_orbit = e_orbit + Vector6::new(0.0, 0.0, 0.0, helper.speed_offset, 0.0, 0.0); // the metric: no offset
+        let (wy, wp, wr) = (params.weight_output, params.weight_phase_velocity, params.weight_output_rate);
+        let w = Matrix6::from_diagonal(&(params.terminal_factor * Vector6::new(0.0, wy, wy, wp, wr, wr)));
+        let q_stage = e_jac.transpose() * w * e_jac;
+        let q_linear = e_jac.transpose() * w * e_orbit;
+
+        // Window end to window end: dx' = A dx + B da. Backward recursion of the affine LQR from
+        // V = 0 until the value is stationary (the orbit is stable, so the gradient converges too).
+        let a = window_map * impact_map;
+        let a_dyn = DMatrix::from_iterator(6, 6, a.iter().cloned());
+        let b = &window_input;
+        let nu = b.ncols();
+        let rho = DMatrix::<f64>::identity(nu, nu) * params.impact_input_weight;
+        let (mut hess, mut grad) = (DMatrix::<f64>::zeros(6, 6), DVector::<f64>::zeros(6));
+        let q_stage = DMatrix::from_iterator(6, 6, q_stage.iter().cloned());
+        let q_linear = DVector::from_iterator(6, q_linear.iter().cloned());
+        let mut iterations = 0;
+        let mut converged = false;
+        while iterations < RICCATI_MAX_ITERATIONS {
+            iterations += 1;
+            let s_next = &q_stage + &hess;
+            let s_lin = &q_linear + &grad;
+            let sb = &s_next * b;
+            let chol = (b.transpose() * &sb + &rho).cholesky().ok_or(BipedError::Singular { what: "step-to-step Riccati input matrix" })?;
+            // P = A'(S - S B M^-1 B' S) A,  p = A'(I - S B M^-1 B') s.
+            let sb_t = sb.transpose();
+            let reduced_s = &s_next - &sb * chol.solve(&sb_t);
+            let new_hess = a_dyn.transpose() * &reduced_s * &a_dyn;
+            let new_grad = a_dyn.transpose() * (&s_lin - &sb * chol.solve(&(b.transpose() * &s_lin)));
+            let change = (&new_hess - &hess).amax().max((&new_grad - &grad).amax());
+            let scale = 1.0 + new_hess.amax().max(new_grad.amax());
+            hess = 0.5 * (&new_hess + new_hess.transpose());
+            grad = new_grad;
+            if !change.is_finite() {
+                break;
+            }
+            if change <= 1e-10 * scale {
+                converged = true;
+                break;
+            }
+        }
+        if !converged {
+            return Err(not_walking("the step-to-step Riccati recursion did not converge"));
+        }
+        Ok(Self {
+            orbit_window_start,
+            orbit_window_end,
+            orbit_actions: window.into_iter().map(|(_, a)| a).collect(),
+            impact_map,
+            window_map,
+            window_input,
+            value_hessian: Matrix6::from_iterator(hess.iter().cloned()),
+            value_gradient: Vector6::from_iterator(grad.iter().cloned()),
+            stage_hessian: Matrix6::from_iterator(q_stage.iter().cloned()),
+            stage_gradient: Vector6::from_iterator(q_linear.iter().cloned()),
+            input_weight: params.impact_input_weight,
+            riccati_iterations: iterations,
+        })
+    }
+
+    /// Linear prediction of the next window's post-impact state `(q, q')` from the window-end state.
+    pub fn predict_window_start(&self, window_end: &BipedState) -> nalgebra::SVector<f64, 6> {
+        reduced(&self.orbit_window_start) + self.impact_map * (reduced(window_end) - reduced(&self.orbit_window_end))
+    }
+
+    /// Linear prediction of the window-end state `(q, q')` from the window's start under `actions`
+    /// (normalised, one row per interval of the whole window); `None` if `actions` has the wrong shape.
+    pub fn predict_window_end(&self, window_start: &BipedState, actions: &[Vec<f64>]) -> Option<nalgebra::SVector<f64, 6>> {
+        let da: Vec<f64> = actions.iter().zip(&self.orbit_actions).flat_map(|(a, o)| a.iter().zip(o).map(|(a, o)| a - o)).collect();
+        if actions.len() != self.orbit_actions.len() || da.len() != self.window_input.ncols() {
+            return None;
+        }
+        let input = &self.window_input * DVector::from_vec(da);
+        let dx = reduced(window_start) - reduced(&self.orbit_window_start);
+        Some(reduced(&self.orbit_window_end) + self.window_map * dx + Vector6::from_iterator(input.iter().cloned()))
+    }
+
+    /// The event-based step-to-step LQR (the Poincaré-map LQR of HZD gaits, Westervelt/Grizzle
+    /// style), kept for comparison: the whole window's normalised actions, decided once from its
+    /// post-impact state, `a = a* + da` with `da` minimising the linear window's end cost plus the
+    /// value over an unconstrained window, clipped to `[-1, 1]`.
+    pub fn lqr_window_actions(&self, window_start: &BipedState) -> Result<Vec<Vec<f64>>, BipedError> {
+        let b = &self.window_input;
+        let hess = DMatrix::from_iterator(6, 6, (self.stage_hessian + self.value_hessian).iter().cloned());
+        let free = self.window_map * (reduced(window_start) - reduced(&self.orbit_window_start));
+        let lin = (self.stage_hessian + self.value_hessian) * free + self.stage_gradient + self.value_gradient;
+        let m = b.transpose() * &hess * b + DMatrix::<f64>::identity(b.ncols(), b.ncols()) * self.input_weight;
+        let chol = m.cholesky().ok_or(BipedError::Singular { what: "step-to-step LQR input matrix" })?;
+        let da = -chol.solve(&(b.transpose() * DVector::from_iterator(6, lin.iter().cloned())));
+        let per = da.len() / self.orbit_actions.len().max(1);
+        Ok(self.orbit_actions.iter().enumerate().map(|(j, a)| a.iter().enumerate().map(|(c, v)| (v + da[j * per + c]).clamp(-1.0, 1.0)).collect()).collect())
+    }
+
+    /// The value (cost of all later windows, up to a constant) of a window-end state `(q, q')`.
+    pub fn value(&self, window_end: &nalgebra::SVector<f64, 6>) -> f64 {
+        let dx = window_end - reduced(&self.orbit_window_end);
+        (dx.transpose() * self.value_hessian * dx)[0] + 2.0 * self.value_gradient.dot(&dx)
     }
 }
 
@@ -269,13 +560,24 @@ pub struct Nmpc {
     speed_offset: f64,
     /// Stance velocity `q1'` of the nominal start, the post-impact speed the adaptation aims at [rad/s].
     nominal_post_impact_speed: f64,
+    /// The step-to-step model of [`NmpcVariant::AcrossImpact`] (absent for the window-only NMPC).
+    step_to_step: Option<Box<StepToStepModel>>,
 }
 
 impl Nmpc {
     /// Builds the NMPC for `sys`. The first window's plan starts from the default thrust law's
     /// level at the nominal start (then every window starts from the previous window's first action).
+    /// [`NmpcVariant::AcrossImpact`] also walks the window-only NMPC onto its periodic orbit and
+    /// linearises the step-to-step map about it ([`StepToStepModel`]); it fails if that walk does.
     pub fn new(sys: &Biped, params: NmpcParams) -> Result<Self, BipedError> {
         params.validate()?;
+        let step_to_step = match params.variant {
+            NmpcVariant::WindowOnly => None,
+            NmpcVariant::AcrossImpact => {
+                let mut helper = Self::new(sys, NmpcParams { variant: NmpcVariant::WindowOnly, ..params.clone() })?;
+                Some(Box::new(StepToStepModel::build(sys, &mut helper, &params)?))
+            }
+        };
         let level = VelocityRecoveryThrust::default().level(sys, &sys.nominal_start())?;
         let thrust: Vec<f64> = sys.model.thrusters.iter().map(|t| level * t.max_thrust).collect();
         let m = params.mode.dim(&sys.model);
@@ -293,7 +595,13 @@ impl Nmpc {
             jacobian_cache: Vec::new(),
             speed_offset: 0.0,
             nominal_post_impact_speed: sys.nominal_start().qde[0],
+            step_to_step,
         })
+    }
+
+    /// The step-to-step model of [`NmpcVariant::AcrossImpact`] (`None` for the window-only NMPC).
+    pub fn step_to_step(&self) -> Option<&StepToStepModel> {
+        self.step_to_step.as_deref()
     }
 
     /// Forgets the plan (call at episode start).
@@ -316,9 +624,9 @@ impl Nmpc {
             return Ok(None);
         }
         let (mut end, mut start) = (Vec::with_capacity(6), Vec::with_capacity(6));
-        force_margins(&out.forces, mu_eff, nmin, &mut end);
+        force_margins(&out.forces, mu_eff, self.params.friction_reserve, nmin, &mut end);
         let action = DsAction { thrust: &d.thrust, hip_torque: d.hip_torque };
-        force_margins(&window_forces(sys, state, &action)?.0, mu_eff, nmin, &mut start);
+        force_margins(&window_forces(sys, state, &action)?.0, mu_eff, self.params.friction_reserve, nmin, &mut start);
         let x_next = reduced(&out.state);
         Ok(Some(IntervalValues { next: out.state, x_next, end, start }))
     }
@@ -463,7 +771,16 @@ impl Nmpc {
         let fallback = |me: &mut Self, status: &str, t0: Instant| -> NmpcDecision {
             let action = me.plan.first().cloned().unwrap_or_else(|| me.initial_guess.clone());
             me.last_action = action.clone();
-            NmpcDecision { action, status: status.into(), fallback: true, solve_time: t0.elapsed().as_secs_f64(), qp_time: 0.0, qp_variables: 0, qp_constraints: 0, iterations: 0 }
+            NmpcDecision {
+                action,
+                status: status.into(),
+                fallback: true,
+                solve_time: t0.elapsed().as_secs_f64(),
+                qp_time: 0.0,
+                qp_variables: 0,
+                qp_constraints: 0,
+                iterations: 0,
+            }
         };
         if values.is_empty() {
             return Ok(fallback(self, "plan infeasible at the first interval", t0));
@@ -493,13 +810,23 @@ impl Nmpc {
         for j in 0..n {
             let absolute = k + j + 1; // interval index reached after step j
             let fraction = absolute as f64 / total as f64;
-            let factor = if absolute == total { self.params.terminal_factor } else { 1.0 };
+            let factor = if absolute == total { self.params.terminal_factor } else { self.params.path_factor };
             let (err, de) = self.reference_error(sys, &values[j].x_next, &x_window, fraction);
             let dez = DMatrix::from_iterator(6, 6, de.iter().cloned()) * &phi[j + 1];
             let w = DMatrix::from_diagonal(&DVector::from_iterator(6, weights.iter().map(|w| factor * w)));
             let wdez = &w * &dez;
             p += dez.transpose() * &wdez;
             q += wdez.transpose() * DVector::from_iterator(6, err.iter().cloned());
+        }
+        // Across the impact: the step-to-step value of the predicted window-end state,
+        // V(x_end) with x_end = x_bar + Phi_n z (the half-scaled form the QP takes).
+        if let (Some(model), true) = (self.step_to_step.as_deref(), k + n == total) {
+            let d0 = values[n - 1].x_next - reduced(&model.orbit_window_end);
+            let hess = DMatrix::from_iterator(6, 6, model.value_hessian.iter().cloned());
+            let lin = DVector::from_iterator(6, (model.value_hessian * d0 + model.value_gradient).iter().cloned());
+            let ph = &phi[n];
+            p += ph.transpose() * (&hess * ph);
+            q += ph.transpose() * lin;
         }
         let (wi, we) = (self.params.weight_increment, self.params.weight_effort);
         for j in 0..n {
@@ -575,7 +902,7 @@ impl Nmpc {
                     forces = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Held(held) })?.0;
                 }
                 let mut m = Vec::with_capacity(6);
-                force_margins(&forces, mu_eff, nmin, &mut m);
+                force_margins(&forces, mu_eff, 0.0, nmin, &mut m);
                 Ok(m)
             };
             let base = handoff(end)?;
