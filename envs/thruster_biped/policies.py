@@ -63,10 +63,26 @@ class NmpcPolicy:
     ``obs`` is used only to check that it belongs to that env's current step. For a vector env
     every sub-env's action is computed inside Rust in one parallel call. The solver report of the
     last call (fallbacks, status, solve times) is in :attr:`last_info`.
+
+    ``horizon`` chooses what the NMPC's cost sees (docs/MODEL.md §12):
+
+    - ``"window"`` (default): the paper's baseline, the DS window only, tracking the interpolated
+      reference along it;
+    - ``"impact"``: plans across the impact, for the env's metric. Its cost is the window-end
+      invariance error plus the step-to-step value of the window-end state (single support,
+      impact and the following windows, linearised about the periodic orbit once when the NMPC is
+      built, on the first ``predict`` of each env), with the phase velocity held so that it does
+      not trade speed for error, and a friction reserve.
+
+    Any other name raises :class:`InvalidParameterError`.
     """
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, env: Any, horizon: str = "window") -> None:
         self.env, self.vectorized = _bind(env, "NmpcPolicy")
+        if horizon not in ("window", "impact"):
+            raise InvalidParameterError(f'NmpcPolicy horizon must be "window" or "impact", got {horizon!r}')
+        #: What the NMPC's cost sees: ``"window"`` or ``"impact"``.
+        self.horizon = horizon
         #: Solver report of the last :meth:`predict`.
         self.last_info: dict[str, Any] = {}
 
@@ -79,14 +95,24 @@ class NmpcPolicy:
     ) -> tuple[np.ndarray, None]:
         obs = np.asarray(observation)
         if self.vectorized:
-            actions, info = self.env.nmpc_actions()
+            if self.horizon == "window":
+                actions, info = self.env.nmpc_actions()
+            else:
+                # The env's public method builds the window-only NMPC; the core takes the variant.
+                actions, info = self.env._sim.nmpc_actions(self.horizon)
+                info["nmpc_status"] = np.array(info["nmpc_status"], dtype=object)
+                actions = actions.astype(np.float32)
             if obs.shape[0] != actions.shape[0]:
                 raise InvalidParameterError(
                     f"observation batch of {obs.shape[0]} does not match the env's {actions.shape[0]} sub-envs"
                 )
             self.last_info = info
             return actions, None
-        action, info = self.env.nmpc_action()
+        if self.horizon == "window":
+            action, info = self.env.nmpc_action()
+        else:
+            action, info = self.env._sim.nmpc_action(self.horizon)
+            action = action.astype(np.float32)
         self.last_info = info
         return (action[None, :] if obs.ndim == 2 else action), None
 

@@ -20,7 +20,7 @@ use thruster_biped_core::initial::SeededRng;
 use thruster_biped_core::invariance::INVARIANCE_TIME_SCALE;
 use thruster_biped_core::{
     decode_action, ds_interval, invariance_error, HipTorque, perturbed_start, seeded_rng, single_support_with_push, ActionMode, Biped,
-    BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase, Push, TerminationReason, ThrustLaw,
+    BipedError, BipedModel, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, NmpcVariant, Phase, Push, TerminationReason, ThrustLaw,
     Trajectory, VelocityRecoveryThrust,
 };
 
@@ -695,8 +695,12 @@ impl EnvCore {
         Ok(thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(&self.sys.model, i, f)).collect())
     }
 
-    /// The NMPC baseline's decision for the current state (its plan persists over the episode).
-    pub fn nmpc_decision(&mut self) -> Result<NmpcDecision, BipedError> {
+    /// The NMPC baseline's decision for the current state (its plan persists over the episode), by
+    /// the NMPC `variant`: [`NmpcVariant::WindowOnly`] with the system's parameters
+    /// ([`NmpcParams::for_system`]), or [`NmpcVariant::AcrossImpact`] with
+    /// [`NmpcParams::across_impact`] (keeping the system's speed adaptation). Asking for the other
+    /// variant than the bound one builds it anew (its plan starts over).
+    pub fn nmpc_decision(&mut self, variant: NmpcVariant) -> Result<NmpcDecision, BipedError> {
         if self.done {
             return Err(needs_reset_error());
         }
@@ -709,8 +713,13 @@ impl EnvCore {
                 reason: "the NMPC decides absolute inputs: bind it to an env with residual_actions=False".into(),
             });
         }
-        if self.nmpc.is_none() {
-            let params = NmpcParams::for_system(&self.sys, self.spec.config.action_mode);
+        if self.nmpc.as_ref().map(|n| n.params.variant) != Some(variant) {
+            let mode = self.spec.config.action_mode;
+            let system = NmpcParams::for_system(&self.sys, mode);
+            let params = match variant {
+                NmpcVariant::WindowOnly => system,
+                NmpcVariant::AcrossImpact => NmpcParams { speed_adaptation_gain: system.speed_adaptation_gain, ..NmpcParams::across_impact(mode) },
+            };
             self.nmpc = Some(Box::new(Nmpc::new(&self.sys, params)?));
         }
         self.nmpc.as_mut().expect("built above").decide(&self.sys, &self.state)
@@ -831,11 +840,11 @@ mod tests {
     #[test]
     fn nmpc_decisions_follow_the_episode() {
         let mut a = core(EnvConfig::default(), 2);
-        assert!(a.nmpc_decision().is_err());
+        assert!(a.nmpc_decision(NmpcVariant::WindowOnly).is_err());
         let mut o = vec![0.0f32; a.spec().obs_dim()];
         a.reset(Some(2), &mut o).unwrap();
         for _ in 0..12 {
-            let d = a.nmpc_decision().unwrap();
+            let d = a.nmpc_decision(NmpcVariant::WindowOnly).unwrap();
             assert!(!d.fallback && d.action.len() == 1);
             let info = a.step(&d.action, &mut o).unwrap();
             assert!(!info.terminated);
