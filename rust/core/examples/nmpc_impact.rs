@@ -3,7 +3,7 @@
 //! action modes. Prints per controller: walks completed, mean window-end invariance error and its
 //! parts, walking speed (distance over time of the completed walks), smallest friction margins, decision times, construction time.
 //!
-//! `cargo run --release --example nmpc_impact -- [starts=50] [steps=20] [noise=0.05] [modes=full,thrust] [weight_phase_velocity]`
+//! `cargo run --release --example nmpc_impact -- [starts=50] [steps=20] [noise=0.05] [modes=full,thrust] [weight_phase_velocity] [friction_reserve]`
 
 use std::time::Instant;
 
@@ -23,6 +23,7 @@ struct Tally {
     window_margin: f64,
     ss_margin: f64,
     decision_ms: Vec<f64>,
+    iterations: Vec<f64>,
     fallbacks: usize,
 }
 
@@ -48,6 +49,7 @@ fn run(sys: &Biped, start: &BipedState, steps: u32, controller: &mut Controller,
                 Controller::Nmpc(n) => {
                     let d = n.decide(sys, &s).expect("decision");
                     tally.fallbacks += d.fallback as usize;
+                    tally.iterations.push(d.iterations as f64);
                     (n.params.mode, d.action)
                 }
                 Controller::PoincareLqr(model, plan) => {
@@ -94,12 +96,13 @@ fn main() {
     let noise: f64 = a.get(2).map_or(0.05, |s| s.parse().unwrap());
     let modes: Vec<ActionMode> = a.get(3).map_or("full,thrust", |s| s.as_str()).split(',').map(|m| ActionMode::parse(m).unwrap()).collect();
     let weight_phase_velocity: Option<f64> = a.get(4).and_then(|s| s.parse().ok());
+    let friction_reserve: Option<f64> = a.get(5).and_then(|s| s.parse().ok());
     let sys = Biped::default();
     let inits: Vec<BipedState> = (0..starts).map(|seed| perturbed_start(&sys, &mut seeded_rng(1000 + seed), noise).unwrap()).collect();
-    println!("{starts} seeded starts (joint-velocity noise {noise}), {steps} gait steps, weight_phase_velocity {weight_phase_velocity:?} (across-impact rows)");
+    println!("{starts} seeded starts (joint-velocity noise {noise}), {steps} gait steps, weight_phase_velocity {weight_phase_velocity:?}, friction_reserve {friction_reserve:?} (across-impact rows; None: NmpcParams::across_impact)");
     println!(
-        "{:7} {:9} {:>7} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>8} {:>9} {:>7} {:>8} {:>8}",
-        "mode", "nmpc", "walks", "mean inv", "med inv", "|y|", "|y'|", "|dq1'|", "speed m/s", "min fm W", "min fm SS", "med ms", "fallback", "build ms"
+        "{:7} {:9} {:>7} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>8} {:>9} {:>7} {:>6} {:>8} {:>8}",
+        "mode", "nmpc", "walks", "mean inv", "med inv", "|y|", "|y'|", "|dq1'|", "speed m/s", "min fm W", "min fm SS", "med ms", "med it", "fallback", "build ms"
     );
     for &mode in &modes {
         // The paper's window-only NMPC; the across-impact NMPC; and, to show what the step-to-step
@@ -108,6 +111,9 @@ fn main() {
         let mut across = NmpcParams::across_impact(mode);
         if let Some(w) = weight_phase_velocity {
             across.weight_phase_velocity = w;
+        }
+        if let Some(r) = friction_reserve {
+            across.friction_reserve = r;
         }
         let controllers = [
             ("window", NmpcParams { mode, ..NmpcParams::default() }),
@@ -123,6 +129,11 @@ fn main() {
                 _ => Controller::Nmpc(Box::new(built)),
             };
             let build_ms = clock.elapsed().as_secs_f64() * 1e3;
+            if let Controller::Nmpc(n) = &nmpc {
+                if let Some(m) = n.step_to_step() {
+                    println!("  ({} {label}: step-to-step value converged in {} Riccati iterations)", mode.as_str(), m.riccati_iterations);
+                }
+            }
             // Two threads, each with its own controller, over interleaved starts.
             let tallies: Vec<Tally> = std::thread::scope(|scope| {
                 let handles: Vec<_> = (0..2)
@@ -149,13 +160,14 @@ fn main() {
                 t.window_margin = t.window_margin.min(x.window_margin);
                 t.ss_margin = t.ss_margin.min(x.ss_margin);
                 t.decision_ms.extend(x.decision_ms);
+                t.iterations.extend(x.iterations);
                 t.fallbacks += x.fallbacks;
             }
             let n = t.errors.len().max(1) as f64;
             let mean = |i: usize| t.errors.iter().map(|e| e[i]).sum::<f64>() / n;
             let mut totals: Vec<f64> = t.errors.iter().map(|e| e[0]).collect();
             println!(
-                "{:7} {:9} {:>3}/{:<3} {:>9.5} {:>9.5} {:>9.5} {:>8.4} {:>8.4} {:>9.4} {:>8.2} {:>9.2} {:>7.3} {:>8} {:>8.1}",
+                "{:7} {:9} {:>3}/{:<3} {:>9.5} {:>9.5} {:>9.5} {:>8.4} {:>8.4} {:>9.4} {:>8.2} {:>9.2} {:>7.3} {:>6} {:>8} {:>8.1}",
                 mode.as_str(),
                 label,
                 t.walks_completed,
@@ -169,6 +181,7 @@ fn main() {
                 t.window_margin,
                 t.ss_margin,
                 median(&mut t.decision_ms),
+                median(&mut t.iterations),
                 t.fallbacks,
                 build_ms
             );
