@@ -102,7 +102,21 @@ fn main() {
     println!("{starts} seeded starts (joint-velocity noise {noise}), {steps} gait steps, weight_phase_velocity {weight_phase_velocity:?}, friction_reserve {friction_reserve:?} (across-impact rows; None: NmpcParams::across_impact)");
     println!(
         "{:7} {:9} {:>7} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>8} {:>9} {:>7} {:>6} {:>8} {:>8}",
-        "mode", "nmpc", "walks", "mean inv", "med inv", "|y|", "|y'|", "|dq1'|", "speed m/s", "min fm W", "min fm SS", "med ms", "med it", "fallback", "build ms"
+        "mode",
+        "nmpc",
+        "walks",
+        "mean inv",
+        "med inv",
+        "|y|",
+        "|y'|",
+        "|dq1'|",
+        "speed m/s",
+        "min fm W",
+        "min fm SS",
+        "med ms",
+        "med it",
+        "fallback",
+        "build ms"
     );
     for &mode in &modes {
         // The paper's window-only NMPC; the across-impact NMPC; and, to show what the step-to-step

@@ -12,6 +12,11 @@
 //! Constraints: input box, state box, and at each interval's start and end, at each foot in
 //! contact, `|lambda_T| <= (1 - backoff) mu lambda_N` and `lambda_N >= min_normal_force`, with the
 //! forces linearised in the inputs. See docs/MODEL.md §12.
+//!
+//! [`NmpcVariant::AcrossImpact`] adds, as a terminal cost, the value of the window-end state for
+//! all later windows: the step-to-step (Poincaré) map through single support, impact and the next
+//! window, linearised about the periodic orbit with its Riccati value once at construction
+//! ([`StepToStepModel`]); docs/MODEL.md §12, "Planning across the impact".
 
 use std::time::Instant;
 
@@ -60,9 +65,10 @@ pub struct NmpcParams {
     pub min_normal_force: f64,
     /// Fraction of the friction cone kept in reserve for linearisation error (default: 0.05).
     pub friction_backoff: f64,
-    /// Friction margin `(1 - friction_backoff) mu lambda_N - |lambda_T|` kept at every constrained
-    /// foot force, on top of the backoff [N] (default: 0). [`NmpcParams::across_impact`] sets it so
-    /// that the variant does not buy its lower invariance error with friction.
+    /// Friction margin `(1 - friction_backoff) mu lambda_N - |lambda_T|` kept at every foot force
+    /// constrained in the window's intervals (not the hand-off rows), on top of the backoff [N]
+    /// (default: 0). [`NmpcParams::across_impact`] sets it so that the variant does not buy its
+    /// lower invariance error with friction margin.
     pub friction_reserve: f64,
     /// Bound on predicted joint angles [rad] (default: 1.5).
     pub max_angle: f64,
