@@ -19,7 +19,9 @@ A policy that never ends a window gets blank (NaN in the JSON: null) error and s
 natively; its actions equal SB3's ``predict`` to float32 rounding, checked at load). Prints a table,
 writes ``results.json``, ``results.csv`` and ``benchmark.png`` into ``--out``.
 
-Policy names: ``nmpc`` (thrust channels), ``nmpc-full`` (thrust and hip torques), ``default``,
+Policy names: ``nmpc`` (thrust channels), ``nmpc-full`` (thrust and hip torques), their
+across-impact variants ``nmpc-impact`` and ``nmpc-full-impact`` (``NmpcPolicy(env,
+horizon="impact")``, docs/MODEL.md §12; every NMPC plans on the nominal model), ``default``,
 ``zero``, or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
 the env keywords it was trained with in the ``run.json`` of its run folder, written by
 train/train.py: residual actions, action mode).
@@ -116,9 +118,18 @@ def run_env_kwargs(path: Path, action_dim: int) -> dict[str, Any]:
     return {"action_mode": "full" if action_dim == 3 else "thrust"}
 
 
+#: The NMPC baselines by name: (action mode, horizon).
+NMPC_POLICIES = {
+    "nmpc": ("thrust", "window"),
+    "nmpc-full": ("full", "window"),
+    "nmpc-impact": ("thrust", "impact"),
+    "nmpc-full-impact": ("full", "impact"),
+}
+
+
 def make_policy(name: str, envs: Any) -> Any:
-    if name in ("nmpc", "nmpc-full"):
-        return NmpcPolicy(envs)
+    if name in NMPC_POLICIES:
+        return NmpcPolicy(envs, horizon=NMPC_POLICIES[name][1])
     if name == "default":
         return DefaultLawPolicy(envs)
     if name == "zero":
@@ -128,8 +139,8 @@ def make_policy(name: str, envs: Any) -> Any:
 
 def policy_env_kwargs(name: str) -> dict[str, Any]:
     """The env keywords of the channels a policy drives."""
-    if name == "nmpc-full":
-        return {"action_mode": "full"}
+    if name in NMPC_POLICIES:
+        return {"action_mode": NMPC_POLICIES[name][0]}
     if name.endswith(".zip"):
         return LearnedPolicy(Path(name)).env_kwargs
     return {"action_mode": "thrust"}

@@ -434,12 +434,12 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         """The simulator state (floating coordinates, velocities, anchors, phase, time)."""
         return self._sim.state()
 
-    def nmpc_action(self) -> tuple[np.ndarray, dict[str, Any]]:
+    def nmpc_action(self, horizon: str = "window", model: str = "nominal") -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's action for the current state and its solver report.
 
         The NMPC (Rust, Clarabel) reads the full simulator state, not the observation; its plan
-        persists across the episode's steps. Use :class:`thruster_biped.NmpcPolicy` for the
-        Stable-Baselines3 ``predict`` interface.
+        persists across the episode's steps. ``horizon`` and ``model`` as in
+        :class:`thruster_biped.NmpcPolicy`, which gives the Stable-Baselines3 ``predict`` interface.
         """
-        action, info = self._sim.nmpc_action()
+        action, info = self._sim.nmpc_action(horizon, model)
         return action.astype(np.float32), info

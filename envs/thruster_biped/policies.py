@@ -74,15 +74,25 @@ class NmpcPolicy:
       built, on the first ``predict`` of each env), with the phase velocity held so that it does
       not trade speed for error, and a friction reserve.
 
+    ``model`` chooses the system the NMPC plans on (docs/MODEL.md §14): ``"nominal"`` (default)
+    the env's nominal model, as a controller on a real robot would; ``"true"`` the episode's plant,
+    an oracle that knows the domain-randomised masses, lengths, friction and thrust limit. They
+    differ only under domain randomisation (``randomize_*``), where a ``"true"`` NMPC is rebuilt
+    for each episode.
+
     Any other name raises :class:`InvalidParameterError`.
     """
 
-    def __init__(self, env: Any, horizon: str = "window") -> None:
+    def __init__(self, env: Any, horizon: str = "window", model: str = "nominal") -> None:
         self.env, self.vectorized = _bind(env, "NmpcPolicy")
         if horizon not in ("window", "impact"):
             raise InvalidParameterError(f'NmpcPolicy horizon must be "window" or "impact", got {horizon!r}')
+        if model not in ("nominal", "true"):
+            raise InvalidParameterError(f'NmpcPolicy model must be "nominal" or "true", got {model!r}')
         #: What the NMPC's cost sees: ``"window"`` or ``"impact"``.
         self.horizon = horizon
+        #: The system it plans on: ``"nominal"`` or ``"true"``.
+        self.model = model
         #: Solver report of the last :meth:`predict`.
         self.last_info: dict[str, Any] = {}
 
@@ -95,24 +105,14 @@ class NmpcPolicy:
     ) -> tuple[np.ndarray, None]:
         obs = np.asarray(observation)
         if self.vectorized:
-            if self.horizon == "window":
-                actions, info = self.env.nmpc_actions()
-            else:
-                # The env's public method builds the window-only NMPC; the core takes the variant.
-                actions, info = self.env._sim.nmpc_actions(self.horizon)
-                info["nmpc_status"] = np.array(info["nmpc_status"], dtype=object)
-                actions = actions.astype(np.float32)
+            actions, info = self.env.nmpc_actions(self.horizon, self.model)
             if obs.shape[0] != actions.shape[0]:
                 raise InvalidParameterError(
                     f"observation batch of {obs.shape[0]} does not match the env's {actions.shape[0]} sub-envs"
                 )
             self.last_info = info
             return actions, None
-        if self.horizon == "window":
-            action, info = self.env.nmpc_action()
-        else:
-            action, info = self.env._sim.nmpc_action(self.horizon)
-            action = action.astype(np.float32)
+        action, info = self.env.nmpc_action(self.horizon, self.model)
         self.last_info = info
         return (action[None, :] if obs.ndim == 2 else action), None
 

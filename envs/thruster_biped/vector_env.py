@@ -184,14 +184,15 @@ class ThrusterBipedVectorEnv(VectorEnv):
                 self._episode_steps[done] = 0
         return obs, rewards, terminated, truncated, info
 
-    def nmpc_actions(self) -> tuple[np.ndarray, dict[str, Any]]:
+    def nmpc_actions(self, horizon: str = "window", model: str = "nominal") -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's actions for every sub-env, computed in Rust in parallel.
 
         Returns ``(actions, info)``, ``actions`` of shape ``(num_envs, act_dim)``; ``info`` has the
         arrays ``nmpc_fallback``, ``nmpc_solve_time`` [s] and ``nmpc_status``. Sub-envs waiting for
-        their autoreset get zeros (the next step ignores their action).
+        their autoreset get zeros (the next step ignores their action). ``horizon`` and ``model`` as
+        in :class:`thruster_biped.NmpcPolicy`.
         """
-        actions, info = self._sim.nmpc_actions()
+        actions, info = self._sim.nmpc_actions(horizon, model)
         info["nmpc_status"] = np.array(info["nmpc_status"], dtype=object)
         return actions.astype(np.float32), info
 

@@ -72,3 +72,26 @@ def test_robust_training_takes_a_scenario(tmp_path: Path) -> None:
     assert "randomize_masses" not in benchmark.LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
     with pytest.raises(SystemExit):
         train.parse_args(["--scenario", "moon"])
+
+
+def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> None:
+    """Under domain randomisation the default NMPC works from the nominal model: its decisions
+    differ from those of an NMPC given the episode's plant, and equal those of an NMPC on the
+    nominal model when the plant is nominal."""
+    from thruster_biped import InvalidParameterError, NmpcPolicy
+
+    kwargs = dict(randomize_masses=0.3, randomize_thrust_limit=0.3, action_mode="full")
+    decisions = {}
+    for model in ("nominal", "true"):
+        env = thruster_biped.ThrusterBipedEnv(**kwargs)
+        obs, _ = env.reset(seed=3)
+        policy = NmpcPolicy(env, model=model)
+        decisions[model] = [policy.predict(obs)[0]]
+        obs, *_ = env.step(decisions[model][0])
+        decisions[model].append(policy.predict(obs)[0])
+    assert np.abs(decisions["nominal"][0] - decisions["true"][0]).max() > 1e-4
+    plain = thruster_biped.ThrusterBipedEnv(action_mode="full")
+    obs, _ = plain.reset(seed=3)
+    assert np.array_equal(NmpcPolicy(plain).predict(obs)[0], NmpcPolicy(plain, model="true").predict(obs)[0])
+    with pytest.raises(InvalidParameterError):
+        NmpcPolicy(plain, model="oracle")

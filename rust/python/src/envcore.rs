@@ -385,8 +385,9 @@ pub struct EnvCore {
     sys: Arc<Biped>,
     state: BipedState,
     rng: SeededRng,
-    /// The NMPC baseline bound to this env (built on first use, its plan reset with the episode).
-    nmpc: Option<Box<Nmpc>>,
+    /// The NMPC baseline bound to this env and the model it plans on (built on first use, its plan
+    /// reset with the episode).
+    nmpc: Option<(Box<Nmpc>, NmpcModel)>,
     /// The default thrust law bound to this env (its level is chosen once per window).
     default_law: VelocityRecoveryThrust,
     last_action: Vec<f64>,
@@ -468,10 +469,12 @@ impl EnvCore {
             let sys = cfg.apply_model(&self.spec.sys, 1.0 + rl * u[4], 1.0 + rl * u[4], masses,
                 1.0 + cfg.randomize_friction * u[5], 1.0 + cfg.randomize_thrust_limit * u[6])?;
             self.sys = Arc::new(sys);
-            self.nmpc = None; // built again for the new model
+            if matches!(self.nmpc, Some((_, NmpcModel::True))) {
+                self.nmpc = None; // built again for the new plant
+            }
         }
         self.state = perturbed_start(&self.sys, &mut self.rng, cfg.reset_noise_scale)?;
-        if let Some(n) = self.nmpc.as_mut() {
+        if let Some((n, _)) = self.nmpc.as_mut() {
             n.reset();
         }
         self.last_action.fill(0.0);
@@ -701,8 +704,9 @@ impl EnvCore {
     /// the NMPC `variant`: [`NmpcVariant::WindowOnly`] with the system's parameters
     /// ([`NmpcParams::for_system`]), or [`NmpcVariant::AcrossImpact`] with
     /// [`NmpcParams::across_impact`] (keeping the system's speed adaptation). Asking for the other
-    /// variant than the bound one builds it anew (its plan starts over).
-    pub fn nmpc_decision(&mut self, variant: NmpcVariant) -> Result<NmpcDecision, BipedError> {
+    /// variant than the bound one builds it anew (its plan starts over). `model`: the system it plans
+    /// on, the nominal one or the episode's plant (they differ under domain randomisation only).
+    pub fn nmpc_decision(&mut self, variant: NmpcVariant, model: NmpcModel) -> Result<NmpcDecision, BipedError> {
         if self.done {
             return Err(needs_reset_error());
         }
@@ -715,16 +719,21 @@ impl EnvCore {
                 reason: "the NMPC decides absolute inputs: bind it to an env with residual_actions=False".into(),
             });
         }
-        if self.nmpc.as_ref().map(|n| n.params.variant) != Some(variant) {
+        let planned: &Biped = match model {
+            NmpcModel::Nominal => &self.spec.sys,
+            NmpcModel::True => &self.sys,
+        };
+        if self.nmpc.as_ref().map(|(n, m)| (n.params.variant, *m)) != Some((variant, model)) {
             let mode = self.spec.config.action_mode;
-            let system = NmpcParams::for_system(&self.sys, mode);
+            let system = NmpcParams::for_system(planned, mode);
             let params = match variant {
                 NmpcVariant::WindowOnly => system,
                 NmpcVariant::AcrossImpact => NmpcParams { speed_adaptation_gain: system.speed_adaptation_gain, ..NmpcParams::across_impact(mode) },
             };
-            self.nmpc = Some(Box::new(Nmpc::new(&self.sys, params)?));
+            self.nmpc = Some((Box::new(Nmpc::new(planned, params)?), model));
         }
-        self.nmpc.as_mut().expect("built above").decide(&self.sys, &self.state)
+        let (nmpc, _) = self.nmpc.as_mut().expect("built above");
+        nmpc.decide(planned, &self.state)
     }
 
     /// The first [`OBS_BASE`] observation entries, clipped to their bounds, non-finite values
@@ -799,6 +808,26 @@ pub fn nominal_speed(sys: &Biped) -> Result<f64, BipedError> {
     }
 }
 
+/// Which system the NMPC baseline plans on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NmpcModel {
+    /// The env's nominal model, whatever the episode's plant (a controller on a real robot).
+    Nominal,
+    /// The episode's plant, domain randomisation included (an oracle).
+    True,
+}
+
+impl NmpcModel {
+    /// Parses `"nominal"` or `"true"`.
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        match name {
+            "nominal" => Ok(Self::Nominal),
+            "true" => Ok(Self::True),
+            other => Err(BipedError::InvalidParameter { name: "model", reason: format!("unknown NMPC model {other:?}; valid: \"nominal\", \"true\"") }),
+        }
+    }
+}
+
 /// A standard normal draw (Box-Muller on two uniforms of the env's generator).
 fn standard_normal(rng: &mut SeededRng) -> f64 {
     let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
@@ -842,11 +871,11 @@ mod tests {
     #[test]
     fn nmpc_decisions_follow_the_episode() {
         let mut a = core(EnvConfig::default(), 2);
-        assert!(a.nmpc_decision(NmpcVariant::WindowOnly).is_err());
+        assert!(a.nmpc_decision(NmpcVariant::WindowOnly, NmpcModel::Nominal).is_err());
         let mut o = vec![0.0f32; a.spec().obs_dim()];
         a.reset(Some(2), &mut o).unwrap();
         for _ in 0..12 {
-            let d = a.nmpc_decision(NmpcVariant::WindowOnly).unwrap();
+            let d = a.nmpc_decision(NmpcVariant::WindowOnly, NmpcModel::Nominal).unwrap();
             assert!(!d.fallback && d.action.len() == 1);
             let info = a.step(&d.action, &mut o).unwrap();
             assert!(!info.terminated);

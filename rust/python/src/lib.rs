@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use thruster_biped_core::simulation::EventKind;
 use thruster_biped_core::{ActionMode, Biped, BipedError, NmpcDecision, NmpcVariant};
 
-use envcore::{EnvConfig, EnvCore, EnvSpec, StepInfo, OBS_NAMES};
+use envcore::{EnvConfig, EnvCore, EnvSpec, NmpcModel, StepInfo, OBS_NAMES};
 
 // ---------------------------------------------------------------------------------------------
 // Exceptions
@@ -453,11 +453,13 @@ impl Simulator {
     /// `nmpc_fallback`, `nmpc_status`, `nmpc_solve_time` [s], `nmpc_qp_variables`, `nmpc_qp_constraints`.
     /// `variant`: `"window"` (default, the paper's window-only NMPC) or `"impact"` (plans across the
     /// impact: the step-to-step value as a terminal cost); another name raises `InvalidParameterError`.
-    #[pyo3(signature = (variant = "window"))]
-    fn nmpc_action<'py>(&mut self, py: Python<'py>, variant: &str) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
+    /// `model`: `"nominal"` (default: the env's nominal model) or `"true"` (the episode's plant).
+    #[pyo3(signature = (variant = "window", model = "nominal"))]
+    fn nmpc_action<'py>(&mut self, py: Python<'py>, variant: &str, model: &str) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
         let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
+        let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
         let core = &mut self.core;
-        let d = detached(py, || core.nmpc_decision(variant))?;
+        let d = detached(py, || core.nmpc_decision(variant, model))?;
         let info = PyDict::new(py);
         info.set_item("nmpc_fallback", d.fallback)?;
         info.set_item("nmpc_status", d.status.clone())?;
@@ -771,9 +773,10 @@ impl VecSimulator {
     /// released: `(actions (num_envs, act_dim), info)` with per-env arrays `nmpc_fallback`,
     /// `nmpc_solve_time` [s] and the list `nmpc_status`. A sub-environment waiting for its autoreset
     /// gets zeros (its action is ignored by the next step). `variant` as in `Simulator.nmpc_action`.
-    #[pyo3(signature = (variant = "window"))]
-    fn nmpc_actions<'py>(&mut self, py: Python<'py>, variant: &str) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+    #[pyo3(signature = (variant = "window", model = "nominal"))]
+    fn nmpc_actions<'py>(&mut self, py: Python<'py>, variant: &str, model: &str) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
         let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
+        let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
         let n = self.envs.len();
         let act = self.envs[0].spec().act_dim();
         let envs = &mut self.envs;
@@ -781,7 +784,7 @@ impl VecSimulator {
         let results: Vec<Result<Option<NmpcDecision>, Failure>> = py.detach(|| {
             envs.par_iter_mut()
                 .zip(pending.par_iter())
-                .map(|(env, &reset)| guarded(|| if reset { Ok(None) } else { env.nmpc_decision(variant).map(Some) }))
+                .map(|(env, &reset)| guarded(|| if reset { Ok(None) } else { env.nmpc_decision(variant, model).map(Some) }))
                 .collect()
         });
         let mut actions = Vec::with_capacity(n * act);
