@@ -64,8 +64,8 @@ SCENARIOS: dict[str, Scenario] = {
 TRAINING: dict[str, dict[str, Any]] = {
     "nominal": {},
     "mismatch": dict(SCENARIOS["mismatch"].points[0].env_kwargs),
-    "pushes": {"push_probability": 1.0, "push_impulse": 0.04},
-    "robust": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04},
+    "pushes": {"push_probability": 1.0, "push_impulse": 0.03},
+    "robust": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.03},
 }
 
 

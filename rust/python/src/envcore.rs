@@ -13,7 +13,9 @@
 use std::sync::Arc;
 
 use thruster_biped_core::control::{output_error, ControlParams};
-use thruster_biped_core::dynamics::{foot_position, Foot};
+use std::borrow::Cow;
+
+use thruster_biped_core::dynamics::{foot_position, pinned_to_floating, Foot};
 use rand::RngExt;
 use thruster_biped_core::action::normalise_thrust;
 use thruster_biped_core::initial::SeededRng;
@@ -660,7 +662,8 @@ impl EnvCore {
         // The reference law works from the nominal model, like any controller on the robot (under
         // domain randomisation the episode's plant differs). One that meets singular dynamics leaves
         // the thrusters off: the interval itself then reports the failure.
-        if numerical(self.default_law.window_thrust(&self.spec.sys, &self.state, &mut reference))?.is_none() {
+        let seen = nominal_view(&self.spec, &self.state);
+        if numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none() {
             reference.fill(0.0);
         }
         let normalised: Vec<f64> = (0..n)
@@ -696,7 +699,8 @@ impl EnvCore {
         }
         let mut thrust = vec![0.0; self.sys.model.thrusters.len()];
         // On the nominal model, as the residual reference (see `residual_input`).
-        self.default_law.window_thrust(&self.spec.sys, &self.state, &mut thrust)?;
+        let seen = nominal_view(&self.spec, &self.state);
+        self.default_law.window_thrust(&self.spec.sys, &seen, &mut thrust)?;
         Ok(thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(&self.sys.model, i, f)).collect())
     }
 
@@ -732,8 +736,12 @@ impl EnvCore {
             };
             self.nmpc = Some((Box::new(Nmpc::new(planned, params)?), model));
         }
+        let seen = match model {
+            NmpcModel::Nominal => nominal_view(&self.spec, &self.state),
+            NmpcModel::True => Cow::Borrowed(&self.state),
+        };
         let (nmpc, _) = self.nmpc.as_mut().expect("built above");
-        nmpc.decide(planned, &self.state)
+        nmpc.decide(planned, &seen)
     }
 
     /// The first [`OBS_BASE`] observation entries, clipped to their bounds, non-finite values
@@ -806,6 +814,25 @@ pub fn nominal_speed(sys: &Biped) -> Result<f64, BipedError> {
     } else {
         Err(BipedError::InvalidParameter { name: "model", reason: "the nominal orbit does not complete a step".into() })
     }
+}
+
+/// `state` as a controller on the nominal model of `spec` sees it: the measured joint angles,
+/// velocities and stance foot, with the hip (and the rear foot, while on the ground) placed by the
+/// nominal geometry, so that the state is consistent with that model's contacts when the episode's
+/// lengths differ (docs/MODEL.md §14). Without randomisation, the state itself.
+fn nominal_view<'a>(spec: &EnvSpec, state: &'a BipedState) -> Cow<'a, BipedState> {
+    if !spec.config.randomizes() {
+        return Cow::Borrowed(state);
+    }
+    let model = &spec.sys.model;
+    let mut seen = state.clone();
+    let (qe, qde) = pinned_to_floating(model, &state.q(), &state.qd(), state.stance_anchor);
+    seen.qe = qe;
+    seen.qde = qde;
+    if seen.rear_anchor.is_some() {
+        seen.rear_anchor = Some(foot_position(model, &qe, Foot::Swing)[0]);
+    }
+    Cow::Owned(seen)
 }
 
 /// Which system the NMPC baseline plans on.
