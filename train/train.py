@@ -48,7 +48,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--residual-torque-scale", type=float, default=None, help="largest hip-torque correction [N m] (default: the env's)")
     p.add_argument("--scenario", choices=sorted(TRAINING), default="nominal",
                    help="training conditions (train/scenarios.py): nominal; mismatch (plant masses, lengths, friction and "
-                        "thrust limit drawn per episode); pushes (a push of up to 0.04 N s each single support); robust "
+                        "thrust limit drawn per episode); pushes (a push of up to 0.03 N s each single support); robust "
                         "(both) (default: nominal)")
     p.add_argument("--env", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="any other env keyword, VALUE as JSON (e.g. --env invariance_weight=100 --env push_probability=1); repeatable")
