@@ -787,11 +787,12 @@ impl EnvCore {
             self.raw_observation(&self.state)
         };
         let spec = &self.spec;
-        for i in 0..OBS_BASE {
-            self.observation[i] = (v[i] as f32).clamp(spec.obs_low[i], spec.obs_high[i]);
+        let (physical, actions) = self.observation.split_at_mut(OBS_BASE);
+        for (i, (o, x)) in physical.iter_mut().zip(v).enumerate() {
+            *o = (x as f32).clamp(spec.obs_low[i], spec.obs_high[i]);
         }
-        for (k, a) in self.last_action.iter().enumerate() {
-            self.observation[OBS_BASE + k] = (*a as f32).clamp(-1.0, 1.0);
+        for (o, a) in actions.iter_mut().zip(&self.last_action) {
+            *o = (*a as f32).clamp(-1.0, 1.0);
         }
     }
 
