@@ -279,7 +279,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
     | ``thrust_weight``           | 0.05      | weight of the thrust effort, [0, 1e6]                   |
     | ``step_bonus``              | 1.0       | reward per completed gait step, [0, 1e6]                |
-    | ``speed_weight``            | 10.0      | weight of the speed-tracking penalty per gait step, [0, 1e6] |
+    | ``speed_weight``            | 50.0      | weight of the speed-tracking penalty per gait step, [0, 1e6] |
     | ``termination_penalty``     | 10.0      | penalty in the step that terminates the episode, [0, 1e6] |
     | ``residual_actions``        | False     | actions are corrections around the built-in reference (default law thrust; in ``"full"`` mode also the built-in torques) |
     | ``residual_thrust_scale``   | 20.0      | thrust correction of ``+1`` with residual actions [N], > 0 |
@@ -318,7 +318,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     - v0: initial version (thrust or thrust-and-torque actions, DS-interval steps). Before the
       first release the v0 reward gained ``reward_speed`` and ``reward_termination`` (defaults
-      ``speed_weight=10``, ``termination_penalty=10``) and ``invariance_weight`` went from 20 to
+      ``speed_weight=50``, ``termination_penalty=10``) and ``invariance_weight`` went from 20 to
       100 (``invariance_weight=20, speed_weight=0, termination_penalty=0`` give the earlier
       reward), docs/MODEL.md §15; and the
       keywords ``residual_actions``, ``residual_thrust_scale``, ``residual_torque_scale``,

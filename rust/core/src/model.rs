@@ -25,7 +25,7 @@ pub struct Thruster {
     /// Whether the thrust may take both signs (`[-max, max]`) or only `[0, max]` (default: false).
     pub bidirectional: bool,
     /// Disk area of the fan, for the energy model only [m^2] (default: 3.85e-3, a 70 mm ducted
-    /// fan as on the paper's robot Harpy).
+    /// fan).
     pub disk_area: f64,
     /// Figure of merit of the fan, ideal induced power over shaft power, for the energy model only
     /// [1] (default: 0.7).

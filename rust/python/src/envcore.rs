@@ -124,7 +124,7 @@ impl Default for EnvConfig {
             thrust_weight: 0.05,
             step_bonus: 1.0,
             termination_penalty: 10.0,
-            speed_weight: 10.0,
+            speed_weight: 50.0,
             residual_actions: false,
             residual_thrust_scale: 20.0,
             residual_torque_scale: 1.0,
