@@ -5,7 +5,9 @@ thrust law and zero thrust.
 
 Per policy, over one episode per seed (sub-env ``i`` seeded ``seed_base + i``, reset noise 0.05):
 success rate (episodes that reach ``--gait-steps`` gait steps) and the failures by termination
-reason; mean and 95th percentile of the window-end invariance error (docs/MODEL.md §9, rad) and
+reason (``controller_unavailable``: a baseline that cannot be built for the scenario's plant,
+such as the across-impact NMPC where the window-only one cannot walk from the nominal start to
+find the periodic orbit); mean and 95th percentile of the window-end invariance error (docs/MODEL.md §9, rad) and
 the means of its two parts, the output part ``sqrt(|y|^2 + (0.1 s |y'|)^2)`` [rad] and the
 phase-velocity error ``|q1' - q1'_nominal|`` [rad/s]; the walking speed (mean hip speed of the
 completed gait steps) [m/s] and its error against the nominal gait's (the env's
@@ -45,7 +47,7 @@ from typing import Any, Callable
 import numpy as np
 
 import thruster_biped
-from thruster_biped import DefaultLawPolicy, ExportedPolicy, NmpcPolicy, ZeroThrustPolicy
+from thruster_biped import DefaultLawPolicy, ExportedPolicy, InvalidParameterError, NmpcPolicy, ZeroThrustPolicy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scenarios import SCENARIOS, scenario  # noqa: E402
@@ -192,7 +194,14 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
     latency = []
     while active.any():
         t0 = time.perf_counter()
-        actions, _ = policy.predict(obs, deterministic=True)
+        try:
+            actions, _ = policy.predict(obs, deterministic=True)
+        except InvalidParameterError as e:
+            # A controller that cannot be built for this plant (the across-impact NMPC needs the
+            # window-only one to walk from the nominal start): every running episode fails with it.
+            print(f"{name}: {e}", file=sys.stderr)
+            failures["controller_unavailable"] += int(active.sum())
+            break
         latency.append((time.perf_counter() - t0) / seeds)
         obs, _, terminated, truncated, info = envs.step(np.asarray(actions, np.float32))
         a = active.copy()
@@ -239,9 +248,9 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         min_friction_margin=float(min_margin),
         violation_fraction=violating / max(windows, 1),
         thrust_impulse_per_step=float((impulse / np.maximum(completed, 1)).mean()),
-        latency_ms=float(np.median(latency) * 1e3),
+        latency_ms=float(np.median(latency) * 1e3) if latency else math.nan,
         latency_single_ms=(single_call_latency(name, seed_base, policy_factory=policy_factory, env_kwargs=env_kwargs) * 1e3
-                           if time_single_call else math.nan),
+                           if time_single_call and latency else math.nan),
         failures=dict(failures),
         scenario=scenario,
         value=value,

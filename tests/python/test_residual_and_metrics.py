@@ -3,10 +3,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,16 +13,7 @@ import pytest
 import thruster_biped
 from thruster_biped import DefaultLawPolicy, InvalidParameterError, NmpcPolicy, ThrusterBipedEnv
 
-TRAIN = Path(__file__).resolve().parents[2] / "train"
-
-
-def load(name: str):
-    sys.path.insert(0, str(TRAIN))
-    spec = importlib.util.spec_from_file_location(name, TRAIN / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+from helpers import load_train_script as load
 
 
 @pytest.mark.parametrize("mode", ["thrust", "full"])

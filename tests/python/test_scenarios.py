@@ -3,9 +3,7 @@ name says; robust training takes one."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,16 +11,7 @@ import pytest
 
 import thruster_biped
 
-TRAIN = Path(__file__).resolve().parents[2] / "train"
-
-
-def load(name: str):
-    sys.path.insert(0, str(TRAIN))
-    spec = importlib.util.spec_from_file_location(name, TRAIN / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+from helpers import load_train_script as load
 
 
 def test_every_scenario_point_builds_a_valid_env_and_runs(tmp_path: Path) -> None:
@@ -95,3 +84,13 @@ def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> Non
     assert np.array_equal(NmpcPolicy(plain).predict(obs)[0], NmpcPolicy(plain, model="true").predict(obs)[0])
     with pytest.raises(InvalidParameterError):
         NmpcPolicy(plain, model="oracle")
+
+
+def test_a_baseline_that_cannot_be_built_for_the_plant_is_a_failed_row() -> None:
+    """On ground too slippery for the window-only NMPC to walk from the nominal start, the
+    across-impact NMPC cannot find its periodic orbit: every episode counts as failed, and the
+    benchmark goes on."""
+    benchmark = load("benchmark")
+    result = benchmark.evaluate("nmpc-full-impact", seeds=3, gait_steps=3, env_kwargs={"friction": 0.18})
+    assert result.success_rate == 0.0 and result.failures == {"controller_unavailable": 3}
+    assert np.isnan(result.mean_invariance) and np.isnan(result.latency_single_ms)

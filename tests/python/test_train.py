@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,16 +11,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("matplotlib")
 
-TRAIN = Path(__file__).resolve().parents[2] / "train"
-sys.path.insert(0, str(TRAIN))
-
-
-def load(name: str):
-    spec = importlib.util.spec_from_file_location(name, TRAIN / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+from helpers import load_train_script as load
 
 
 def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
