@@ -1,14 +1,20 @@
-"""Train a DS thrust policy on ThrusterBiped-v0 with Stable-Baselines3.
+"""Train a DS policy on ThrusterBiped-v0 with Stable-Baselines3.
 
-The native Rust vector env through the SB3 adapter, VecMonitor and VecNormalize; checkpoints
-with their normalisation statistics; TensorBoard logs (when tensorboard is installed); resumable.
+By default in the paper's channels (thrust and hip torques) with residual actions around the
+built-in reference (the default thrust law, the window's virtual-constraint torques); PPO with
+SB3's hyperparameters but a 256-step rollout per env and ``log_std_init`` -1. The native Rust
+vector env through the SB3 adapter, VecMonitor and VecNormalize; checkpoints with their
+normalisation statistics; TensorBoard logs (when tensorboard is installed); resumable (the env is
+rebuilt from this call's arguments, so pass the same channel flags as the run resumed).
 
-    python train/train.py --algo ppo --timesteps 200000 --out runs/ppo
-    python train/train.py --resume runs/ppo/final_model.zip --timesteps 100000 --out runs/ppo
+    python train/train.py --timesteps 600000 --out runs/full
+    python train/train.py --action-mode thrust --scenario robust --out runs/thrust_robust
+    python train/train.py --resume runs/full/final_model.zip --timesteps 100000 --out runs/full2
 
 Outputs in ``--out``: ``final_model.zip`` and ``final_model_vecnormalize.pkl``,
 ``checkpoints/<algo>_<steps>_steps.zip`` with ``<algo>_vecnormalize_<steps>_steps.pkl``,
-``tb/`` (TensorBoard) and ``run.json`` (the arguments).
+``tb/`` (TensorBoard) and ``run.json`` (the arguments and the env keywords, written when training
+starts and completed at its end; train/benchmark.py rebuilds the policy's env from it).
 """
 
 from __future__ import annotations
