@@ -51,3 +51,21 @@ def display_available() -> bool:
     except tkinter.TclError:
         return False
     return True
+
+
+def nmpc_rollout(env: gym.Env, policy, seed: int, steps: int) -> tuple[list[float], list[dict]]:
+    """Up to ``steps`` steps of ``policy`` (an NMPC) from ``env.reset(seed=seed)``, asserting that
+    the episode never terminates; the window-end invariance errors and each step's solver report."""
+    obs, _ = env.reset(seed=seed)
+    errors, reports = [], []
+    for _ in range(steps):
+        action, _ = policy.predict(obs, deterministic=True)
+        reports.append(dict(policy.last_info))
+        obs, _, terminated, truncated, info = env.step(action)
+        if info["window_end"]:
+            errors.append(info["invariance_error"])
+        assert not terminated, info.get("termination_reason")
+        if truncated:
+            break
+    return errors, reports
+

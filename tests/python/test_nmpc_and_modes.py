@@ -10,20 +10,9 @@ from gymnasium.utils.env_checker import check_env
 import thruster_biped
 from thruster_biped import InvalidParameterError, NmpcPolicy
 
+from helpers import nmpc_rollout as rollout
 
-def rollout(env: gym.Env, policy: NmpcPolicy, seed: int, steps: int) -> tuple[list[float], list[dict]]:
-    obs, _ = env.reset(seed=seed)
-    errors, reports = [], []
-    for _ in range(steps):
-        action, _ = policy.predict(obs, deterministic=True)
-        reports.append(dict(policy.last_info))
-        obs, _, terminated, truncated, info = env.step(action)
-        if info["window_end"]:
-            errors.append(info["invariance_error"])
-        assert not terminated, info.get("termination_reason")
-        if truncated:
-            break
-    return errors, reports
+
 
 
 def test_full_mode_spaces_and_checker() -> None:

@@ -9,19 +9,13 @@ import pytest
 import thruster_biped
 from thruster_biped import InvalidParameterError, NmpcPolicy
 
+from helpers import nmpc_rollout
+
 
 def window_end_errors(env: gym.Env, policy: NmpcPolicy, seed: int, steps: int) -> list[float]:
-    obs, _ = env.reset(seed=seed)
-    errors = []
-    for _ in range(steps):
-        action, _ = policy.predict(obs, deterministic=True)
-        assert not policy.last_info["nmpc_fallback"], policy.last_info["nmpc_status"]
-        obs, _, terminated, truncated, info = env.step(action)
-        if info["window_end"]:
-            errors.append(info["invariance_error"])
-        assert not terminated, info.get("termination_reason")
-        if truncated:
-            break
+    """The window-end errors of an NMPC rollout with no fallback decision."""
+    errors, reports = nmpc_rollout(env, policy, seed, steps)
+    assert not any(r["nmpc_fallback"] for r in reports), [r["nmpc_status"] for r in reports]
     return errors
 
 
