@@ -42,10 +42,10 @@ INFO_KEYS = (
 )
 
 EXPECTED = {
-    ("single", "thrust"): "8dc8bbf73595e993ae73c21b03e41af7a7d9aa8d813ff1e563aac810586c2d16",
-    ("single", "full"): "d8da4ee37ffb9c7b004a2ccf652caa4be1cd0ed1cda37bfcfa0590c6003335c5",
-    ("vector", "thrust"): "732c267dbd511016ce04266931490066b65eaa174885cd1b23fd7d7001625b09",
-    ("vector", "full"): "4d02d3a5a989db580aaeded9ca5a729c5c3b6b80dc07191b1be20d166aefcce9",
+    ("single", "thrust"): "8d79584d20dd660be686ec37caf746bb1a0234e4698756e2eb155ba5a68a4557",
+    ("single", "full"): "68f1f5dc115e93c0c5025fa2ca5dfd4fc8ff1d34055331b19b5d0bc77f0da660",
+    ("vector", "thrust"): "b868185593be1c57fbac19727683edfb9ae7a4da78e8d250f2346c0299c57108",
+    ("vector", "full"): "2f77abaa97c33b250194bad637aef2e5f6d2d0708e59e513209cc512ca403019",
 }
 EXPECTED_WITHOUT_OBS14 = {
     ("single", "thrust"): "4c03396b7155ea25810e1ef23f8d187675502cf14a5a28b33ed325150922acda",

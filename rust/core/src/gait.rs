@@ -407,6 +407,14 @@ impl NominalOrbit {
         (1.0 - f) * self.stance_velocity[i] + f * self.stance_velocity[i + 1]
     }
 
+    /// The phase-velocity error `q1' - q1'_nominal(theta)` [rad/s] of a state at phase `theta` with
+    /// stance velocity `q1_dot`: the one definition the invariance error, the NMPC's cost and the
+    /// env's observation and info share. NaN where the orbit is undefined (see
+    /// [`NominalOrbit::stance_velocity`]); each user says how it bounds that case.
+    pub fn phase_velocity_error(&self, theta: f64, q1_dot: f64) -> f64 {
+        q1_dot - self.stance_velocity(theta)
+    }
+
     /// Whether the orbit reaches `theta = 1` with positive phase velocity.
     pub fn reaches_impact(&self) -> bool {
         self.stance_velocity(1.0).is_finite() && self.step_period.is_finite()

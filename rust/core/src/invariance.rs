@@ -25,7 +25,7 @@ pub struct InvarianceError {
 /// part is NaN where the nominal orbit is not defined (outside its table, or past a stall).
 pub fn invariance_error(sys: &Biped, state: &BipedState) -> InvarianceError {
     let out = output_error(&sys.gait, &state.q(), &state.qd());
-    let phase_velocity = state.qde[0] - sys.orbit().stance_velocity(out.theta);
+    let phase_velocity = sys.orbit().phase_velocity_error(out.theta, state.qde[0]);
     let output = out.y.norm();
     let output_rate = out.y_dot.norm();
     let ts = INVARIANCE_TIME_SCALE;

@@ -688,7 +688,8 @@ impl Nmpc {
         let q = Vector3::new(x[0], x[1], x[2]);
         let qd = Vector3::new(x[3], x[4], x[5]);
         let out = output_error(&sys.gait, &q, &qd);
-        let dq1 = x[3] - sys.orbit().stance_velocity(out.theta);
+        // Undefined off the orbit's table: no pull either way.
+        let dq1 = sys.orbit().phase_velocity_error(out.theta, x[3]);
         Vector6::new(0.0, out.y[0], out.y[1], if dq1.is_finite() { dq1 } else { 0.0 }, out.y_dot[0], out.y_dot[1])
     }
 

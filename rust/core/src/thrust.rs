@@ -69,11 +69,9 @@ impl VelocityRecoveryThrust {
             current = out.state;
         }
         let theta = sys.gait.phase(current.qe[0]);
-        let target = sys.orbit().stance_velocity(theta);
-        if !target.is_finite() {
-            return Ok(f64::NEG_INFINITY);
-        }
-        Ok(current.qde[0] - target)
+        let error = sys.orbit().phase_velocity_error(theta, current.qde[0]);
+        // Off the orbit's table: counts as "too little thrust".
+        Ok(if error.is_nan() { f64::NEG_INFINITY } else { error })
     }
 
     /// The thrust level for a window starting at `state`.

@@ -648,8 +648,7 @@ impl EnvCore {
         let ts = INVARIANCE_TIME_SCALE;
         let output = e.output.hypot(ts * e.output_rate);
         info.invariance_output_error = if output.is_finite() { output.min(INVARIANCE_CAP.sqrt()) } else { INVARIANCE_CAP.sqrt() };
-        info.phase_velocity_error =
-            if e.phase_velocity.is_nan() { VELOCITY_BOUND } else { e.phase_velocity.clamp(-VELOCITY_BOUND, VELOCITY_BOUND) };
+        info.phase_velocity_error = bounded_phase_velocity_error(e.phase_velocity);
     }
 
     /// The physical input of a residual action (entries already clipped to [-1, 1]): the default
@@ -759,8 +758,7 @@ impl EnvCore {
         };
         let rear_height = foot_position(&sys.model, &state.qe, Foot::Swing)[1];
         let out = output_error(&sys.gait, &q, &qd);
-        let target = sys.orbit().stance_velocity(out.theta.clamp(0.0, 1.0));
-        let phase_error = qd[0] - target;
+        let phase_error = bounded_phase_velocity_error(sys.orbit().phase_velocity_error(out.theta, qd[0]));
         let raw = [
             q[0], q[1], q[2], qd[0], qd[1], qd[2], time_left, 1.0, if rear { 1.0 } else { 0.0 }, rear_height, out.y[0],
             out.y[1], out.y_dot[0], out.y_dot[1], phase_error,
@@ -853,6 +851,16 @@ impl NmpcModel {
             "true" => Ok(Self::True),
             other => Err(BipedError::InvalidParameter { name: "model", reason: format!("unknown NMPC model {other:?}; valid: \"nominal\", \"true\"") }),
         }
+    }
+}
+
+/// The phase-velocity error as the observation and the info report it [rad/s]: clamped to
+/// +-[`VELOCITY_BOUND`], and `+VELOCITY_BOUND` where the nominal orbit is undefined.
+fn bounded_phase_velocity_error(error: f64) -> f64 {
+    if error.is_nan() {
+        VELOCITY_BOUND
+    } else {
+        error.clamp(-VELOCITY_BOUND, VELOCITY_BOUND)
     }
 }
 
