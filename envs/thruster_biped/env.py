@@ -11,8 +11,8 @@ from gymnasium import spaces
 from thruster_biped import _core
 from thruster_biped._core import InvalidParameterError
 
-#: Valid values of the ``action_mode`` keyword.
-ACTION_MODES = ("thrust", "full")
+#: Valid values of the ``action_mode`` keyword (the Rust core's list).
+ACTION_MODES: tuple[str, ...] = tuple(_core.ACTION_MODES)
 #: Valid values of the ``render_mode`` keyword.
 RENDER_MODES: tuple[str | None, ...] = (None, "rgb_array", "human")
 
@@ -78,15 +78,6 @@ def as_real_array(value: Any, shape: tuple[int, ...], what: str = "action") -> n
     if a.shape != shape:
         raise InvalidParameterError(f"{what} has shape {a.shape}, expected {shape}")
     return np.ascontiguousarray(a)  # after the shape check: it makes a 0-d array 1-d
-
-
-def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """The action as a float64 array of ``shape``; ``InvalidParameterError`` (a ``ValueError``)
-    for a wrong shape, a non-real entry (see :func:`as_real_array`), NaN or infinity."""
-    a = as_real_array(action, shape)
-    if not np.all(np.isfinite(a)):
-        raise InvalidParameterError(f"action must be finite (no NaN or infinity), got {a.tolist()}")
-    return a
 
 
 def check_seed(seed: Any) -> None:
@@ -264,6 +255,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     mechanical work ``integral |u2 q2'| + |u3 q3'| dt`` in the step [J]), ``thrust_energy`` (the
     thrusters' energy in the step by the fan model ``|F|^1.5 / (FM sqrt(2 rho A))``, docs/MODEL.md
     §4 [J]), ``time`` [s], ``thrust`` (applied [N]) and, when terminated, ``termination_reason``.
+    The keys are the Rust core's list, ``env.info_keys`` (``termination_reason`` besides).
 
     ## Arguments
 
@@ -323,7 +315,12 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       reward), docs/MODEL.md §15; and the
       keywords ``residual_actions``, ``residual_thrust_scale``, ``residual_torque_scale``,
       ``observation_noise_scale`` and ``action_delay`` (off by default: the dynamics, the
-      observations and the default action map are unchanged).
+      observations and the default action map are unchanged). Observation entry 14
+      (``phase_velocity_error``) then took the definition of ``info["phase_velocity_error"]`` and
+      of the reward's invariance error: the phase is no longer clamped to [0, 1] before the
+      nominal orbit is read, and where the orbit is undefined the entry is +50 rad/s instead of 0
+      (the two used to differ right after some impacts); every other entry, reward and info value
+      is bit for bit the same (tests/python/test_behaviour_hash.py).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
@@ -349,6 +346,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         self.config: dict[str, Any] = dict(self._spec["config"])
         #: Names of the observation entries.
         self.obs_names: list[str] = list(self._spec["obs_names"])
+        #: Keys of the step info (the Rust core's list; ``termination_reason`` besides, when one is).
+        self.info_keys: list[str] = list(self._spec["info_keys"])
         #: Mean hip speed of the nominal gait [m/s], the reference of ``reward_speed`` (docs/MODEL.md §9).
         self.nominal_speed: float = float(self._spec["nominal_speed"])
         #: Weight of the robot ``M g`` [N], the scale of the friction penalty and the cost of transport.
@@ -378,7 +377,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs, {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        a = as_action(action, self.action_space.shape)
+        # Shapes and real-number types are checked here; values (NaN, infinity) by the core.
+        a = as_real_array(action, self.action_space.shape)
         obs, reward, terminated, truncated, info = self._sim.step(a)
         self._last_info = info
         if self.render_mode == "human":
@@ -433,6 +433,29 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     def state(self) -> dict[str, Any]:
         """The simulator state (floating coordinates, velocities, anchors, phase, time)."""
         return self._sim.state()
+
+    def get_state(self) -> bytes:
+        """The env's whole mutable state as bytes: the simulator state, the generator's position,
+        the episode's domain randomisation, the last and the delayed action and the current
+        observation (its sensor noise included). :meth:`set_state` on this env, or on another of the
+        same keywords, then continues bit for bit. The NMPC's plan is not saved (a restored env's
+        NMPC plans afresh) and a recording restarts empty. Pickling and ``copy.deepcopy`` use it."""
+        return self._sim.get_state()
+
+    def set_state(self, state: bytes) -> None:
+        """Restores :meth:`get_state`'s bytes; anything else raises ``InvalidParameterError`` and
+        changes nothing."""
+        if not isinstance(state, (bytes, bytearray, memoryview)):
+            raise InvalidParameterError(f"state must be the bytes of get_state(), got {type(state).__name__}")
+        self._sim.set_state(bytes(state))
+        self._last_info = None
+        self._seeded = True  # the restored generator goes on: a reset without a seed continues it
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The human window belongs to this process; a copy opens its own at its first render.
+        state = self.__dict__.copy()
+        state["_viewer"] = None
+        return state
 
     def nmpc_action(self, horizon: str = "window", model: str = "nominal") -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's action for the current state and its solver report.

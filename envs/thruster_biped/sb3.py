@@ -30,12 +30,6 @@ from thruster_biped.vector_env import ThrusterBipedVectorEnv
 
 ENV_ID = "ThrusterBiped-v0"
 
-#: Scalar entries of the native info copied into each sub-env's SB3 info dict.
-_INFO_KEYS = ("reward_invariance", "reward_friction", "reward_thrust", "reward_step", "reward_speed",
-              "reward_termination", "invariance_error", "invariance_output_error", "phase_velocity_error",
-              "gait_step_speed", "min_friction_margin", "window_end", "gait_steps")
-
-
 class ThrusterBipedVecEnv(VecEnv):
     """``num_envs`` ThrusterBiped-v0 sub-environments as an SB3 ``VecEnv``.
 
@@ -73,7 +67,9 @@ class ThrusterBipedVecEnv(VecEnv):
         assert self._actions is not None, "step_async first"
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
-        infos: list[dict[str, Any]] = [{key: info[key][i].item() for key in _INFO_KEYS} for i in range(self.num_envs)]
+        # Every scalar entry of the native info (the core's keys), one dict per sub-env.
+        columns = {key: info[key].tolist() for key in self.venv.info_keys if info[key].ndim == 1}
+        infos: list[dict[str, Any]] = [{key: column[i] for key, column in columns.items()} for i in range(self.num_envs)]
         if dones.any():
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = obs[i].copy()

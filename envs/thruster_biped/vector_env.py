@@ -20,35 +20,6 @@ try:  # gymnasium >= 1.1
 except ImportError:  # pragma: no cover - gymnasium 1.0
     _NEXT_STEP, _SAME_STEP = "NextStep", "SameStep"
 
-# Info keys reported for every sub-environment that stepped (masked out where it was reset).
-_STEP_KEYS = (
-    "reward_invariance",
-    "reward_friction",
-    "reward_thrust",
-    "reward_step",
-    "reward_speed",
-    "reward_termination",
-    "stance_force",
-    "rear_force",
-    "rear_contact",
-    "min_friction_margin",
-    "min_stance_normal",
-    "push",
-    "window_end",
-    "invariance_error",
-    "invariance_output_error",
-    "phase_velocity_error",
-    "gait_step_speed",
-    "hip_advance",
-    "hip_work",
-    "thrust_energy",
-    "gait_steps",
-    "step_completed",
-    "time",
-    "thrust",
-)
-
-
 class ThrusterBipedVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`thruster_biped.ThrusterBipedEnv` stepped in parallel in Rust.
 
@@ -114,6 +85,8 @@ class ThrusterBipedVectorEnv(VectorEnv):
         self.action_mode = action_mode
         self.config: dict[str, Any] = dict(self._spec["config"])
         self.obs_names: list[str] = list(self._spec["obs_names"])
+        #: Keys of the step info (the Rust core's list; ``termination_reason`` besides, when one is).
+        self.info_keys: list[str] = list(self._spec["info_keys"])
         #: Mean hip speed of the nominal gait [m/s], the reference of ``reward_speed`` (docs/MODEL.md §9).
         self.nominal_speed: float = float(self._spec["nominal_speed"])
         #: Weight of the robot ``M g`` [N], the scale of the friction penalty and the cost of transport.
@@ -154,7 +127,7 @@ class ThrusterBipedVectorEnv(VectorEnv):
             self._sim.end_episodes(limit & ~(terminated | truncated))  # the core resets the others itself
             truncated = truncated | limit
         info: dict[str, Any] = {}
-        for key in _STEP_KEYS:
+        for key in self.info_keys:
             info[key] = raw[key]
             info["_" + key] = stepped.copy()
         reasons = np.array([r or None for r in raw["termination_reason"]], dtype=object)
@@ -195,6 +168,27 @@ class ThrusterBipedVectorEnv(VectorEnv):
         actions, info = self._sim.nmpc_actions(horizon, model)
         info["nmpc_status"] = np.array(info["nmpc_status"], dtype=object)
         return actions.astype(np.float32), info
+
+    def get_state(self) -> dict[str, Any]:
+        """The vector env's whole mutable state: ``envs`` (each sub-env's bytes, as
+        :meth:`ThrusterBipedEnv.get_state`), ``pending_reset`` (the autoresets due at the next step)
+        and ``episode_steps`` (for ``max_episode_steps``). :meth:`set_state` then continues bit for
+        bit. Pickling and ``copy.deepcopy`` use it."""
+        snapshots, pending = self._sim.get_state()
+        return {"envs": list(snapshots), "pending_reset": pending, "episode_steps": self._episode_steps.copy()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restores :meth:`get_state`'s result; anything else raises ``InvalidParameterError`` and
+        changes nothing."""
+        try:
+            snapshots = [bytes(b) for b in state["envs"]]
+            pending = [bool(p) for p in np.asarray(state["pending_reset"], dtype=bool)]
+            steps = np.asarray(state["episode_steps"], dtype=np.int64).reshape(self.num_envs)
+        except (TypeError, KeyError, ValueError) as e:
+            raise InvalidParameterError(f"state must be the result of get_state(): {e}") from None
+        self._sim.set_state(snapshots, pending)
+        self._episode_steps = steps.copy()
+        self._seeded = True  # the restored generators go on: a reset without a seed continues them
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the Rust state is freed with the object."""

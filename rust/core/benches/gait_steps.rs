@@ -9,9 +9,8 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use thruster_biped_core::HipTorque;
 use thruster_biped_core::{
-    ds_interval, simulate, single_support, Biped, BipedState, DsAction, Phase, ThrustLaw, VelocityRecoveryThrust,
+    ds_interval, simulate, single_support, Biped, BipedState, DsAction, HipTorque, Phase, ThrustLaw, VelocityRecoveryThrust,
 };
 
 fn median(v: &mut [f64]) -> f64 {
@@ -30,7 +29,7 @@ fn main() {
     let mut law = VelocityRecoveryThrust::default();
     let mut state = sys.nominal_start();
     let mut starts: Vec<(BipedState, Vec<f64>)> = Vec::new();
-    let mut thrust = vec![0.0; sys.model.thrusters.len()];
+    let mut thrust = vec![0.0; sys.model().thrusters.len()];
     for _ in 0..100 {
         law.window_thrust(&sys, &state, &mut thrust).unwrap();
         starts.push((state.clone(), thrust.clone()));
@@ -76,10 +75,20 @@ fn main() {
     }
     let ss_steps: f64 = ends.iter().map(|e| single_support(&sys, e, None).unwrap().duration).sum::<f64>() / ends.len() as f64;
     println!("thruster-biped-core simulator benchmark ({} gait steps x {repeats} repeats, one thread)", starts.len());
-    println!("  settings: ss_step {} s, ds_interval {} s x {} substeps, window {} intervals; mean SS duration {:.3} s",
-        sys.settings.ss_step, sys.settings.ds_interval, sys.settings.ds_substeps, sys.settings.window_intervals, ss_steps);
-    println!("  gait steps per second (median of repeats): {:.0}  [min {:.0}, max {:.0}]", median(&mut step_rates),
-        step_rates.iter().cloned().fold(f64::INFINITY, f64::min), step_rates.iter().cloned().fold(0.0, f64::max));
+    println!(
+        "  settings: ss_step {} s, ds_interval {} s x {} substeps, window {} intervals; mean SS duration {:.3} s",
+        sys.settings().ss_step,
+        sys.settings().ds_interval,
+        sys.settings().ds_substeps,
+        sys.settings().window_intervals,
+        ss_steps
+    );
+    println!(
+        "  gait steps per second (median of repeats): {:.0}  [min {:.0}, max {:.0}]",
+        median(&mut step_rates),
+        step_rates.iter().cloned().fold(f64::INFINITY, f64::min),
+        step_rates.iter().cloned().fold(0.0, f64::max)
+    );
     println!("  one DS window (10 intervals):   median {:.1} us", median(&mut window_us));
     println!("  one single-support phase:        median {:.1} us", median(&mut ss_us));
     let plain = Biped::default().with_governor(thruster_biped_core::GovernorParams::disabled()).unwrap();
@@ -92,5 +101,9 @@ fn main() {
         plain_us.push(t0.elapsed().as_secs_f64() * 1e6 / ends.len() as f64);
     }
     println!("  one single-support phase, governor off: median {:.1} us", median(&mut plain_us));
-    println!("  default thrust law, one window's root finding: median {:.0} us, p95 {:.0} us", median(&mut law_us.clone()), percentile(&mut law_us, 0.95));
+    println!(
+        "  default thrust law, one window's root finding: median {:.0} us, p95 {:.0} us",
+        median(&mut law_us.clone()),
+        percentile(&mut law_us, 0.95)
+    );
 }

@@ -7,7 +7,7 @@
 //! cargo run --release --example design_gait -- --alpha 0.18 --lean -0.5 --speed 1.8
 //! ```
 
-use thruster_biped_core::design::evaluate_design;
+use thruster_biped_core::studies::design::evaluate_design;
 use thruster_biped_core::{BipedModel, ControlParams, GaitDesign, SimSettings};
 
 fn main() {
@@ -49,10 +49,22 @@ fn main() {
             Ok((gait, r)) => {
                 println!(
                     "{:5.3} {:6.3} {:6.3} | {:4}{} {:4} | {:6.4} {:5.3} {:6.3} | {:7.2} {:10.4} {:6.2} {:6.2} {:6.4} | {:8.3} {:8.3}",
-                    d.step_half_angle, d.torso_lean, d.nominal_stance_velocity, r.steps_walked,
-                    if r.windows_feasible { " " } else { "!" }, r.zero_thrust_steps, r.step_length, r.step_period, r.speed,
-                    r.peak_thrust, r.thrust_impulse, r.peak_normal_force, r.min_normal_force, r.peak_friction_ratio,
-                    r.min_ss_friction_margin, r.peak_ss_torque
+                    d.step_half_angle,
+                    d.torso_lean,
+                    d.nominal_stance_velocity,
+                    r.steps_walked,
+                    if r.windows_feasible { " " } else { "!" },
+                    r.zero_thrust_steps,
+                    r.step_length,
+                    r.step_period,
+                    r.speed,
+                    r.peak_thrust,
+                    r.thrust_impulse,
+                    r.peak_normal_force,
+                    r.min_normal_force,
+                    r.peak_friction_ratio,
+                    r.min_ss_friction_margin,
+                    r.peak_ss_torque
                 );
                 if let Some(path) = &out {
                     let mut gait = gait;

@@ -16,11 +16,10 @@
 //! (`governor::preset_system_both_phases`). `sweep`: single-support limits below the presets
 //! (0.70 to 0.40 N m, window 5 N m), full-mode NMPC and default law only.
 
-use thruster_biped_core::action::decode_action;
-use thruster_biped_core::governor::{preset_system, preset_system_both_phases, scenario_start, TorqueLimitPreset};
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction, PhaseTag};
+use thruster_biped_core::studies::fig9::{preset_system, preset_system_both_phases, scenario_start};
 use thruster_biped_core::{
-    invariance_error, ActionMode, Biped, BipedState, Nmpc, NmpcParams, Phase, ThrustLaw, Trajectory, VelocityRecoveryThrust, ZeroThrust,
+    decode_action, ds_interval, single_support, ActionMode, Biped, BipedState, ControlParams, DsAction, Nmpc, NmpcParams, Phase, PhaseTag,
+    ThrustLaw, TorqueLimitPreset, Trajectory, VelocityRecoveryThrust, ZeroThrust,
 };
 
 /// A walk's figures.
@@ -48,7 +47,7 @@ struct Walk {
 }
 
 enum Policy {
-    Nmpc(Nmpc),
+    Nmpc(Box<Nmpc>),
     Law(Box<dyn ThrustLaw>),
 }
 
@@ -69,15 +68,15 @@ fn walk(sys: &Biped, start: &BipedState, steps: usize, mut policy: Policy) -> Wa
         end: "walked".into(),
     };
     for _ in 0..steps {
-        w.post_impact.push(invariance_error(sys, &s).total);
+        w.post_impact.push(sys.invariance_error(&s).total);
         while let Phase::Window { .. } = s.phase {
             let (thrust, torque) = match &mut policy {
                 Policy::Nmpc(n) => {
-                    let d = decode_action(&sys.model, n.params.mode, &n.decide(sys, &s).unwrap().action).unwrap();
+                    let d = decode_action(sys.model(), n.params.mode, &n.decide(sys, &s).unwrap().action).unwrap();
                     (d.thrust, d.hip_torque)
                 }
                 Policy::Law(law) => {
-                    let mut t = vec![0.0; sys.model.thrusters.len()];
+                    let mut t = vec![0.0; sys.model().thrusters.len()];
                     law.window_thrust(sys, &s, &mut t).unwrap();
                     (t, thruster_biped_core::HipTorque::Builtin)
                 }
@@ -91,7 +90,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: usize, mut policy: Policy) -> Wa
             }
             s = out.state;
         }
-        let e = invariance_error(sys, &s);
+        let e = sys.invariance_error(&s);
         w.errors.push(e.total);
         w.last_parts = Some((e.output, e.output_rate, e.phase_velocity));
         let mut traj = Trajectory::default();
@@ -109,7 +108,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: usize, mut policy: Policy) -> Wa
         let mut pre = s.clone();
         pre.qe = last.qe;
         pre.qde = last.qde;
-        w.pre_impact.push(invariance_error(sys, &pre).total);
+        w.pre_impact.push(sys.invariance_error(&pre).total);
         s = ss.state;
         w.completed += 1;
     }
@@ -147,9 +146,9 @@ fn main() {
         [0.70, 0.65, 0.60, 0.55, 0.50, 0.45, 0.40]
             .into_iter()
             .map(|u| {
-                let mut sys = Biped::default();
-                sys.control.single_support_torque_limit = u;
-                (format!("SS {u:.2}"), sys)
+                let base = Biped::default();
+                let control = ControlParams { single_support_torque_limit: u, ..*base.control() };
+                (format!("SS {u:.2}"), base.with_control(control).expect("a positive limit is valid"))
             })
             .collect()
     } else {
@@ -164,8 +163,11 @@ fn main() {
     };
     for (case, sys) in &cases {
         let sys = sys.clone();
-        for (start_name, start) in [(format!("scenario {seed}"), scenario_start(&sys, seed, 0.5)), ("nominal".to_string(), sys.nominal_start())] {
-            let nmpc = |p: NmpcParams| Policy::Nmpc(Nmpc::new(&sys, p).unwrap());
+        for (start_name, start) in [
+            (format!("scenario {seed}"), scenario_start(&sys, seed, 0.5).expect("the scenario start is regular")),
+            ("nominal".to_string(), sys.nominal_start()),
+        ] {
+            let nmpc = |p: NmpcParams| Policy::Nmpc(Box::new(Nmpc::new(&sys, p).unwrap()));
             let mut policies = vec![
                 ("NMPC full, for_system", nmpc(NmpcParams::for_system(&sys, ActionMode::Full))),
                 ("NMPC full, torque_limited", nmpc(NmpcParams::torque_limited(ActionMode::Full))),
@@ -187,7 +189,7 @@ fn main() {
                     "| {} | {:.2} / {:.2} | {start_name} | {name} | {} of {steps}{} | {errors} | {:.4} | {parts} | {:.4} | {:.4} / {pre_last} | {:.4} | {:.4} / {:.4} | {:.2} / {:.2} | {:.2} |",
                     case,
                     sys.single_support_torque_limit(),
-                    sys.model.torque_limit,
+                    sys.model().torque_limit,
                     w.completed,
                     if w.end == "walked" { String::new() } else { format!(" ({})", w.end) },
                     mean(&w.errors),

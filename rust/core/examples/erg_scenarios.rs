@@ -8,9 +8,8 @@
 //! (`governor::preset_system_both_phases`, the table of docs/MODEL.md §13); `ss`: single support
 //! only (`governor::preset_system`, the window keeps the 5 N m actuator limit).
 
-use thruster_biped_core::governor::{preset_system, preset_system_both_phases, run_scenario, scenario_start, TorqueLimitPreset};
-use thruster_biped_core::simulation::PhaseTag;
-use thruster_biped_core::{simulate, Biped, VelocityRecoveryThrust};
+use thruster_biped_core::studies::fig9::{preset_system, preset_system_both_phases, run_scenario, scenario_start};
+use thruster_biped_core::{simulate, Biped, PhaseTag, TorqueLimitPreset, VelocityRecoveryThrust};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -32,15 +31,18 @@ fn main() {
     for preset in TorqueLimitPreset::ALL {
         for governed in [true, false] {
             let sys = if both { preset_system_both_phases(&base, preset, governed) } else { preset_system(&base, preset, governed) };
-            let start = scenario_start(&sys, seed, scale);
+            let start = scenario_start(&sys, seed, scale).expect("the scenario start is regular");
             let f = run_scenario(&sys, &start, steps, &mut VelocityRecoveryThrust::default()).expect("simulation");
             let rec = simulate(&sys, &start, steps, &mut VelocityRecoveryThrust::default(), true).expect("simulation");
             let window_peak = rec
                 .trajectory
                 .as_ref()
                 .map_or(0.0, |t| t.samples.iter().filter(|s| s.phase == PhaseTag::Window).fold(0.0_f64, |m, s| m.max(s.torque.amax())));
-            let (gap, feasible) =
-                if governed { (format!("{:.3}", f.max_reference_gap), format!("{:.0} %", 100.0 * f.feasible_fraction)) } else { ("-".into(), "-".into()) };
+            let (gap, feasible) = if governed {
+                (format!("{:.3}", f.max_reference_gap), format!("{:.0} %", 100.0 * f.feasible_fraction))
+            } else {
+                ("-".into(), "-".into())
+            };
             println!(
                 "| {} | {:.2} | {} | {:.3} | {:.3} | {:.3} | {:.4} | {} | {} | {} | {} |",
                 preset.name(),

@@ -7,11 +7,9 @@
 
 use std::time::Instant;
 
-use thruster_biped_core::action::decode_action;
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
 use thruster_biped_core::{
-    invariance_error, perturbed_start, seeded_rng, ActionMode, Biped, BipedState, Nmpc, NmpcParams, Phase, ThrustLaw,
-    VelocityRecoveryThrust, ZeroThrust,
+    decode_action, ds_interval, perturbed_start, seeded_rng, single_support, ActionMode, Biped, BipedState, DsAction, Nmpc, NmpcParams,
+    Phase, ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
 };
 
 #[derive(Default, Clone)]
@@ -45,11 +43,11 @@ fn run(sys: &Biped, start: &BipedState, steps: u32, policy: &mut Policy, tally: 
                     let d = n.decide(sys, &s).expect("decision");
                     tally.decision_ms.push(t0.elapsed().as_secs_f64() * 1e3);
                     tally.fallbacks += d.fallback as usize;
-                    let dec = decode_action(&sys.model, n.params.mode, &d.action).expect("decode");
+                    let dec = decode_action(sys.model(), n.params.mode, &d.action).expect("decode");
                     (dec.thrust, dec.hip_torque)
                 }
                 Policy::Law(l) => {
-                    let mut t = vec![0.0; sys.model.thrusters.len()];
+                    let mut t = vec![0.0; sys.model().thrusters.len()];
                     l.window_thrust(sys, &s, &mut t).expect("law");
                     (t, thruster_biped_core::HipTorque::Builtin)
                 }
@@ -65,7 +63,7 @@ fn run(sys: &Biped, start: &BipedState, steps: u32, policy: &mut Policy, tally: 
         }
         tally.windows += 1;
         tally.violating_windows += (window_margin < 0.0) as usize;
-        tally.errors.push(invariance_error(sys, &s).total);
+        tally.errors.push(sys.invariance_error(&s).total);
         let ss = single_support(sys, &s, None).expect("single support");
         if ss.termination.is_some() {
             return;
@@ -112,7 +110,10 @@ fn main() {
         }
     };
     println!("{} starts (nominal + {starts} seeded, joint-velocity noise {noise}), {steps} gait steps, horizon {horizon:?}", inits.len());
-    println!("{:14} {:>9} {:>10} {:>12} {:>12} {:>11} {:>11} {:>9}", "policy", "walks", "violating", "mean inv.", "p95 inv.", "median ms", "p95 ms", "fallback");
+    println!(
+        "{:14} {:>9} {:>10} {:>12} {:>12} {:>11} {:>11} {:>9}",
+        "policy", "walks", "violating", "mean inv.", "p95 inv.", "median ms", "p95 ms", "fallback"
+    );
     for (i, name) in names.iter().enumerate() {
         // Two threads, each with its own policy instance, over interleaved starts.
         let tallies: Vec<Tally> = std::thread::scope(|scope| {
@@ -145,7 +146,14 @@ fn main() {
         let (med, p95) = (pct(&mut t.decision_ms.clone(), 0.5), pct(&mut t.decision_ms, 0.95));
         println!(
             "{name:14} {:>4}/{:<4} {:>10} {:>12.5} {:>12.5} {:>11.3} {:>11.3} {:>9}",
-            t.walks_completed, t.runs, t.violating_windows, mean, pct(&mut t.errors, 0.95), med, p95, t.fallbacks
+            t.walks_completed,
+            t.runs,
+            t.violating_windows,
+            mean,
+            pct(&mut t.errors, 0.95),
+            med,
+            p95,
+            t.fallbacks
         );
     }
 }

@@ -7,10 +7,9 @@
 
 use std::time::Instant;
 
-use thruster_biped_core::action::decode_action;
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
 use thruster_biped_core::{
-    invariance_error, perturbed_start, seeded_rng, ActionMode, Biped, BipedState, Nmpc, NmpcParams, NmpcVariant, Phase, StepToStepModel,
+    decode_action, ds_interval, perturbed_start, seeded_rng, single_support, ActionMode, Biped, BipedState, DsAction, Nmpc, NmpcParams,
+    NmpcVariant, Phase, StepToStepModel,
 };
 
 #[derive(Default, Clone)]
@@ -57,12 +56,12 @@ fn run(sys: &Biped, start: &BipedState, steps: u32, controller: &mut Controller,
                     if interval == 0 {
                         *plan = model.lqr_window_actions(&s).expect("lqr");
                     }
-                    let mode = if plan[0].len() == sys.model.thrusters.len() { ActionMode::Thrust } else { ActionMode::Full };
+                    let mode = if plan[0].len() == sys.model().thrusters.len() { ActionMode::Thrust } else { ActionMode::Full };
                     (mode, plan[interval as usize].clone())
                 }
             };
             tally.decision_ms.push(clock.elapsed().as_secs_f64() * 1e3);
-            let dec = decode_action(&sys.model, mode, &action).expect("decode");
+            let dec = decode_action(sys.model(), mode, &action).expect("decode");
             let out = ds_interval(sys, &s, &DsAction { thrust: &dec.thrust, hip_torque: dec.hip_torque }, None).expect("interval");
             tally.window_margin = tally.window_margin.min(out.min_friction_margin);
             if out.termination.is_some() {
@@ -70,7 +69,7 @@ fn run(sys: &Biped, start: &BipedState, steps: u32, controller: &mut Controller,
             }
             s = out.state;
         }
-        let e = invariance_error(sys, &s);
+        let e = sys.invariance_error(&s);
         tally.errors.push([e.total, e.output, e.output_rate, e.phase_velocity.abs()]);
         let ss = single_support(sys, &s, None).expect("single support");
         tally.ss_margin = tally.ss_margin.min(ss.min_friction_margin);

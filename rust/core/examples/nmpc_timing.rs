@@ -5,9 +5,10 @@
 //!
 //! `cargo run --release --example nmpc_timing -- [full|thrust] [starts=5] [steps=30]`
 
-use thruster_biped_core::action::decode_action;
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
-use thruster_biped_core::{perturbed_start, seeded_rng, ActionMode, Biped, Nmpc, NmpcDecision, NmpcParams, Phase};
+use thruster_biped_core::{
+    decode_action, ds_interval, perturbed_start, seeded_rng, single_support, ActionMode, Biped, DsAction, Nmpc, NmpcDecision, NmpcParams,
+    Phase,
+};
 
 fn pct(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
@@ -35,7 +36,7 @@ fn main() {
         'walk: for _ in 0..steps {
             while let Phase::Window { .. } = s.phase {
                 let d = nmpc.decide(&sys, &s).unwrap();
-                let dec = decode_action(&sys.model, mode, &d.action).unwrap();
+                let dec = decode_action(sys.model(), mode, &d.action).unwrap();
                 decisions.push(d);
                 let out = ds_interval(&sys, &s, &DsAction { thrust: &dec.thrust, hip_torque: dec.hip_torque }, None).unwrap();
                 if out.termination.is_some() {

@@ -2,11 +2,9 @@
 //! mean invariance error at the window ends and the NMPC's decision times.
 //! `cargo run --release --example nmpc_walk -- [steps] [thrust|full] [horizon|shrinking] [velocity scale]`
 
-use thruster_biped_core::action::decode_action;
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
 use thruster_biped_core::{
-    invariance_error, ActionMode, Biped, BipedError, BipedState, Nmpc, NmpcDecision, NmpcParams, Phase, ThrustLaw,
-    VelocityRecoveryThrust, ZeroThrust,
+    decode_action, ds_interval, single_support, ActionMode, Biped, BipedError, BipedState, DsAction, Nmpc, NmpcDecision, NmpcParams, Phase,
+    ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
 };
 
 /// A policy's choice for one DS interval: thrust [N] and optional hip torques [N m].
@@ -33,7 +31,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: impl FnMut(&Bip
             }
             s = out.state;
         }
-        let ie = invariance_error(sys, &s);
+        let ie = sys.invariance_error(&s);
         w.errors.push([ie.total, ie.output, ie.output_rate, ie.phase_velocity.abs()]);
         let ss = single_support(sys, &s, None).unwrap();
         if ss.termination.is_some() {
@@ -47,7 +45,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: impl FnMut(&Bip
 
 fn law_policy<'a>(sys: &'a Biped, law: &'a mut dyn ThrustLaw) -> impl FnMut(&BipedState) -> Choice + 'a {
     move |s| {
-        let mut thrust = vec![0.0; sys.model.thrusters.len()];
+        let mut thrust = vec![0.0; sys.model().thrusters.len()];
         law.window_thrust(sys, s, &mut thrust)?;
         Ok((thrust, thruster_biped_core::HipTorque::Builtin))
     }
@@ -76,7 +74,7 @@ fn main() {
     let mut decisions: Vec<NmpcDecision> = vec![];
     let w = walk(&sys, &start, steps, |s| {
         let d = nmpc.decide(&sys, s)?;
-        let decoded = decode_action(&sys.model, mode, &d.action)?;
+        let decoded = decode_action(sys.model(), mode, &d.action)?;
         decisions.push(d);
         Ok((decoded.thrust, decoded.hip_torque))
     });
@@ -86,7 +84,11 @@ fn main() {
     let mut qp: Vec<f64> = decisions.iter().map(|d| d.qp_time * 1e3).collect();
     qp.sort_by(|a, b| a.partial_cmp(b).unwrap());
     let iters: f64 = decisions.iter().map(|d| d.iterations as f64).sum::<f64>() / decisions.len() as f64;
-    println!("            QP solve alone: median {:.3} ms, p95 {:.3} ms, mean {iters:.1} iterations", qp[qp.len() / 2], qp[(qp.len() as f64 * 0.95) as usize]);
+    println!(
+        "            QP solve alone: median {:.3} ms, p95 {:.3} ms, mean {iters:.1} iterations",
+        qp[qp.len() / 2],
+        qp[(qp.len() as f64 * 0.95) as usize]
+    );
     let fallbacks = decisions.iter().filter(|d| d.fallback).count();
     let statuses: std::collections::BTreeSet<String> = decisions.iter().map(|d| d.status.clone()).collect();
     println!(

@@ -1,9 +1,7 @@
 //! Runs DS windows and single-support phases in a loop for profiling:
 //! `cargo build --profile profiling --example profile_window && perf record target/profiling/examples/profile_window [window|ss] [repeats]`
 //! (or `valgrind --tool=cachegrind` with a few hundred repeats: instruction counts do not depend on the machine's load).
-use thruster_biped_core::HipTorque;
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
-use thruster_biped_core::{Biped, Phase};
+use thruster_biped_core::{ds_interval, single_support, Biped, DsAction, HipTorque, Phase};
 fn main() {
     let ss_only = std::env::args().nth(1).as_deref() == Some("ss");
     let sys = Biped::default();

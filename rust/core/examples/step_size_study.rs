@@ -3,21 +3,19 @@
 //! much finer reference run. RK4 should show errors shrinking ~16x per halving.
 //! `cargo run --release --example step_size_study`
 
-use thruster_biped_core::HipTorque;
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
-use thruster_biped_core::{Biped, Phase, SimSettings, VelocityRecoveryThrust};
+use thruster_biped_core::{ds_interval, single_support, Biped, DsAction, HipTorque, Phase, SimSettings, VelocityRecoveryThrust};
 
 fn with(base: &Biped, f: impl Fn(&mut SimSettings)) -> Biped {
-    let mut settings = base.settings.clone();
+    let mut settings = base.settings().clone();
     f(&mut settings);
-    Biped::new(base.model.clone(), base.gait.clone(), base.control, settings).unwrap()
+    Biped::new(base.model().clone(), base.gait().clone(), *base.control(), settings).unwrap()
 }
 
 fn main() {
     let base = Biped::default();
     let s0 = base.nominal_start();
     let level = VelocityRecoveryThrust::default().level(&base, &s0).unwrap();
-    let thrust: Vec<f64> = base.model.thrusters.iter().map(|t| level * t.max_thrust).collect();
+    let thrust: Vec<f64> = base.model().thrusters.iter().map(|t| level * t.max_thrust).collect();
     let window = |sys: &Biped| {
         let mut s = s0.clone();
         let mut force = None;
@@ -30,7 +28,7 @@ fn main() {
     };
     let (after_window, _) = window(&base);
 
-    println!("single support from the nominal window's end (default: ss_step = {} s)", base.settings.ss_step);
+    println!("single support from the nominal window's end (default: ss_step = {} s)", base.settings().ss_step);
     let ss = |h: f64| single_support(&with(&base, |s| s.ss_step = h), &after_window, None).unwrap().state;
     let reference = ss(1.25e-4);
     for h in [4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4] {
@@ -42,13 +40,13 @@ fn main() {
             (s.qde - reference.qde).norm()
         );
     }
-    println!("DS window from the nominal start (default: ds_substeps = {})", base.settings.ds_substeps);
+    println!("DS window from the nominal start (default: ds_substeps = {})", base.settings().ds_substeps);
     let (ref_state, ref_force) = window(&with(&base, |s| s.ds_substeps = 64));
     for n in [1, 2, 4, 8, 16] {
         let (s, f) = window(&with(&base, |s| s.ds_substeps = n));
         println!(
             "  ds_substeps {n:2} ({:.3} ms): |q - q_ref| {:.2e} rad, |q' - q'_ref| {:.2e} rad/s, |lambda - lambda_ref| {:.2e} N",
-            base.settings.ds_interval * 1e3 / n as f64,
+            base.settings().ds_interval * 1e3 / n as f64,
             (s.qe - ref_state.qe).norm(),
             (s.qde - ref_state.qde).norm(),
             ((f.normal - ref_force.normal).powi(2) + (f.tangential - ref_force.tangential).powi(2)).sqrt()

@@ -15,8 +15,13 @@ fn main() {
         Some(v) => Box::new(ConstantThrust(vec![v.parse().expect("thrust [N]")])),
     };
     let orbit = sys.orbit();
-    println!("nominal orbit: q1' at theta=0/0.5/1: {:.3} {:.3} {:.3} rad/s, period {:.3} s",
-        orbit.stance_velocity(0.0), orbit.stance_velocity(0.5), orbit.stance_velocity(1.0), orbit.step_period);
+    println!(
+        "nominal orbit: q1' at theta=0/0.5/1: {:.3} {:.3} {:.3} rad/s, period {:.3} s",
+        orbit.stance_velocity(0.0),
+        orbit.stance_velocity(0.5),
+        orbit.stance_velocity(1.0),
+        orbit.step_period
+    );
     let start = sys.nominal_start();
     println!("nominal start: q = {:?}, qd = {:?}, rear contact {:?}", start.q().as_slice(), start.qd().as_slice(), start.rear_anchor);
     let result = simulate(&sys, &start, steps, law.as_mut(), false).expect("simulation");
@@ -26,9 +31,23 @@ fn main() {
         let (dur, len, q1d, kind) = s.single_support.as_ref().map_or((0.0, 0.0, 0.0, String::from("-")), |ss| {
             (ss.duration, ss.step_length, ss.state.qde[0], ss.impact.map_or("-".into(), |i| format!("{:?}", i.kind)))
         });
-        println!("{:4} {:6.3} {:9.3} {:8.4} {:8.3} {:7.3} {:7.4} {:7.3} {:6} {:6} {:6.3} {:7.4} {:8.4}  {}",
-            s.index, s.start_time, w.peak_thrust, w.thrust_impulse, w.min_stance_normal, w.max_stance_normal,
-            w.max_friction_ratio, w.min_friction_margin, w.rear_liftoff, w.rear_touchdown, dur, len, q1d, kind);
+        println!(
+            "{:4} {:6.3} {:9.3} {:8.4} {:8.3} {:7.3} {:7.4} {:7.3} {:6} {:6} {:6.3} {:7.4} {:8.4}  {}",
+            s.index,
+            s.start_time,
+            w.peak_thrust,
+            w.thrust_impulse,
+            w.min_stance_normal,
+            w.max_stance_normal,
+            w.max_friction_ratio,
+            w.min_friction_margin,
+            w.rear_liftoff,
+            w.rear_touchdown,
+            dur,
+            len,
+            q1d,
+            kind
+        );
     }
     println!("completed {} steps, termination {:?}", result.completed_steps(), result.termination);
 }

@@ -1,5 +1,5 @@
 //! Typed errors of the core. A failed gait (fall, slip, ...) is not an error: it is a
-//! [`TerminationReason`](crate::simulation::TerminationReason) in the outcome.
+//! [`TerminationReason`](crate::sim::record::TerminationReason) in the outcome.
 
 /// Everything the core can refuse.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

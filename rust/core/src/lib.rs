@@ -1,60 +1,74 @@
 //! # thruster-biped-core
 //!
-//! Hybrid simulator of the planar three-link biped with torso thrusters of Dangol and Ramezani,
-//! "Towards thruster-assisted bipedal locomotion for enhanced efficiency and robustness".
-//! Pure Rust, no Python; the equations as implemented are in `docs/MODEL.md`.
+//! Hybrid simulator, controllers and reinforcement-learning environment of the planar three-link
+//! biped with torso thrusters of Dangol and Ramezani, "Towards thruster-assisted bipedal locomotion
+//! for enhanced efficiency and robustness". Pure Rust, no Python; the equations as implemented are
+//! in `docs/MODEL.md`.
 //!
-//! Architecture, one module per concern:
-//! - [`model`]: immutable physical parameters ([`BipedModel`], [`Thruster`]);
-//! - [`dynamics`]: kinematics, floating and pinned equations of motion, thrust loads;
-//! - [`contact`]: unilateral Coulomb contact and the KKT dynamics giving the ground forces;
-//! - [`impact`]: two-point / single-contact impacts and the leg relabelling;
-//! - [`gait`]: Bezier virtual constraints, the design routine, the nominal orbit;
-//! - [`design`]: walks a gait design and reports its figures (step, speed, thrust, friction);
-//! - [`control`]: feedback linearisation plus PD on the virtual constraints;
-//! - [`governor`]: the explicit reference governor of the single-support controller;
-//! - [`simulation`]: the hybrid simulator (DS interval, single support, gait steps);
-//! - [`thrust`]: DS thrust laws (zero, constant, the default velocity-recovery law);
-//! - [`action`]: the env's normalised DS action and its decoding;
-//! - [`initial`]: nominal and seeded perturbed starting states;
-//! - [`invariance`]: distance of a state to the nominal orbit on the zero-dynamics manifold;
-//! - [`linalg`]: a fixed-size Cholesky that solves without divisions (the window's inner loop);
-//! - [`nmpc`]: the reference NMPC of the DS window (Clarabel QP), the baseline policy;
-//! - [`policy`]: learned DS policies (an MLP exported from Stable-Baselines3) evaluated natively.
+//! ## Layers
+//! Each module uses only the ones above it in this list (no cycles):
+//! 1. [`model`]: immutable physical parameters ([`BipedModel`], [`Thruster`]), the gait's virtual
+//!    constraints ([`Gait`]) and the one mutable state ([`BipedState`]);
+//! 2. [`physics`]: kinematics, equations of motion, unilateral contact, impacts;
+//! 3. [`control`]: the HZD controller, its explicit reference governor (ERG), the zero dynamics
+//!    ([`NominalOrbit`]) and the invariance error;
+//! 4. [`sim`]: the system ([`Biped`]: everything constant, validated once), one DS control interval
+//!    ([`ds_interval`]), single support ([`single_support`]), whole gait steps ([`gait_step`],
+//!    [`simulate`]), starting states and recording;
+//! 5. [`policies`]: the normalised action, the baseline thrust laws, the reference NMPC ([`Nmpc`])
+//!    and learned MLP policies ([`MlpPolicy`]);
+//! 6. [`env`]: the reinforcement-learning environment ([`Env`], [`VecEnv`]): configuration,
+//!    observation, rewards, episode end, autoreset;
+//! 7. [`studies`]: the paper's Fig. 9 scenarios and the gait-design report.
+//!
+//! [`BipedError`] is the one error type of every layer.
+//!
+//! ## The env loop in Rust
+//! ```
+//! use thruster_biped_core::{Env, EnvConfig};
+//!
+//! let mut env = Env::new(EnvConfig::default(), 0)?;
+//! let mut obs = vec![0.0f32; env.spec().obs_dim()];
+//! env.reset(Some(1), &mut obs)?;
+//! loop {
+//!     let action = env.default_law_action()?;
+//!     let info = env.step(&action, &mut obs)?;
+//!     if info.terminated || info.truncated {
+//!         break;
+//!     }
+//! }
+//! # Ok::<(), thruster_biped_core::BipedError>(())
+//! ```
 
-pub mod action;
-pub mod contact;
+// `!(x > 0.0)` is how the checks here refuse NaN along with the out-of-range values.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod control;
-pub mod design;
-pub mod dynamics;
+pub mod env;
 pub mod error;
-pub mod gait;
-pub mod governor;
-pub mod impact;
-pub mod initial;
-pub mod integrate;
-pub mod invariance;
-pub mod linalg;
 pub mod model;
-pub mod nmpc;
-pub mod policy;
-pub mod simulation;
-pub mod thrust;
+pub mod physics;
+pub mod policies;
+pub mod sim;
+pub mod studies;
 
-pub use action::{decode_action, ActionMode, HipTorque};
-pub use contact::{ContactForces, ContactState, GroundForce};
-pub use control::ControlParams;
+pub use control::erg::{GovernorParams, TorqueLimitPreset};
+pub use control::hzd::ControlParams;
+pub use control::invariance::{InvarianceError, INVARIANCE_TIME_SCALE};
+pub use control::zero_dynamics::NominalOrbit;
+pub use env::{Env, EnvConfig, EnvSpec, NmpcModel, StepInfo, VecEnv, VecStep};
 pub use error::BipedError;
-pub use gait::{Gait, GaitDesign, NominalOrbit};
-pub use governor::{GovernorParams, TorqueLimitPreset};
-pub use impact::{ImpactKind, ImpactOutcome};
-pub use initial::{perturbed_start, seeded_rng};
-pub use invariance::{invariance_error, InvarianceError};
-pub use nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw, NmpcVariant, StepToStepModel};
-pub use policy::{Activation, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
-pub use model::{BipedModel, Thruster};
-pub use simulation::{
-    ds_interval, gait_step, simulate, single_support, single_support_with_push, window_forces, Push, Biped, BipedState, DsAction, IntervalOutcome, Phase, SimSettings,
-    SimulationResult, SsOutcome, TerminationReason, Trajectory,
-};
-pub use thrust::{ConstantThrust, ThrustLaw, VelocityRecoveryThrust, ZeroThrust};
+pub use model::{BipedModel, BipedState, ContactState, Gait, GaitDesign, Phase, Thruster, Vector5};
+pub use physics::contact::{ContactForces, GroundForce};
+pub use physics::impact::{ImpactKind, ImpactOutcome};
+pub use policies::action::{decode_action, ActionMode, DecodedAction};
+pub use policies::baseline::{ConstantThrust, VelocityRecoveryThrust, ZeroThrust};
+pub use policies::mlp::{Activation, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
+pub use policies::nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw, NmpcVariant, StepToStepModel};
+pub use sim::hybrid::{gait_step, simulate, SimulationResult, StepRecord, ThrustLaw, WindowSummary};
+pub use sim::push::Push;
+pub use sim::record::{Event, EventKind, PhaseTag, Sample, TerminationReason, Trajectory};
+pub use sim::single_support::{single_support, single_support_with_push, GovernorSummary, SsOutcome};
+pub use sim::start::{perturbed_start, seeded_rng, SeededRng};
+pub use sim::system::{Biped, SimSettings};
+pub use sim::window::{ds_interval, window_forces, DsAction, HipTorque, IntervalEvents, IntervalOutcome};

@@ -5,28 +5,15 @@
 //! change of the dynamics, and say so in the commit).
 
 use nalgebra::{SVector, Vector3};
-use thruster_biped_core::control::{feedback_linearizing_torque, hzd_target};
-use thruster_biped_core::dynamics::{foot_position, pinned_dynamics, pinned_to_floating, Foot, Vector5};
-use thruster_biped_core::integrate::rk4_step;
-use thruster_biped_core::impact::{relabel_joints, ImpactKind};
-use thruster_biped_core::simulation::{PhaseTag, SimulationResult};
+use thruster_biped_core::control::hzd::{feedback_linearizing_torque, hzd_target};
+use thruster_biped_core::physics::dynamics::pinned_dynamics;
+use thruster_biped_core::physics::impact::relabel_joints;
+use thruster_biped_core::physics::kinematics::{foot_position, pinned_to_floating, Foot};
+use thruster_biped_core::sim::integrate::rk4_step;
 use thruster_biped_core::{
-    simulate, Biped, BipedError, BipedState, ConstantThrust, ThrustLaw, Trajectory, VelocityRecoveryThrust, ZeroThrust,
+    perturbed_start, seeded_rng, simulate, Biped, BipedError, BipedState, ConstantThrust, ImpactKind, PhaseTag, SimulationResult,
+    ThrustLaw, Trajectory, Vector5, VelocityRecoveryThrust, ZeroThrust,
 };
-
-/// SplitMix64, fixed seeds.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self, a: f64, b: f64) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        a + (b - a) * ((z >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
 
 fn run(sys: &Biped, start: &BipedState, steps: u32, law: &mut dyn ThrustLaw, record: bool) -> SimulationResult {
     simulate(sys, start, steps, law, record).expect("simulate returns Ok on valid input")
@@ -37,7 +24,7 @@ fn assert_clean_walk(sys: &Biped, result: &SimulationResult, steps: usize, label
     assert_eq!(result.termination, None, "{label}: terminated");
     assert_eq!(result.completed_steps(), steps, "{label}: completed steps");
     assert_eq!(result.steps.len(), steps);
-    let mu = sys.model.friction;
+    let mu = sys.model().friction;
     for s in &result.steps {
         let w = &s.window;
         assert!(w.min_friction_margin >= 0.0, "{label} step {}: friction margin {}", s.index, w.min_friction_margin);
@@ -48,7 +35,7 @@ fn assert_clean_walk(sys: &Biped, result: &SimulationResult, steps: usize, label
         assert!(ss.min_friction_margin >= 0.0, "{label} step {}: single-support friction margin {}", s.index, ss.min_friction_margin);
         // A real step, not the mid-stance scuff of rigid legs (physics-findings 7): close to the
         // nominal 2 l sin(alpha) = 0.251 m.
-        let nominal_length = 2.0 * sys.model.leg_length * (0.5 * sys.gait.phase_span()).sin();
+        let nominal_length = 2.0 * sys.model().leg_length * (0.5 * sys.gait().phase_span()).sin();
         assert!(
             (ss.step_length / nominal_length - 1.0).abs() < 0.05,
             "{label} step {}: step length {} vs nominal {nominal_length}",
@@ -87,15 +74,13 @@ fn default_gait_walks_100_steps_from_nominal_and_perturbed_starts() {
     let x_final = result.final_state.stance_anchor;
     assert!((20.0..30.0).contains(&x_final), "walked {x_final} m in 100 steps");
 
-    // Perturbed starts: +-5 % noise on the joint velocities, the hip velocity recomputed so that the
-    // stance foot stays at rest (a perturbation of the hip velocity alone would be a foot slip).
-    let mut rng = Rng(0xBEEF_0009);
+    // Perturbed starts: +-5 % noise on the joint velocities, kept consistent with the feet in
+    // contact (the crate's one perturbation routine, the env's reset noise).
+    let mut rng = seeded_rng(0xBEEF_0009);
     for trial in 0..3 {
-        let mut perturbed = start.clone();
-        let qd = Vector3::from_fn(|k, _| start.qde[k] * (1.0 + rng.uniform(-0.05, 0.05)));
-        let (qe, qde) = pinned_to_floating(&sys.model, &start.q(), &qd, start.stance_anchor);
-        assert!((qe - start.qe).amax() < 1e-12);
-        perturbed.qde = qde;
+        let perturbed = perturbed_start(&sys, &mut rng, 0.05).unwrap();
+        assert!((perturbed.qe - start.qe).amax() < 1e-12 && perturbed.qde != start.qde);
+        let qd = perturbed.qd();
         let result = run(&sys, &perturbed, 100, &mut VelocityRecoveryThrust::default(), false);
         assert_clean_walk(&sys, &result, 100, &format!("perturbed #{trial} (qd {qd:?})"));
         let last = result.steps.last().unwrap().single_support.as_ref().unwrap().state.qde[0];
@@ -109,11 +94,11 @@ fn default_gait_walks_100_steps_from_nominal_and_perturbed_starts() {
 #[test]
 fn steps_are_glued_consistently() {
     let sys = Biped::default();
-    let model = &sys.model;
+    let model = &sys.model();
     let start = sys.nominal_start();
     let result = run(&sys, &start, 5, &mut VelocityRecoveryThrust::default(), true);
     assert_clean_walk(&sys, &result, 5, "glue");
-    let window = sys.settings.window_duration();
+    let window = sys.settings().window_duration();
     let trajectory = result.trajectory.as_ref().unwrap();
     let mut anchor = start.stance_anchor;
     let mut worst_window_drift: f64 = 0.0;
@@ -143,7 +128,7 @@ fn steps_are_glued_consistently() {
         assert!((post.stance_anchor - swing[0]).abs() < 1e-12);
         let new_stance = foot_position(model, &post.qe, Foot::Stance);
         assert!((new_stance - swing).amax() < 1e-12, "step {k}: new stance foot {new_stance:?} vs landing point {swing:?}");
-        let v = thruster_biped_core::dynamics::foot_velocity(model, &post.qe, &post.qde, Foot::Stance);
+        let v = thruster_biped_core::physics::kinematics::foot_velocity(model, &post.qe, &post.qde, Foot::Stance);
         assert!(v.amax() < 1e-12, "step {k}: new stance foot moves after impact: {v:?}");
         let rear = foot_position(model, &post.qe, Foot::Swing);
         assert!((rear - nalgebra::Vector2::new(anchor, 0.0)).amax() < 1e-9, "step {k}: rear foot {rear:?} vs old anchor {anchor}");
@@ -174,7 +159,7 @@ fn constant_thrust_drifts_while_the_recovery_law_holds_the_speed() {
     let sys = Biped::default();
     let start = sys.nominal_start();
     let level = VelocityRecoveryThrust::default().level(&sys, &start).expect("level");
-    let thrust = level * sys.model.thrusters[0].max_thrust;
+    let thrust = level * sys.model().thrusters[0].max_thrust;
     eprintln!("recovery level at the nominal start: {level} ({thrust} N)");
     assert!(level > 0.05 && level < 0.95, "level {level} should be interior");
 
@@ -205,7 +190,12 @@ fn constant_thrust_drifts_while_the_recovery_law_holds_the_speed() {
     assert!(constant.termination.is_some(), "constant thrust walked {} steps", constant.completed_steps());
     assert!(constant.completed_steps() < 10, "constant thrust lasted {} steps", constant.completed_steps());
     assert!(v_constant.windows(2).all(|w| w[1] < w[0] - 0.05), "constant-thrust speeds do not decay: {v_constant:?}");
-    assert!(spread(&v_constant) > 100.0 * spread(&v_feedback), "constant spread {} vs recovery {}", spread(&v_constant), spread(&v_feedback));
+    assert!(
+        spread(&v_constant) > 100.0 * spread(&v_feedback),
+        "constant spread {} vs recovery {}",
+        spread(&v_constant),
+        spread(&v_feedback)
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -214,22 +204,22 @@ fn constant_thrust_drifts_while_the_recovery_law_holds_the_speed() {
 #[test]
 fn gait_configuration_is_periodic_and_the_swing_foot_clears_the_ground() {
     let sys = Biped::default();
-    let gait = &sys.gait;
+    let gait = &sys.gait();
     let start = gait.configuration(0.0);
     let end = gait.configuration(1.0);
     assert!((relabel_joints(&end) - start).amax() < 1e-12, "R q(1) = {:?} != q(0) = {start:?}", relabel_joints(&end));
     // Both feet on the ground at the ends of the step; the torso keeps its absolute angle.
     for theta in [0.0, 1.0] {
-        let (qe, _) = pinned_to_floating(&sys.model, &gait.configuration(theta), &Vector3::zeros(), 0.0);
-        assert!(foot_position(&sys.model, &qe, Foot::Swing)[1].abs() < 1e-12, "theta {theta}: swing foot height");
+        let (qe, _) = pinned_to_floating(sys.model(), &gait.configuration(theta), &Vector3::zeros(), 0.0);
+        assert!(foot_position(sys.model(), &qe, Foot::Swing)[1].abs() < 1e-12, "theta {theta}: swing foot height");
     }
     assert!((start.sum() - end.sum()).abs() < 1e-12);
     // Swing foot above ground in the second half, and ahead of the stance foot late in the step.
     let mut min_height = f64::INFINITY;
     for k in 1..100 {
         let theta = 0.5 + 0.5 * k as f64 / 100.0;
-        let (qe, _) = pinned_to_floating(&sys.model, &gait.configuration(theta), &Vector3::zeros(), 0.0);
-        let p = foot_position(&sys.model, &qe, Foot::Swing);
+        let (qe, _) = pinned_to_floating(sys.model(), &gait.configuration(theta), &Vector3::zeros(), 0.0);
+        let p = foot_position(sys.model(), &qe, Foot::Swing);
         assert!(p[1] > 0.0, "theta {theta}: swing foot at height {}", p[1]);
         min_height = min_height.min(p[1]);
         if theta > 0.6 {
@@ -241,12 +231,12 @@ fn gait_configuration_is_periodic_and_the_swing_foot_clears_the_ground() {
     let max_height = (1..100)
         .map(|k| {
             let theta = 0.5 + 0.5 * k as f64 / 100.0;
-            let (qe, _) = pinned_to_floating(&sys.model, &gait.configuration(theta), &Vector3::zeros(), 0.0);
-            foot_position(&sys.model, &qe, Foot::Swing)[1]
+            let (qe, _) = pinned_to_floating(sys.model(), &gait.configuration(theta), &Vector3::zeros(), 0.0);
+            foot_position(sys.model(), &qe, Foot::Swing)[1]
         })
         .fold(f64::NEG_INFINITY, f64::max);
     eprintln!("swing clearance on (0.5, 1): max {max_height} m, min {min_height} m");
-    assert!(max_height > 1.5 * sys.settings.touchdown_arm_height, "peak swing clearance {max_height} m");
+    assert!(max_height > 1.5 * sys.settings().touchdown_arm_height, "peak swing clearance {max_height} m");
 }
 
 #[test]
@@ -255,7 +245,7 @@ fn nominal_orbit_has_positive_phase_velocity_and_matches_the_hzd_closed_loop() {
     let orbit = sys.orbit();
     assert!(orbit.reaches_impact());
     assert!(orbit.step_period.is_finite() && orbit.step_period > 0.05 && orbit.step_period < 2.0, "period {}", orbit.step_period);
-    assert!((orbit.stance_velocity(0.0) - sys.gait.nominal_stance_velocity).abs() < 1e-12);
+    assert!((orbit.stance_velocity(0.0) - sys.gait().nominal_stance_velocity).abs() < 1e-12);
     for k in 0..=200 {
         let theta = k as f64 / 200.0;
         let v = orbit.stance_velocity(theta);
@@ -265,14 +255,14 @@ fn nominal_orbit_has_positive_phase_velocity_and_matches_the_hzd_closed_loop() {
     // feedback law (independent of the simulator and of any reference governor): the controller
     // keeps the state on the zero-dynamics manifold, so the stance velocity follows the tabulated
     // orbit and theta reaches 1 after the orbit's period.
-    let (q0, qd0) = sys.gait.state_on_manifold(0.0, orbit.stance_velocity(0.0));
+    let (q0, qd0) = sys.gait().state_on_manifold(0.0, orbit.stance_velocity(0.0));
     let rhs = |x: &SVector<f64, 6>| -> Result<SVector<f64, 6>, BipedError> {
         let q = Vector3::new(x[0], x[1], x[2]);
         let qd = Vector3::new(x[3], x[4], x[5]);
-        let pinned = pinned_dynamics(&sys.model, &q, &qd);
-        let target = hzd_target(&sys.gait, &sys.control, &q, &qd);
+        let pinned = pinned_dynamics(sys.model(), &q, &qd);
+        let target = hzd_target(sys.gait(), sys.control(), &q, &qd);
         let u = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &target)?;
-        assert!(u.amax() < sys.model.torque_limit, "torque {u:?} would saturate");
+        assert!(u.amax() < sys.model().torque_limit, "torque {u:?} would saturate");
         let qdd = pinned.mass.cholesky().expect("SPD").solve(&(Vector3::new(0.0, u[0], u[1]) - pinned.bias));
         Ok(SVector::<f64, 6>::new(qd[0], qd[1], qd[2], qdd[0], qdd[1], qdd[2]))
     };
@@ -283,13 +273,13 @@ fn nominal_orbit_has_positive_phase_velocity_and_matches_the_hzd_closed_loop() {
     let mut worst_surface: f64 = 0.0;
     loop {
         let next = rk4_step(&x, h, rhs).expect("closed loop");
-        if next[0] >= sys.gait.q1_end {
+        if next[0] >= sys.gait().q1_end {
             // Secant on the step length for q1(t + tau) = q1_end.
             let (mut a, mut b) = (0.0, h);
-            let (mut fa, mut fb) = (x[0] - sys.gait.q1_end, next[0] - sys.gait.q1_end);
+            let (mut fa, mut fb) = (x[0] - sys.gait().q1_end, next[0] - sys.gait().q1_end);
             for _ in 0..50 {
                 let tau = b - fb * (b - a) / (fb - fa);
-                let f = rk4_step(&x, tau, rhs).unwrap()[0] - sys.gait.q1_end;
+                let f = rk4_step(&x, tau, rhs).unwrap()[0] - sys.gait().q1_end;
                 (a, fa, b, fb) = (b, fb, tau, f);
                 if f.abs() < 1e-15 {
                     break;
@@ -301,10 +291,10 @@ fn nominal_orbit_has_positive_phase_velocity_and_matches_the_hzd_closed_loop() {
         }
         x = next;
         t += h;
-        let theta = sys.gait.phase(x[0]);
+        let theta = sys.gait().phase(x[0]);
         worst = worst.max((x[3] - orbit.stance_velocity(theta)).abs());
         let q = Vector3::new(x[0], x[1], x[2]);
-        worst_surface = worst_surface.max((q - sys.gait.configuration(theta)).amax());
+        worst_surface = worst_surface.max((q - sys.gait().configuration(theta)).amax());
         assert!(t < 2.0 * orbit.step_period, "the closed loop did not reach theta = 1");
     }
     let v_end = orbit.stance_velocity(1.0);
@@ -355,10 +345,8 @@ fn reference_trajectory_is_reproduced() {
     assert!(picked.len() > 30, "only {} samples", picked.len());
 
     if std::env::var("THRUSTER_BIPED_BLESS").as_deref() == Ok("1") {
-        let samples: Vec<serde_json::Value> = picked
-            .iter()
-            .map(|(t, qe, qde)| serde_json::json!({ "time": t, "qe": qe.as_slice(), "qde": qde.as_slice() }))
-            .collect();
+        let samples: Vec<serde_json::Value> =
+            picked.iter().map(|(t, qe, qde)| serde_json::json!({ "time": t, "qe": qe.as_slice(), "qde": qde.as_slice() })).collect();
         let doc = serde_json::json!({
             "description": "simulate(Biped::default(), nominal_start, 3 steps, VelocityRecoveryThrust::default(), record): \
                 the recorded samples nearest to t = 0, 0.02, 0.04, ... s. qe = (q1, q2, q3, x_hip, y_hip), qde its rate. \
@@ -373,8 +361,7 @@ fn reference_trajectory_is_reproduced() {
         return;
     }
 
-    let text = std::fs::read_to_string(REFERENCE)
-        .unwrap_or_else(|e| panic!("{REFERENCE}: {e} (generate it with THRUSTER_BIPED_BLESS=1)"));
+    let text = std::fs::read_to_string(REFERENCE).unwrap_or_else(|e| panic!("{REFERENCE}: {e} (generate it with THRUSTER_BIPED_BLESS=1)"));
     let doc: serde_json::Value = serde_json::from_str(&text).expect("reference JSON");
     assert_eq!(doc["gait_steps"].as_u64(), Some(REFERENCE_STEPS as u64));
     assert_eq!(doc["spacing"].as_f64(), Some(SPACING));

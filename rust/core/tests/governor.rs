@@ -1,21 +1,19 @@
 //! Explicit reference governor (issue 3): torque limits, agreement with the plain controller far
 //! from the limits, the comparison with plain saturation, and the threshold `V <= Gamma`.
 
-use thruster_biped_core::governor::{
-    self, preset_system, preset_system_both_phases, run_scenario, scenario_start, GovernorParams, TorqueLimitPreset,
-};
-use thruster_biped_core::simulation::PhaseTag;
-use thruster_biped_core::{simulate, single_support, Biped, VelocityRecoveryThrust};
+use thruster_biped_core::control::erg;
+use thruster_biped_core::studies::fig9::{preset_system, preset_system_both_phases, run_scenario, scenario_start};
+use thruster_biped_core::{simulate, single_support, Biped, GovernorParams, PhaseTag, TorqueLimitPreset, VelocityRecoveryThrust};
 
-/// Perturbation of the scenarios' starts [rad/s] (see `governor::scenario_start`).
+/// Perturbation of the scenarios' starts [rad/s] (see `erg::scenario_start`).
 const SCALE: f64 = 0.5;
 
 #[test]
 fn governor_is_on_by_default_and_switchable() {
     let sys = Biped::default();
-    assert!(sys.governor.enabled);
+    assert!(sys.governor().enabled);
     let off = Biped::default().with_governor(GovernorParams::disabled()).unwrap();
-    assert!(!off.governor.enabled);
+    assert!(!off.governor().enabled);
     assert!(Biped::default().with_governor(GovernorParams { kappa: -1.0, ..GovernorParams::default() }).is_err());
 }
 
@@ -27,13 +25,14 @@ fn governor_is_on_by_default_and_switchable() {
 #[test]
 fn commanded_torque_within_the_limit() {
     let base = Biped::default();
-    for (preset, sys) in TorqueLimitPreset::ALL.into_iter().flat_map(|p| {
-        [(p, preset_system(&base, p, true)), (p, preset_system_both_phases(&base, p, true))]
-    }) {
+    for (preset, sys) in TorqueLimitPreset::ALL
+        .into_iter()
+        .flat_map(|p| [(p, preset_system(&base, p, true)), (p, preset_system_both_phases(&base, p, true))])
+    {
         assert_eq!(sys.single_support_torque_limit(), preset.torque_limit());
         let mut ran = 0;
         for seed in 0..12 {
-            let start = scenario_start(&sys, seed, SCALE);
+            let start = scenario_start(&sys, seed, SCALE).unwrap();
             let f = run_scenario(&sys, &start, 4, &mut VelocityRecoveryThrust::default()).unwrap();
             if f.completed_steps > 0 {
                 ran += 1;
@@ -69,7 +68,7 @@ fn far_from_the_limits_matches_the_plain_controller() {
     assert!(g.max_reference_gap < 1e-4, "w - dh_d/dt = {}", g.max_reference_gap);
     assert!(g.max_lyapunov_excess < 0.0);
 
-    let start = scenario_start(&on, 3, SCALE);
+    let start = scenario_start(&on, 3, SCALE).unwrap();
     let ra = simulate(&on, &start, 5, &mut VelocityRecoveryThrust::default(), true).unwrap();
     let rb = simulate(&off, &start, 5, &mut VelocityRecoveryThrust::default(), false).unwrap();
     assert_eq!(ra.completed_steps(), 5);
@@ -77,7 +76,7 @@ fn far_from_the_limits_matches_the_plain_controller() {
     for s in ra.trajectory.unwrap().samples.iter().filter(|s| s.phase == PhaseTag::SingleSupport) {
         let g = s.governor.expect("governed samples carry the governor figures");
         assert!((g.w - g.eval.reference).amax() < 1e-4, "t = {}: w {:?} r {:?}", s.time, g.w, g.eval.reference);
-        assert_eq!(g.eval.margins.len(), governor::N_CONSTRAINTS);
+        assert_eq!(g.eval.margins.len(), erg::N_CONSTRAINTS);
         assert!(g.eval.margins.iter().all(|&m| m > 0.0));
     }
 }
@@ -97,7 +96,7 @@ fn conservative_limit_erg_against_plain_saturation() {
     let erg = preset_system_both_phases(&base, preset, true);
     let plain = preset_system_both_phases(&base, preset, false);
     for seed in [0, 1, 2] {
-        let start = scenario_start(&erg, seed, SCALE);
+        let start = scenario_start(&erg, seed, SCALE).unwrap();
         let fe = run_scenario(&erg, &start, 10, &mut VelocityRecoveryThrust::default()).unwrap();
         let fp = run_scenario(&plain, &start, 10, &mut VelocityRecoveryThrust::default()).unwrap();
         assert!(fe.survived(10) && fp.survived(10), "seed {seed}: {fe:?} {fp:?}");
@@ -146,7 +145,12 @@ fn lyapunov_below_threshold_once_feasible() {
                     // Once the threshold was lost it need not be regained at once: stop here.
                     break;
                 }
-                assert!(g.eval.lyapunov <= g.eval.gamma + 1e-12, "{preset:?} theta {theta}: V {} > Gamma {}", g.eval.lyapunov, g.eval.gamma);
+                assert!(
+                    g.eval.lyapunov <= g.eval.gamma + 1e-12,
+                    "{preset:?} theta {theta}: V {} > Gamma {}",
+                    g.eval.lyapunov,
+                    g.eval.gamma
+                );
                 // The point of the threshold: inside it every constraint row holds at the state, so
                 // the torque of the law (before the limit is imposed through w') is inside too.
                 assert!(g.eval.margins.iter().all(|&m| m >= -1e-9), "{:?}", g.eval.margins);
@@ -169,7 +173,7 @@ fn lyapunov_below_threshold_once_feasible() {
 fn threshold_implies_constraints_along_scenarios() {
     for preset in TorqueLimitPreset::ALL {
         let sys = preset_system_both_phases(&Biped::default(), preset, true);
-        let start = scenario_start(&sys, 5, SCALE);
+        let start = scenario_start(&sys, 5, SCALE).unwrap();
         let r = simulate(&sys, &start, 3, &mut VelocityRecoveryThrust::default(), true).unwrap();
         let (mut inside, mut total) = (0, 0);
         for g in r.trajectory.unwrap().samples.iter().filter_map(|s| s.governor) {
@@ -191,20 +195,23 @@ fn threshold_implies_constraints_along_scenarios() {
 #[test]
 fn nominal_orbit_torque_lies_between_the_conservative_and_moderate_limits() {
     use nalgebra::Vector3;
-    use thruster_biped_core::control::{feedback_linearizing_torque, hzd_target};
-    use thruster_biped_core::dynamics::pinned_dynamics;
+    use thruster_biped_core::control::hzd::{feedback_linearizing_torque, hzd_target};
+    use thruster_biped_core::physics::dynamics::pinned_dynamics;
 
     let sys = Biped::default();
     let (mut peak, mut at) = (0.0f64, 0.0);
     for k in 0..=1000 {
         let theta = k as f64 / 1000.0;
-        let (q, qd) = sys.gait.state_on_manifold(theta, sys.orbit().stance_velocity(theta));
-        let pinned = pinned_dynamics(&sys.model, &q, &qd);
-        let u = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &hzd_target(&sys.gait, &sys.control, &q, &qd)).unwrap();
+        let (q, qd) = sys.gait().state_on_manifold(theta, sys.orbit().stance_velocity(theta));
+        let pinned = pinned_dynamics(sys.model(), &q, &qd);
+        let u = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &hzd_target(sys.gait(), sys.control(), &q, &qd)).unwrap();
         if u.amax() > peak {
             (peak, at) = (u.amax(), theta);
         }
     }
-    assert!(peak > TorqueLimitPreset::Conservative.torque_limit() && peak < TorqueLimitPreset::Moderate.torque_limit(), "peak {peak} at {at}");
+    assert!(
+        peak > TorqueLimitPreset::Conservative.torque_limit() && peak < TorqueLimitPreset::Moderate.torque_limit(),
+        "peak {peak} at {at}"
+    );
     assert!(at > 0.9, "the peak is at the end of the step, theta {at}");
 }

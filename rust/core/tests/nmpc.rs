@@ -1,12 +1,10 @@
 //! The NMPC baseline: walks inside the friction cone, beats the simple laws where it can, and
 //! never fails on a solver problem.
 
-use thruster_biped_core::action::decode_action;
-use thruster_biped_core::governor::{preset_system, preset_system_both_phases, scenario_start, TorqueLimitPreset};
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction, PhaseTag};
+use thruster_biped_core::studies::fig9::{preset_system, preset_system_both_phases, scenario_start};
 use thruster_biped_core::{
-    invariance_error, perturbed_start, seeded_rng, ActionMode, Biped, BipedError, BipedState, Nmpc, NmpcParams, Phase,
-    ThrustLaw, Trajectory, VelocityRecoveryThrust, ZeroThrust,
+    decode_action, ds_interval, perturbed_start, seeded_rng, single_support, ActionMode, Biped, BipedError, BipedState, ControlParams,
+    DsAction, Nmpc, NmpcParams, Phase, PhaseTag, ThrustLaw, TorqueLimitPreset, Trajectory, VelocityRecoveryThrust, ZeroThrust,
 };
 
 /// Outcome of a walk: completed steps, window-end invariance errors, smallest window margins,
@@ -51,11 +49,11 @@ fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: Policy) -> Walk
                     let d = n.decide(sys, &s).unwrap();
                     assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
                     w.fallbacks += d.fallback as usize;
-                    let dec = decode_action(&sys.model, n.params.mode, &d.action).unwrap();
+                    let dec = decode_action(sys.model(), n.params.mode, &d.action).unwrap();
                     (dec.thrust, dec.hip_torque)
                 }
                 Policy::Law(l) => {
-                    let mut t = vec![0.0; sys.model.thrusters.len()];
+                    let mut t = vec![0.0; sys.model().thrusters.len()];
                     l.window_thrust(sys, &s, &mut t).unwrap();
                     (t, thruster_biped_core::HipTorque::Builtin)
                 }
@@ -69,7 +67,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: Policy) -> Walk
             }
             s = out.state;
         }
-        w.errors.push(invariance_error(sys, &s).total);
+        w.errors.push(sys.invariance_error(&s).total);
         let mut traj = Trajectory::default();
         let ss = single_support(sys, &s, Some(&mut traj)).unwrap();
         w.peak_ss_torque = w.peak_ss_torque.max(ss.peak_commanded_torque).max(ss.peak_torque);
@@ -83,7 +81,7 @@ fn walk(sys: &Biped, start: &BipedState, steps: u32, mut policy: Policy) -> Walk
         let mut pre = s.clone();
         pre.qe = last.qe;
         pre.qde = last.qde;
-        w.pre_impact.push(invariance_error(sys, &pre).total);
+        w.pre_impact.push(sys.invariance_error(&pre).total);
         s = ss.state;
         w.steps += 1;
     }
@@ -168,7 +166,12 @@ fn acceptance_nominal_and_fifty_perturbed_starts_walk_a_hundred_steps() {
     for (k, (full, thrust, default, zero)) in walks.iter().enumerate() {
         for (name, w) in [("full", full), ("thrust", thrust), ("default law", default)] {
             assert!(!w.terminated && w.steps == steps, "start {k}, {name}: walked {} of {steps}", w.steps);
-            assert!(w.min_friction_margin >= 0.0 && w.min_normal > 0.0, "start {k}, {name}: margin {} normal {}", w.min_friction_margin, w.min_normal);
+            assert!(
+                w.min_friction_margin >= 0.0 && w.min_normal > 0.0,
+                "start {k}, {name}: margin {} normal {}",
+                w.min_friction_margin,
+                w.min_normal
+            );
         }
         assert_eq!(full.fallbacks + thrust.fallbacks, 0, "start {k}: solver fallbacks");
         assert!(zero.terminated, "start {k}: zero thrust walked {} steps", zero.steps);
@@ -210,10 +213,10 @@ fn thrust_mode_matches_the_default_law_and_beats_zero_thrust() {
 #[test]
 fn conservative_preset_full_mode_walks_with_bounded_error() {
     let sys = preset_system_both_phases(&Biped::default(), TorqueLimitPreset::Conservative, true);
-    assert_eq!(sys.model.torque_limit, 0.75, "the window is limited too");
+    assert_eq!(sys.model().torque_limit, 0.75, "the window is limited too");
     let steps = 10;
     for seed in 0..3 {
-        let start = scenario_start(&sys, seed, 0.5);
+        let start = scenario_start(&sys, seed, 0.5).unwrap();
         let mut nmpc = Nmpc::new(&sys, NmpcParams::torque_limited(ActionMode::Full)).unwrap();
         let n = walk(&sys, &start, steps, Policy::Nmpc(&mut nmpc));
         assert!(!n.terminated && n.steps == steps, "seed {seed}: NMPC walked {} steps", n.steps);
@@ -249,12 +252,11 @@ fn fig9_single_support_limit_nmpc_restores_the_orbit_each_window() {
     let base = Biped::default();
     let generous = preset_system(&base, TorqueLimitPreset::Generous, true);
     let conservative = preset_system(&base, TorqueLimitPreset::Conservative, true);
-    assert_eq!(conservative.model.torque_limit, base.model.torque_limit, "the window keeps the actuator limit");
+    assert_eq!(conservative.model().torque_limit, base.model().torque_limit, "the window keeps the actuator limit");
     assert_eq!(conservative.single_support_torque_limit(), 0.75);
-    let mut tight = base.clone();
-    tight.control.single_support_torque_limit = 0.60;
+    let tight = base.clone().with_control(ControlParams { single_support_torque_limit: 0.60, ..*base.control() }).unwrap();
     let starts: Vec<BipedState> =
-        (0..3).map(|seed| scenario_start(&base, seed, 0.5)).chain(std::iter::once(base.nominal_start())).collect();
+        (0..3).map(|seed| scenario_start(&base, seed, 0.5).unwrap()).chain(std::iter::once(base.nominal_start())).collect();
     let full = |sys: &Biped, start: &BipedState| {
         let mut nmpc = Nmpc::new(sys, NmpcParams::for_system(sys, ActionMode::Full)).unwrap();
         walk(sys, start, steps, Policy::Nmpc(&mut nmpc))
@@ -264,11 +266,18 @@ fn fig9_single_support_limit_nmpc_restores_the_orbit_each_window() {
         assert!(!g.terminated && g.steps == steps, "start {k}: generous walked {}", g.steps);
         // `pre_over_end`: how far the pre-impact error must exceed the window-end one (None at
         // 0.75 N m, where the window's 0.0227 floor is above the pre-impact error; docs/MODEL.md §12).
-        for (sys, u_max, window_factor, removed, pre_over_end) in [(&conservative, 0.75, 1.05, 0.75, None), (&tight, 0.60, 1.8, 0.70, Some(2.0))] {
+        for (sys, u_max, window_factor, removed, pre_over_end) in
+            [(&conservative, 0.75, 1.05, 0.75, None), (&tight, 0.60, 1.8, 0.70, Some(2.0))]
+        {
             let n = full(sys, start);
             let label = format!("start {k}, SS limit {u_max}");
             assert!(!n.terminated && n.steps == steps, "{label}: walked {}", n.steps);
-            assert!(n.min_friction_margin >= 0.0 && n.min_normal > 0.0, "{label}: margin {} normal {}", n.min_friction_margin, n.min_normal);
+            assert!(
+                n.min_friction_margin >= 0.0 && n.min_normal > 0.0,
+                "{label}: margin {} normal {}",
+                n.min_friction_margin,
+                n.min_normal
+            );
             assert!(n.min_ss_margin >= 0.0, "{label}: single-support margin {}", n.min_ss_margin);
             // The limit holds in single support, and binds there (else nothing is tested).
             assert!(n.peak_ss_torque <= u_max + 1e-9, "{label}: SS torque {}", n.peak_ss_torque);
@@ -282,7 +291,12 @@ fn fig9_single_support_limit_nmpc_restores_the_orbit_each_window() {
                 assert!(*en <= window_factor * eg, "{label}, step {}: window-end error {en} vs generous {eg}", i + 1);
             }
             let (end_n, end_g) = (mean(&n.errors[1..]), mean(&g.errors[1..]));
-            assert!(end_n - end_g < (1.0 - removed) * (pre_n - pre_g), "{label}: window-end excess {} vs pre-impact excess {}", end_n - end_g, pre_n - pre_g);
+            assert!(
+                end_n - end_g < (1.0 - removed) * (pre_n - pre_g),
+                "{label}: window-end excess {} vs pre-impact excess {}",
+                end_n - end_g,
+                pre_n - pre_g
+            );
             if let Some(factor) = pre_over_end {
                 assert!(pre_n > factor * end_n, "{label}: pre-impact {pre_n} vs window-end {end_n}");
             }
@@ -324,6 +338,9 @@ fn bad_input_is_a_typed_error() {
     let mut nan = sys.nominal_start();
     nan.qde[0] = f64::NAN;
     assert!(nmpc.decide(&sys, &nan).is_err());
-    assert!(matches!(Nmpc::new(&sys, NmpcParams { weight_output: -1.0, ..NmpcParams::default() }), Err(BipedError::InvalidParameter { .. })));
+    assert!(matches!(
+        Nmpc::new(&sys, NmpcParams { weight_output: -1.0, ..NmpcParams::default() }),
+        Err(BipedError::InvalidParameter { .. })
+    ));
     assert!(matches!(Nmpc::new(&sys, NmpcParams { horizon: Some(0), ..NmpcParams::default() }), Err(BipedError::InvalidParameter { .. })));
 }

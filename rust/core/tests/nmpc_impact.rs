@@ -3,9 +3,10 @@
 
 use nalgebra::SVector;
 use rand::RngExt;
-use thruster_biped_core::action::decode_action;
-use thruster_biped_core::simulation::{ds_interval, single_support, DsAction};
-use thruster_biped_core::{invariance_error, perturbed_start, seeded_rng, ActionMode, Biped, BipedError, BipedState, Nmpc, NmpcParams, NmpcVariant, Phase};
+use thruster_biped_core::{
+    decode_action, ds_interval, perturbed_start, seeded_rng, single_support, ActionMode, Biped, BipedError, BipedState, DsAction, Nmpc,
+    NmpcParams, NmpcVariant, Phase,
+};
 
 fn reduced(s: &BipedState) -> SVector<f64, 6> {
     SVector::<f64, 6>::new(s.qe[0], s.qe[1], s.qe[2], s.qde[0], s.qde[1], s.qde[2])
@@ -15,7 +16,7 @@ fn reduced(s: &BipedState) -> SVector<f64, 6> {
 fn simulate_window(sys: &Biped, start: &BipedState, mode: ActionMode, actions: &[Vec<f64>]) -> BipedState {
     let mut s = start.clone();
     for a in actions {
-        let d = decode_action(&sys.model, mode, a).unwrap();
+        let d = decode_action(sys.model(), mode, a).unwrap();
         let out = ds_interval(sys, &s, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque }, None).unwrap();
         assert!(out.termination.is_none());
         s = out.state;
@@ -42,13 +43,16 @@ fn step_to_step_model_predicts_the_simulator() {
     for mode in [ActionMode::Full, ActionMode::Thrust] {
         let nmpc = Nmpc::new(&sys, NmpcParams::across_impact(mode)).unwrap();
         let model = nmpc.step_to_step().expect("the across-impact NMPC has a step-to-step model");
-        assert_eq!(model.orbit_actions.len(), sys.settings.window_intervals as usize);
+        assert_eq!(model.orbit_actions.len(), sys.settings().window_intervals as usize);
         let mut rng = seeded_rng(12);
         for seed in 0..4 {
             let start = perturbed_start(&sys, &mut seeded_rng(2000 + seed), 0.05).unwrap();
             // Orbit actions moved by up to 0.05 per entry, so the input map is exercised as well.
-            let actions: Vec<Vec<f64>> =
-                model.orbit_actions.iter().map(|a| a.iter().map(|v| (v + 0.05 * rng.random_range(-1.0..=1.0)).clamp(-1.0, 1.0)).collect()).collect();
+            let actions: Vec<Vec<f64>> = model
+                .orbit_actions
+                .iter()
+                .map(|a| a.iter().map(|v| (v + 0.05 * rng.random_range(-1.0..=1.0)).clamp(-1.0, 1.0)).collect())
+                .collect();
             let end = simulate_window(&sys, &start, mode, &actions);
             let predicted_end = model.predict_window_end(&start, &actions).unwrap();
             let e_end = relative_error(&predicted_end, &reduced(&end), &reduced(&model.orbit_window_end));
@@ -75,12 +79,12 @@ fn benchmark(sys: &Biped, starts: &[BipedState], steps: u32, params: NmpcParams)
             while let Phase::Window { .. } = s.phase {
                 let d = nmpc.decide(sys, &s).unwrap();
                 assert!(!d.fallback, "{}", d.status);
-                let a = decode_action(&sys.model, nmpc.params.mode, &d.action).unwrap();
+                let a = decode_action(sys.model(), nmpc.params.mode, &d.action).unwrap();
                 let out = ds_interval(sys, &s, &DsAction { thrust: &a.thrust, hip_torque: a.hip_torque }, None).unwrap();
                 assert!(out.termination.is_none());
                 s = out.state;
             }
-            errors.push(invariance_error(sys, &s).total);
+            errors.push(sys.invariance_error(&s).total);
             let ss = single_support(sys, &s, None).unwrap();
             assert!(ss.termination.is_none());
             s = ss.state;

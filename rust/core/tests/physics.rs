@@ -2,41 +2,38 @@
 //!
 //! Every check compares the crate's closed forms against something derived independently in this
 //! file: finite differences of positions / mass matrix / potential, point-mass sums written out by
-//! hand, or conservation laws. All randomness comes from a fixed-seed SplitMix64 generator.
+//! hand, or conservation laws. All randomness comes from the crate's seeded generator with fixed seeds.
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
-use thruster_biped_core::contact::{constrained_dynamics, Anchors};
-use thruster_biped_core::dynamics::{
-    actuation_floating, com_acceleration, com_position, floating_dynamics, floating_energy, foot_bias_acceleration,
-    foot_jacobian, foot_position, foot_velocity, pinned_accel_to_floating, pinned_dynamics, pinned_energy,
-    pinned_to_floating, restrict_to_pinned, thrust_load, Foot, Matrix5, Vector5,
+use rand::RngExt;
+use thruster_biped_core::physics::contact::{constrained_dynamics, Anchors};
+use thruster_biped_core::physics::dynamics::{
+    actuation_floating, floating_dynamics, floating_energy, pinned_dynamics, pinned_energy, thrust_load,
 };
-use thruster_biped_core::impact::{relabel, relabel_joints, swing_foot_impact, ImpactKind};
-use thruster_biped_core::integrate::rk4_step;
-use thruster_biped_core::simulation::{ds_interval, single_support, window_forces, Biped, DsAction, Phase};
-use thruster_biped_core::{BipedError, BipedModel, ContactState, ControlParams, Gait, HipTorque, SimSettings, Thruster, Trajectory};
+use thruster_biped_core::physics::impact::{relabel, relabel_joints, swing_foot_impact};
+use thruster_biped_core::physics::kinematics::{
+    com_acceleration, com_position, foot_bias_acceleration, foot_jacobian, foot_position, foot_velocity, pinned_accel_to_floating,
+    pinned_to_floating, restrict_to_pinned, Foot, Matrix5,
+};
+use thruster_biped_core::sim::integrate::rk4_step;
+use thruster_biped_core::{
+    ds_interval, seeded_rng, single_support, window_forces, Biped, BipedError, BipedModel, ContactState, ControlParams, DsAction, Gait,
+    HipTorque, ImpactKind, Phase, SeededRng, SimSettings, Thruster, Trajectory, Vector5,
+};
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
-/// SplitMix64: tiny, deterministic, good enough for test inputs.
-struct Rng(u64);
+/// Test inputs from the crate's seeded generator (reproducible for a given seed).
+struct Rng(SeededRng);
 
 impl Rng {
     fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        Self(seeded_rng(seed))
     }
     /// Uniform in [a, b).
     fn uniform(&mut self, a: f64, b: f64) -> f64 {
-        let u = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        a + (b - a) * u
+        self.0.random_range(a..b)
     }
     fn vec5(&mut self, lo: [f64; 5], hi: [f64; 5]) -> Vector5 {
         Vector5::from_fn(|i, _| self.uniform(lo[i], hi[i]))
@@ -68,8 +65,22 @@ fn odd_model() -> BipedModel {
         friction: 0.5,
         torque_limit: 7.0,
         thrusters: vec![
-            Thruster { mount_axial: 0.22, mount_normal: 0.07, direction: 2.1, max_thrust: 40.0, bidirectional: true, ..Thruster::default() },
-            Thruster { mount_axial: -0.05, mount_normal: -0.11, direction: -0.6, max_thrust: 25.0, bidirectional: false, ..Thruster::default() },
+            Thruster {
+                mount_axial: 0.22,
+                mount_normal: 0.07,
+                direction: 2.1,
+                max_thrust: 40.0,
+                bidirectional: true,
+                ..Thruster::default()
+            },
+            Thruster {
+                mount_axial: -0.05,
+                mount_normal: -0.11,
+                direction: -0.6,
+                max_thrust: 25.0,
+                bidirectional: false,
+                ..Thruster::default()
+            },
         ],
     }
 }
@@ -217,12 +228,8 @@ fn bias_matches_lagrangian_finite_differences() {
             let qe = random_qe(&mut rng);
             let qde = random_qde(&mut rng);
             let zero5 = Vector5::zeros();
-            let reference = lagrangian_bias(
-                &qe,
-                &qde,
-                |q| floating_dynamics(&model, q, &zero5).mass,
-                |q| floating_energy(&model, q, &zero5).1,
-            );
+            let reference =
+                lagrangian_bias(&qe, &qde, |q| floating_dynamics(&model, q, &zero5).mass, |q| floating_energy(&model, q, &zero5).1);
             let bias = floating_dynamics(&model, &qe, &qde).bias;
             let scale = reference.amax().max(1.0);
             let err = (bias - reference).amax() / scale;
@@ -232,8 +239,7 @@ fn bias_matches_lagrangian_finite_differences() {
             let q = qe.fixed_rows::<3>(0).into_owned();
             let qd = qde.fixed_rows::<3>(0).into_owned();
             let zero3 = Vector3::zeros();
-            let reference =
-                lagrangian_bias(&q, &qd, |q| pinned_dynamics(&model, q, &zero3).mass, |q| pinned_energy(&model, q, &zero3).1);
+            let reference = lagrangian_bias(&q, &qd, |q| pinned_dynamics(&model, q, &zero3).mass, |q| pinned_energy(&model, q, &zero3).1);
             let bias = pinned_dynamics(&model, &q, &qd).bias;
             let err = (bias - reference).amax() / reference.amax().max(1.0);
             worst_p = worst_p.max(err);
@@ -312,14 +318,10 @@ fn foot_jacobians_bias_accelerations_and_thrust_loads_match_finite_differences()
                 assert!((j - fd).amax() < 1e-8, "{name} #{i} {foot:?}: Jacobian {j:?} vs FD {fd:?}");
                 assert!((foot_velocity(&model, &qe, &qde, foot) - j * qde).amax() < 1e-14);
                 // J' q' = d/dt (J(q) q') at fixed q', differentiated along q'.
-                let jdot_qd = (foot_jacobian(&model, &(qe + eps * qde), foot) * qde
-                    - foot_jacobian(&model, &(qe - eps * qde), foot) * qde)
+                let jdot_qd = (foot_jacobian(&model, &(qe + eps * qde), foot) * qde - foot_jacobian(&model, &(qe - eps * qde), foot) * qde)
                     / (2.0 * eps);
                 let bias = foot_bias_acceleration(&model, &qe, &qde, foot);
-                assert!(
-                    (bias - jdot_qd).amax() < 1e-6 * jdot_qd.amax().max(1.0),
-                    "{name} #{i} {foot:?}: J'q' {bias:?} vs FD {jdot_qd:?}"
-                );
+                assert!((bias - jdot_qd).amax() < 1e-6 * jdot_qd.amax().max(1.0), "{name} #{i} {foot:?}: J'q' {bias:?} vs FD {jdot_qd:?}");
             }
 
             // com_acceleration = second derivative of com_position along q(t) = q + q' t + q'' t^2 / 2.
@@ -520,10 +522,8 @@ fn ground_forces_satisfy_newtons_law_and_the_contact_law() {
             let u = Vector2::new(rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0));
             let load = thrust_load(&model, &qe, &thrust);
             let generalized = actuation_floating() * u + load.generalized;
-            let anchors = Anchors {
-                stance: foot_position(&model, &qe, Foot::Stance)[0],
-                swing: foot_position(&model, &qe, Foot::Swing)[0],
-            };
+            let anchors =
+                Anchors { stance: foot_position(&model, &qe, Foot::Stance)[0], swing: foot_position(&model, &qe, Foot::Swing)[0] };
             let motion = constrained_dynamics(&model, &qe, &qde, &generalized, contacts, &anchors, tau)
                 .unwrap_or_else(|e| panic!("{name} #{i}: {e}"));
             assert_eq!(motion.forces.stance.is_some(), contacts.stance);
@@ -540,10 +540,9 @@ fn ground_forces_satisfy_newtons_law_and_the_contact_law() {
             // each held foot: p'' = -(2/tau) p' - (p - anchor)/tau^2.
             let fd = floating_dynamics(&model, &qe, &qde);
             let mut jt_lambda = Vector5::zeros();
-            for (foot, f, anchor) in [
-                (Foot::Stance, motion.forces.stance, anchors.stance),
-                (Foot::Swing, motion.forces.swing, anchors.swing),
-            ] {
+            for (foot, f, anchor) in
+                [(Foot::Stance, motion.forces.stance, anchors.stance), (Foot::Swing, motion.forces.swing, anchors.swing)]
+            {
                 let Some(f) = f else { continue };
                 let j = foot_jacobian(&model, &qe, foot);
                 jt_lambda += j.transpose() * Vector2::new(f.tangential, f.normal);
@@ -645,7 +644,7 @@ fn check_impact_laws(model: &BipedModel, qe: &Vector5, qde_pre: &Vector5, label:
 #[test]
 fn nominal_impact_is_single_contact_and_conserves_angular_momentum_about_the_landing_foot() {
     let sys = Biped::default();
-    let model = &sys.model;
+    let model = &sys.model();
     let pre = sys.state_on_manifold(1.0, sys.orbit().stance_velocity(1.0));
     // Both feet are on the ground at theta = 1 and the stance foot is at rest.
     assert!(foot_position(model, &pre.qe, Foot::Swing)[1].abs() < 1e-12);
@@ -731,12 +730,12 @@ fn constructed_two_point_impacts_have_pushing_impulses_at_both_feet() {
 #[test]
 fn walking_impacts_are_consistent_single_contact_impacts() {
     let sys = Biped::default();
-    let model = &sys.model;
+    let model = &sys.model();
     let mut rng = Rng::new(0x5EED_0071);
     let (mut checked, mut outside_cone) = (0, 0);
     let mut ratio_range = (f64::INFINITY, f64::NEG_INFINITY);
     for i in 0..500 {
-        let (q, mut qd) = sys.gait.state_on_manifold(1.0, rng.uniform(1.0, 3.0));
+        let (q, mut qd) = sys.gait().state_on_manifold(1.0, rng.uniform(1.0, 3.0));
         qd[1] += rng.uniform(-1.0, 1.0);
         qd[2] += rng.uniform(-1.0, 1.0);
         let (qe, qde) = pinned_to_floating(model, &q, &qd, rng.uniform(-1.0, 1.0));
@@ -853,14 +852,14 @@ fn relabelling_is_an_involution_that_swaps_the_feet_and_keeps_the_torso() {
 /// (q1 = -0.2), rear foot behind (q2 = 0.4), absolute torso angle `lean`.
 fn double_support_state(sys: &Biped, lean: f64) -> thruster_biped_core::BipedState {
     let q = Vector3::new(-0.2, 0.4, lean - 0.2);
-    let (qe, qde) = pinned_to_floating(&sys.model, &q, &Vector3::zeros(), 0.0);
+    let (qe, qde) = pinned_to_floating(sys.model(), &q, &Vector3::zeros(), 0.0);
     let mut state = sys.nominal_start();
     state.qe = qe;
     state.qde = qde;
     state.stance_anchor = 0.0;
-    state.rear_anchor = Some(foot_position(&sys.model, &qe, Foot::Swing)[0]);
+    state.rear_anchor = Some(foot_position(sys.model(), &qe, Foot::Swing)[0]);
     state.phase = Phase::Window { interval: 0 };
-    assert!(foot_position(&sys.model, &qe, Foot::Swing)[1].abs() < 1e-12);
+    assert!(foot_position(sys.model(), &qe, Foot::Swing)[1].abs() < 1e-12);
     state
 }
 
@@ -886,14 +885,17 @@ fn double_support_window_thrust_along_the_torso_only_loads_the_ground() {
         outs
     };
     let (off, on) = (window(0.0), window(40.0));
-    assert_eq!(off.len(), sys.settings.window_intervals as usize);
+    assert_eq!(off.len(), sys.settings().window_intervals as usize);
     for (k, (a, b)) in off.iter().zip(&on).enumerate() {
         for i in [0, 1, 3, 4] {
             assert!((a.state.qe[i] - start.qe[i]).abs() < 1e-9, "interval {k}: coordinate {i} moved: {:?}", a.state.qe);
             assert!((b.state.qe[i] - start.qe[i]).abs() < 1e-9, "interval {k}: coordinate {i} moved under thrust");
         }
-        assert!((a.state.qe - b.state.qe).amax() < 1e-9 && (a.state.qde - b.state.qde).amax() < 1e-8, "interval {k}: thrust changed the motion");
-        let load = thrust_load(&sys.model, &b.state.qe, &[40.0]).force;
+        assert!(
+            (a.state.qe - b.state.qe).amax() < 1e-9 && (a.state.qde - b.state.qde).amax() < 1e-8,
+            "interval {k}: thrust changed the motion"
+        );
+        let load = thrust_load(sys.model(), &b.state.qe, &[40.0]).force;
         let df = b.forces.total() - a.forces.total();
         assert!((df + load).amax() < 1e-6 * load.amax(), "interval {k}: ground force change {df:?} vs -thrust {:?}", -load);
     }
@@ -1023,7 +1025,7 @@ fn bad_inputs_are_typed_errors() {
     // Controller parameters, the single-support torque limit among them (inf: the actuator's).
     let with = |c: ControlParams| Biped::new(BipedModel::default(), Gait::default_gait(), c, SimSettings::default());
     let sys = with(ControlParams::default()).unwrap();
-    assert_eq!(sys.single_support_torque_limit(), sys.model.torque_limit);
+    assert_eq!(sys.single_support_torque_limit(), sys.model().torque_limit);
     let sys = with(ControlParams { single_support_torque_limit: 0.75, ..ControlParams::default() }).unwrap();
     assert_eq!(sys.single_support_torque_limit(), 0.75);
     let sys = with(ControlParams { single_support_torque_limit: 9.0, ..ControlParams::default() }).unwrap();
@@ -1037,11 +1039,9 @@ fn bad_inputs_are_typed_errors() {
     ] {
         assert!(matches!(with(c), Err(BipedError::InvalidParameter { .. })), "{label} accepted");
     }
-    // Set on a built system, the single support checks it.
-    let mut sys = Biped::default();
-    sys.control.single_support_torque_limit = f64::NAN;
-    let start = sys.state_on_manifold(0.2, 1.8);
-    assert!(matches!(single_support(&sys, &start, None), Err(BipedError::InvalidParameter { name: "single_support_torque_limit", .. })));
+    // A built system cannot take it either: its parts change only through validating constructors.
+    let nan = ControlParams { single_support_torque_limit: f64::NAN, ..ControlParams::default() };
+    assert!(matches!(Biped::default().with_control(nan), Err(BipedError::InvalidParameter { name: "single_support_torque_limit", .. })));
 }
 
 #[test]
@@ -1103,7 +1103,7 @@ fn zero_torque_correction_is_the_builtin_controller() {
     let mut builtin = sys.nominal_start();
     let mut residual = builtin.clone();
     let mut corrected = builtin.clone();
-    for _ in 0..sys.settings.window_intervals {
+    for _ in 0..sys.settings().window_intervals {
         builtin = ds_interval(&sys, &builtin, &DsAction { thrust: &[25.0], hip_torque: HipTorque::Builtin }, None).unwrap().state;
         residual = ds_interval(&sys, &residual, &DsAction { thrust: &[25.0], hip_torque: HipTorque::BuiltinPlus(Vector2::zeros()) }, None)
             .unwrap()
@@ -1157,10 +1157,9 @@ fn hip_work_is_the_integral_of_the_motor_power() {
 
     // Step halving: the single-support work converges (second order or better).
     let work_at = |h: f64| {
-        let mut fine = sys.clone();
-        fine.settings = SimSettings { ss_step: h, ..sys.settings.clone() };
+        let fine = sys.clone().with_settings(SimSettings { ss_step: h, ..sys.settings().clone() }).unwrap();
         single_support(&fine, &s, None).unwrap().hip_work
     };
-    let (w1, w2, w4) = (work_at(sys.settings.ss_step), work_at(sys.settings.ss_step / 2.0), work_at(sys.settings.ss_step / 4.0));
+    let (w1, w2, w4) = (work_at(sys.settings().ss_step), work_at(sys.settings().ss_step / 2.0), work_at(sys.settings().ss_step / 4.0));
     assert!((w2 - w4).abs() < 0.5 * (w1 - w2).abs() + 1e-9, "{w1} {w2} {w4}");
 }

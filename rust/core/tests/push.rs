@@ -1,10 +1,11 @@
 //! External pushes in single support.
 
 use nalgebra::Vector2;
-use thruster_biped_core::HipTorque;
-use thruster_biped_core::dynamics::{floating_energy, foot_position, Foot};
-use thruster_biped_core::simulation::{ds_interval, DsAction, EventKind};
-use thruster_biped_core::{single_support, single_support_with_push, Biped, BipedState, Phase, Push, Trajectory};
+use thruster_biped_core::physics::dynamics::floating_energy;
+use thruster_biped_core::physics::kinematics::{foot_position, Foot};
+use thruster_biped_core::{
+    ds_interval, single_support, single_support_with_push, Biped, BipedState, DsAction, EventKind, HipTorque, Phase, Push, Trajectory,
+};
 
 fn window_end(sys: &Biped) -> BipedState {
     let mut s = sys.nominal_start();
@@ -36,14 +37,14 @@ fn pushes_act_once_at_their_phase_and_in_their_direction() {
     let t = pushes[0].time;
     let i = rec.samples.iter().rposition(|x| x.time == t).expect("a sample at the push");
     assert_eq!(rec.samples[i - 1].time, t);
-    let theta = sys.gait.phase(rec.samples[i].qe[0]);
+    let theta = sys.gait().phase(rec.samples[i].qe[0]);
     assert!((theta - 0.4).abs() < 1e-6, "pushed at theta {theta}");
     // The impulse goes into the robot's linear momentum through the hip (the pinned stance foot takes
     // the rest): the energy rises for a forward push on a forward-moving hip.
-    let (k_after, _) = floating_energy(&sys.model, &rec.samples[i].qe, &rec.samples[i].qde);
-    let (k_before, _) = floating_energy(&sys.model, &rec.samples[i - 1].qe, &rec.samples[i - 1].qde);
+    let (k_after, _) = floating_energy(sys.model(), &rec.samples[i].qe, &rec.samples[i].qde);
+    let (k_before, _) = floating_energy(sys.model(), &rec.samples[i - 1].qe, &rec.samples[i - 1].qde);
     assert!(k_after > k_before, "{k_before} -> {k_after}");
-    assert!((foot_position(&sys.model, &rec.samples[i].qe, Foot::Stance)[0] - s.stance_anchor).abs() < 1e-12);
+    assert!((foot_position(sys.model(), &rec.samples[i].qe, Foot::Stance)[0] - s.stance_anchor).abs() < 1e-12);
 }
 
 #[test]

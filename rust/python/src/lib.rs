@@ -1,11 +1,10 @@
 //! Python bindings of the thruster-assisted biped, imported as `thruster_biped._core`.
 //!
-//! Thin by design: the environment semantics live in [`envcore`] (plain Rust); this file converts
-//! arguments and results, releases the GIL around every simulation call, keeps Rust panics from
-//! reaching Python (they become `thruster_biped.InternalError`) and maps the core's
+//! Thin by design: the environment semantics live in the core (`thruster_biped_core::env`); this
+//! crate converts arguments and results, releases the GIL around every simulation call, keeps Rust
+//! panics from reaching Python (they become `thruster_biped.InternalError`) and maps the core's
 //! [`BipedError`] to the Python exception hierarchy in one place, [`to_pyerr`].
 
-mod envcore;
 mod model_api;
 mod policy_api;
 
@@ -17,12 +16,12 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2}
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyDict, PyList, PyTuple, PyType};
-use rayon::prelude::*;
-use thruster_biped_core::simulation::EventKind;
-use thruster_biped_core::{ActionMode, Biped, BipedError, NmpcDecision, NmpcVariant};
-
-use envcore::{EnvConfig, EnvCore, EnvSpec, NmpcModel, StepInfo, OBS_NAMES};
+use pyo3::types::{PyBool, PyBytes, PyDict, PyList, PyTuple, PyType};
+use thruster_biped_core::env::vec_env::MAX_NUM_ENVS;
+use thruster_biped_core::env::{ConfigKind, ConfigValue, InfoValue, OBS_NAMES};
+use thruster_biped_core::{
+    ActionMode, Biped, BipedError, Env, EnvConfig, EnvSpec, EventKind, NmpcDecision, NmpcModel, NmpcVariant, Phase, StepInfo, VecEnv,
+};
 
 // ---------------------------------------------------------------------------------------------
 // Exceptions
@@ -165,62 +164,47 @@ pub(crate) fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, Bi
 // ---------------------------------------------------------------------------------------------
 // Configuration
 
-const CONFIG_KEYS: [&str; 25] = [
-    "max_gait_steps",
-    "reset_noise_scale",
-    "action_mode",
-    "invariance_weight",
-    "friction_weight",
-    "friction_margin_threshold",
-    "thrust_weight",
-    "step_bonus",
-    "termination_penalty",
-    "speed_weight",
-    "residual_actions",
-    "residual_thrust_scale",
-    "residual_torque_scale",
-    "observation_noise_scale",
-    "action_delay",
-    "friction",
-    "max_thrust",
-    "torque_limit",
-    "single_support_torque_limit",
-    "randomize_masses",
-    "randomize_lengths",
-    "randomize_friction",
-    "randomize_thrust_limit",
-    "push_probability",
-    "push_impulse",
-];
-
+/// The configuration as a dict, key by key in [`EnvConfig::KEYS`] order.
 fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("max_gait_steps", c.max_gait_steps)?;
-    d.set_item("reset_noise_scale", c.reset_noise_scale)?;
-    d.set_item("action_mode", c.action_mode.as_str())?;
-    d.set_item("invariance_weight", c.invariance_weight)?;
-    d.set_item("friction_weight", c.friction_weight)?;
-    d.set_item("friction_margin_threshold", c.friction_margin_threshold)?;
-    d.set_item("thrust_weight", c.thrust_weight)?;
-    d.set_item("step_bonus", c.step_bonus)?;
-    d.set_item("termination_penalty", c.termination_penalty)?;
-    d.set_item("speed_weight", c.speed_weight)?;
-    d.set_item("residual_actions", c.residual_actions)?;
-    d.set_item("residual_thrust_scale", c.residual_thrust_scale)?;
-    d.set_item("residual_torque_scale", c.residual_torque_scale)?;
-    d.set_item("observation_noise_scale", c.observation_noise_scale)?;
-    d.set_item("action_delay", c.action_delay)?;
-    d.set_item("friction", c.friction)?;
-    d.set_item("max_thrust", c.max_thrust)?;
-    d.set_item("torque_limit", c.torque_limit)?;
-    d.set_item("single_support_torque_limit", c.single_support_torque_limit)?;
-    d.set_item("randomize_masses", c.randomize_masses)?;
-    d.set_item("randomize_lengths", c.randomize_lengths)?;
-    d.set_item("randomize_friction", c.randomize_friction)?;
-    d.set_item("randomize_thrust_limit", c.randomize_thrust_limit)?;
-    d.set_item("push_probability", c.push_probability)?;
-    d.set_item("push_impulse", c.push_impulse)?;
+    for (key, _) in EnvConfig::KEYS {
+        match c.get(key).expect("a listed key") {
+            ConfigValue::Integer(v) => d.set_item(key, v)?,
+            ConfigValue::Real(v) => d.set_item(key, v)?,
+            ConfigValue::Flag(v) => d.set_item(key, v)?,
+            ConfigValue::Name(v) => d.set_item(key, v)?,
+            ConfigValue::None => d.set_item(key, py.None())?,
+        }
+    }
     Ok(d)
+}
+
+/// A Python keyword value as the [`ConfigValue`] of a key of kind `kind` (bools are not numbers).
+fn config_value(py: Python<'_>, key: &str, kind: ConfigKind, value: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
+    let is_bool = value.is_instance_of::<PyBool>();
+    let converted = match kind {
+        ConfigKind::Integer if !is_bool => value.extract::<u64>().ok().map(ConfigValue::Integer),
+        ConfigKind::Real | ConfigKind::RealOrNone if !is_bool => {
+            if kind == ConfigKind::RealOrNone && value.is_none() {
+                Some(ConfigValue::None)
+            } else {
+                value.extract::<f64>().ok().map(ConfigValue::Real)
+            }
+        }
+        ConfigKind::Flag if is_bool => Some(ConfigValue::Flag(value.extract::<bool>()?)),
+        ConfigKind::Name => value.extract::<String>().ok().map(ConfigValue::Name),
+        _ => None,
+    };
+    converted.ok_or_else(|| {
+        let expected = match kind {
+            ConfigKind::Integer => "a non-negative integer",
+            ConfigKind::Real => "a real number",
+            ConfigKind::RealOrNone => "a real number or None",
+            ConfigKind::Flag => "a bool",
+            ConfigKind::Name => "a string",
+        };
+        invalid(py, format!("`{key}` must be {expected}, got {value}"))
+    })
 }
 
 /// Reads the keyword parameters; unknown keys are a `TypeError` listing the valid ones, values
@@ -230,68 +214,14 @@ fn parse_config(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<
     let Some(kwargs) = kwargs else { return Ok(c) };
     for (key, value) in kwargs.iter() {
         let key: String = key.extract()?;
-        let real = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
-            if v.is_instance_of::<pyo3::types::PyBool>() {
-                return Err(invalid(py, format!("`{key}` must be a real number, got a bool")));
-            }
-            v.extract::<f64>().map_err(|_| invalid(py, format!("`{key}` must be a real number, got {v}")))
+        let Some(&(_, kind)) = EnvConfig::KEYS.iter().find(|(k, _)| *k == key) else {
+            return Err(PyTypeError::new_err(format!(
+                "unknown keyword argument `{key}`; valid ones are: {}",
+                EnvConfig::key_names().join(", ")
+            )));
         };
-        match key.as_str() {
-            "max_gait_steps" => {
-                let bad = || invalid(py, format!("`max_gait_steps` must be an integer >= 1, got {value}"));
-                if value.is_instance_of::<pyo3::types::PyBool>() {
-                    return Err(bad());
-                }
-                c.max_gait_steps = value.extract::<u32>().map_err(|_| bad())?;
-            }
-            "reset_noise_scale" => c.reset_noise_scale = real(&value)?,
-            "invariance_weight" => c.invariance_weight = real(&value)?,
-            "action_mode" => {
-                let name: String =
-                    value.extract().map_err(|_| invalid(py, format!("`action_mode` must be a string, got {value}")))?;
-                c.action_mode = ActionMode::parse(&name).map_err(|e| to_pyerr(py, Failure::Core(e)))?;
-            }
-            "friction_weight" => c.friction_weight = real(&value)?,
-            "friction_margin_threshold" => c.friction_margin_threshold = real(&value)?,
-            "thrust_weight" => c.thrust_weight = real(&value)?,
-            "step_bonus" => c.step_bonus = real(&value)?,
-            "termination_penalty" => c.termination_penalty = real(&value)?,
-            "speed_weight" => c.speed_weight = real(&value)?,
-            "residual_actions" => {
-                if !value.is_instance_of::<pyo3::types::PyBool>() {
-                    return Err(invalid(py, format!("`residual_actions` must be a bool, got {value}")));
-                }
-                c.residual_actions = value.extract::<bool>()?;
-            }
-            "residual_thrust_scale" => c.residual_thrust_scale = real(&value)?,
-            "residual_torque_scale" => c.residual_torque_scale = real(&value)?,
-            "observation_noise_scale" => c.observation_noise_scale = real(&value)?,
-            "action_delay" => {
-                let bad = || invalid(py, format!("`action_delay` must be the integer 0 or 1, got {value}"));
-                if value.is_instance_of::<pyo3::types::PyBool>() {
-                    return Err(bad());
-                }
-                c.action_delay = value.extract::<u32>().map_err(|_| bad())?;
-            }
-            "friction" => c.friction = real(&value)?,
-            "max_thrust" => c.max_thrust = real(&value)?,
-            "torque_limit" => c.torque_limit = real(&value)?,
-            "single_support_torque_limit" => {
-                c.single_support_torque_limit = if value.is_none() { f64::INFINITY } else { real(&value)? }
-            }
-            "randomize_masses" => c.randomize_masses = real(&value)?,
-            "randomize_lengths" => c.randomize_lengths = real(&value)?,
-            "randomize_friction" => c.randomize_friction = real(&value)?,
-            "randomize_thrust_limit" => c.randomize_thrust_limit = real(&value)?,
-            "push_probability" => c.push_probability = real(&value)?,
-            "push_impulse" => c.push_impulse = real(&value)?,
-            other => {
-                return Err(PyTypeError::new_err(format!(
-                    "unknown keyword argument `{other}`; valid ones are: {}",
-                    CONFIG_KEYS.join(", ")
-                )))
-            }
-        }
+        let v = config_value(py, &key, kind, &value)?;
+        c.set(&key, v).map_err(|e| to_pyerr(py, Failure::Core(e)))?;
     }
     c.validate().map_err(|e| to_pyerr(py, Failure::Core(e)))?;
     Ok(c)
@@ -310,10 +240,6 @@ fn seed_value(py: Python<'_>, seed: &Bound<'_, PyAny>) -> PyResult<u64> {
     }
     seed.extract::<u64>().map_err(|_| bad())
 }
-
-/// Most sub-environments of one vector env (about 6.5 kB of state each, so 0.4 GB at the limit):
-/// a larger `num_envs` is an `InvalidParameterError`, not an allocation that aborts the process.
-pub const MAX_NUM_ENVS: usize = 1 << 16;
 
 fn num_envs_value(py: Python<'_>, num_envs: &Bound<'_, PyAny>) -> PyResult<usize> {
     let bad = || invalid(py, format!("num_envs must be an integer in [1, {MAX_NUM_ENVS}], got {num_envs}"));
@@ -339,54 +265,91 @@ fn spec_summary<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyD
     d.set_item("thrust_low", spec.thrust_range.iter().map(|r| r.0).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("thrust_high", spec.thrust_range.iter().map(|r| r.1).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("act_dim", spec.act_dim())?;
-    d.set_item("ds_interval", spec.sys.settings.ds_interval)?;
-    d.set_item("window_intervals", spec.sys.settings.window_intervals)?;
-    d.set_item("friction", spec.sys.model.friction)?;
-    d.set_item("leg_length", spec.sys.model.leg_length)?;
-    d.set_item("torso_com", spec.sys.model.torso_com)?;
-    d.set_item("thruster_direction", spec.sys.model.thrusters.iter().map(|t| t.direction).collect::<Vec<_>>().into_pyarray(py))?;
-    d.set_item("thruster_mount", spec.sys.model.thrusters.iter().map(|t| t.mount_axial).collect::<Vec<_>>().into_pyarray(py))?;
-    d.set_item("total_mass", spec.sys.model.total_mass())?;
+    d.set_item("ds_interval", spec.sys.settings().ds_interval)?;
+    d.set_item("window_intervals", spec.sys.settings().window_intervals)?;
+    d.set_item("friction", spec.sys.model().friction)?;
+    d.set_item("leg_length", spec.sys.model().leg_length)?;
+    d.set_item("torso_com", spec.sys.model().torso_com)?;
+    d.set_item("thruster_direction", spec.sys.model().thrusters.iter().map(|t| t.direction).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("thruster_mount", spec.sys.model().thrusters.iter().map(|t| t.mount_axial).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("total_mass", spec.sys.model().total_mass())?;
     d.set_item("nominal_speed", spec.nominal_speed)?;
-    d.set_item("gravity", spec.sys.model.gravity)?;
+    d.set_item("gravity", spec.sys.model().gravity)?;
     d.set_item("config", config_dict(py, &spec.config)?)?;
+    d.set_item("info_keys", PyList::new(py, StepInfo::keys())?)?;
     Ok(d)
 }
 
+/// One step's info as a dict: every [`StepInfo::entries`] key, plus `termination_reason` in a
+/// step that terminated.
 fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("reward_invariance", i.reward_invariance)?;
-    d.set_item("reward_friction", i.reward_friction)?;
-    d.set_item("reward_thrust", i.reward_thrust)?;
-    d.set_item("reward_step", i.reward_step)?;
-    d.set_item("reward_speed", i.reward_speed)?;
-    d.set_item("reward_termination", i.reward_termination)?;
-    d.set_item("stance_force", i.stance_force.to_vec().into_pyarray(py))?;
-    d.set_item("rear_force", i.rear_force.to_vec().into_pyarray(py))?;
-    d.set_item("rear_contact", i.rear_contact)?;
-    d.set_item("min_friction_margin", i.min_friction_margin)?;
-    d.set_item("min_stance_normal", i.min_stance_normal)?;
-    d.set_item("push", i.push)?;
-    d.set_item("window_end", i.window_end)?;
-    d.set_item("invariance_error", i.invariance_error)?;
-    d.set_item("invariance_output_error", i.invariance_output_error)?;
-    d.set_item("phase_velocity_error", i.phase_velocity_error)?;
-    d.set_item("gait_step_speed", i.gait_step_speed)?;
-    d.set_item("hip_advance", i.hip_advance)?;
-    d.set_item("hip_work", i.hip_work)?;
-    d.set_item("thrust_energy", i.thrust_energy)?;
-    d.set_item("gait_steps", i.gait_steps)?;
-    d.set_item("step_completed", i.step_completed)?;
-    d.set_item("time", i.time)?;
-    d.set_item("thrust", i.thrust.clone().into_pyarray(py))?;
+    for (key, value) in i.entries() {
+        match value {
+            InfoValue::Real(v) => d.set_item(key, v)?,
+            InfoValue::Flag(v) => d.set_item(key, v)?,
+            InfoValue::Count(v) => d.set_item(key, v)?,
+            InfoValue::Force(v) => d.set_item(key, v.to_vec().into_pyarray(py))?,
+            InfoValue::PerThruster(v) => d.set_item(key, v.to_vec().into_pyarray(py))?,
+        }
+    }
     if let Some(reason) = i.termination {
         d.set_item("termination_reason", reason.as_str())?;
     }
     Ok(d)
 }
 
+/// The infos of a vector step as one array per [`StepInfo::entries`] key (a sub-environment that
+/// was reset contributes the default, zeros), `termination_reason` as a list of strings (`''`
+/// where none) and `reset_mask`.
+fn vec_info_dict<'py>(py: Python<'py>, steps: &[thruster_biped_core::VecStep], thrusters: usize) -> PyResult<Bound<'py, PyDict>> {
+    let n = steps.len();
+    let d = PyDict::new(py);
+    let rows: Vec<_> = steps.iter().map(|s| s.info.entries()).collect();
+    for (k, key) in StepInfo::keys().iter().enumerate() {
+        let column = rows.iter().map(|r| r[k].1);
+        match rows.first().map(|r| r[k].1) {
+            Some(InfoValue::Real(_)) => {
+                d.set_item(key, column.map(|v| if let InfoValue::Real(x) = v { x } else { 0.0 }).collect::<Vec<f64>>().into_pyarray(py))?
+            }
+            Some(InfoValue::Flag(_)) => {
+                d.set_item(key, column.map(|v| matches!(v, InfoValue::Flag(true))).collect::<Vec<bool>>().into_pyarray(py))?
+            }
+            Some(InfoValue::Count(_)) => d.set_item(
+                key,
+                column.map(|v| if let InfoValue::Count(x) = v { i64::from(x) } else { 0 }).collect::<Vec<i64>>().into_pyarray(py),
+            )?,
+            Some(InfoValue::Force(_)) => {
+                let flat: Vec<f64> = column.flat_map(|v| if let InfoValue::Force(f) = v { f } else { [0.0; 2] }).collect();
+                d.set_item(key, Array2::from_shape_vec((n, 2), flat).expect("shape matches").into_pyarray(py))?
+            }
+            Some(InfoValue::PerThruster(_)) => {
+                // A reset sub-environment's default info has no thrust entries: zeros.
+                let flat: Vec<f64> = column
+                    .flat_map(|v| match v {
+                        InfoValue::PerThruster(t) if t.len() == thrusters => t.to_vec(),
+                        _ => vec![0.0; thrusters],
+                    })
+                    .collect();
+                d.set_item(key, Array2::from_shape_vec((n, thrusters), flat).expect("shape matches").into_pyarray(py))?
+            }
+            None => {}
+        }
+    }
+    let reasons: Vec<&str> = steps.iter().map(|s| s.info.termination.map_or("", |r| r.as_str())).collect();
+    d.set_item("termination_reason", PyList::new(py, reasons)?)?;
+    d.set_item("reset_mask", steps.iter().map(|s| s.was_reset).collect::<Vec<bool>>().into_pyarray(py))?;
+    Ok(d)
+}
+
 // ---------------------------------------------------------------------------------------------
 // Single environment
+
+/// What `__reduce__` returns for pickling: the function that rebuilds the object, and its arguments.
+type Reduced<'py> = (Bound<'py, PyAny>, Bound<'py, PyTuple>);
+
+/// A vector env's state: each sub-environment's snapshot and the pending autoresets.
+type VecState<'py> = (Vec<Bound<'py, PyBytes>>, Bound<'py, PyArray1<bool>>);
 
 /// `(obs, reward, terminated, truncated, info)` of one env step.
 type SingleStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>);
@@ -395,7 +358,7 @@ type SingleStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, P
 /// `thruster_biped.ThrusterBipedEnv`.
 #[pyclass(module = "thruster_biped._core")]
 struct Simulator {
-    core: EnvCore,
+    core: Env,
 }
 
 #[pymethods]
@@ -406,7 +369,7 @@ impl Simulator {
         shielded(py, || {
             let seed = seed.map(|s| seed_value(py, s)).transpose()?.unwrap_or(0);
             let spec = make_spec(py, kwargs)?;
-            Ok(Self { core: EnvCore::new(spec, seed) })
+            Ok(Self { core: Env::with_spec(spec, seed) })
         })
     }
 
@@ -423,11 +386,7 @@ impl Simulator {
     }
 
     /// One env step. Returns `(obs, reward, terminated, truncated, info)`.
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<SingleStep<'py>> {
+    fn step<'py>(&mut self, py: Python<'py>, action: PyReadonlyArray1<'py, f64>) -> PyResult<SingleStep<'py>> {
         shielded(py, || {
             let action = action.as_array().to_vec();
             let mut obs = vec![0.0f32; self.core.spec().obs_dim()];
@@ -455,7 +414,12 @@ impl Simulator {
     /// impact: the step-to-step value as a terminal cost); another name raises `InvalidParameterError`.
     /// `model`: `"nominal"` (default: the env's nominal model) or `"true"` (the episode's plant).
     #[pyo3(signature = (variant = "window", model = "nominal"))]
-    fn nmpc_action<'py>(&mut self, py: Python<'py>, variant: &str, model: &str) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
+    fn nmpc_action<'py>(
+        &mut self,
+        py: Python<'py>,
+        variant: &str,
+        model: &str,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
         let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
         let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
         let core = &mut self.core;
@@ -472,6 +436,25 @@ impl Simulator {
     /// Records every integration step from now on (restarting at each reset), or stops recording.
     fn set_recording(&mut self, on: bool) {
         self.core.set_recording(on);
+    }
+
+    /// The env's mutable state as bytes (the core's `Env::snapshot`): `set_state` on this or an
+    /// env of the same keywords continues bit for bit.
+    fn get_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.core.snapshot())
+    }
+
+    /// Restores `get_state`'s bytes; others raise `InvalidParameterError` and change nothing.
+    fn set_state(&mut self, py: Python<'_>, state: &[u8]) -> PyResult<()> {
+        let core = &mut self.core;
+        detached(py, || core.restore(state))
+    }
+
+    /// Pickling: the keywords, the recording flag and the state.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
+        let restore = py.import("thruster_biped._core")?.getattr("_restore_simulator")?;
+        let args = (config_dict(py, &self.core.spec().config)?, self.core.trajectory().is_some(), self.get_state(py));
+        Ok((restore, args.into_pyobject(py)?))
     }
 
     /// The episode recorded so far as numpy arrays, in the layout of `model.simulate_walk`
@@ -498,8 +481,8 @@ impl Simulator {
         d.set_item("stance_anchor", s.stance_anchor)?;
         d.set_item("rear_anchor", s.rear_anchor)?;
         let phase = match s.phase {
-            thruster_biped_core::Phase::Window { interval } => format!("window:{interval}"),
-            thruster_biped_core::Phase::SingleSupport => "single_support".to_string(),
+            Phase::Window { interval } => format!("window:{interval}"),
+            Phase::SingleSupport => "single_support".to_string(),
         };
         d.set_item("phase", phase)?;
         d.set_item("time", s.time)?;
@@ -511,46 +494,47 @@ impl Simulator {
 // ---------------------------------------------------------------------------------------------
 // Vector environment
 
-/// `num_envs` environments stepped in parallel (rayon, GIL released) with autoreset NEXT_STEP:
-/// the step after a sub-environment terminated or truncated resets it (without reseeding) and
-/// ignores its action. Sub-environment `i` of a vector reset with seed `s` is seeded `s + i`.
+/// The core's [`VecEnv`] (autoreset NEXT_STEP, sub-environment `i` of a reset with seed `s`
+/// seeded `s + i`), its calls made with the GIL released.
 #[pyclass(module = "thruster_biped._core")]
 struct VecSimulator {
-    envs: Vec<EnvCore>,
-    /// Sub-environments to reset at their next step.
-    pending_reset: Vec<bool>,
+    envs: VecEnv,
 }
 
-struct VecInfo {
-    info: StepInfo,
-    was_reset: bool,
+/// A `(num_envs, width)` array from its rows.
+fn rows<'py, T: numpy::Element>(py: Python<'py>, n: usize, width: usize, flat: Vec<T>) -> Bound<'py, PyArray2<T>> {
+    Array2::from_shape_vec((n, width), flat).expect("shape matches").into_pyarray(py)
 }
 
 #[pymethods]
 impl VecSimulator {
     #[new]
     #[pyo3(signature = (num_envs, seed = None, **kwargs))]
-    fn new(py: Python<'_>, num_envs: &Bound<'_, PyAny>, seed: Option<&Bound<'_, PyAny>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        num_envs: &Bound<'_, PyAny>,
+        seed: Option<&Bound<'_, PyAny>>,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
         shielded(py, || {
             let num_envs = num_envs_value(py, num_envs)?;
             let seed = seed.map(|s| seed_value(py, s)).transpose()?.unwrap_or(0);
             let spec = make_spec(py, kwargs)?;
-            let envs = (0..num_envs).map(|i| EnvCore::new(Arc::clone(&spec), seed.wrapping_add(i as u64))).collect();
-            Ok(Self { envs, pending_reset: vec![false; num_envs] })
+            Ok(Self { envs: detached(py, || VecEnv::with_spec(spec, num_envs, seed))? })
         })
     }
 
     /// Number of sub-environments.
     #[getter]
     fn num_envs(&self) -> usize {
-        self.envs.len()
+        self.envs.num_envs()
     }
 
     /// Resets every sub-environment. `seed`: None (generators continue), an int `s` (sub-env `i`
     /// seeded `s + i`) or a sequence of `num_envs` ints (or None entries). Returns `(num_envs, obs_dim)`.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let n = self.envs.len();
+        let n = self.envs.num_envs();
         let seeds: Vec<Option<u64>> = match seed {
             None => vec![None; n],
             Some(s) if s.is_none() => vec![None; n],
@@ -567,73 +551,30 @@ impl VecSimulator {
                 }
             }
         };
-        let dim = self.envs[0].spec().obs_dim();
+        let dim = self.envs.spec().obs_dim();
         let mut obs = vec![0.0f32; n * dim];
         let envs = &mut self.envs;
-        detached(py, || {
-            let results: Vec<Result<(), Failure>> = envs
-                .par_iter_mut()
-                .zip(obs.par_chunks_mut(dim))
-                .zip(seeds.par_iter())
-                .map(|((env, o), seed)| guarded(|| env.reset(*seed, o)))
-                .collect();
-            Ok(results)
-        })?
-        .into_iter()
-        .collect::<Result<Vec<()>, Failure>>()
-        .map_err(|e| to_pyerr(py, e))?;
-        self.pending_reset.fill(false);
-        Ok(Array2::from_shape_vec((n, dim), obs).expect("shape matches").into_pyarray(py))
+        detached(py, || envs.reset(&seeds, &mut obs))?;
+        Ok(rows(py, n, dim, obs))
     }
 
     /// Resets the sub-environments where `mask` is True right away (their generators continue, no
     /// reseeding) and clears their pending autoreset; returns every sub-environment's current
     /// observation `(num_envs, obs_dim)`. This is what same-step autoreset (SB3) is built on.
     fn reset_where<'py>(&mut self, py: Python<'py>, mask: PyReadonlyArray1<'py, bool>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let n = self.envs.len();
+        let (n, dim) = (self.envs.num_envs(), self.envs.spec().obs_dim());
         let mask = mask.as_array().to_vec();
-        if mask.len() != n {
-            return Err(invalid(py, format!("mask has {} entries, expected num_envs = {n}", mask.len())));
-        }
-        let dim = self.envs[0].spec().obs_dim();
         let mut obs = vec![0.0f32; n * dim];
         let envs = &mut self.envs;
-        let results: Vec<Result<(), Failure>> = py.detach(|| {
-            envs.par_iter_mut()
-                .zip(obs.par_chunks_mut(dim))
-                .zip(mask.par_iter())
-                .map(|((env, o), &reset)| {
-                    guarded(|| {
-                        if reset {
-                            env.reset(None, o)
-                        } else {
-                            env.observe(o);
-                            Ok(())
-                        }
-                    })
-                })
-                .collect()
-        });
-        results.into_iter().collect::<Result<Vec<()>, Failure>>().map_err(|e| to_pyerr(py, e))?;
-        for (p, &m) in self.pending_reset.iter_mut().zip(&mask) {
-            if m {
-                *p = false;
-            }
-        }
-        Ok(Array2::from_shape_vec((n, dim), obs).expect("shape matches").into_pyarray(py))
+        detached(py, || envs.reset_where(&mask, &mut obs))?;
+        Ok(rows(py, n, dim, obs))
     }
 
     /// Ends the episodes of the sub-environments where `mask` is True (a time limit kept by the
     /// caller): their next `step` resets them and ignores their action, as after a truncation.
     fn end_episodes(&mut self, py: Python<'_>, mask: PyReadonlyArray1<'_, bool>) -> PyResult<()> {
-        let mask = mask.as_array();
-        if mask.len() != self.envs.len() {
-            return Err(invalid(py, format!("mask has {} entries, expected num_envs = {}", mask.len(), self.envs.len())));
-        }
-        for (pending, &end) in self.pending_reset.iter_mut().zip(mask.iter()) {
-            *pending |= end;
-        }
-        Ok(())
+        let mask = mask.as_array().to_vec();
+        self.envs.end_episodes(&mask).map_err(|e| to_pyerr(py, e.into()))
     }
 
     /// Steps every sub-environment with its row of `actions` `(num_envs, act_dim)`. Returns
@@ -651,122 +592,56 @@ impl VecSimulator {
         Bound<'py, PyArray1<bool>>,
         Bound<'py, PyDict>,
     )> {
-        let n = self.envs.len();
-        let spec = Arc::clone(self.envs[0].spec());
-        let (dim, act) = (spec.obs_dim(), spec.act_dim());
+        let spec = Arc::clone(self.envs.spec());
+        let (n, dim, act) = (self.envs.num_envs(), spec.obs_dim(), spec.act_dim());
         let view = actions.as_array();
         if view.shape() != [n, act] {
             return Err(invalid(py, format!("actions have shape {:?}, expected ({n}, {act})", view.shape())));
         }
         let flat: Vec<f64> = view.iter().copied().collect();
-        // Refuse the whole call before any sub-environment moves (only rows that will be used count).
-        for (i, row) in flat.chunks(act).enumerate() {
-            if !self.pending_reset[i] && row.iter().any(|v| !v.is_finite()) {
-                return Err(invalid(py, format!("non-finite action in row {i}: {row:?}")));
-            }
-        }
         let mut obs = vec![0.0f32; n * dim];
         let envs = &mut self.envs;
-        let pending = &self.pending_reset;
-        let results: Vec<Result<VecInfo, Failure>> = py.detach(|| {
-            envs.par_iter_mut()
-                .zip(obs.par_chunks_mut(dim))
-                .zip(flat.par_chunks(act))
-                .zip(pending.par_iter())
-                .map(|(((env, o), a), &reset)| {
-                    guarded(|| {
-                        if reset {
-                            env.reset(None, o)?;
-                            Ok(VecInfo { info: StepInfo::default(), was_reset: true })
-                        } else {
-                            Ok(VecInfo { info: env.step(a, o)?, was_reset: false })
-                        }
-                    })
-                })
-                .collect()
-        });
-        let mut infos = Vec::with_capacity(n);
-        for (i, r) in results.into_iter().enumerate() {
-            match r {
-                Ok(v) => {
-                    self.pending_reset[i] = !v.was_reset && (v.info.terminated || v.info.truncated);
-                    infos.push(v);
-                }
-                Err(e) => return Err(to_pyerr(py, e)),
-            }
-        }
-        let rewards: Vec<f64> = infos.iter().map(|v| v.info.reward).collect();
-        let terminated: Vec<bool> = infos.iter().map(|v| v.info.terminated).collect();
-        let truncated: Vec<bool> = infos.iter().map(|v| v.info.truncated).collect();
-        let d = PyDict::new(py);
-        let col = |f: &dyn Fn(&StepInfo) -> f64| infos.iter().map(|v| f(&v.info)).collect::<Vec<f64>>().into_pyarray(py);
-        let flag = |f: &dyn Fn(&StepInfo) -> bool| infos.iter().map(|v| f(&v.info)).collect::<Vec<bool>>().into_pyarray(py);
-        let pair = |f: &dyn Fn(&StepInfo) -> [f64; 2]| {
-            let flat: Vec<f64> = infos.iter().flat_map(|v| f(&v.info)).collect();
-            Array2::from_shape_vec((n, 2), flat).expect("shape matches").into_pyarray(py)
-        };
-        d.set_item("reward_invariance", col(&|i| i.reward_invariance))?;
-        d.set_item("reward_friction", col(&|i| i.reward_friction))?;
-        d.set_item("reward_thrust", col(&|i| i.reward_thrust))?;
-        d.set_item("reward_step", col(&|i| i.reward_step))?;
-        d.set_item("reward_speed", col(&|i| i.reward_speed))?;
-        d.set_item("reward_termination", col(&|i| i.reward_termination))?;
-        d.set_item("stance_force", pair(&|i| i.stance_force))?;
-        d.set_item("rear_force", pair(&|i| i.rear_force))?;
-        d.set_item("rear_contact", flag(&|i| i.rear_contact))?;
-        d.set_item("min_friction_margin", col(&|i| i.min_friction_margin))?;
-        d.set_item("min_stance_normal", col(&|i| i.min_stance_normal))?;
-        d.set_item("push", col(&|i| i.push))?;
-        d.set_item("window_end", flag(&|i| i.window_end))?;
-        d.set_item("invariance_error", col(&|i| i.invariance_error))?;
-        d.set_item("invariance_output_error", col(&|i| i.invariance_output_error))?;
-        d.set_item("phase_velocity_error", col(&|i| i.phase_velocity_error))?;
-        d.set_item("gait_step_speed", col(&|i| i.gait_step_speed))?;
-        d.set_item("hip_advance", col(&|i| i.hip_advance))?;
-        d.set_item("hip_work", col(&|i| i.hip_work))?;
-        d.set_item("thrust_energy", col(&|i| i.thrust_energy))?;
-        d.set_item("gait_steps", infos.iter().map(|v| v.info.gait_steps as i64).collect::<Vec<i64>>().into_pyarray(py))?;
-        d.set_item("step_completed", flag(&|i| i.step_completed))?;
-        d.set_item("time", col(&|i| i.time))?;
-        let thrusters = spec.thrust_range.len();
-        let thrust: Vec<f64> =
-            infos.iter().flat_map(|v| if v.was_reset { vec![0.0; thrusters] } else { v.info.thrust.clone() }).collect();
-        d.set_item("thrust", Array2::from_shape_vec((n, thrusters), thrust).expect("shape matches").into_pyarray(py))?;
-        let reasons: Vec<&str> = infos.iter().map(|v| v.info.termination.map_or("", |r| r.as_str())).collect();
-        d.set_item("termination_reason", PyList::new(py, reasons)?)?;
-        d.set_item("reset_mask", infos.iter().map(|v| v.was_reset).collect::<Vec<bool>>().into_pyarray(py))?;
-        Ok((
-            Array2::from_shape_vec((n, dim), obs).expect("shape matches").into_pyarray(py),
-            Array1::from(rewards).into_pyarray(py),
-            terminated.into_pyarray(py),
-            truncated.into_pyarray(py),
-            d,
-        ))
+        let steps = detached(py, || envs.step(&flat, &mut obs))?;
+        let rewards: Vec<f64> = steps.iter().map(|s| s.info.reward).collect();
+        let terminated: Vec<bool> = steps.iter().map(|s| s.info.terminated).collect();
+        let truncated: Vec<bool> = steps.iter().map(|s| s.info.truncated).collect();
+        let info = vec_info_dict(py, &steps, spec.thrust_range.len())?;
+        Ok((rows(py, n, dim, obs), Array1::from(rewards).into_pyarray(py), terminated.into_pyarray(py), truncated.into_pyarray(py), info))
     }
 
     /// Sizes, bounds, names and the validated configuration.
     fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        spec_summary(py, self.envs[0].spec())
+        spec_summary(py, self.envs.spec())
+    }
+
+    /// Every sub-environment's state (`Simulator.get_state`) and the pending autoresets.
+    fn get_state<'py>(&self, py: Python<'py>) -> PyResult<VecState<'py>> {
+        let (snapshots, pending) = self.envs.snapshot();
+        Ok((snapshots.iter().map(|b| PyBytes::new(py, b)).collect(), pending.into_pyarray(py)))
+    }
+
+    /// Restores `get_state`'s result; anything else raises `InvalidParameterError` and changes
+    /// nothing.
+    fn set_state(&mut self, py: Python<'_>, snapshots: Vec<Vec<u8>>, pending_reset: Vec<bool>) -> PyResult<()> {
+        let envs = &mut self.envs;
+        detached(py, || envs.restore(&snapshots, &pending_reset))
+    }
+
+    /// Pickling: the size, the keywords and the state.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
+        let restore = py.import("thruster_biped._core")?.getattr("_restore_vec_simulator")?;
+        let (snapshots, pending) = self.get_state(py)?;
+        let args = (self.envs.num_envs(), config_dict(py, &self.envs.spec().config)?, snapshots, pending);
+        Ok((restore, args.into_pyobject(py)?))
     }
 
     /// The default thrust law's actions for every sub-environment (in parallel, GIL released);
     /// zeros for a sub-environment waiting for its autoreset.
     fn default_law_actions<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let n = self.envs.len();
-        let act = self.envs[0].spec().act_dim();
+        let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
         let envs = &mut self.envs;
-        let pending = &self.pending_reset;
-        let results: Vec<Result<Vec<f64>, Failure>> = py.detach(|| {
-            envs.par_iter_mut()
-                .zip(pending.par_iter())
-                .map(|(env, &reset)| guarded(|| if reset { Ok(vec![0.0; act]) } else { env.default_law_action() }))
-                .collect()
-        });
-        let mut actions = Vec::with_capacity(n * act);
-        for r in results {
-            actions.extend(r.map_err(|e| to_pyerr(py, e))?);
-        }
-        Ok(Array2::from_shape_vec((n, act), actions).expect("shape matches").into_pyarray(py))
+        let actions = detached(py, || envs.default_law_actions())?;
+        Ok(rows(py, n, act, actions))
     }
 
     /// The reference NMPC's actions for every sub-environment, computed in parallel with the GIL
@@ -774,23 +649,21 @@ impl VecSimulator {
     /// `nmpc_solve_time` [s] and the list `nmpc_status`. A sub-environment waiting for its autoreset
     /// gets zeros (its action is ignored by the next step). `variant` as in `Simulator.nmpc_action`.
     #[pyo3(signature = (variant = "window", model = "nominal"))]
-    fn nmpc_actions<'py>(&mut self, py: Python<'py>, variant: &str, model: &str) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+    fn nmpc_actions<'py>(
+        &mut self,
+        py: Python<'py>,
+        variant: &str,
+        model: &str,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
         let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
         let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
-        let n = self.envs.len();
-        let act = self.envs[0].spec().act_dim();
+        let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
         let envs = &mut self.envs;
-        let pending = &self.pending_reset;
-        let results: Vec<Result<Option<NmpcDecision>, Failure>> = py.detach(|| {
-            envs.par_iter_mut()
-                .zip(pending.par_iter())
-                .map(|(env, &reset)| guarded(|| if reset { Ok(None) } else { env.nmpc_decision(variant, model).map(Some) }))
-                .collect()
-        });
+        let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(variant, model))?;
         let mut actions = Vec::with_capacity(n * act);
         let (mut fallback, mut times, mut status) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
-        for r in results {
-            match r.map_err(|e| to_pyerr(py, e))? {
+        for d in decisions {
+            match d {
                 Some(d) => {
                     actions.extend_from_slice(&d.action);
                     fallback.push(d.fallback);
@@ -809,7 +682,7 @@ impl VecSimulator {
         info.set_item("nmpc_fallback", fallback.into_pyarray(py))?;
         info.set_item("nmpc_solve_time", times.into_pyarray(py))?;
         info.set_item("nmpc_status", PyList::new(py, status)?)?;
-        Ok((Array2::from_shape_vec((n, act), actions).expect("shape matches").into_pyarray(py), info))
+        Ok((rows(py, n, act, actions), info))
     }
 }
 
@@ -826,6 +699,30 @@ fn _panic_for_tests(py: Python<'_>, in_binding: bool) -> PyResult<()> {
         return shielded(py, || -> PyResult<()> { panic!("deliberate panic in the binding for the tests") });
     }
     detached(py, || -> Result<(), BipedError> { panic!("deliberate panic for the tests") })
+}
+
+/// Unpickles a `Simulator` (see `Simulator.__reduce__`).
+#[pyfunction]
+fn _restore_simulator(py: Python<'_>, kwargs: &Bound<'_, PyDict>, recording: bool, state: &[u8]) -> PyResult<Simulator> {
+    let mut sim = Simulator { core: Env::with_spec(make_spec(py, Some(kwargs))?, 0) };
+    sim.core.set_recording(recording);
+    sim.set_state(py, state)?;
+    Ok(sim)
+}
+
+/// Unpickles a `VecSimulator` (see `VecSimulator.__reduce__`).
+#[pyfunction]
+fn _restore_vec_simulator(
+    py: Python<'_>,
+    num_envs: usize,
+    kwargs: &Bound<'_, PyDict>,
+    snapshots: Vec<Vec<u8>>,
+    pending_reset: Vec<bool>,
+) -> PyResult<VecSimulator> {
+    let spec = make_spec(py, Some(kwargs))?;
+    let mut sim = VecSimulator { envs: detached(py, || VecEnv::with_spec(spec, num_envs, 0))? };
+    sim.set_state(py, snapshots, pending_reset)?;
+    Ok(sim)
 }
 
 /// Valid keyword parameters and their defaults.
@@ -848,6 +745,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policy_api::PyMlpPolicy>()?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
+    m.add_function(wrap_pyfunction!(_restore_simulator, m)?)?;
+    m.add_function(wrap_pyfunction!(_restore_vec_simulator, m)?)?;
     for f in [
         wrap_pyfunction!(model_api::mass_matrix, m)?,
         wrap_pyfunction!(model_api::bias_forces, m)?,
@@ -861,6 +760,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add_function(f)?;
     }
     m.add("MAX_NUM_ENVS", MAX_NUM_ENVS)?;
+    m.add("ACTION_MODES", ActionMode::ALL.map(|m| m.as_str()).to_vec())?;
     m.add("MAX_WALK_STEPS", model_api::MAX_WALK_STEPS)?;
     m.add("MAX_RECORDED_WALK_STEPS", model_api::MAX_RECORDED_WALK_STEPS)?;
     m.add("MODEL_INPUT_BOUND", model_api::MODEL_INPUT_BOUND)?;

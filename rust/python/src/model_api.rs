@@ -1,4 +1,4 @@
-//! The model itself for researchers (`thruster_biped.model`): equations of motion, contact
+//! The model itself for researchers (`thruster_biped.model()`): equations of motion, contact
 //! Jacobians and forces, the impact map, the gait and whole simulated walks as numpy arrays. All
 //! on the default system (`Biped::default()`: the paper's parameters, the shipped gait, the ERG on).
 
@@ -6,13 +6,14 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use thruster_biped_core::contact::{constrained_dynamics, Anchors};
-use thruster_biped_core::dynamics::{floating_dynamics, foot_jacobian, foot_position, pinned_dynamics, Foot, Vector5};
-use thruster_biped_core::impact::{relabel, swing_foot_impact, ImpactKind};
-use thruster_biped_core::simulation::{gait_step, Event, EventKind, PhaseTag, Sample, Trajectory};
+use thruster_biped_core::physics::contact::{constrained_dynamics, Anchors};
+use thruster_biped_core::physics::dynamics::{floating_dynamics, pinned_dynamics};
+use thruster_biped_core::physics::impact::{relabel, swing_foot_impact};
+use thruster_biped_core::physics::kinematics::{foot_jacobian, foot_position, Foot};
 use thruster_biped_core::{
-    perturbed_start, seeded_rng, ActionMode, Biped, ConstantThrust, ContactState, GroundForce, Nmpc, NmpcParams,
-    NmpcThrustLaw, ThrustLaw, VelocityRecoveryThrust, ZeroThrust,
+    gait_step, perturbed_start, seeded_rng, ActionMode, Biped, BipedModel, ConstantThrust, ContactState, ControlParams, Event, EventKind,
+    GroundForce, ImpactKind, Nmpc, NmpcParams, NmpcThrustLaw, PhaseTag, Sample, ThrustLaw, Trajectory, Vector5, VelocityRecoveryThrust,
+    ZeroThrust,
 };
 
 use crate::{detached, invalid, shielded};
@@ -69,25 +70,28 @@ fn force<'py>(py: Python<'py>, f: Option<GroundForce>) -> Option<Bound<'py, PyAr
 #[pyfunction]
 pub fn mass_matrix<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let qe = vec5(py, "qe", &qe)?;
-    Ok(matrix(py, &floating_dynamics(&Biped::default().model, &qe, &Vector5::zeros()).mass))
+    Ok(matrix(py, &floating_dynamics(Biped::default().model(), &qe, &Vector5::zeros()).mass))
 }
 
 /// Floating-model bias forces `H_e(q_e, q_e')` (Coriolis, centrifugal, gravity) [N, N m].
 #[pyfunction]
-pub fn bias_forces<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, qde: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+pub fn bias_forces<'py>(
+    py: Python<'py>,
+    qe: PyReadonlyArray1<'py, f64>,
+    qde: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (qe, qde) = (vec5(py, "qe", &qe)?, vec5(py, "qde", &qde)?);
-    Ok(floating_dynamics(&Biped::default().model, &qe, &qde).bias.as_slice().to_vec().into_pyarray(py))
+    Ok(floating_dynamics(Biped::default().model(), &qe, &qde).bias.as_slice().to_vec().into_pyarray(py))
 }
+
+/// A matrix and a vector, as numpy arrays.
+type MatrixAndVector<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
 
 /// Pinned single-support model `(D_s(q), H_s(q, q'))`, stance foot fixed.
 #[pyfunction]
-pub fn pinned_model<'py>(
-    py: Python<'py>,
-    q: PyReadonlyArray1<'py, f64>,
-    qd: PyReadonlyArray1<'py, f64>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+pub fn pinned_model<'py>(py: Python<'py>, q: PyReadonlyArray1<'py, f64>, qd: PyReadonlyArray1<'py, f64>) -> PyResult<MatrixAndVector<'py>> {
     let (q, qd) = (vec3(py, "q", &q)?, vec3(py, "qd", &qd)?);
-    let p = pinned_dynamics(&Biped::default().model, &q, &qd);
+    let p = pinned_dynamics(Biped::default().model(), &q, &qd);
     Ok((matrix(py, &p.mass), p.bias.as_slice().to_vec().into_pyarray(py)))
 }
 
@@ -95,7 +99,7 @@ pub fn pinned_model<'py>(
 #[pyfunction]
 pub fn contact_jacobian<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, foot: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let qe = vec5(py, "qe", &qe)?;
-    Ok(matrix(py, &foot_jacobian(&Biped::default().model, &qe, foot_of(py, foot)?)))
+    Ok(matrix(py, &foot_jacobian(Biped::default().model(), &qe, foot_of(py, foot)?)))
 }
 
 /// Constrained dynamics with the given feet held where they are: `{"qdd", "stance", "swing"}`
@@ -113,12 +117,10 @@ pub fn ground_forces<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (qe, qde, q) = (vec5(py, "qe", &qe)?, vec5(py, "qde", &qde)?, vec5(py, "generalized", &generalized)?);
     let sys = Biped::default();
-    let anchors = Anchors {
-        stance: foot_position(&sys.model, &qe, Foot::Stance)[0],
-        swing: foot_position(&sys.model, &qe, Foot::Swing)[0],
-    };
+    let anchors =
+        Anchors { stance: foot_position(sys.model(), &qe, Foot::Stance)[0], swing: foot_position(sys.model(), &qe, Foot::Swing)[0] };
     let motion = detached(py, || {
-        constrained_dynamics(&sys.model, &qe, &qde, &q, ContactState { stance, swing }, &anchors, sys.settings.contact_time_constant)
+        constrained_dynamics(sys.model(), &qe, &qde, &q, ContactState { stance, swing }, &anchors, sys.settings().contact_time_constant)
     })?;
     let d = PyDict::new(py);
     d.set_item("qdd", motion.qdd.as_slice().to_vec().into_pyarray(py))?;
@@ -133,7 +135,7 @@ pub fn ground_forces<'py>(
 #[pyfunction]
 pub fn impact_map<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, qde: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyDict>> {
     let (qe, qde) = (vec5(py, "qe", &qe)?, vec5(py, "qde", &qde)?);
-    let model = Biped::default().model;
+    let model = BipedModel::default();
     let out = detached(py, || swing_foot_impact(&model, &qe, &qde))?;
     let d = PyDict::new(py);
     d.set_item("kind", if out.kind == ImpactKind::TwoPoint { "two_point" } else { "single_contact" })?;
@@ -154,7 +156,7 @@ pub fn impact_map<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, qde: PyR
 #[pyo3(signature = (theta = None))]
 pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> PyResult<Bound<'py, PyDict>> {
     let sys = Biped::default();
-    let g = &sys.gait;
+    let g = &sys.gait();
     let d = PyDict::new(py);
     d.set_item("q1_start", g.q1_start)?;
     d.set_item("q1_end", g.q1_end)?;
@@ -218,12 +220,12 @@ pub fn simulate_walk<'py>(
         let seed = seed.map(|s| crate::seed_value(py, s)).transpose()?.unwrap_or(0);
         let mut sys = Biped::default();
         if let Some(u) = torque_limit {
-            sys.model.torque_limit = u;
-            detached(py, || sys.model.validate())?;
+            let model = BipedModel { torque_limit: u, ..sys.model().clone() };
+            sys = detached(py, || sys.with_model(model))?;
         }
         if let Some(u) = single_support_torque_limit {
-            sys.control.single_support_torque_limit = u;
-            detached(py, || sys.control.validate())?;
+            let control = ControlParams { single_support_torque_limit: u, ..*sys.control() };
+            sys = detached(py, || sys.with_control(control))?;
         }
         let mut law: Box<dyn ThrustLaw + Send> = match thrust_law {
             None => Box::new(VelocityRecoveryThrust::default()),
@@ -232,17 +234,24 @@ pub fn simulate_walk<'py>(
                     match name.as_str() {
                         "recovery" => Box::new(VelocityRecoveryThrust::default()),
                         "zero" => Box::new(ZeroThrust),
-                        "nmpc" => Box::new(detached(py, || NmpcThrustLaw::new(Nmpc::new(&sys, NmpcParams::for_system(&sys, ActionMode::Thrust))?))?),
+                        "nmpc" => Box::new(detached(py, || {
+                            NmpcThrustLaw::new(Nmpc::new(&sys, NmpcParams::for_system(&sys, ActionMode::Thrust))?)
+                        })?),
                         other => {
-                            return Err(invalid(py, format!("thrust_law must be \"recovery\", \"nmpc\", \"zero\" or a number [N], got {other:?}")))
+                            return Err(invalid(
+                                py,
+                                format!("thrust_law must be \"recovery\", \"nmpc\", \"zero\" or a number [N], got {other:?}"),
+                            ))
                         }
                     }
                 } else {
-                    let f: f64 = v.extract().map_err(|_| invalid(py, format!("thrust_law must be \"recovery\", \"zero\" or a number [N], got {v}")))?;
+                    let f: f64 = v
+                        .extract()
+                        .map_err(|_| invalid(py, format!("thrust_law must be \"recovery\", \"zero\" or a number [N], got {v}")))?;
                     if !f.is_finite() {
                         return Err(invalid(py, "a constant thrust must be finite".into()));
                     }
-                    Box::new(ConstantThrust(vec![f; sys.model.thrusters.len()]))
+                    Box::new(ConstantThrust(vec![f; sys.model().thrusters.len()]))
                 }
             }
         };

@@ -1,18 +1,14 @@
 //! `thruster_biped._core.MlpPolicy`: a learned DS policy (weights exported from Stable-Baselines3
 //! by `thruster_biped.policies.ExportedPolicy`) evaluated by the core's [`MlpPolicy`].
 
+use nalgebra::{DMatrix, DVector};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use rayon::prelude::*;
-use nalgebra::{DMatrix, DVector};
+use thruster_biped_core::policies::mlp::PARALLEL_BATCH;
 use thruster_biped_core::{Activation, BipedError, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
 
 use crate::{guarded, invalid, shielded, to_pyerr};
-
-/// Batches at least this large are evaluated on all cores with the GIL released (rayon's hand-off
-/// costs a few microseconds); smaller ones in the calling thread, at about a microsecond per row.
-const PARALLEL_BATCH: usize = 64;
 
 /// Observation and action sizes up to which a single observation is served from stack buffers.
 const SMALL: usize = 64;
@@ -61,7 +57,9 @@ impl PyMlpPolicy {
                 });
             }
             let normalizer = match (obs_mean, obs_var) {
-                (Some(mean), Some(var)) => Some(ObservationNormalizer::new(mean, var, obs_epsilon, obs_clip).map_err(|e| to_pyerr(py, e.into()))?),
+                (Some(mean), Some(var)) => {
+                    Some(ObservationNormalizer::new(mean, var, obs_epsilon, obs_clip).map_err(|e| to_pyerr(py, e.into()))?)
+                }
                 (None, None) => None,
                 _ => return Err(invalid(py, "obs_mean and obs_var go together".into())),
             };
@@ -124,17 +122,9 @@ impl PyMlpPolicy {
             return Err(to_pyerr(py, BipedError::WrongLength { what: "observation", expected: dim, got: width }.into()));
         }
         let rows = flat.len() / dim;
-        let parallel = rows >= PARALLEL_BATCH;
-        let run = || -> Result<Vec<f64>, BipedError> {
-            let mut out = vec![0.0; rows * act];
-            if parallel {
-                out.par_chunks_mut(act).zip(flat.par_chunks(dim)).try_for_each(|(o, x)| policy.act(x, o))?;
-            } else {
-                out.chunks_mut(act).zip(flat.chunks(dim)).try_for_each(|(o, x)| policy.act(x, o))?;
-            }
-            Ok(out)
-        };
-        let out = if parallel { py.detach(|| guarded(run)) } else { guarded(run) }.map_err(|e| to_pyerr(py, e))?;
+        let mut out = vec![0.0; rows * act];
+        let run = || policy.act_batch(&flat, &mut out);
+        if rows >= PARALLEL_BATCH { py.detach(|| guarded(run)) } else { guarded(run) }.map_err(|e| to_pyerr(py, e))?;
         let out: Vec<f32> = out.into_iter().map(|v| v as f32).collect();
         if batch {
             Ok(Array2::from_shape_vec((rows, act), out).expect("shape matches").into_pyarray(py).into_any())

@@ -4,7 +4,8 @@
 use nalgebra::Vector2;
 
 use crate::error::BipedError;
-use crate::model::BipedModel;
+use crate::model::params::BipedModel;
+use crate::sim::window::HipTorque;
 
 /// Which channels a DS action drives.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -17,16 +18,15 @@ pub enum ActionMode {
 }
 
 impl ActionMode {
-    /// Parses `"thrust"` or `"full"`.
+    /// Every mode.
+    pub const ALL: [ActionMode; 2] = [Self::Thrust, Self::Full];
+
+    /// Parses a name of [`ActionMode::as_str`]: `"thrust"` or `"full"`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
-        match name {
-            "thrust" => Ok(Self::Thrust),
-            "full" => Ok(Self::Full),
-            other => Err(BipedError::InvalidParameter {
-                name: "action_mode",
-                reason: format!("unknown action mode {other:?}; valid: \"thrust\", \"full\""),
-            }),
-        }
+        Self::ALL.into_iter().find(|m| m.as_str() == name).ok_or_else(|| BipedError::InvalidParameter {
+            name: "action_mode",
+            reason: format!("unknown action mode {name:?}; valid: {:?}", Self::ALL.map(|m| m.as_str())),
+        })
     }
 
     /// Name accepted by [`ActionMode::parse`].
@@ -40,25 +40,6 @@ impl ActionMode {
     /// Number of action entries for `model`.
     pub fn dim(&self, model: &BipedModel) -> usize {
         model.thrusters.len() + if *self == Self::Full { 2 } else { 0 }
-    }
-}
-
-/// Source of the hip torques `(u2, u3)` [N m] in a DS interval.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum HipTorque {
-    /// The built-in virtual-constraint controller, evaluated continuously with the thrust included.
-    Builtin,
-    /// These torques, held over the interval.
-    Held(Vector2<f64>),
-    /// The built-in controller's torques plus this held correction, saturated together to the
-    /// actuator limit (a residual action; a zero correction is exactly [`HipTorque::Builtin`]).
-    BuiltinPlus(Vector2<f64>),
-}
-
-impl From<Option<Vector2<f64>>> for HipTorque {
-    /// `Some(u)`: held torques; `None`: the built-in controller.
-    fn from(u: Option<Vector2<f64>>) -> Self {
-        u.map_or(Self::Builtin, Self::Held)
     }
 }
 

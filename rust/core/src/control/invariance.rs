@@ -1,8 +1,10 @@
 //! Distance of a state to the nominal orbit on the zero-dynamics manifold: the invariance error
 //! that the NMPC drives down at the end of each DS window and the env rewards.
 
-use crate::control::output_error;
-use crate::simulation::{Biped, BipedState};
+use crate::control::hzd::output_error;
+use crate::control::zero_dynamics::NominalOrbit;
+use crate::model::state::BipedState;
+use crate::model::Gait;
 
 /// Time scale that puts velocity errors on the footing of angle errors [s] (0.1 s: a velocity error
 /// of 1 rad/s counts as much as 0.1 rad of position error).
@@ -21,11 +23,12 @@ pub struct InvarianceError {
     pub total: f64,
 }
 
-/// The invariance error of `state` against the system's gait and nominal orbit. The phase-velocity
+/// The invariance error of `state` against `gait` and its nominal `orbit` (`Biped::invariance_error`
+/// for a system's). The phase-velocity
 /// part is NaN where the nominal orbit is not defined (outside its table, or past a stall).
-pub fn invariance_error(sys: &Biped, state: &BipedState) -> InvarianceError {
-    let out = output_error(&sys.gait, &state.q(), &state.qd());
-    let phase_velocity = sys.orbit().phase_velocity_error(out.theta, state.qde[0]);
+pub fn invariance_error(gait: &Gait, orbit: &NominalOrbit, state: &BipedState) -> InvarianceError {
+    let out = output_error(gait, &state.q(), &state.qd());
+    let phase_velocity = orbit.phase_velocity_error(out.theta, state.qde[0]);
     let output = out.y.norm();
     let output_rate = out.y_dot.norm();
     let ts = INVARIANCE_TIME_SCALE;

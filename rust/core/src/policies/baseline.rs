@@ -1,14 +1,11 @@
 //! Thrust laws for the DS window: what a policy does, as a Rust trait, plus the simple baselines.
 
-use crate::action::HipTorque;
 use crate::error::BipedError;
-use crate::simulation::{ds_interval, Biped, BipedState, DsAction, Phase};
-
-/// Chooses the thrust of each thruster [N] for the coming DS control interval.
-pub trait ThrustLaw {
-    /// Writes one thrust per thruster into `out` (saturated later by the simulator).
-    fn window_thrust(&mut self, sys: &Biped, state: &BipedState, out: &mut [f64]) -> Result<(), BipedError>;
-}
+use crate::model::state::{BipedState, Phase};
+use crate::sim::hybrid::ThrustLaw;
+use crate::sim::system::Biped;
+use crate::sim::window::HipTorque;
+use crate::sim::window::{ds_interval, DsAction};
 
 /// Thrusters off: the robot must fail within a few steps (this is a thruster-assisted gait).
 #[derive(Clone, Copy, Debug, Default)]
@@ -57,9 +54,19 @@ impl Default for VelocityRecoveryThrust {
 }
 
 impl VelocityRecoveryThrust {
+    /// The level chosen for the current window with its window key (a snapshot of the law).
+    pub fn chosen_level(&self) -> Option<(u32, u64, f64)> {
+        self.chosen
+    }
+
+    /// Restores [`VelocityRecoveryThrust::chosen_level`].
+    pub fn set_chosen_level(&mut self, chosen: Option<(u32, u64, f64)>) {
+        self.chosen = chosen;
+    }
+
     /// Velocity error at the window end for thrust level `s` (positive: too fast, or a failed trial).
     fn window_error(sys: &Biped, state: &BipedState, s: f64) -> Result<f64, BipedError> {
-        let thrust: Vec<f64> = sys.model.thrusters.iter().map(|t| s * t.max_thrust).collect();
+        let thrust: Vec<f64> = sys.model().thrusters.iter().map(|t| s * t.max_thrust).collect();
         let mut current = state.clone();
         while let Phase::Window { .. } = current.phase {
             let out = ds_interval(sys, &current, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin }, None)?;
@@ -68,7 +75,7 @@ impl VelocityRecoveryThrust {
             }
             current = out.state;
         }
-        let theta = sys.gait.phase(current.qe[0]);
+        let theta = sys.gait().phase(current.qe[0]);
         let error = sys.orbit().phase_velocity_error(theta, current.qde[0]);
         // Off the orbit's table: counts as "too little thrust".
         Ok(if error.is_nan() { f64::NEG_INFINITY } else { error })
@@ -115,12 +122,10 @@ impl VelocityRecoveryThrust {
 
 impl ThrustLaw for VelocityRecoveryThrust {
     fn window_thrust(&mut self, sys: &Biped, state: &BipedState, out: &mut [f64]) -> Result<(), BipedError> {
-        let Phase::Window { interval } = state.phase else {
+        let Some(key) = state.window_key(sys.settings().ds_interval) else {
             out.fill(0.0);
             return Ok(());
         };
-        let window_start = state.time - interval as f64 * sys.settings.ds_interval;
-        let key = (state.gait_steps, (window_start * 1e9).round() as u64);
         let level = match self.chosen {
             Some((step, start, level)) if (step, start) == key => level,
             _ => {
@@ -129,7 +134,7 @@ impl ThrustLaw for VelocityRecoveryThrust {
                 level
             }
         };
-        for (o, t) in out.iter_mut().zip(&sys.model.thrusters) {
+        for (o, t) in out.iter_mut().zip(&sys.model().thrusters) {
             *o = level * t.max_thrust;
         }
         Ok(())

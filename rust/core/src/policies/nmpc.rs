@@ -24,13 +24,17 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use nalgebra::{DMatrix, DVector, SMatrix, Vector3};
 
-use crate::action::{decode_action, normalise_thrust, ActionMode, HipTorque};
-use crate::contact::ContactForces;
-use crate::control::{output_error, saturate};
-use crate::dynamics::pinned_to_floating;
+use crate::control::hzd::{output_error, saturate};
 use crate::error::BipedError;
-use crate::simulation::{ds_interval, single_support, window_forces, Biped, BipedState, DsAction, Phase};
-use crate::thrust::VelocityRecoveryThrust;
+use crate::model::state::{BipedState, Phase};
+use crate::physics::contact::ContactForces;
+use crate::physics::kinematics::pinned_to_floating;
+use crate::policies::action::{decode_action, normalise_thrust, ActionMode};
+use crate::policies::baseline::VelocityRecoveryThrust;
+use crate::sim::single_support::single_support;
+use crate::sim::system::Biped;
+use crate::sim::window::HipTorque;
+use crate::sim::window::{ds_interval, window_forces, DsAction};
 
 type Vector6 = nalgebra::SVector<f64, 6>;
 type Matrix6 = SMatrix<f64, 6, 6>;
@@ -140,7 +144,10 @@ impl NmpcVariant {
         match name {
             "window" => Ok(Self::WindowOnly),
             "impact" => Ok(Self::AcrossImpact),
-            other => Err(BipedError::InvalidParameter { name: "variant", reason: format!("unknown NMPC variant {other:?}; valid: \"window\", \"impact\"") }),
+            other => Err(BipedError::InvalidParameter {
+                name: "variant",
+                reason: format!("unknown NMPC variant {other:?}; valid: \"window\", \"impact\""),
+            }),
         }
     }
 
@@ -208,13 +215,20 @@ impl NmpcParams {
     /// (`friction_reserve`) so that the stronger window-end correction does not cost friction
     /// margin. Measured in docs/benchmarks.md, "NMPC across the impact".
     pub fn across_impact(mode: ActionMode) -> Self {
-        Self { mode, variant: NmpcVariant::AcrossImpact, path_factor: 0.0, weight_phase_velocity: 100.0, friction_reserve: 3.0, ..Self::default() }
+        Self {
+            mode,
+            variant: NmpcVariant::AcrossImpact,
+            path_factor: 0.0,
+            weight_phase_velocity: 100.0,
+            friction_reserve: 3.0,
+            ..Self::default()
+        }
     }
 
     /// The parameters the env and the model API use for `sys`: [`NmpcParams::torque_limited`]
     /// when its hip-torque limit is below [`TORQUE_LIMITED_BELOW`], the defaults otherwise.
     pub fn for_system(sys: &Biped, mode: ActionMode) -> Self {
-        if sys.model.torque_limit < TORQUE_LIMITED_BELOW {
+        if sys.model().torque_limit < TORQUE_LIMITED_BELOW {
             Self::torque_limited(mode)
         } else {
             Self { mode, ..Self::default() }
@@ -313,8 +327,8 @@ fn displaced(sys: &Biped, state: &BipedState, dx: &Vector6) -> BipedState {
     let x = reduced(state);
     let (q0, qd0) = (Vector3::new(x[0], x[1], x[2]), Vector3::new(x[3], x[4], x[5]));
     let (q1, qd1) = (q0 + Vector3::new(dx[0], dx[1], dx[2]), qd0 + Vector3::new(dx[3], dx[4], dx[5]));
-    let (e0, ed0) = pinned_to_floating(&sys.model, &q0, &qd0, state.stance_anchor);
-    let (e1, ed1) = pinned_to_floating(&sys.model, &q1, &qd1, state.stance_anchor);
+    let (e0, ed0) = pinned_to_floating(sys.model(), &q0, &qd0, state.stance_anchor);
+    let (e1, ed1) = pinned_to_floating(sys.model(), &q1, &qd1, state.stance_anchor);
     let mut s = state.clone();
     s.qe += e1 - e0;
     s.qde += ed1 - ed0;
@@ -387,7 +401,7 @@ impl StepToStepModel {
             window.clear();
             while let Phase::Window { .. } = s.phase {
                 let action = helper.decide(sys, &s)?.action;
-                let d = decode_action(&sys.model, params.mode, &action)?;
+                let d = decode_action(sys.model(), params.mode, &action)?;
                 let out = ds_interval(sys, &s, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque }, None)?;
                 if out.termination.is_some() {
                     return Err(not_walking("a window terminated"));
@@ -399,7 +413,7 @@ impl StepToStepModel {
             if ss.termination.is_some() {
                 return Err(not_walking("a single support terminated"));
             }
-            if window.len() == sys.settings.window_intervals as usize {
+            if window.len() == sys.settings().window_intervals as usize {
                 // Keep the window-end state of the last window: `s` becomes the next window's start.
                 window.push((s.clone(), Vec::new()));
             }
@@ -407,7 +421,7 @@ impl StepToStepModel {
         }
         let (orbit_window_end, _) = window.pop().ok_or_else(|| not_walking("no window recorded"))?;
         let orbit_window_start = window[0].0.clone();
-        let m = params.mode.dim(&sys.model);
+        let m = params.mode.dim(sys.model());
         let total = window.len();
 
         // The window: A_w = A_{W-1} ... A_0, block j of B_w = A_{W-1} ... A_{j+1} B_j.
@@ -533,7 +547,12 @@ impl StepToStepModel {
         let chol = m.cholesky().ok_or(BipedError::Singular { what: "step-to-step LQR input matrix" })?;
         let da = -chol.solve(&(b.transpose() * DVector::from_iterator(6, lin.iter().cloned())));
         let per = da.len() / self.orbit_actions.len().max(1);
-        Ok(self.orbit_actions.iter().enumerate().map(|(j, a)| a.iter().enumerate().map(|(c, v)| (v + da[j * per + c]).clamp(-1.0, 1.0)).collect()).collect())
+        Ok(self
+            .orbit_actions
+            .iter()
+            .enumerate()
+            .map(|(j, a)| a.iter().enumerate().map(|(c, v)| (v + da[j * per + c]).clamp(-1.0, 1.0)).collect())
+            .collect())
     }
 
     /// The value (cost of all later windows, up to a constant) of a window-end state `(q, q')`.
@@ -552,7 +571,7 @@ pub struct Nmpc {
     /// Plan over the rest of the window (normalised actions, one row per interval).
     plan: Vec<Vec<f64>>,
     /// Window the plan belongs to: (gait step, window start in ns) and its post-impact state.
-    window: Option<((u32, i64), Vector6)>,
+    window: Option<((u32, u64), Vector6)>,
     /// Last applied action, for the increment penalty.
     last_action: Vec<f64>,
     /// Plan used for the first interval of a window before any QP was solved.
@@ -585,11 +604,11 @@ impl Nmpc {
             }
         };
         let level = VelocityRecoveryThrust::default().level(sys, &sys.nominal_start())?;
-        let thrust: Vec<f64> = sys.model.thrusters.iter().map(|t| level * t.max_thrust).collect();
-        let m = params.mode.dim(&sys.model);
+        let thrust: Vec<f64> = sys.model().thrusters.iter().map(|t| level * t.max_thrust).collect();
+        let m = params.mode.dim(sys.model());
         let mut guess = vec![0.0; m];
-        for (i, g) in guess.iter_mut().enumerate().take(sys.model.thrusters.len()) {
-            *g = normalise_thrust(&sys.model, i, thrust[i]);
+        for (i, g) in guess.iter_mut().enumerate().take(sys.model().thrusters.len()) {
+            *g = normalise_thrust(sys.model(), i, thrust[i]);
         }
         Ok(Self {
             params,
@@ -622,9 +641,9 @@ impl Nmpc {
 
     /// Runs one interval of the env's DS transition; `None` if the rollout would terminate.
     fn evaluate(&self, sys: &Biped, state: &BipedState, action: &[f64]) -> Result<Option<IntervalValues>, BipedError> {
-        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model.friction;
+        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model().friction;
         let nmin = self.params.min_normal_force;
-        let d = decode_action(&sys.model, self.params.mode, action)?;
+        let d = decode_action(sys.model(), self.params.mode, action)?;
         let out = ds_interval(sys, state, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque }, None)?;
         if out.termination.is_some() {
             return Ok(None);
@@ -639,7 +658,13 @@ impl Nmpc {
 
     /// Forward-difference Jacobians of [`Self::evaluate`] about `(state, action)`; `None` if a
     /// perturbed interval terminates.
-    fn jacobians(&self, sys: &Biped, state: &BipedState, action: &[f64], base: &IntervalValues) -> Result<Option<IntervalJacobians>, BipedError> {
+    fn jacobians(
+        &self,
+        sys: &Biped,
+        state: &BipedState,
+        action: &[f64],
+        base: &IntervalValues,
+    ) -> Result<Option<IntervalJacobians>, BipedError> {
         let eps = self.params.fd_step;
         let m = action.len();
         let mut jac = IntervalJacobians {
@@ -687,7 +712,7 @@ impl Nmpc {
     fn output_coordinates(sys: &Biped, x: &Vector6) -> Vector6 {
         let q = Vector3::new(x[0], x[1], x[2]);
         let qd = Vector3::new(x[3], x[4], x[5]);
-        let out = output_error(&sys.gait, &q, &qd);
+        let out = output_error(sys.gait(), &q, &qd);
         // Undefined off the orbit's table: no pull either way.
         let dq1 = sys.orbit().phase_velocity_error(out.theta, x[3]);
         Vector6::new(0.0, out.y[0], out.y[1], if dq1.is_finite() { dq1 } else { 0.0 }, out.y_dot[0], out.y_dot[1])
@@ -716,13 +741,12 @@ impl Nmpc {
         let Phase::Window { interval } = state.phase else {
             return Err(BipedError::WrongPhase("the NMPC acts inside the DS window".into()));
         };
-        let m = self.params.mode.dim(&sys.model);
-        let total = sys.settings.window_intervals as usize;
+        let m = self.params.mode.dim(sys.model());
+        let total = sys.settings().window_intervals as usize;
         let k = interval as usize;
         let remaining = total - k;
         let horizon = self.params.horizon.map_or(remaining, |h| h.min(remaining));
-        let window_start = state.time - interval as f64 * sys.settings.ds_interval;
-        let key = (state.gait_steps, (window_start * 1e9).round() as i64);
+        let key = state.window_key(sys.settings().ds_interval).expect("inside the window");
         let new_window = self.window.map(|w| w.0) != Some(key);
         if new_window {
             // The post-impact state anchors the reference; warm start from the previous window.
@@ -734,11 +758,11 @@ impl Nmpc {
             self.window = Some((key, reduced(state)));
             let mut guess = self.previous_window_first.clone().unwrap_or_else(|| self.initial_guess.clone());
             if self.params.mode == ActionMode::Full && self.previous_window_first.is_none() {
-                let thrust = decode_action(&sys.model, ActionMode::Thrust, &guess[..sys.model.thrusters.len()])?.thrust;
+                let thrust = decode_action(sys.model(), ActionMode::Thrust, &guess[..sys.model().thrusters.len()])?.thrust;
                 let (_, torque) = window_forces(sys, state, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin })?;
-                let n = sys.model.thrusters.len();
-                guess[n] = (torque[0] / sys.model.torque_limit).clamp(-1.0, 1.0);
-                guess[n + 1] = (torque[1] / sys.model.torque_limit).clamp(-1.0, 1.0);
+                let n = sys.model().thrusters.len();
+                guess[n] = (torque[0] / sys.model().torque_limit).clamp(-1.0, 1.0);
+                guess[n + 1] = (torque[1] / sys.model().torque_limit).clamp(-1.0, 1.0);
             }
             self.plan = vec![guess; remaining];
         } else if !self.plan.is_empty() {
@@ -855,7 +879,7 @@ impl Nmpc {
         }
 
         // Inequalities G z <= h.
-        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model.friction;
+        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model().friction;
         let nmin = self.params.min_normal_force;
         let mut g_rows: Vec<DVector<f64>> = Vec::new();
         let mut h: Vec<f64> = Vec::new();
@@ -873,7 +897,11 @@ impl Nmpc {
         for j in 0..n {
             // Force margins: value + gx . dx_j + ga . z_j >= 0  ->  -(gx Phi_j + ga E_j) z <= value.
             let jac = &jacobians[j];
-            let pairs = values[j].end.iter().zip(jac.end_x.iter().zip(&jac.end_a)).chain(values[j].start.iter().zip(jac.start_x.iter().zip(&jac.start_a)));
+            let pairs = values[j]
+                .end
+                .iter()
+                .zip(jac.end_x.iter().zip(&jac.end_a))
+                .chain(values[j].start.iter().zip(jac.start_x.iter().zip(&jac.start_a)));
             for (value, (gx, ga)) in pairs {
                 let mut g: DVector<f64> = -(phi[j].transpose() * DVector::from_iterator(6, gx.iter().cloned()));
                 for c in 0..m {
@@ -902,9 +930,9 @@ impl Nmpc {
             let end = &values[n - 1].next;
             let ss_limit = sys.single_support_torque_limit();
             let handoff = |s: &BipedState| -> Result<Vec<f64>, BipedError> {
-                let zero = vec![0.0; sys.model.thrusters.len()];
+                let zero = vec![0.0; sys.model().thrusters.len()];
                 let (mut forces, torque) = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Builtin })?;
-                if ss_limit < sys.model.torque_limit && torque.amax() > ss_limit {
+                if ss_limit < sys.model().torque_limit && torque.amax() > ss_limit {
                     let held = saturate(&torque, ss_limit);
                     forces = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Held(held) })?.0;
                 }
@@ -1008,7 +1036,7 @@ impl Nmpc {
     }
 }
 
-/// The NMPC as a [`ThrustLaw`](crate::thrust::ThrustLaw) for [`simulate`](crate::simulation::simulate)
+/// The NMPC as a [`ThrustLaw`](crate::sim::hybrid::ThrustLaw) for [`simulate`](crate::sim::hybrid::simulate)
 /// (thrust-only mode), recording every decision.
 #[derive(Clone, Debug)]
 pub struct NmpcThrustLaw {
@@ -1028,10 +1056,10 @@ impl NmpcThrustLaw {
     }
 }
 
-impl crate::thrust::ThrustLaw for NmpcThrustLaw {
+impl crate::sim::hybrid::ThrustLaw for NmpcThrustLaw {
     fn window_thrust(&mut self, sys: &Biped, state: &BipedState, out: &mut [f64]) -> Result<(), BipedError> {
         let decision = self.nmpc.decide(sys, state)?;
-        let decoded = decode_action(&sys.model, ActionMode::Thrust, &decision.action)?;
+        let decoded = decode_action(sys.model(), ActionMode::Thrust, &decision.action)?;
         out.copy_from_slice(&decoded.thrust);
         self.decisions.push(decision);
         Ok(())

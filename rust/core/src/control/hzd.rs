@@ -7,9 +7,9 @@
 
 use nalgebra::{Matrix2, SMatrix, Vector2, Vector3};
 
-use crate::dynamics::{actuation_pinned, PinnedDynamics};
 use crate::error::BipedError;
-use crate::gait::{ConstraintEval, Gait};
+use crate::model::gait::{ConstraintEval, Gait};
+use crate::physics::dynamics::{actuation_pinned, PinnedDynamics};
 
 /// Parameters of the single-support joint controller: the gains of the output PD loop
 /// `v = kp y + kd y'` (the same for both outputs) and its hip-torque limit.

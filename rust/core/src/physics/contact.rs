@@ -7,12 +7,12 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::dynamics::{
-    floating_dynamics_at, foot_bias_acceleration_at, foot_jacobian_at, foot_position_at, Angles, FloatingSolver, Foot,
-    Vector5,
-};
 use crate::error::BipedError;
-use crate::model::BipedModel;
+use crate::model::params::BipedModel;
+use crate::model::state::Vector5;
+use crate::model::ContactState;
+use crate::physics::dynamics::{floating_dynamics_at, FloatingSolver};
+use crate::physics::kinematics::{foot_bias_acceleration_at, foot_jacobian_at, foot_position_at, Angles, Foot};
 
 /// Ground reaction force at one foot, or an impact impulse: tangential along +x, normal along +y
 /// [N] (or [N s] for impulses).
@@ -41,24 +41,6 @@ impl GroundForce {
     pub fn in_cone(&self, mu: f64) -> bool {
         self.normal >= 0.0 && self.friction_margin(mu) >= 0.0
     }
-}
-
-/// Which feet are held on the ground.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-pub struct ContactState {
-    /// Stance foot on the ground.
-    pub stance: bool,
-    /// Swing (rear) foot on the ground.
-    pub swing: bool,
-}
-
-impl ContactState {
-    /// Only the stance foot.
-    pub const STANCE: Self = Self { stance: true, swing: false };
-    /// Both feet.
-    pub const BOTH: Self = Self { stance: true, swing: true };
-    /// Neither foot (flight).
-    pub const FLIGHT: Self = Self { stance: false, swing: false };
 }
 
 /// Ground reaction forces; `None` for a foot not in contact.
@@ -107,7 +89,7 @@ fn solve_kkt<const N: usize>(
 ) -> Option<(Vector5, SVector<f64, N>)> {
     let dinv_jt = chol.solve(&jac.transpose());
     let schur = jac * dinv_jt;
-    let lambda = crate::linalg::Cholesky::new(&schur)?.solve(&(gamma - jac * free_accel));
+    let lambda = crate::physics::linalg::Cholesky::new(&schur)?.solve(&(gamma - jac * free_accel));
     Some((free_accel + dinv_jt * lambda, lambda))
 }
 
@@ -147,7 +129,7 @@ pub fn constrained_dynamics(
 
 /// [`constrained_dynamics`] with the configuration's angles already evaluated.
 #[allow(clippy::too_many_arguments)]
-pub fn constrained_dynamics_at(
+pub(crate) fn constrained_dynamics_at(
     model: &BipedModel,
     angles: &Angles,
     qe: &Vector5,
@@ -170,10 +152,7 @@ pub fn constrained_dynamics_at(
             let jac = SMatrix::<f64, 4, 5>::from_rows(&[j1.row(0), j1.row(1), j2.row(0), j2.row(1)]);
             let gamma = SVector::<f64, 4>::new(g1[0], g1[1], g2[0], g2[1]);
             let (qdd, lambda) = solve_kkt(&chol, &free_accel, &jac, &gamma).ok_or(singular)?;
-            Ok(ConstrainedMotion {
-                qdd,
-                forces: ContactForces { stance: force(lambda[0], lambda[1]), swing: force(lambda[2], lambda[3]) },
-            })
+            Ok(ConstrainedMotion { qdd, forces: ContactForces { stance: force(lambda[0], lambda[1]), swing: force(lambda[2], lambda[3]) } })
         }
         (stance, _) => {
             let (foot, anchor) = if stance { (Foot::Stance, anchors.stance) } else { (Foot::Swing, anchors.swing) };

@@ -1,6 +1,6 @@
 //! Explicit reference governor (ERG) of the single-support controller (paper, "SS phase control",
 //! after Garone and Nicotra 2015). Equations as implemented and every choice against the paper:
-//! `docs/MODEL.md`, "Explicit reference governor" (drafted in `docs/MODEL-erg.md`).
+//! `docs/MODEL.md`, "Explicit reference governor".
 //!
 //! Instead of the designed velocity reference `r = d h_d / dt = h_d'(theta) theta'`, the joints
 //! track a governed reference `w` (one entry per actuated joint, rad/s):
@@ -27,13 +27,10 @@
 
 use nalgebra::{Matrix2, SVector, Vector2, Vector3};
 
-use crate::control::{ControlParams, OutputTarget};
-use crate::dynamics::PinnedDynamics;
+use crate::control::hzd::{ControlParams, OutputTarget};
 use crate::error::BipedError;
-use crate::dynamics::pinned_to_floating;
-use crate::gait::Gait;
-use crate::simulation::{simulate, Biped, BipedState, TerminationReason};
-use crate::thrust::ThrustLaw;
+use crate::model::gait::Gait;
+use crate::physics::dynamics::PinnedDynamics;
 
 /// `x_a = (q2, q3, q2', q3')`, the actuated state.
 pub type Vector4 = SVector<f64, 4>;
@@ -250,7 +247,7 @@ impl CollocatedDynamics {
     }
 
     /// Hip torques that realise `target` exactly (`q_a'' - coupling q1'' = accel`), before
-    /// saturation [N m]: [`feedback_linearizing_torque`](crate::control::feedback_linearizing_torque)
+    /// saturation [N m]: [`feedback_linearizing_torque`](crate::control::hzd::feedback_linearizing_torque)
     /// without factorising the mass matrix.
     pub fn torque_for(&self, target: &OutputTarget) -> Result<Vector2<f64>, BipedError> {
         Ok(self.torque(&self.joint_acceleration(&target.coupling, &target.accel)?))
@@ -516,7 +513,7 @@ pub(crate) fn evaluate_law(
     // q_a'' and w' = q_a'' - v.
     let v = pd + margin * rho;
     let desired = map.torque(&v);
-    let torque = crate::control::saturate(&desired, u_max);
+    let torque = crate::control::hzd::saturate(&desired, u_max);
     let qa_dd = if torque == desired {
         // Within the limit (the common case): the target's acceleration, without inverting beta_1.
         part.joint_acceleration(&coupling, &(feedforward + v))?
@@ -549,122 +546,13 @@ pub fn initial_reference(params: &GovernorParams, gait: &Gait, q: &Vector3<f64>,
     Vector2::new(h.d1[0] * theta_dot, h.d1[1] * theta_dot).map(|v| v.clamp(-params.qd_max, params.qd_max))
 }
 
-// ---------------------------------------------------------------------------------------------
-// Scenarios (the paper's Fig. 9)
-
-/// A seeded perturbation of the nominal start (first state of a DS window): the pinned joint
-/// velocities get uniform offsets, `q1'` in `[-0.15, 0.15] scale`, `q2'` and `q3'` in `[-scale, scale]`
-/// [rad/s]; the stance foot stays put. `seed` picks the offsets (SplitMix64, reproducible).
-pub fn scenario_start(sys: &Biped, seed: u64, scale: f64) -> BipedState {
-    let mut state = sys.nominal_start();
-    let mut z = seed;
-    let mut uniform = || {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut x = z;
-        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        x ^= x >> 31;
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let q = state.q();
-    let qd = state.qd() + Vector3::new(0.15 * scale * uniform(), scale * uniform(), scale * uniform());
-    let (qe, qde) = pinned_to_floating(&sys.model, &q, &qd, state.stance_anchor);
-    state.qe = qe;
-    state.qde = qde;
-    state.governor = initial_reference(&sys.governor, &sys.gait, &q, &qd);
-    state
-}
-
-/// Figures of one scenario run.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ScenarioFigures {
-    /// Single-support hip-torque limit `u_max` of the run [N m] (`Biped::single_support_torque_limit`).
-    pub torque_limit: f64,
-    /// Largest commanded (pre-saturation) single-support torque `max |u|` [N m].
-    pub peak_commanded_torque: f64,
-    /// Largest applied single-support torque [N m].
-    pub peak_torque: f64,
-    /// Largest single-support output error `max |q_a - h_d(theta)|` [rad].
-    pub peak_output_error: f64,
-    /// Largest `V - Gamma` over the governed phases [rad^2/s^2] (`-inf` with the governor off).
-    pub max_lyapunov_excess: f64,
-    /// Largest `|w - d h_d / dt|` over the governed phases [rad/s] (0 with the governor off).
-    pub max_reference_gap: f64,
-    /// Fraction of the governed phases' integration steps with `V <= Gamma` (NaN with the governor off).
-    pub feasible_fraction: f64,
-    /// Completed gait steps.
-    pub completed_steps: usize,
-    /// Why the run ended early, if it did.
-    pub termination: Option<TerminationReason>,
-}
-
-impl ScenarioFigures {
-    /// The run completed every requested step.
-    pub fn survived(&self, steps: u32) -> bool {
-        self.termination.is_none() && self.completed_steps == steps as usize
-    }
-}
-
-/// Runs `steps` gait steps of `sys` from `start` under `law` and collects the figures.
-pub fn run_scenario(sys: &Biped, start: &BipedState, steps: u32, law: &mut dyn ThrustLaw) -> Result<ScenarioFigures, BipedError> {
-    let result = simulate(sys, start, steps, law, false)?;
-    let mut figures = ScenarioFigures {
-        torque_limit: sys.single_support_torque_limit(),
-        peak_commanded_torque: 0.0,
-        peak_torque: 0.0,
-        peak_output_error: 0.0,
-        max_lyapunov_excess: f64::NEG_INFINITY,
-        max_reference_gap: 0.0,
-        feasible_fraction: f64::NAN,
-        completed_steps: result.completed_steps(),
-        termination: result.termination,
-    };
-    let (mut feasible, mut samples) = (0u64, 0u64);
-    for ss in result.steps.iter().filter_map(|s| s.single_support.as_ref()) {
-        figures.peak_commanded_torque = figures.peak_commanded_torque.max(ss.peak_commanded_torque);
-        figures.peak_torque = figures.peak_torque.max(ss.peak_torque);
-        figures.peak_output_error = figures.peak_output_error.max(ss.peak_output_error);
-        if let Some(g) = &ss.governor {
-            figures.max_lyapunov_excess = figures.max_lyapunov_excess.max(g.max_lyapunov_excess);
-            figures.max_reference_gap = figures.max_reference_gap.max(g.max_reference_gap);
-            feasible += g.feasible_samples;
-            samples += g.samples;
-        }
-    }
-    if samples > 0 {
-        figures.feasible_fraction = feasible as f64 / samples as f64;
-    }
-    Ok(figures)
-}
-
-/// The system `base` with the preset as its single-support torque limit
-/// (`ControlParams::single_support_torque_limit`) and the governor on or off; the actuator limit
-/// `BipedModel::torque_limit`, which holds the DS window, is `base`'s (the paper's reading of
-/// Fig. 9: the presets limit the SS phase).
-pub fn preset_system(base: &Biped, preset: TorqueLimitPreset, governed: bool) -> Biped {
-    let mut sys = base.clone();
-    sys.control.single_support_torque_limit = preset.torque_limit();
-    sys.governor.enabled = governed;
-    sys
-}
-
-/// [`preset_system`] with the preset as the actuator limit too (`BipedModel::torque_limit`), so
-/// that it holds the DS window as well: the built-in window controller saturates at it and
-/// full-mode torques decode to `± u_max`. The earlier reading of the presets, kept because its
-/// measurements are findings of their own (docs/MODEL.md §12, "Both phases limited").
-pub fn preset_system_both_phases(base: &Biped, preset: TorqueLimitPreset, governed: bool) -> Biped {
-    let mut sys = preset_system(base, preset, governed);
-    sys.model.torque_limit = preset.torque_limit();
-    sys
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::hzd::feedback_linearizing_torque;
+    use crate::model::params::BipedModel;
+    use crate::physics::dynamics::pinned_dynamics;
     use rand::RngExt;
-    use crate::control::feedback_linearizing_torque;
-    use crate::dynamics::pinned_dynamics;
-    use crate::model::BipedModel;
 
     fn sample_state() -> (Vector3<f64>, Vector3<f64>) {
         (Vector3::new(-0.12, 0.31, -0.6), Vector3::new(1.7, -0.8, -1.9))
@@ -722,7 +610,7 @@ mod tests {
             Vector2::new(h.d1[0], h.d1[1]) * qd[0] / gait.phase_span()
         };
         let ev = evaluate(&GovernorParams::default(), &gains, &gait, 5.0, &pinned, &q, &qd, &r).unwrap();
-        let plain = crate::control::hzd_target(&gait, &gains, &q, &qd);
+        let plain = crate::control::hzd::hzd_target(&gait, &gains, &q, &qd);
         let u = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &plain).unwrap();
         assert!((ev.torque - u).amax() < 1e-10, "{:?} vs {:?}", ev.torque, u);
         // The governed target q_a'' = w' + v is the same joint acceleration.
@@ -814,9 +702,7 @@ mod tests {
                 assert_eq!(closed, 0.0);
                 continue;
             }
-            let tightest = (0..N_CONSTRAINTS)
-                .min_by(|&a, &b| rows[a].distance(&x_w, &p).total_cmp(&rows[b].distance(&x_w, &p)))
-                .unwrap();
+            let tightest = (0..N_CONSTRAINTS).min_by(|&a, &b| rows[a].distance(&x_w, &p).total_cmp(&rows[b].distance(&x_w, &p))).unwrap();
             binding[tightest / 4] += 1;
         }
         assert!(violated > 100 && binding.iter().all(|&n| n > 100), "violated {violated}, binding {binding:?}");

@@ -11,10 +11,14 @@
 
 use nalgebra::{Const, SMatrix, SVector, Vector3};
 
-use crate::contact::GroundForce;
-use crate::dynamics::{floating_dynamics, foot_jacobian, FloatingSolver, Foot, Vector5};
 use crate::error::BipedError;
-use crate::model::BipedModel;
+use crate::model::params::BipedModel;
+use crate::model::state::Vector5;
+use crate::model::{BipedState, Phase};
+use crate::physics::contact::GroundForce;
+use crate::physics::dynamics::{floating_dynamics, FloatingSolver};
+use crate::physics::kinematics::foot_position;
+use crate::physics::kinematics::{foot_jacobian, Foot};
 
 /// Which impact law applied.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -110,4 +114,18 @@ pub fn relabel_joints(q: &Vector3<f64>) -> Vector3<f64> {
 pub fn relabel(qe: &Vector5) -> Vector5 {
     let q = relabel_joints(&Vector3::new(qe[0], qe[1], qe[2]));
     Vector5::new(q[0], q[1], q[2], qe[3], qe[4])
+}
+
+/// Applies the swing-foot impact and the relabelling to a pre-impact single-support state.
+pub fn apply_swing_impact(model: &BipedModel, pre: &BipedState) -> Result<(BipedState, ImpactOutcome), BipedError> {
+    let impact = swing_foot_impact(model, &pre.qe, &pre.qde)?;
+    let landing_x = foot_position(model, &pre.qe, Foot::Swing)[0];
+    let mut post = pre.clone();
+    post.qe = relabel(&pre.qe);
+    post.qde = relabel(&impact.qde_post);
+    post.rear_anchor = if impact.kind == ImpactKind::TwoPoint { Some(pre.stance_anchor) } else { None };
+    post.stance_anchor = landing_x;
+    post.phase = Phase::Window { interval: 0 };
+    post.gait_steps += 1;
+    Ok((post, impact))
 }

@@ -2,12 +2,13 @@
 //! shipped gait (walks under the default thrust law inside the friction cone, fails without
 //! thrust), so a user can design another gait and see its figures.
 
-use crate::control::ControlParams;
+use crate::control::hzd::ControlParams;
 use crate::error::BipedError;
-use crate::gait::{Gait, GaitDesign};
-use crate::model::BipedModel;
-use crate::simulation::{simulate, Biped, SimSettings, SimulationResult};
-use crate::thrust::{VelocityRecoveryThrust, ZeroThrust};
+use crate::model::gait::{Gait, GaitDesign};
+use crate::model::params::BipedModel;
+use crate::policies::baseline::{VelocityRecoveryThrust, ZeroThrust};
+use crate::sim::hybrid::{simulate, SimulationResult};
+use crate::sim::system::{Biped, SimSettings};
 
 /// Figures of a gait walked under [`VelocityRecoveryThrust`] from its nominal start.
 #[derive(Clone, Debug, PartialEq)]
@@ -95,7 +96,7 @@ fn report(sys: &Biped, steps: u32, walked: &SimulationResult, zero_thrust_steps:
         let ss = s.single_support.as_ref().expect("complete steps have single support");
         let w = &s.window;
         r.step_length += ss.step_length / n;
-        r.step_period += (sys.settings.window_duration() + ss.duration) / n;
+        r.step_period += (sys.settings().window_duration() + ss.duration) / n;
         r.peak_thrust = r.peak_thrust.max(w.peak_thrust);
         r.thrust_impulse += w.thrust_impulse / n;
         r.peak_normal_force = r.peak_normal_force.max(w.max_stance_normal);

@@ -179,13 +179,14 @@ impl ForwardLayer {
             }
             y[start..start + OUTPUT_BLOCK].copy_from_slice(&acc);
         }
-        for i in blocks * OUTPUT_BLOCK..n {
-            let mut a = self.bias[i];
+        let tail = blocks * OUTPUT_BLOCK;
+        for (i, (yi, &bias)) in y[tail..n].iter_mut().zip(&self.bias[tail..n]).enumerate().map(|(k, p)| (tail + k, p)) {
+            let mut a = bias;
             for (j, &xj) in x.iter().enumerate() {
                 let w = self.weight[j * n + i];
                 a = if FUSED { w.mul_add(xj, a) } else { a + w * xj };
             }
-            y[i] = a;
+            *yi = a;
         }
         self.activation.apply(y);
     }
@@ -321,6 +322,31 @@ impl MlpPolicy {
     }
 }
 
+/// Batches at least this large are evaluated on all cores (rayon's hand-off costs a few
+/// microseconds); smaller ones in the calling thread.
+pub const PARALLEL_BATCH: usize = 64;
+
+impl MlpPolicy {
+    /// The actions of a batch of observations, row by row (`observations`: `n * obs_dim`, `out`:
+    /// `n * act_dim`), in parallel from [`PARALLEL_BATCH`] rows on.
+    pub fn act_batch(&self, observations: &[f64], out: &mut [f64]) -> Result<(), BipedError> {
+        let (dim, act) = (self.obs_dim(), self.act_dim());
+        if observations.len() % dim != 0 {
+            return Err(BipedError::WrongLength { what: "observation", expected: dim, got: observations.len() % dim });
+        }
+        let rows = observations.len() / dim;
+        if out.len() != rows * act {
+            return Err(BipedError::WrongLength { what: "actions", expected: rows * act, got: out.len() });
+        }
+        if rows >= PARALLEL_BATCH {
+            use rayon::prelude::*;
+            out.par_chunks_mut(act).zip(observations.par_chunks(dim)).try_for_each(|(o, x)| self.act(x, o))
+        } else {
+            out.chunks_mut(act).zip(observations.chunks(dim)).try_for_each(|(o, x)| self.act(x, o))
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -348,7 +374,8 @@ mod tests {
         let squashed = MlpPolicy { output: OutputMap::TanhScale, ..policy.clone() };
         squashed.act(&obs, &mut out).unwrap();
         assert!((out[0] - expected.tanh()).abs() < 1e-6);
-        let loud = MlpPolicy::new(None, vec![layer(&[50.0, 0.0], 1, &[0.0], Activation::Relu)], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
+        let loud =
+            MlpPolicy::new(None, vec![layer(&[50.0, 0.0], 1, &[0.0], Activation::Relu)], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
         loud.act(&obs, &mut out).unwrap();
         assert_eq!(out[0], 1.0);
     }
@@ -399,7 +426,14 @@ mod tests {
     fn bad_networks_and_inputs_are_refused() {
         let hidden = layer(&[0.5, -0.3], 1, &[0.1], Activation::Tanh);
         assert!(MlpPolicy::new(None, vec![], OutputMap::Clip, vec![-1.0], vec![1.0]).is_err());
-        assert!(MlpPolicy::new(None, vec![hidden.clone(), layer(&[1.0, 2.0], 1, &[0.0], Activation::Identity)], OutputMap::Clip, vec![-1.0], vec![1.0]).is_err());
+        assert!(MlpPolicy::new(
+            None,
+            vec![hidden.clone(), layer(&[1.0, 2.0], 1, &[0.0], Activation::Identity)],
+            OutputMap::Clip,
+            vec![-1.0],
+            vec![1.0]
+        )
+        .is_err());
         assert!(MlpPolicy::new(None, vec![hidden.clone()], OutputMap::Clip, vec![1.0], vec![-1.0]).is_err());
         assert!(ObservationNormalizer::new(vec![0.0], vec![-1.0], 1e-8, 10.0).is_err());
         let policy = MlpPolicy::new(None, vec![hidden], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
@@ -419,10 +453,14 @@ mod tests {
         assert!(MlpPolicy::new(None, vec![huge], OutputMap::Clip, vec![-1.0], vec![1.0]).is_err());
         let unit = layer(&[1.0, 0.0], 1, &[0.0], Activation::Identity);
         assert!(MlpPolicy::new(None, vec![unit], OutputMap::Clip, vec![-1.0], vec![1e300]).is_err());
-        let policy = MlpPolicy::new(None, vec![layer(&[1.0, 0.0], 1, &[0.0], Activation::Identity)], OutputMap::Clip, vec![-1.0], vec![1.0]).unwrap();
+        let policy =
+            MlpPolicy::new(None, vec![layer(&[1.0, 0.0], 1, &[0.0], Activation::Identity)], OutputMap::Clip, vec![-1.0], vec![1.0])
+                .unwrap();
         let mut out = [0.0];
         assert!(matches!(policy.act(&[1e39, 0.0], &mut out), Err(BipedError::NonFinite { .. })));
-        let loud = MlpPolicy::new(None, vec![layer(&[3e38, 3e38], 1, &[0.0], Activation::Identity)], OutputMap::TanhScale, vec![-1.0], vec![1.0]).unwrap();
+        let loud =
+            MlpPolicy::new(None, vec![layer(&[3e38, 3e38], 1, &[0.0], Activation::Identity)], OutputMap::TanhScale, vec![-1.0], vec![1.0])
+                .unwrap();
         assert!(matches!(loud.act(&[10.0, -10.0], &mut out), Err(BipedError::NonFinite { .. })));
     }
 }

@@ -1,0 +1,604 @@
+//! Layer 6, the reinforcement-learning environment: one env step is one DS control interval, plus
+//! the single-support phase after the window's last interval. [`Env`] is one environment (its
+//! configuration, observation, rewards and episode end); [`VecEnv`] steps many in parallel with
+//! autoreset. The Python package's `ThrusterBipedEnv` and `ThrusterBipedVectorEnv` are thin shells
+//! around them, and the user documentation is the docstring of `thruster_biped.env.ThrusterBipedEnv`;
+//! keep the two in step.
+//!
+//! Everything physical comes from the layers below: the action map (`decode_action`), the reset
+//! noise (`perturbed_start`), the invariance error and the NMPC baseline, so that the env, the
+//! baseline and the benchmarks share one definition of each.
+
+pub mod config;
+pub mod observation;
+pub mod reward;
+pub mod snapshot;
+pub mod vec_env;
+
+use std::borrow::Cow;
+use std::sync::Arc;
+
+use rand::RngExt;
+
+pub use config::{ConfigKind, ConfigValue, EnvConfig};
+pub use observation::{OBS_BASE, OBS_NAMES};
+pub use reward::{InfoValue, StepInfo};
+pub use vec_env::{VecEnv, VecStep};
+
+use crate::error::BipedError;
+use crate::model::{BipedState, Phase};
+use crate::physics::kinematics::{foot_position, pinned_to_floating, Foot};
+use crate::policies::action::{decode_action, normalise_thrust, ActionMode};
+use crate::policies::baseline::VelocityRecoveryThrust;
+use crate::policies::nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcVariant};
+use crate::sim::hybrid::ThrustLaw;
+use crate::sim::push::Push;
+use crate::sim::record::{TerminationReason, Trajectory};
+use crate::sim::single_support::single_support_with_push;
+use crate::sim::start::{perturbed_start, seeded_rng, SeededRng};
+use crate::sim::system::Biped;
+use crate::sim::window::{ds_interval, DsAction, HipTorque};
+
+/// The immutable part shared by every sub-environment: system, configuration, bounds.
+#[derive(Debug)]
+pub struct EnvSpec {
+    /// The simulated system.
+    pub sys: Biped,
+    /// Keyword parameters.
+    pub config: EnvConfig,
+    /// The nominal start state (before noise).
+    pub start: BipedState,
+    /// Lower observation bounds.
+    pub obs_low: Vec<f32>,
+    /// Upper observation bounds.
+    pub obs_high: Vec<f32>,
+    /// Thrust range of each thruster `(min, max)` [N].
+    pub thrust_range: Vec<(f64, f64)>,
+    /// Mean hip speed of the nominal gait [m/s]: the reference of the speed penalty and of the
+    /// benchmark's speed error (see [`nominal_speed`]).
+    pub nominal_speed: f64,
+}
+
+impl EnvSpec {
+    /// Validates the configuration and derives the bounds.
+    pub fn new(sys: Biped, config: EnvConfig) -> Result<Self, BipedError> {
+        config.validate()?;
+        let sys = config.apply_model(&sys, 1.0, 1.0, [1.0; 4], 1.0, 1.0)?;
+        let start = sys.nominal_start();
+        let (obs_low, obs_high) = observation::observation_bounds(&sys, config.action_mode.dim(sys.model()));
+        let thrust_range = sys.model().thrusters.iter().map(|t| (t.min_thrust(), t.max_thrust)).collect();
+        let nominal_speed = nominal_speed(&sys)?;
+        Ok(Self { sys, config, start, obs_low, obs_high, thrust_range, nominal_speed })
+    }
+
+    /// Length of the observation vector.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_low.len()
+    }
+
+    /// Number of action entries (one per thruster, plus two hip torques in `full` mode).
+    pub fn act_dim(&self) -> usize {
+        self.config.action_mode.dim(self.sys.model())
+    }
+
+    /// Robot weight `M g` [N], the scale of the friction penalty.
+    pub fn weight(&self) -> f64 {
+        self.sys.model().total_mass() * self.sys.model().gravity
+    }
+}
+
+/// One environment: mutable state plus its random generator.
+#[derive(Debug)]
+pub struct Env {
+    spec: Arc<EnvSpec>,
+    /// The system of the current episode: the spec's, or a domain-randomised copy.
+    sys: Arc<Biped>,
+    state: BipedState,
+    rng: SeededRng,
+    /// The NMPC baseline bound to this env and the model it plans on (built on first use, its plan
+    /// reset with the episode).
+    nmpc: Option<(Box<Nmpc>, NmpcModel)>,
+    /// The default thrust law bound to this env (its level is chosen once per window).
+    default_law: VelocityRecoveryThrust,
+    last_action: Vec<f64>,
+    /// No episode is running (never reset, or terminated/truncated): `step` refuses until `reset`.
+    done: bool,
+    /// Every integration step of the current episode, when recording is on (for plots).
+    recording: Option<Trajectory>,
+    /// Time [s] and hip x [m] at the start of the current gait step (the last impact, or the reset).
+    gait_step_start: (f64, f64),
+    /// The action waiting for its application under `action_delay = 1` (clipped).
+    delayed_action: Option<Vec<f64>>,
+    /// The observation of the current state, as last written (noise drawn once per state).
+    observation: Vec<f32>,
+    /// The domain-randomisation draws of the current episode (None without randomisation).
+    episode_draws: Option<[f64; 7]>,
+}
+
+/// Error of [`Env::step`] when called before `reset` or after the episode ended.
+pub fn needs_reset_error() -> BipedError {
+    BipedError::WrongPhase("the episode has ended (or never started): call reset() before step()".into())
+}
+
+impl Env {
+    /// A new environment of the default system with the keyword parameters `config`, its
+    /// generator seeded with `seed` (call [`Env::reset`] before stepping).
+    pub fn new(config: EnvConfig, seed: u64) -> Result<Self, BipedError> {
+        Ok(Self::with_spec(Arc::new(EnvSpec::new(Biped::default(), config)?), seed))
+    }
+
+    /// A new environment of `spec` (shared, for example by the sub-environments of a [`VecEnv`]),
+    /// its generator seeded with `seed` (call [`Env::reset`] before stepping).
+    pub fn with_spec(spec: Arc<EnvSpec>, seed: u64) -> Self {
+        let state = spec.start.clone();
+        let last_action = vec![0.0; spec.act_dim()];
+        let spec_obs_dim = spec.obs_dim();
+        let sys = Arc::new(spec.sys.clone());
+        Self {
+            spec,
+            sys,
+            state,
+            rng: seeded_rng(seed),
+            nmpc: None,
+            default_law: VelocityRecoveryThrust::default(),
+            last_action,
+            done: true,
+            recording: None,
+            gait_step_start: (0.0, 0.0),
+            delayed_action: None,
+            observation: vec![0.0; spec_obs_dim],
+            episode_draws: None,
+        }
+    }
+
+    /// Turns the recording of every integration step on or off; it restarts at each reset.
+    pub fn set_recording(&mut self, on: bool) {
+        self.recording = on.then(Trajectory::default);
+    }
+
+    /// The samples and events of the current episode, when recording is on.
+    pub fn trajectory(&self) -> Option<&Trajectory> {
+        self.recording.as_ref()
+    }
+
+    /// The shared part.
+    pub fn spec(&self) -> &Arc<EnvSpec> {
+        &self.spec
+    }
+
+    /// The current simulator state.
+    pub fn state(&self) -> &BipedState {
+        &self.state
+    }
+
+    /// Starts an episode: reseeds the generator when `seed` is given (otherwise it continues),
+    /// draws the initial state and writes the first observation into `obs`.
+    pub fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), BipedError> {
+        if let Some(s) = seed {
+            self.rng = seeded_rng(s);
+        }
+        let cfg = &self.spec.config;
+        if cfg.randomizes() {
+            // Seven draws whatever the ranges, so the generator advances the same way.
+            let mut u = [0.0; 7];
+            for v in u.iter_mut() {
+                *v = self.rng.random_range(-1.0..=1.0);
+            }
+            let sys = episode_system(&self.spec, &u)?;
+            self.episode_draws = Some(u);
+            self.sys = Arc::new(sys);
+            if matches!(self.nmpc, Some((_, NmpcModel::True))) {
+                self.nmpc = None; // built again for the new plant
+            }
+        }
+        self.state = perturbed_start(&self.sys, &mut self.rng, cfg.reset_noise_scale)?;
+        if let Some((n, _)) = self.nmpc.as_mut() {
+            n.reset();
+        }
+        self.last_action.fill(0.0);
+        self.done = false;
+        self.gait_step_start = (self.state.time, self.state.qe[3]);
+        self.delayed_action = None;
+        if let Some(t) = self.recording.as_mut() {
+            *t = Trajectory::default();
+        }
+        self.write_observation();
+        self.observe(obs);
+        Ok(())
+    }
+
+    /// One env step; writes the next observation into `obs`. Invalid actions are refused with
+    /// [`BipedError::WrongLength`] / [`BipedError::NonFinite`] before anything changes.
+    pub fn step(&mut self, action: &[f64], obs: &mut [f32]) -> Result<StepInfo, BipedError> {
+        let spec = Arc::clone(&self.spec);
+        let sys = Arc::clone(&self.sys);
+        let sys = sys.as_ref();
+        let cfg = &spec.config;
+        // Length and finiteness are checked (and out-of-range entries clipped) by the core.
+        let decoded = decode_action(sys.model(), cfg.action_mode, action)?;
+        if self.done {
+            return Err(needs_reset_error());
+        }
+        let clipped: Vec<f64> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
+        let delayed = if cfg.action_delay > 0 { self.delayed_action.replace(clipped.clone()) } else { None };
+        let applied = delayed.as_deref().unwrap_or(&clipped);
+        let (thrust, hip_torque) = if cfg.residual_actions {
+            self.residual_input(sys, applied)?
+        } else if delayed.is_some() {
+            let d = decode_action(sys.model(), cfg.action_mode, applied)?;
+            (d.thrust, d.hip_torque)
+        } else {
+            (decoded.thrust, decoded.hip_torque)
+        };
+        let (start_time, start_hip_x) = (self.state.time, self.state.qe[3]);
+
+        let mut info = StepInfo { thrust: thrust.clone(), ..Default::default() };
+        let mut termination;
+        let mut state = self.state.clone();
+        // The thrusters are on for the DS interval only, up to a termination inside it.
+        let mut thrust_duration = 0.0;
+        match numerical(ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque }, self.recording.as_mut()))? {
+            None => termination = Some(TerminationReason::Numerical),
+            Some(out) => {
+                info.thrust = out.thrust.clone();
+                info.min_friction_margin = out.min_friction_margin;
+                info.min_stance_normal = out.min_stance_normal;
+                info.hip_work = out.hip_work;
+                thrust_duration = out.state.time - start_time;
+                let stance = out.forces.stance.unwrap_or_default();
+                info.stance_force = [stance.tangential, stance.normal];
+                if let Some(rear) = out.forces.swing {
+                    info.rear_force = [rear.tangential, rear.normal];
+                }
+                info.rear_contact = out.state.rear_anchor.is_some();
+                termination = out.termination;
+                state = out.state;
+                if termination.is_none() && out.events.window_end {
+                    info.window_end = true;
+                    info.record_invariance(&sys.invariance_error(&state));
+                    let push = self.draw_push();
+                    info.push = push.map_or(0.0, |p| p.impulse[0]);
+                    match numerical(single_support_with_push(sys, &state, push, self.recording.as_mut()))? {
+                        None => termination = Some(TerminationReason::Numerical),
+                        Some(ss) => {
+                            info.min_friction_margin = info.min_friction_margin.min(ss.min_friction_margin);
+                            info.hip_work += ss.hip_work;
+                            termination = ss.termination;
+                            info.step_completed = ss.impact.is_some() && ss.termination.is_none();
+                            state = ss.state;
+                        }
+                    }
+                }
+            }
+        }
+        self.state = state;
+        self.last_action = clipped;
+        info.thrust_energy = sys.model().thrusters.iter().zip(&info.thrust).map(|(t, &f)| t.power(f) * thrust_duration).sum();
+        info.hip_advance = self.state.qe[3] - start_hip_x;
+        if info.step_completed {
+            let (t0, x0) = self.gait_step_start;
+            let duration = self.state.time - t0;
+            info.gait_step_speed = if duration > 0.0 { (self.state.qe[3] - x0) / duration } else { 0.0 };
+            self.gait_step_start = (self.state.time, self.state.qe[3]);
+        }
+
+        info.reward(cfg, spec.weight(), &spec.thrust_range, spec.nominal_speed, termination.is_some());
+
+        info.termination = termination;
+        info.terminated = termination.is_some();
+        info.gait_steps = self.state.gait_steps;
+        info.truncated = !info.terminated && self.state.gait_steps >= cfg.max_gait_steps;
+        info.time = self.state.time;
+        self.done = info.terminated || info.truncated;
+        self.write_observation();
+        self.observe(obs);
+        Ok(info)
+    }
+
+    /// The push of the coming single support, if one is drawn (three draws whenever pushes are on,
+    /// so the generator advances the same way).
+    fn draw_push(&mut self) -> Option<Push> {
+        let cfg = &self.spec.config;
+        if cfg.push_probability == 0.0 {
+            return None;
+        }
+        let u: [f64; 3] = [self.rng.random_range(0.0..1.0), self.rng.random_range(0.0..=1.0), self.rng.random_range(-1.0..=1.0)];
+        (u[0] < cfg.push_probability)
+            .then(|| Push { theta: 0.2 + 0.6 * u[1], impulse: nalgebra::Vector2::new(cfg.push_impulse * u[2], 0.0) })
+    }
+
+    /// The physical input of a residual action (entries already clipped to [-1, 1]): the default
+    /// thrust law's thrust (normalised) plus `a_i * residual_thrust_scale`, decoded like an
+    /// absolute action, and in `"full"` mode the built-in controller's torques plus `a * residual_torque_scale`.
+    fn residual_input(&mut self, sys: &Biped, action: &[f64]) -> Result<(Vec<f64>, HipTorque), BipedError> {
+        let cfg = &self.spec.config;
+        let n = sys.model().thrusters.len();
+        let mut reference = vec![0.0; n];
+        // The reference law works from the nominal model, like any controller on the robot (under
+        // domain randomisation the episode's plant differs). One that meets singular dynamics leaves
+        // the thrusters off: the interval itself then reports the failure.
+        let seen = nominal_view(&self.spec, &self.state);
+        if numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none() {
+            reference.fill(0.0);
+        }
+        let normalised: Vec<f64> = (0..n)
+            .map(|i| {
+                let (lo, hi) = (sys.model().thrusters[i].min_thrust(), sys.model().thrusters[i].max_thrust);
+                let per_unit = if hi > lo { 2.0 * cfg.residual_thrust_scale / (hi - lo) } else { 0.0 };
+                normalise_thrust(sys.model(), i, reference[i]) + action[i] * per_unit
+            })
+            .collect();
+        let thrust = decode_action(sys.model(), ActionMode::Thrust, &normalised)?.thrust;
+        let hip_torque = match cfg.action_mode {
+            ActionMode::Thrust => HipTorque::Builtin,
+            ActionMode::Full => HipTorque::BuiltinPlus(nalgebra::Vector2::new(action[n], action[n + 1]) * cfg.residual_torque_scale),
+        };
+        Ok((thrust, hip_torque))
+    }
+
+    /// The default thrust law's action (thrust-only mode) for the current state: the level that
+    /// returns the nominal stance velocity at the window's end (docs/MODEL.md §10), normalised.
+    pub fn default_law_action(&mut self) -> Result<Vec<f64>, BipedError> {
+        if self.done {
+            return Err(needs_reset_error());
+        }
+        if self.spec.config.residual_actions {
+            // The reference of a residual action is the default law (and the built-in torques).
+            return Ok(vec![0.0; self.spec.act_dim()]);
+        }
+        if self.spec.config.action_mode != ActionMode::Thrust {
+            return Err(BipedError::InvalidParameter {
+                name: "action_mode",
+                reason: "the default thrust law drives the thrusters only (action_mode=\"thrust\", or residual_actions=True)".into(),
+            });
+        }
+        let mut thrust = vec![0.0; self.sys.model().thrusters.len()];
+        // On the nominal model, as the residual reference (see `residual_input`).
+        let seen = nominal_view(&self.spec, &self.state);
+        self.default_law.window_thrust(&self.spec.sys, &seen, &mut thrust)?;
+        Ok(thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(self.sys.model(), i, f)).collect())
+    }
+
+    /// The NMPC baseline's decision for the current state (its plan persists over the episode), by
+    /// the NMPC `variant`: [`NmpcVariant::WindowOnly`] with the system's parameters
+    /// ([`NmpcParams::for_system`]), or [`NmpcVariant::AcrossImpact`] with
+    /// [`NmpcParams::across_impact`] (keeping the system's speed adaptation). Asking for the other
+    /// variant than the bound one builds it anew (its plan starts over). `model`: the system it plans
+    /// on, the nominal one or the episode's plant (they differ under domain randomisation only).
+    pub fn nmpc_decision(&mut self, variant: NmpcVariant, model: NmpcModel) -> Result<NmpcDecision, BipedError> {
+        if self.done {
+            return Err(needs_reset_error());
+        }
+        if !matches!(self.state.phase, Phase::Window { .. }) {
+            return Err(BipedError::WrongPhase("the env is always inside a DS window between steps".into()));
+        }
+        if self.spec.config.residual_actions {
+            return Err(BipedError::InvalidParameter {
+                name: "residual_actions",
+                reason: "the NMPC decides absolute inputs: bind it to an env with residual_actions=False".into(),
+            });
+        }
+        let planned: &Biped = match model {
+            NmpcModel::Nominal => &self.spec.sys,
+            NmpcModel::True => &self.sys,
+        };
+        if self.nmpc.as_ref().map(|(n, m)| (n.params.variant, *m)) != Some((variant, model)) {
+            let mode = self.spec.config.action_mode;
+            let system = NmpcParams::for_system(planned, mode);
+            let params = match variant {
+                NmpcVariant::WindowOnly => system,
+                NmpcVariant::AcrossImpact => {
+                    NmpcParams { speed_adaptation_gain: system.speed_adaptation_gain, ..NmpcParams::across_impact(mode) }
+                }
+            };
+            self.nmpc = Some((Box::new(Nmpc::new(planned, params)?), model));
+        }
+        let seen = match model {
+            NmpcModel::Nominal => nominal_view(&self.spec, &self.state),
+            NmpcModel::True => Cow::Borrowed(&self.state),
+        };
+        let (nmpc, _) = self.nmpc.as_mut().expect("built above");
+        nmpc.decide(planned, &seen)
+    }
+
+    /// Computes the observation of the current state (drawing its sensor noise, if any).
+    fn write_observation(&mut self) {
+        let spec = Arc::clone(&self.spec);
+        let noise = spec.config.observation_noise_scale;
+        let entries = if noise > 0.0 {
+            let measured = observation::measured_state(&self.state, noise, &mut self.rng);
+            observation::physical_entries(&self.sys, &spec.obs_low, &spec.obs_high, &measured)
+        } else {
+            observation::physical_entries(&self.sys, &spec.obs_low, &spec.obs_high, &self.state)
+        };
+        observation::write_observation(&entries, &self.last_action, &spec.obs_low, &spec.obs_high, &mut self.observation);
+    }
+
+    /// Writes the observation of the current state (the same on every call until the next step
+    /// or reset, noise included).
+    pub fn observe(&self, obs: &mut [f32]) {
+        obs.copy_from_slice(&self.observation);
+    }
+}
+
+/// The system of an episode with the domain-randomisation draws `u` (each in [-1, 1]): masses
+/// `u[0..4]`, lengths `u[4]`, friction `u[5]`, thrust limit `u[6]`, each scaled by its keyword.
+fn episode_system(spec: &EnvSpec, u: &[f64; 7]) -> Result<Biped, BipedError> {
+    let cfg = &spec.config;
+    let (rm, rl) = (cfg.randomize_masses, cfg.randomize_lengths);
+    let masses = [1.0 + rm * u[0], 1.0 + rm * u[1], 1.0 + rm * u[2], 1.0 + rm * u[3]];
+    cfg.apply_model(
+        &spec.sys,
+        1.0 + rl * u[4],
+        1.0 + rl * u[4],
+        masses,
+        1.0 + cfg.randomize_friction * u[5],
+        1.0 + cfg.randomize_thrust_limit * u[6],
+    )
+}
+
+/// Mean hip speed of the nominal gait of `sys` [m/s]: the hip's advance over one step on the
+/// nominal orbit, `L (sin q1_end - sin q1_start)` (the hip sits at the end of the stance leg),
+/// over the orbit's step period (docs/MODEL.md §15). A property of the gait and the zero dynamics,
+/// so that every model the env accepts has one, whether or not its window can hold the orbit.
+pub fn nominal_speed(sys: &Biped) -> Result<f64, BipedError> {
+    let advance = sys.model().leg_length * (sys.gait().q1_end.sin() - sys.gait().q1_start.sin());
+    let speed = advance / sys.orbit().step_period;
+    if speed.is_finite() && speed > 0.0 {
+        Ok(speed)
+    } else {
+        Err(BipedError::InvalidParameter { name: "model", reason: "the nominal orbit does not complete a step".into() })
+    }
+}
+
+/// `state` as a controller on the nominal model of `spec` sees it: the measured joint angles,
+/// velocities and stance foot, with the hip (and the rear foot, while on the ground) placed by the
+/// nominal geometry, so that the state is consistent with that model's contacts when the episode's
+/// lengths differ (docs/MODEL.md §14). Without randomisation, the state itself.
+fn nominal_view<'a>(spec: &EnvSpec, state: &'a BipedState) -> Cow<'a, BipedState> {
+    if !spec.config.randomizes() {
+        return Cow::Borrowed(state);
+    }
+    let model = &spec.sys.model();
+    let mut seen = state.clone();
+    let (qe, qde) = pinned_to_floating(model, &state.q(), &state.qd(), state.stance_anchor);
+    seen.qe = qe;
+    seen.qde = qde;
+    if seen.rear_anchor.is_some() {
+        seen.rear_anchor = Some(foot_position(model, &qe, Foot::Swing)[0]);
+    }
+    Cow::Owned(seen)
+}
+
+/// Which system the NMPC baseline plans on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NmpcModel {
+    /// The env's nominal model, whatever the episode's plant (a controller on a real robot).
+    Nominal,
+    /// The episode's plant, domain randomisation included (an oracle).
+    True,
+}
+
+impl NmpcModel {
+    /// Parses `"nominal"` or `"true"`.
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        match name {
+            "nominal" => Ok(Self::Nominal),
+            "true" => Ok(Self::True),
+            other => Err(BipedError::InvalidParameter {
+                name: "model",
+                reason: format!("unknown NMPC model {other:?}; valid: \"nominal\", \"true\""),
+            }),
+        }
+    }
+}
+
+/// Singular dynamics and non-finite states reached while simulating are a `numerical`
+/// termination (`Ok(None)`), not an exception; every other error propagates.
+fn numerical<T>(r: Result<T, BipedError>) -> Result<Option<T>, BipedError> {
+    match r {
+        Ok(v) => Ok(Some(v)),
+        Err(BipedError::Singular { .. }) | Err(BipedError::NonFinite { what: "state" }) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn core(config: EnvConfig, seed: u64) -> Env {
+        Env::new(config, seed).unwrap()
+    }
+
+    /// Full mode: three action entries (thrust, two torques); the torques reach the simulator.
+    #[test]
+    fn full_mode_drives_the_hip_torques() {
+        let full = EnvConfig { action_mode: ActionMode::Full, ..EnvConfig::default() };
+        let (mut a, mut b) = (core(full.clone(), 1), core(full, 1));
+        assert_eq!(a.spec().act_dim(), 3);
+        let mut o = vec![0.0f32; a.spec().obs_dim()];
+        a.reset(Some(1), &mut o).unwrap();
+        b.reset(Some(1), &mut o).unwrap();
+        a.step(&[0.0, 0.1, 0.1], &mut o).unwrap();
+        b.step(&[0.0, -0.1, -0.1], &mut o).unwrap();
+        assert!((a.state().qde - b.state().qde).norm() > 1e-3);
+    }
+
+    /// The bound NMPC decides inside the window and refuses before reset.
+    #[test]
+    fn nmpc_decisions_follow_the_episode() {
+        let mut a = core(EnvConfig::default(), 2);
+        assert!(a.nmpc_decision(NmpcVariant::WindowOnly, NmpcModel::Nominal).is_err());
+        let mut o = vec![0.0f32; a.spec().obs_dim()];
+        a.reset(Some(2), &mut o).unwrap();
+        for _ in 0..12 {
+            let d = a.nmpc_decision(NmpcVariant::WindowOnly, NmpcModel::Nominal).unwrap();
+            assert!(!d.fallback && d.action.len() == 1);
+            let info = a.step(&d.action, &mut o).unwrap();
+            assert!(!info.terminated);
+        }
+        assert_eq!(a.state().gait_steps, 1);
+    }
+
+    #[test]
+    fn same_seed_same_episode_and_window_chaining() {
+        let mut a = core(EnvConfig::default(), 3);
+        let mut b = core(EnvConfig::default(), 99);
+        let (mut oa, mut ob) = (vec![0.0f32; a.spec().obs_dim()], vec![0.0f32; b.spec().obs_dim()]);
+        a.reset(Some(7), &mut oa).unwrap();
+        b.reset(Some(7), &mut ob).unwrap();
+        assert_eq!(oa, ob);
+        for k in 1..=10 {
+            let ia = a.step(&[0.0], &mut oa).unwrap();
+            let ib = b.step(&[0.0], &mut ob).unwrap();
+            assert_eq!(oa, ob);
+            assert_eq!(ia, ib);
+            assert_eq!(ia.window_end, k == 10);
+        }
+        assert_eq!(a.state().gait_steps, 1);
+        assert_eq!(a.state().phase, Phase::Window { interval: 0 });
+    }
+
+    /// The recorded episode is the core simulator's own trajectory of the same actions.
+    #[test]
+    fn recording_matches_the_core_rollout() {
+        let mut a = core(EnvConfig::default(), 4);
+        a.set_recording(true);
+        let mut o = vec![0.0f32; a.spec().obs_dim()];
+        a.reset(Some(4), &mut o).unwrap();
+        let start = a.state().clone();
+        for _ in 0..20 {
+            a.step(&[-0.1], &mut o).unwrap();
+        }
+        let recorded = a.trajectory().unwrap();
+        let sys = &a.spec().sys;
+        let thrust = [decode_action(sys.model(), ActionMode::Thrust, &[-0.1]).unwrap().thrust[0]];
+        let mut reference = Trajectory::default();
+        let mut s = start;
+        while s.gait_steps < 2 {
+            s = match s.phase {
+                Phase::Window { .. } => {
+                    ds_interval(sys, &s, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin }, Some(&mut reference)).unwrap().state
+                }
+                Phase::SingleSupport => single_support_with_push(sys, &s, None, Some(&mut reference)).unwrap().state,
+            };
+        }
+        assert_eq!(recorded, &reference);
+        assert!(recorded.samples.len() > 100);
+        a.reset(Some(4), &mut o).unwrap();
+        assert!(a.trajectory().unwrap().samples.is_empty(), "a reset starts a new recording");
+    }
+
+    #[test]
+    fn bad_actions_and_configs_are_refused() {
+        let mut a = core(EnvConfig::default(), 0);
+        let mut o = vec![0.0f32; a.spec().obs_dim()];
+        assert!(matches!(a.step(&[0.0], &mut o), Err(BipedError::WrongPhase(_))));
+        a.reset(None, &mut o).unwrap();
+        assert!(matches!(a.step(&[f64::NAN], &mut o), Err(BipedError::NonFinite { .. })));
+        assert!(matches!(a.step(&[0.0, 0.0], &mut o), Err(BipedError::WrongLength { .. })));
+        let bad = EnvConfig { reset_noise_scale: -1.0, ..EnvConfig::default() };
+        assert!(EnvSpec::new(Biped::default(), bad).is_err());
+    }
+}

@@ -1,0 +1,8 @@
+//! Layer 5, the policies: the normalised DS action every policy and the env share, the baseline
+//! thrust laws, the reference NMPC and learned MLP policies evaluated natively. Uses the layers
+//! below.
+
+pub mod action;
+pub mod baseline;
+pub mod mlp;
+pub mod nmpc;

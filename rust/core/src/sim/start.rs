@@ -1,0 +1,119 @@
+//! Starting states: the nominal start and seeded perturbations of it (the env's reset noise and
+//! the held-out seeds of the benchmarks use the same routine).
+
+use rand::{Rng, RngExt, SeedableRng};
+
+use nalgebra::{Matrix2, SMatrix, Vector3};
+
+use crate::error::BipedError;
+use crate::model::state::BipedState;
+use crate::physics::kinematics::{foot_jacobian, pinned_to_floating, Foot};
+use crate::sim::system::Biped;
+
+/// Random generator of every seeded draw in the crate: ChaCha12, the generator behind rand's
+/// `StdRng` (the same stream for a seed), named so that its position can be saved and restored
+/// exactly (`get_seed`, `get_stream`, `get_word_pos`; the env's snapshots).
+pub type SeededRng = rand::rngs::ChaCha12Rng;
+
+/// A generator seeded with `seed`.
+pub fn seeded_rng(seed: u64) -> SeededRng {
+    SeededRng::seed_from_u64(seed)
+}
+
+/// How [`perturb_start`] perturbs the joint velocities of the nominal start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Perturbation {
+    /// Each joint velocity scaled by `1 + scale U(-1, 1)` [1] (the env's reset noise and the
+    /// benchmarks' held-out seeds).
+    Relative(f64),
+    /// Uniform offsets [rad/s]: `q1'` in `[-0.15, 0.15] scale`, `q2'` and `q3'` in
+    /// `[-scale, scale]` (the Fig. 9 scenarios).
+    Offsets(f64),
+}
+
+/// The nominal start with its joint velocities perturbed by `perturbation`, kept consistent with
+/// the feet in contact: the hip velocity follows from the pinned stance foot, and when the rear
+/// foot is on the ground the perturbed velocities are projected (least squares) onto those that
+/// leave it at rest. Three draws per call whatever the scale; a zero scale gives the nominal start.
+/// The crate's one perturbation routine.
+pub fn perturb_start(sys: &Biped, rng: &mut impl Rng, perturbation: Perturbation) -> Result<BipedState, BipedError> {
+    let scale = match perturbation {
+        Perturbation::Relative(s) | Perturbation::Offsets(s) => s,
+    };
+    if !scale.is_finite() || scale < 0.0 {
+        return Err(BipedError::InvalidParameter { name: "noise_scale", reason: format!("must be finite and >= 0, got {scale}") });
+    }
+    let mut state = sys.nominal_start();
+    let mut qd = state.qd();
+    for (k, v) in qd.iter_mut().enumerate() {
+        let u: f64 = rng.random_range(-1.0..=1.0);
+        match perturbation {
+            Perturbation::Relative(_) => *v *= 1.0 + scale * u,
+            Perturbation::Offsets(_) => *v += if k == 0 { 0.15 } else { 1.0 } * scale * u,
+        }
+    }
+    if scale == 0.0 {
+        return Ok(state); // exactly the nominal start (its hip velocity comes from the impact map)
+    }
+    if state.rear_anchor.is_some() {
+        qd = rear_foot_at_rest(sys, &state.q(), &qd)?;
+    }
+    let (qe, qde) = pinned_to_floating(sys.model(), &state.q(), &qd, state.stance_anchor);
+    // Keep the hip position the nominal start has (identical up to round-off) and the new velocities.
+    state.qde = qde;
+    debug_assert!((qe - state.qe).norm() < 1e-12);
+    Ok(state)
+}
+
+/// [`perturb_start`] with [`Perturbation::Relative`]`(noise_scale)`.
+pub fn perturbed_start(sys: &Biped, rng: &mut impl Rng, noise_scale: f64) -> Result<BipedState, BipedError> {
+    perturb_start(sys, rng, Perturbation::Relative(noise_scale))
+}
+
+/// The joint velocities nearest to `qd` that leave the rear (swing) foot at rest with the stance
+/// foot pinned: `qd - A^T (A A^T)^-1 A qd`, `A = J_rear E`, `E = d q_e' / d q'`.
+fn rear_foot_at_rest(sys: &Biped, q: &Vector3<f64>, qd: &Vector3<f64>) -> Result<Vector3<f64>, BipedError> {
+    let model = &sys.model();
+    let (qe, _) = pinned_to_floating(model, q, &Vector3::zeros(), 0.0);
+    let (s, c) = crate::physics::kinematics::sin_cos(q[0]);
+    let mut e = SMatrix::<f64, 5, 3>::zeros();
+    e[(0, 0)] = 1.0;
+    e[(1, 1)] = 1.0;
+    e[(2, 2)] = 1.0;
+    e[(3, 0)] = model.leg_length * c;
+    e[(4, 0)] = -model.leg_length * s;
+    let a: SMatrix<f64, 2, 3> = foot_jacobian(model, &qe, Foot::Swing) * e;
+    let gram: Matrix2<f64> = a * a.transpose();
+    let inv = gram.try_inverse().ok_or(BipedError::Singular { what: "rear-foot constraint at reset" })?;
+    Ok(qd - a.transpose() * (inv * (a * qd)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::kinematics::foot_velocity;
+
+    /// The projection leaves both feet at rest and keeps admissible velocities unchanged.
+    #[test]
+    fn projection_keeps_the_rear_foot_at_rest() {
+        let sys = Biped::default();
+        let q = Vector3::new(-0.2, 0.4, -0.65);
+        let qd = rear_foot_at_rest(&sys, &q, &Vector3::new(1.9, -0.3, -2.0)).unwrap();
+        let (qe, qde) = pinned_to_floating(sys.model(), &q, &qd, 0.0);
+        assert!(foot_velocity(sys.model(), &qe, &qde, Foot::Swing).norm() < 1e-12);
+        assert!(foot_velocity(sys.model(), &qe, &qde, Foot::Stance).norm() < 1e-12);
+        assert!((rear_foot_at_rest(&sys, &q, &qd).unwrap() - qd).norm() < 1e-12);
+    }
+
+    /// Same seed, same start; zero noise is the nominal start; bad scales are refused.
+    #[test]
+    fn perturbed_starts_are_seeded() {
+        let sys = Biped::default();
+        let a = perturbed_start(&sys, &mut seeded_rng(3), 0.05).unwrap();
+        let b = perturbed_start(&sys, &mut seeded_rng(3), 0.05).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, perturbed_start(&sys, &mut seeded_rng(4), 0.05).unwrap());
+        assert_eq!(perturbed_start(&sys, &mut seeded_rng(3), 0.0).unwrap(), sys.nominal_start());
+        assert!(perturbed_start(&sys, &mut seeded_rng(3), f64::NAN).is_err());
+    }
+}
