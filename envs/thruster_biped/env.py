@@ -14,7 +14,7 @@ from thruster_biped._core import InvalidParameterError
 #: Valid values of the ``action_mode`` keyword.
 ACTION_MODES = ("thrust", "full")
 #: Valid values of the ``render_mode`` keyword.
-RENDER_MODES: tuple[str | None, ...] = (None, "rgb_array", "human")
+RENDER_MODES: tuple[str | None, ...] = (None, "rgb_array", "rgb_array_list", "human")
 
 
 def valid_keywords() -> list[str]:
@@ -297,12 +297,28 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``push_probability``        | 0.0       | chance of a push on the hip in each single support      |
     | ``push_impulse``            | 0.01      | largest horizontal push impulse [N s] (drawn ``U(-1, 1)`` times it, at a phase in [0.2, 0.8]) |
     | ``action_mode``             | "thrust"  | ``"thrust"`` or ``"full"`` (thrust and hip torques)      |
-    | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces; ``"human"``: the same in a window, in real time |
+    | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces; ``"rgb_array_list"``: the frames at ``render_fps`` of simulated time since the last render, for videos; ``"human"``: the same in a window, in real time (see Rendering) |
     | ``record_trajectory``       | False     | record every integration step of each episode for ``env.unwrapped.trajectory()`` |
 
     ``gymnasium.make_vec("ThrusterBiped-v0", num_envs=N, **kwargs)`` returns the native Rust vector
     env :class:`thruster_biped.ThrusterBipedVectorEnv` (sub-env ``i`` of a vector reset with seed
     ``s`` reproduces this env reset with seed ``s + i`` exactly).
+
+    ## Rendering
+
+    ``metadata["render_fps"]`` is 50. ``"rgb_array"``: ``render()`` returns a ``(360, 480, 3)`` uint8
+    frame of the current state (the camera follows the hip). ``"rgb_array_list"`` (the mode for
+    videos): ``render()`` returns the list of frames since the last ``render()`` or the reset (the
+    reset's frame first, then one per ``1 / render_fps`` of simulated time; a reset drops the frames
+    not rendered yet), gymnasium's ``RenderCollection`` convention, but with the motion inside each
+    step: a step owns ``simulated time x render_fps`` frames, give or take one, so none for most
+    2 ms DS intervals and about a dozen for a window-end step, whose single support (about 230 ms,
+    the swing) happens inside it. ``env.unwrapped.step_frames()`` gives the last step's frames in
+    either mode. Recorders that take one frame per step (gymnasium's ``RecordVideo``, which keeps
+    only the last frame of each list, SB3's ``VecVideoRecorder``, RL Zoo's ``record_video``) show
+    each single support as a jump; :class:`thruster_biped.video.RecordVideo` and
+    :class:`thruster_biped.sb3.VecVideoRecorder` (same arguments) record every frame, so a second
+    of video is a second of simulated walking. The vector envs render sub-env 0.
 
     ## Errors and limits
 
@@ -326,7 +342,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       observations and the default action map are unchanged).
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}
 
     def __init__(
         self,
@@ -339,8 +355,10 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         if not isinstance(record_trajectory, (bool, np.bool_)):
             raise InvalidParameterError(f"record_trajectory must be True or False, got {record_trajectory!r}")
         self._sim = _core.Simulator(action_mode=action_mode, **kwargs)
-        # Human rendering plays the recorded integration steps back in real time.
-        self._sim.set_recording(bool(record_trajectory) or render_mode == "human")
+        # Human rendering plays the recorded integration steps back in real time; the rgb_array
+        # modes sample them at render_fps (the frames of a step, for videos).
+        self._sim.set_recording(bool(record_trajectory) or render_mode is not None)
+        self._frames = self._frame_sampler(render_mode)
         self._spec = self._sim.spec()
         self.observation_space, self.action_space = spaces_from_spec(self._spec)
         self.render_mode = render_mode
@@ -371,6 +389,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         self._seeded = True
         obs = self._sim.reset(seed)
         self._last_info = None
+        if self._frames is not None:
+            self._frames.reset(self._sim.state())
         if self.render_mode == "human":
             if self._viewer is not None:
                 self._viewer.reset()
@@ -381,13 +401,19 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         a = as_action(action, self.action_space.shape)
         obs, reward, terminated, truncated, info = self._sim.step(a)
         self._last_info = info
+        if self._frames is not None:
+            self._frames.advance(self._sim)
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
 
-    def render(self) -> np.ndarray | None:
+    def render(self) -> np.ndarray | list[np.ndarray] | None:
         """``rgb_array``: a ``(360, 480, 3)`` uint8 stick figure of the current state with the last
-        step's thrust as an exhaust plume (orange) and its ground forces (green). ``human``: the
+        step's thrust as an exhaust plume (orange) and its ground forces (green).
+        ``rgb_array_list``: the list of such frames at ``render_fps`` of simulated time since the
+        last ``render()`` or the reset (the reset's frame first; gymnasium's ``RenderCollection``
+        convention): all the motion, a window-end step's single support included; see
+        :meth:`step_frames`. ``human``: the
         same frames in a window, called by ``reset`` and ``step``; a step's integration steps
         (the whole single support after a window) are played back in real time at
         ``render_fps``; returns ``None``. The window opens at the first call; without a display
@@ -405,11 +431,40 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
             if self._viewer is not None:
                 self._viewer.play(self._sim.trajectory(self._viewer.shown), self._spec)
             return None
+        if self.render_mode == "rgb_array_list":
+            return self._frames.pop(self._spec)
         if self.render_mode != "rgb_array":
             return None
         from thruster_biped.render import draw_frame
 
         return draw_frame(self._sim.state(), self._spec, self._last_info)
+
+    @staticmethod
+    def _frame_sampler(render_mode: str | None) -> Any:
+        """The sampler of the frames at ``render_fps`` in the rgb_array modes, else None."""
+        if render_mode not in ("rgb_array", "rgb_array_list"):
+            return None
+        from thruster_biped.render import FrameSampler
+
+        return FrameSampler(ThrusterBipedEnv.metadata["render_fps"], accumulate=render_mode == "rgb_array_list")
+
+    def step_frames(self) -> list[np.ndarray]:
+        """The frames of the last step at ``render_fps`` of simulated time (after ``reset``: its
+        frame), in the ``rgb_array`` and ``rgb_array_list`` modes; reading them changes nothing.
+
+        Frame ``k`` of an episode shows simulated time ``k / render_fps`` after the reset (the first
+        integration step at or after it); a step owns the frames whose times fall in the time it
+        simulated, so it has ``simulated time x render_fps`` frames, give or take one: none for most
+        2 ms DS intervals, about a dozen for a window-end step (its whole single support). This is
+        what video recorders that take one frame per step need to show the swing:
+        :class:`thruster_biped.video.RecordVideo` and :class:`thruster_biped.sb3.VecVideoRecorder`
+        call it. ``InvalidParameterError`` in the other render modes.
+        """
+        if self._frames is None:
+            raise InvalidParameterError(
+                f"step_frames() needs render_mode='rgb_array' or 'rgb_array_list', not {self.render_mode!r}"
+            )
+        return self._frames.last_step(self._spec)
 
     def close(self) -> None:
         if self._viewer is not None:

@@ -1,6 +1,8 @@
 """Rendering: ``render_mode="rgb_array"`` draws a stick figure with numpy (no display, no extra
-dependency); ``render_mode="human"`` shows those frames in a Tk window (the standard library's
-tkinter), played back in real time from the recorded integration steps."""
+dependency); ``render_mode="rgb_array_list"`` returns such frames at ``render_fps`` of simulated
+time, sampled from the recorded integration steps (:class:`FrameSampler`), so that a video shows
+the motion inside a step (the single support after a window); ``render_mode="human"`` shows the
+frames in a Tk window (the standard library's tkinter), played back in real time."""
 
 from __future__ import annotations
 
@@ -99,6 +101,86 @@ def sample_frame(walk: dict[str, Any], i: int, spec: dict[str, Any]) -> np.ndarr
         "rear_force": np.nan_to_num(walk["rear_force"][i]),
     }
     return draw_frame({"qe": walk["qe"][i]}, spec, info)
+
+
+def _sample(walk: dict[str, Any], i: int) -> dict[str, Any]:
+    """What :func:`sample_frame` draws of sample ``i``, detached from the trajectory arrays."""
+    return {
+        "qe": np.array(walk["qe"][i]),
+        "thrust": np.array([walk["thrust"][i]]),
+        "stance_force": np.nan_to_num(walk["stance_force"][i]),
+        "rear_force": np.nan_to_num(walk["rear_force"][i]),
+    }
+
+
+def _draw(sample: dict[str, Any], spec: dict[str, Any]) -> np.ndarray:
+    """The sample's frame, drawn once (a recorder may ask for a step's frames and the list since
+    the last render, which share samples); each call returns its own copy."""
+    if "image" not in sample:
+        info = {k: sample[k] for k in ("thrust", "stance_force", "rear_force")} if "thrust" in sample else None
+        sample["image"] = draw_frame({"qe": sample["qe"]}, spec, info)
+    return sample["image"].copy()
+
+
+class FrameSampler:
+    """The frames of an episode at ``fps`` frames per second of simulated time, for the
+    ``rgb_array_list`` render mode and the video recorders.
+
+    Frame ``k`` of an episode shows the time ``t_reset + k / fps``: frame 0 the reset state, frame
+    ``k >= 1`` the first recorded integration step at or after that time (integration steps are at
+    most 2 ms apart, so a frame is at most 2 ms late). A step that simulated from ``t0`` to ``t1``
+    owns the frames whose times fall in ``(t0, t1]``: ``(t1 - t0) * fps`` of them, give or take one
+    (none for most 2 ms DS intervals, about a dozen for a window-end step and its single support).
+    The samples are kept and drawn only when asked for.
+    """
+
+    def __init__(self, fps: float, accumulate: bool) -> None:
+        self._period = 1.0 / fps
+        #: Keep every frame since the last :meth:`pop` (``rgb_array_list``), not only the last step's.
+        self._accumulate = accumulate
+        self._pending: list[dict[str, Any]] = []
+        self._last: list[dict[str, Any]] = []
+        self._started = False
+
+    def reset(self, state: dict[str, Any]) -> None:
+        """A new episode from ``state`` (the simulator's after its reset; its trajectory is empty):
+        its first frame; the frames not yet popped are dropped, as gymnasium's ``RenderCollection``
+        does at a reset."""
+        self._t0 = float(state["time"])
+        self._next = 1  # index of the next frame time
+        self._consumed = 0  # recorded samples of the episode already looked at
+        self._last = [{"qe": np.array(state["qe"])}]
+        self._pending = list(self._last)
+        self._started = True
+
+    def advance(self, sim: Any, after_reset: bool = False) -> None:
+        """After a step of ``sim`` (a recording ``_core.Simulator``): the step's frames;
+        ``after_reset``: the step came right after a :meth:`reset` in the same env step, whose
+        frame stays in the last step's frames."""
+        if not self._started:
+            return
+        walk = sim.trajectory(self._consumed)
+        times = np.asarray(walk["time"])
+        self._consumed += len(times)
+        step: list[dict[str, Any]] = []
+        if len(times):
+            end = times[-1] + 1e-9
+            while self._t0 + self._next * self._period <= end:
+                i = int(np.searchsorted(times, self._t0 + self._next * self._period - 1e-9))
+                step.append(_sample(walk, i))
+                self._next += 1
+        self._last = self._last + step if after_reset else step
+        if self._accumulate:
+            self._pending.extend(step)
+
+    def last_step(self, spec: dict[str, Any]) -> list[np.ndarray]:
+        """The frames of the last step (after a reset: the reset's frame)."""
+        return [_draw(s, spec) for s in self._last]
+
+    def pop(self, spec: dict[str, Any]) -> list[np.ndarray]:
+        """The frames since the last call or the reset (the reset's frame first), then forgets them."""
+        pending, self._pending = self._pending, []
+        return [_draw(s, spec) for s in pending]
 
 
 class HumanViewer:

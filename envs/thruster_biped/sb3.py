@@ -24,6 +24,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import VecVideoRecorder as _VecVideoRecorder
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from thruster_biped.vector_env import ThrusterBipedVectorEnv
@@ -55,6 +56,7 @@ class ThrusterBipedVecEnv(VecEnv):
         self._spec = dataclasses.replace(self._spec, kwargs={**self._spec.kwargs, **kwargs})
         self.render_mode = None
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self._render_metadata()
         if seed is not None:
             self.seed(seed)
         self._actions: np.ndarray | None = None
@@ -109,5 +111,49 @@ class ThrusterBipedVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False] * len(self._get_indices(indices))
 
+    def _render_metadata(self) -> None:
+        # SB3's VecVideoRecorder reads the frame rate from the metadata of a VecEnv that is not a
+        # DummyVecEnv or SubprocVecEnv.
+        self.metadata = {**self.metadata, "render_fps": self.venv.metadata["render_fps"]}
+
     def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None] * self.num_envs
+        """Sub-env 0's current frame, the only one rendered (``render_mode="rgb_array"``; SB3's
+        ``render()`` tiles this list, so it returns that frame), as a one-element list; a list of
+        ``None`` without a render mode."""
+        if self.venv.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        return [self.venv.render()[0]]
+
+    def step_frames(self) -> list[np.ndarray]:
+        """Sub-env 0's frames of the last step at ``render_fps`` of simulated time (see
+        :meth:`thruster_biped.ThrusterBipedEnv.step_frames`): what :class:`VecVideoRecorder` records."""
+        return self.venv.step_frames()
+
+
+class VecVideoRecorder(_VecVideoRecorder):
+    """SB3's ``VecVideoRecorder`` recording every frame of sub-env 0 at ``render_fps`` of simulated
+    time, so that the video shows the swing: SB3's records one frame per env step, and a window-end
+    step runs a whole single support (about 230 ms). Same arguments; ``video_length`` counts
+    frames (``render_fps`` = 50 a second of simulated time).
+
+    Works on :class:`ThrusterBipedVecEnv` and on a ``DummyVecEnv`` / ``SubprocVecEnv`` of
+    ``ThrusterBiped-v0`` envs (RL Zoo's), wrapped or not (``VecNormalize``, ``VecMonitor``), made with
+    ``render_mode="rgb_array"``; it records sub-env 0 only (SB3's tiles every sub-env). On other
+    envs, SB3's behaviour. ::
+
+        venv = VecVideoRecorder(ThrusterBipedVecEnv(num_envs=4, seed=0, render_mode="rgb_array"),
+                                "videos", record_video_trigger=lambda step: step == 0, video_length=250)
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._has_step_frames: bool | None = None  # asked at the first frame
+
+    def _capture_frame(self) -> None:
+        assert self.recording, "Cannot capture a frame, recording wasn't started."
+        if self._has_step_frames is None:
+            self._has_step_frames = self.env.has_attr("step_frames")
+        if not self._has_step_frames:  # not ThrusterBiped-v0
+            super()._capture_frame()
+            return
+        self.recorded_frames.extend(self.env.env_method("step_frames", indices=[0])[0])

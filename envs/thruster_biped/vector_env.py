@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -76,9 +77,17 @@ class ThrusterBipedVectorEnv(VectorEnv):
       ``TimeLimit`` of the sync mode): a sub-env is truncated after ``n`` env steps of its episode.
     - ``num_envs`` is at most ``thruster_biped._core.MAX_NUM_ENVS`` (65536, about 6.5 kB of state
       per sub-env); more, or a non-integer, raises ``InvalidParameterError``.
+    - ``render_mode="rgb_array"`` or ``"rgb_array_list"`` renders sub-env 0 only, as the single
+      env does (``render()`` returns a one-element tuple; :meth:`step_frames` its frames of the
+      last step). A single recording simulator follows sub-env 0 with its actions (about one
+      single env step more per vector step); ``"human"`` is refused.
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": _NEXT_STEP}
+    metadata: dict[str, Any] = {
+        "render_modes": ["rgb_array", "rgb_array_list"],
+        "render_fps": 50,
+        "autoreset_mode": _NEXT_STEP,
+    }
 
     def __init__(
         self,
@@ -100,8 +109,11 @@ class ThrusterBipedVectorEnv(VectorEnv):
             raise InvalidParameterError(f"autoreset_mode={autoreset_mode!r} is not supported; valid: NEXT_STEP, SAME_STEP")
         self.autoreset_mode = modes[str(autoreset_mode)]
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
-        if render_mode is not None:
-            raise InvalidParameterError("the native vector env does not render; render a single ThrusterBiped-v0 env")
+        if render_mode == "human":
+            raise InvalidParameterError(
+                "the native vector env renders sub-env 0 in 'rgb_array' or 'rgb_array_list' mode, not 'human'; "
+                "render a single ThrusterBiped-v0 env in a window"
+            )
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= _core.MAX_NUM_ENVS:
             raise InvalidParameterError(f"num_envs must be an integer in [1, {_core.MAX_NUM_ENVS}], got {num_envs!r}")
         self.num_envs = int(num_envs)
@@ -121,6 +133,7 @@ class ThrusterBipedVectorEnv(VectorEnv):
         self._seeded = False
         #: Env steps of each sub-env's current episode (for ``max_episode_steps``).
         self._episode_steps = np.zeros(self.num_envs, np.int64)
+        self._render_init(action_mode, kwargs)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -139,6 +152,8 @@ class ThrusterBipedVectorEnv(VectorEnv):
         self._seeded = True
         obs = self._sim.reset(seeds)
         self._episode_steps[:] = 0
+        if self._render_sim is not None:
+            self._render_reset(seeds[0] if isinstance(seeds, list) else seeds, obs[0])
         return obs, {}
 
     def step(
@@ -153,6 +168,8 @@ class ThrusterBipedVectorEnv(VectorEnv):
             limit = stepped & (self._episode_steps >= self.max_episode_steps)
             self._sim.end_episodes(limit & ~(terminated | truncated))  # the core resets the others itself
             truncated = truncated | limit
+        if self._render_sim is not None:
+            self._render_step(a[0], obs[0], bool(terminated[0] or truncated[0]), bool(raw["reset_mask"][0]))
         info: dict[str, Any] = {}
         for key in _STEP_KEYS:
             info[key] = raw[key]
@@ -195,6 +212,75 @@ class ThrusterBipedVectorEnv(VectorEnv):
         actions, info = self._sim.nmpc_actions(horizon, model)
         info["nmpc_status"] = np.array(info["nmpc_status"], dtype=object)
         return actions.astype(np.float32), info
+
+    # Rendering: sub-env 0 is mirrored by a single recording simulator, stepped with its actions.
+    # Sub-env 0 of a vector env reset with seed s is the single env reset with seed s, autoresets
+    # included, bit for bit; its observations are compared at every step all the same.
+
+    def _render_init(self, action_mode: str, kwargs: dict[str, Any]) -> None:
+        self._render_sim: Any = None
+        if self.render_mode is None:
+            return
+        from thruster_biped.render import FrameSampler
+
+        self._render_sim = _core.Simulator(action_mode=action_mode, **kwargs)
+        self._render_sim.set_recording(True)
+        self._render_frames = FrameSampler(self.metadata["render_fps"], accumulate=self.render_mode == "rgb_array_list")
+        self._render_info: dict[str, Any] | None = None
+        self._render_ended = False  # sub-env 0's episode ended: its reset comes next
+        self._render_in_sync = True
+
+    def _render_reset(self, seed: int | None, first_obs: np.ndarray) -> None:
+        obs = self._render_sim.reset(seed)
+        self._render_frames.reset(self._render_sim.state())
+        self._render_info, self._render_ended = None, False
+        self._render_in_sync = True
+        self._render_check(obs, first_obs)
+
+    def _render_step(self, action: np.ndarray, obs0: np.ndarray, ended: bool, autoreset: bool) -> None:
+        """Follows sub-env 0 through a vector step: ``autoreset`` (``NEXT_STEP``) resets it and
+        ignores its action; after an episode end that was reset outside ``step`` (``SAME_STEP``,
+        the SB3 adapter's ``reset_where``) the step starts the new episode. Both without a seed:
+        the generator continues, as in the core."""
+        if not self._render_in_sync:
+            return
+        sim = self._render_sim
+        after_reset = autoreset or self._render_ended
+        if after_reset:
+            obs = sim.reset(None)
+            self._render_frames.reset(sim.state())
+            self._render_info = None
+        if not autoreset:
+            obs, _, _, _, self._render_info = sim.step(np.asarray(action, np.float64))
+            self._render_frames.advance(sim, after_reset=after_reset)
+        self._render_ended = ended
+        self._render_check(obs, obs0)
+
+    def _render_check(self, obs: np.ndarray, expected: np.ndarray) -> None:
+        if not np.array_equal(obs, expected):
+            self._render_in_sync = False
+            gym.logger.warn("the rendered copy of sub-env 0 lost track of it; rendering stops following it")
+
+    def render(self) -> tuple[Any, ...] | None:
+        """The frames of sub-env 0 (only), as a one-element tuple: ``rgb_array``: its current frame
+        (as the single env's ``render``); ``rgb_array_list``: the list of its frames at
+        ``render_fps`` of simulated time since the last ``render()`` or ``reset()``, the motion
+        inside each step included. ``None`` without a render mode."""
+        if self._render_sim is None:
+            return None
+        from thruster_biped.render import draw_frame
+
+        if self.render_mode == "rgb_array_list":
+            return (self._render_frames.pop(self._spec),)
+        return (draw_frame(self._render_sim.state(), self._spec, self._render_info),)
+
+    def step_frames(self) -> list[np.ndarray]:
+        """Sub-env 0's frames of the last step at ``render_fps`` of simulated time (after its reset:
+        the reset's frame first), as the single env's ``step_frames``; in either render mode.
+        ``InvalidParameterError`` without one."""
+        if self._render_sim is None:
+            raise InvalidParameterError("step_frames() needs render_mode='rgb_array' or 'rgb_array_list'")
+        return self._render_frames.last_step(self._spec)
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the Rust state is freed with the object."""

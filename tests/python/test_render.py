@@ -30,12 +30,12 @@ def test_rgb_array_frames_show_the_robot_and_change_as_it_moves() -> None:
     assert (np.abs(second.astype(int) - [230, 120, 20]).sum(axis=-1) == 0).any()
 
 
-def test_render_is_none_without_a_render_mode_and_the_vector_env_refuses() -> None:
+def test_render_is_none_without_a_render_mode_and_the_vector_env_refuses_human() -> None:
     env = thruster_biped.ThrusterBipedEnv()
     env.reset(seed=0)
     assert env.render() is None
-    with pytest.raises(ValueError):
-        thruster_biped.ThrusterBipedVectorEnv(num_envs=2, render_mode="rgb_array")
+    with pytest.raises(ValueError):  # the vector env renders sub-env 0 in the rgb_array modes only
+        thruster_biped.ThrusterBipedVectorEnv(num_envs=2, render_mode="human")
 
 
 def test_human_mode_plays_the_walk_in_real_time_or_says_it_needs_a_display() -> None:
