@@ -10,9 +10,10 @@ PYTHON="${PYTHON:-python3}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_ROOT_USER_ACTION=ignore
 PIP=("$PYTHON" -m pip)
 
-# moviepy (it brings ffmpeg) for the video recorders' tests.
+# rl_zoo3 (>= 2.8 reads env_kwargs from a hyperparameter file) for the test that RL Zoo trains
+# with train/hyperparams/ppo.yml; moviepy (it brings ffmpeg) for the video recorders' tests.
 "${PIP[@]}" install --quiet "maturin>=1.9.4,<2" "numpy>=1.24" "gymnasium>=1.0" "pytest>=7" "stable-baselines3>=2.3" matplotlib \
-    moviepy
+    "rl_zoo3>=2.8" moviepy
 
 wheel_dir="$(mktemp -d)"
 trap 'rm -rf "$wheel_dir"' EXIT

@@ -26,7 +26,10 @@ across-impact variants ``nmpc-impact`` and ``nmpc-full-impact`` (``NmpcPolicy(en
 horizon="impact")``, docs/MODEL.md §12; every NMPC plans on the nominal model), ``default``,
 ``zero``, or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
 the env keywords it was trained with in the ``run.json`` of its run folder, written by
-train/train.py: residual actions, action mode).
+train/train.py: residual actions, action mode). An RL Zoo model (``python -m rl_zoo3.train ...
+--conf-file train/hyperparams/ppo.yml``) is read from its run folder the same way:
+``logs/ppo/ThrusterBiped-v0_1/ThrusterBiped-v0.zip`` (or ``best_model.zip``) with the
+``vecnormalize.pkl`` and the ``config.yml`` (its ``env_kwargs``) of ``ThrusterBiped-v0/`` beside it.
 """
 
 from __future__ import annotations
@@ -92,7 +95,7 @@ class LearnedPolicy:
             data = json.loads(z.read("data"))
         algo = SAC if "SAC" in json.dumps(data.get("policy_class", "")) else PPO
         self.model = algo.load(path, device="cpu")
-        stats = vecnormalize_path(path)
+        stats = learned_vecnormalize_path(path)
         self.normalizer = pickle.loads(stats.read_bytes()) if stats.exists() else None
         self.action_dim = self.model.action_space.shape[0]
         self.env_kwargs = run_env_kwargs(path, self.action_dim)
@@ -105,19 +108,60 @@ class LearnedPolicy:
         return self.model.predict(obs, deterministic=deterministic)
 
 
+#: The env keywords of a learned policy's channels and their encoding (the evaluation conditions are
+#: the benchmark's own).
+CHANNEL_KEYWORDS = ("action_mode", "residual_actions", "residual_thrust_scale", "residual_torque_scale", "action_delay")
+
+
 def run_env_kwargs(path: Path, action_dim: int) -> dict[str, Any]:
     """The env keywords a checkpoint was trained with: ``env_kwargs`` of the ``run.json`` in its
-    folder or the one above (checkpoints/); without one, absolute actions in the mode its action
-    size implies (one thruster)."""
+    folder or the one above (checkpoints/), or of an RL Zoo run's ``config.yml``; without either,
+    absolute actions in the mode its action size implies (one thruster)."""
     for folder in (path.parent, path.parent.parent):
         run = folder / "run.json"
         if run.exists():
             kwargs = json.loads(run.read_text()).get("env_kwargs")
             if kwargs is not None:
-                # The channels and their encoding; the evaluation conditions are the benchmark's own.
-                return {k: v for k, v in kwargs.items() if k in ("action_mode", "residual_actions", "residual_thrust_scale",
-                                                               "residual_torque_scale", "action_delay")}
+                return {k: v for k, v in kwargs.items() if k in CHANNEL_KEYWORDS}
+    params = rl_zoo_params(path)
+    if params is not None:
+        kwargs = rl_zoo_config(params / "config.yml").get("env_kwargs") or {}
+        return {k: v for k, v in kwargs.items() if k in CHANNEL_KEYWORDS}
     return {"action_mode": "full" if action_dim == 3 else "thrust"}
+
+
+def rl_zoo_params(path: Path) -> Path | None:
+    """The parameter folder of the RL Zoo run a model belongs to, ``<run>/ThrusterBiped-v0/``
+    (``config.yml``, ``vecnormalize.pkl``), beside ``<run>/ThrusterBiped-v0.zip``, ``best_model.zip``
+    and the ``rl_model_<n>_steps.zip`` checkpoints; None for other models."""
+    folder = path.parent / thruster_biped.ENV_ID
+    return folder if (folder / "config.yml").is_file() else None
+
+
+def rl_zoo_config(path: Path) -> dict[str, Any]:
+    """RL Zoo's saved hyperparameters (``config.yml``, an ``OrderedDict`` in YAML's Python tag),
+    read without YAML's unsafe loader."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_constructor(
+        "tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+        lambda loader, node: dict(loader.construct_sequence(node.value[0], deep=True)),
+    )
+    return yaml.load(path.read_text(), Loader=Loader)
+
+
+def learned_vecnormalize_path(path: Path) -> Path:
+    """The VecNormalize statistics of a model: train.py's beside it (see ``vecnormalize_path``) or,
+    for an RL Zoo model, its run's ``ThrusterBiped-v0/vecnormalize.pkl`` (RL Zoo saves the final
+    statistics there; its checkpoints have none of their own, so they get those too)."""
+    own = vecnormalize_path(path)
+    params = rl_zoo_params(path)
+    if not own.exists() and params is not None and (params / "vecnormalize.pkl").exists():
+        return params / "vecnormalize.pkl"
+    return own
 
 
 #: The NMPC baselines by name: (action mode, horizon).
