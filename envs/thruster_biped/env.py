@@ -312,6 +312,17 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     :class:`thruster_biped.sb3.VecVideoRecorder` (same arguments) record every frame, so a second
     of video is a second of simulated walking. The vector envs render sub-env 0.
 
+    ## State, copies and pickling
+
+    ``env.unwrapped.get_state()`` returns the env's whole mutable state as bytes (simulator state,
+    generator position, the episode's domain randomisation, last and delayed action, current
+    observation with its sensor noise); ``set_state(b)`` on this env, or on another of the same
+    keywords, continues bit for bit, which is what planners that branch need (as MuJoCo envs'
+    ``set_state``). ``pickle`` and ``copy.deepcopy`` work on the env, the vector env (whose
+    ``get_state()`` is a dict of the sub-envs' bytes, the pending autoresets and the episodes' step
+    counts) and the SB3 adapter. Not saved: the NMPC's plan (after ``set_state`` it plans afresh)
+    and a recording (it restarts empty).
+
     ## Errors and limits
 
     Every error derives from ``thruster_biped.ThrusterBipedError``. Keywords out of their ranges
