@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use crate::env::{Env, EnvConfig, EnvSpec, NmpcModel, StepInfo};
 use crate::error::BipedError;
-use crate::policies::action::decode_action;
+use crate::policies::action::validate_action;
 use crate::policies::nmpc::{NmpcDecision, NmpcVariant};
 use crate::sim::system::Biped;
 
@@ -136,7 +136,7 @@ impl VecEnv {
         self.check_len("observations", obs.len(), dim)?;
         for (i, row) in actions.chunks(act).enumerate() {
             if !self.pending_reset[i] {
-                decode_action(spec.sys.model(), spec.config.action_mode, row)
+                validate_action(spec.sys.model(), spec.config.action_mode, row)
                     .map_err(|e| BipedError::InvalidParameter { name: "actions", reason: format!("row {i}: {e}") })?;
             }
         }

@@ -57,13 +57,7 @@ pub struct DecodedAction {
 /// thruster `-1 -> 0 N`), torque entries scale by `torque_limit`. NaN/inf or a wrong length is an
 /// error.
 pub fn decode_action(model: &BipedModel, mode: ActionMode, action: &[f64]) -> Result<DecodedAction, BipedError> {
-    let expected = mode.dim(model);
-    if action.len() != expected {
-        return Err(BipedError::WrongLength { what: "action", expected, got: action.len() });
-    }
-    if action.iter().any(|v| !v.is_finite()) {
-        return Err(BipedError::NonFinite { what: "action" });
-    }
+    validate_action(model, mode, action)?;
     let clip = |v: f64| v.clamp(-1.0, 1.0);
     let thrust = model
         .thrusters
@@ -82,6 +76,18 @@ pub fn decode_action(model: &BipedModel, mode: ActionMode, action: &[f64]) -> Re
         }
     };
     Ok(DecodedAction { thrust, hip_torque })
+}
+
+/// The checks of [`decode_action`] alone: `action` has [`ActionMode::dim`] entries, all finite.
+pub fn validate_action(model: &BipedModel, mode: ActionMode, action: &[f64]) -> Result<(), BipedError> {
+    let expected = mode.dim(model);
+    if action.len() != expected {
+        return Err(BipedError::WrongLength { what: "action", expected, got: action.len() });
+    }
+    if action.iter().any(|v| !v.is_finite()) {
+        return Err(BipedError::NonFinite { what: "action" });
+    }
+    Ok(())
 }
 
 /// Normalised action entry of a thrust [N] for thruster `index` (inverse of the affine map).
