@@ -1,5 +1,5 @@
 //! Typed errors of the core. A failed gait (fall, slip, ...) is not an error: it is a
-//! [`TerminationReason`](crate::sim::record::TerminationReason) in the outcome.
+//! `TerminationReason` of the outcome (`sim::record`). This module uses no other: every layer uses it.
 
 /// Everything the core can refuse.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
