@@ -1,35 +1,49 @@
 #!/usr/bin/env bash
 # The main job on a fresh machine: install the package, then three blocks.
-#  1. The paper's channels: train a PPO policy on the thrust and the hip torques (train/train.py's
-#     defaults: residual actions around the built-in reference) and benchmark it against the NMPC of
-#     the same channels (the paper's window-only one and the one that plans across the impact), the
-#     default thrust law and zero thrust on held-out seeds.
-#  2. The thrust-only channel, the same against the thrust NMPCs.
+#  1. The sweep (train/sweep.py on a local Ray, one CPU per trial): PPO in the paper's channels
+#     (thrust and hip torques; train/train.py's defaults: residual actions around the built-in
+#     reference) and in the thrust-only channel, 5 training seeds each, every trial benchmarked on
+#     the held-out seeds, against the NMPCs of the same channels (the paper's window-only one and
+#     the one that plans across the impact); the summary (median, IQM with 95 % stratified-bootstrap
+#     intervals over seeds, probability of improvement over each NMPC) in runs/main/sweep/.
+#  2. Seed 0 of each channel set (copied to runs/main/{full,thrust}/) benchmarked against every
+#     baseline: the NMPCs, the default thrust law and zero thrust.
 #  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust) and run
 #     every scenario of train/scenarios.py for both learned policies and every baseline.
-# Prints the tables and writes runs/main/{full,thrust,robust}/benchmark/ (benchmark.png,
-# results.json/csv; the robustness block also curve_*.png).
-#   TIMESTEPS=600000 SEEDS=50 ROBUST_SEEDS=40 bash scripts/main-job.sh
+# Prints the tables and writes runs/main/sweep/ (summary.txt/csv/json/png, trials.csv, the trials'
+# folders under trials/) and runs/main/{full,thrust,robust}/benchmark/ (benchmark.png,
+# results.json/csv; the robustness block also curve_*.png). Rerun in the same checkout with the
+# same settings, the sweep resumes (finished trials are kept).
+#   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 bash scripts/main-job.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
 TIMESTEPS="${TIMESTEPS:-600000}"
 SEEDS="${SEEDS:-50}"
 ROBUST_SEEDS="${ROBUST_SEEDS:-40}"
+SWEEP_SEEDS="${SWEEP_SEEDS:-5}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_ROOT_USER_ACTION=ignore
-"$PYTHON" -m pip install --quiet "maturin>=1.9.4,<2" "numpy>=1.24" "gymnasium>=1.0" "stable-baselines3>=2.3" matplotlib tensorboard tqdm rich
+"$PYTHON" -m pip install --quiet "maturin>=1.9.4,<2" "numpy>=1.24" "gymnasium>=1.0" "stable-baselines3>=2.3" matplotlib tensorboard tqdm rich \
+    "ray[tune]>=2.41" "rliable>=1.2" "pandas<3"
 wheel_dir="$(mktemp -d)"
 trap 'rm -rf "$wheel_dir"' EXIT
 "$PYTHON" -m maturin build --release --interpreter "$PYTHON" --out "$wheel_dir"
 "$PYTHON" -m pip install --quiet --force-reinstall --no-deps "$wheel_dir"/thruster_biped-*.whl
 
-echo "== the paper's channels: thrust and hip torques =="
-"$PYTHON" train/train.py --algo ppo --timesteps "$TIMESTEPS" --out runs/main/full
+echo "== the sweep: PPO, the paper's channels and thrust only, $SWEEP_SEEDS training seeds each =="
+"$PYTHON" train/sweep.py --algos ppo --channels full thrust --seeds "$SWEEP_SEEDS" --timesteps "$TIMESTEPS" \
+    --eval-seeds "$SEEDS" --eval-gait-steps 20 --baselines nmpc-full nmpc-full-impact nmpc nmpc-impact --out runs/main/sweep
+for channels in full thrust; do  # seed 0 of each channel set: the policy of blocks 2 and 3 and of train/figures.py
+    run="runs/main/sweep/trials/ppo-$channels-residual-nominal_seed0/run"
+    mkdir -p "runs/main/$channels"
+    cp "$run/final_model.zip" "$run/final_model_vecnormalize.pkl" "$run/run.json" "runs/main/$channels/"
+done
+
+echo "== seed 0 against every baseline: the paper's channels (thrust and hip torques) =="
 "$PYTHON" train/benchmark.py --policies runs/main/full/final_model.zip nmpc-full nmpc-full-impact default zero \
     --seeds "$SEEDS" --gait-steps 20 --out runs/main/full/benchmark
 
-echo "== thrust only =="
-"$PYTHON" train/train.py --algo ppo --action-mode thrust --timesteps "$TIMESTEPS" --out runs/main/thrust
+echo "== seed 0 against every baseline: thrust only =="
 "$PYTHON" train/benchmark.py --policies runs/main/thrust/final_model.zip nmpc nmpc-impact default \
     --seeds "$SEEDS" --gait-steps 20 --out runs/main/thrust/benchmark
 
@@ -37,4 +51,4 @@ echo "== robustness: every scenario =="
 "$PYTHON" train/train.py --algo ppo --scenario robust --timesteps "$TIMESTEPS" --out runs/main/robust
 "$PYTHON" train/benchmark.py --scenario all --seeds "$ROBUST_SEEDS" --gait-steps 20 --out runs/main/robust/benchmark \
     --policies zero default nmpc nmpc-full nmpc-full-impact runs/main/full/final_model.zip runs/main/robust/final_model.zip
-echo "plots and tables: runs/main/{full,thrust,robust}/benchmark/"
+echo "sweep summary: runs/main/sweep/summary.txt; plots and tables: runs/main/{full,thrust,robust}/benchmark/"

@@ -10,7 +10,9 @@ PYTHON="${PYTHON:-python3}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_ROOT_USER_ACTION=ignore
 PIP=("$PYTHON" -m pip)
 
-"${PIP[@]}" install --quiet "maturin>=1.9.4,<2" "numpy>=1.24" "gymnasium>=1.0" "pytest>=7" "stable-baselines3>=2.3" matplotlib
+# ray[tune] and rliable: train/sweep.py and its tests; pandas < 3: rliable's arch < 8 fails to import under pandas 3.
+"${PIP[@]}" install --quiet "maturin>=1.9.4,<2" "numpy>=1.24" "gymnasium>=1.0" "pytest>=7" "stable-baselines3>=2.3" matplotlib \
+    "ray[tune]>=2.41" "rliable>=1.2" "pandas<3"
 
 wheel_dir="$(mktemp -d)"
 trap 'rm -rf "$wheel_dir"' EXIT

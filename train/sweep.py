@@ -48,7 +48,7 @@ import socket
 import sys
 import time
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterator
@@ -78,7 +78,7 @@ class Metric:
     key: str          # the summary's name
     field: str        # benchmark.Result's field
     label: str
-    higher_is_better: bool
+    higher_is_better: bool | None  # None: no better direction (speed, compared through its error)
     absolute: bool = False  # the score is |field|
 
 
@@ -86,7 +86,7 @@ class Metric:
 METRICS = (
     Metric("success", "success_rate", "success rate", True),
     Metric("invariance", "mean_invariance", "mean window-end invariance error [rad]", False),
-    Metric("speed", "speed", "walking speed [m/s]", True),
+    Metric("speed", "speed", "walking speed [m/s]", None),
     Metric("speed_error", "speed_error", "|speed error| against the nominal gait", False, absolute=True),
     Metric("cot", "cost_of_transport", "cost of transport", False),
 )
@@ -265,9 +265,9 @@ def _bootstrap(scores: np.ndarray, reps: int, seed: int) -> tuple[np.ndarray, np
     from rliable import library
 
     def stats(s: np.ndarray) -> np.ndarray:
+        # The IQM column by column: rliable's aggregate_iqm (scipy's 25 % trim_mean) of each metric.
         return np.concatenate([np.median(s, axis=0), scipy.stats.trim_mean(s, 0.25, axis=0)])
 
-    m = scores.shape[1]
     if scores.shape[0] == 1:  # one run: a point mass
         point = stats(scores)
         return point, point, point
@@ -388,7 +388,9 @@ def summary_table(summary: dict[str, Any]) -> str:
              "resamples); a baseline is deterministic: one value."]
     width = max([len(c["config"]) for c in summary["configs"]] + [14])
     for m in METRICS:
-        lines += ["", f"== {m.label} ({'higher' if m.higher_is_better else 'lower'} is better) ==",
+        direction = {True: "higher is better", False: "lower is better",
+                     None: "compared through |speed error|"}[m.higher_is_better]
+        lines += ["", f"== {m.label} ({direction}) ==",
                   f"{'configuration':{width}}  seeds  {'median [95% CI]':>30}  {'IQM [95% CI]':>30}"]
         for c in summary["configs"]:
             stat = c.get("metrics", {}).get(m.key)
@@ -475,7 +477,11 @@ def plot_summary(summary: dict[str, Any], path: Path) -> None:
 
     learned = [c for c in summary["configs"] if c["kind"] == "learned"]
     baselines = [c for c in summary["configs"] if c["kind"] == "baseline"]
-    fig, axes = plt.subplots(1, len(METRICS) + 1, figsize=(3.3 * (len(METRICS) + 1), 4.2))
+    rows = [(r, k) for r in summary["improvement"] for k in COMPARED if k in r["metrics"]]
+    height = 4.2 + (0.6 + 0.16 * len(rows) if rows else 0)
+    fig = plt.figure(figsize=(3.3 * len(METRICS), height))
+    grid = fig.add_gridspec(2 if rows else 1, len(METRICS), height_ratios=[4.2, 0.6 + 0.16 * len(rows)] if rows else None)
+    axes = [fig.add_subplot(grid[0, i]) for i in range(len(METRICS))]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, m in zip(axes, METRICS):
         for i, c in enumerate(learned):
@@ -499,15 +505,17 @@ def plot_summary(summary: dict[str, Any], path: Path) -> None:
         ax.grid(alpha=0.3, axis="y")
     if baselines:
         axes[0].legend(fontsize=7)
-    ax = axes[-1]
-    rows = [(r, k) for r in summary["improvement"] for k in COMPARED if k in r["metrics"]]
-    for y, (r, k) in enumerate(rows):
-        p, (lo, hi) = r["metrics"][k]["p"], r["metrics"][k]["ci"]
-        ax.errorbar(p, y, xerr=[[p - lo], [hi - p]], fmt="o", color=colors[COMPARED.index(k)], capsize=3)
-    ax.set_yticks(range(len(rows)), [f"{r['config']} vs {r['baseline']}: {k}" for r, k in rows], fontsize=6)
-    ax.axvline(0.5, color="0.5", lw=1, ls=":")
-    ax.set_xlim(-0.05, 1.05)
-    ax.set_title("P(improvement over the baseline)", fontsize=9)
+    if rows:
+        ax = fig.add_subplot(grid[1, :])
+        for y, (r, k) in enumerate(rows):
+            p, (lo, hi) = r["metrics"][k]["p"], r["metrics"][k]["ci"]
+            ax.errorbar(p, y, xerr=[[p - lo], [hi - p]], fmt="o", color=colors[COMPARED.index(k)], capsize=3)
+        ax.set_yticks(range(len(rows)), [f"{r['config']} vs {r['baseline']}: {k}" for r, k in rows], fontsize=7)
+        ax.set_ylim(len(rows) - 0.5, -0.5)
+        ax.axvline(0.5, color="0.5", lw=1, ls=":")
+        ax.set_xlim(-0.02, 1.02)
+        ax.set_xlabel("probability of improvement over the baseline (a seed does better), 95 % CI", fontsize=9)
+        ax.grid(alpha=0.3, axis="x")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -517,12 +525,14 @@ def plot_summary(summary: dict[str, Any], path: Path) -> None:
 # Running the sweep on Ray
 
 
-def collect(results: Any) -> list[dict[str, Any]]:
-    """Ray's ResultGrid as trial records: the spec, status (finished, failed, unfinished), metrics,
-    error."""
+def collect(results: Any, specs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Ray's ResultGrid as trial records in the grid's order (``specs``): the spec, status
+    (finished, failed, unfinished), metrics, error."""
+    by_name = {s["name"]: s for s in specs}
     trials = []
     for r in results:
-        spec = r.config["trial"]
+        # A trial's folder is named after it (trial_dirname_creator); a restored failed trial has no config.
+        spec = (r.config or {}).get("trial") or by_name[str(r.path).rstrip("/").rsplit("/", 1)[-1]]
         metrics = dict(r.metrics or {})
         if r.error is not None:
             status, error = "failed", (str(r.error).strip().splitlines() or [repr(r.error)])[-1]
@@ -534,7 +544,13 @@ def collect(results: Any) -> list[dict[str, Any]]:
         trials.append(dict(name=spec["name"], config=spec["config"], kind=spec["kind"], channels=spec["channels"],
                            seed=spec["seed"], status=status, error=error, error_file=error_file,
                            path=r.path, metrics=metrics if status == "finished" else {}))
-    order = {s: i for i, s in enumerate(t["name"] for t in trials)}
+    seen = {t["name"] for t in trials}
+    for spec in specs:  # trials an interrupted sweep had not started yet
+        if spec["name"] not in seen:
+            trials.append(dict(name=spec["name"], config=spec["config"], kind=spec["kind"], channels=spec["channels"],
+                               seed=spec["seed"], status="unfinished", error=None, error_file=None, path=None,
+                               metrics={}))
+    order = {s["name"]: i for i, s in enumerate(specs)}
     return sorted(trials, key=lambda t: order[t["name"]])
 
 
@@ -561,7 +577,8 @@ def _start_ray(args: argparse.Namespace) -> Any:
     elif args.address:
         ray.init(address=args.address, runtime_env=runtime_env)
     else:
-        ray.init(num_cpus=args.num_cpus, include_dashboard=False, runtime_env=runtime_env,
+        # address="local": a new Ray of our own, even where another one runs on this machine.
+        ray.init(address="local", num_cpus=args.num_cpus, include_dashboard=False, runtime_env=runtime_env,
                  object_store_memory=args.object_store_mb * 2**20)
     largest = max((n["Resources"].get("CPU", 0) for n in ray.nodes() if n["Alive"]), default=0)
     if largest < args.cpus_per_trial:
@@ -611,7 +628,7 @@ def run_sweep(args: argparse.Namespace, configs: list[Config] | None = None) -> 
             )
         results = tuner.fit()
         wall = time.time() - t0
-        trials = collect(results)
+        trials = collect(results, specs)
     finally:
         ray.shutdown()
         if cluster:
