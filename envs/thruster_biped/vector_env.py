@@ -10,7 +10,7 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from thruster_biped import _core
-from thruster_biped._core import InvalidParameterError
+from thruster_biped._core import InvalidParameterError, SimulationStateError
 from thruster_biped.env import as_real_array, check_keywords, check_reset_options, check_seed, spaces_from_spec
 
 try:  # gymnasium >= 1.1
@@ -18,8 +18,9 @@ try:  # gymnasium >= 1.1
 
     _NEXT_STEP: Any = AutoresetMode.NEXT_STEP
     _SAME_STEP: Any = AutoresetMode.SAME_STEP
+    _DISABLED: Any = AutoresetMode.DISABLED
 except ImportError:  # pragma: no cover - gymnasium 1.0
-    _NEXT_STEP, _SAME_STEP = "NextStep", "SameStep"
+    _NEXT_STEP, _SAME_STEP, _DISABLED = "NextStep", "SameStep", "Disabled"
 
 class ThrusterBipedVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`thruster_biped.ThrusterBipedEnv` stepped in parallel in Rust.
@@ -36,6 +37,13 @@ class ThrusterBipedVectorEnv(VectorEnv):
       the step returns its new first observation, ``info["final_obs"]`` (object array, masked by
       ``info["_final_obs"]``) its last one and ``info["final_info"]`` the step's info for it, as
       gymnasium's ``SyncVectorEnv`` does.
+    - ``autoreset_mode=AutoresetMode.DISABLED``: no sub-env is reset by ``step``; once one ends,
+      the next ``step`` raises ``SimulationStateError`` until ``reset(options={"reset_mask": m})``
+      has reset it (gymnasium's convention for that mode).
+    - ``reset(seed=..., options={"reset_mask": m})`` (``m`` a boolean array of ``num_envs``) resets
+      only the sub-envs where ``m`` is True, reseeded when ``seed`` gives them a seed (an int ``s``
+      gives sub-env ``i`` the seed ``s + i``, a list one each), and leaves the others exactly as
+      they were; it returns every sub-env's observation.
     - ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list of seeds is also accepted), so it
       reproduces the single env reset with ``seed=s + i`` bit for bit, autoresets included (they
       match the single env's ``reset()`` without a seed).
@@ -75,9 +83,12 @@ class ThrusterBipedVectorEnv(VectorEnv):
         ):
             raise InvalidParameterError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        modes = {str(_NEXT_STEP): _NEXT_STEP, str(_SAME_STEP): _SAME_STEP, "NextStep": _NEXT_STEP, "SameStep": _SAME_STEP}
+        modes = {
+            str(_NEXT_STEP): _NEXT_STEP, str(_SAME_STEP): _SAME_STEP, str(_DISABLED): _DISABLED,
+            "NextStep": _NEXT_STEP, "SameStep": _SAME_STEP, "Disabled": _DISABLED,
+        }
         if str(autoreset_mode) not in modes:
-            raise InvalidParameterError(f"autoreset_mode={autoreset_mode!r} is not supported; valid: NEXT_STEP, SAME_STEP")
+            raise InvalidParameterError(f"autoreset_mode={autoreset_mode!r} is not supported; valid: NEXT_STEP, SAME_STEP, DISABLED")
         self.autoreset_mode = modes[str(autoreset_mode)]
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         if render_mode == "human":
@@ -106,14 +117,19 @@ class ThrusterBipedVectorEnv(VectorEnv):
         self._seeded = False
         #: Env steps of each sub-env's current episode (for ``max_episode_steps``).
         self._episode_steps = np.zeros(self.num_envs, np.int64)
+        #: Sub-envs whose episode ended and that wait for ``reset(options={"reset_mask": ...})``
+        #: (autoreset DISABLED only).
+        self._ended = np.zeros(self.num_envs, bool)
         self._render_init(action_mode, kwargs)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        check_reset_options(options)
+        mask = self._reset_mask(options)
         for s in seed if isinstance(seed, (list, tuple)) else [seed]:
             check_seed(s)
+        if mask is not None:
+            return self._reset_where(seed, mask), {}
         if isinstance(seed, (list, tuple)):
             super().reset(seed=seed[0] if seed and seed[0] is not None else None)
             seeds: Any = list(seed)
@@ -125,6 +141,7 @@ class ThrusterBipedVectorEnv(VectorEnv):
         self._seeded = True
         obs = self._sim.reset(seeds)
         self._episode_steps[:] = 0
+        self._ended[:] = False
         if self._render_sim is not None:
             self._render_reset(seeds[0] if isinstance(seeds, list) else seeds, obs[0])
         return obs, {}
@@ -134,6 +151,11 @@ class ThrusterBipedVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         # Non-finite rows are refused by the core, except those of sub-envs about to autoreset.
         a = as_real_array(actions, self.action_space.shape, "actions")
+        if self.autoreset_mode == _DISABLED and self._ended.any():
+            raise SimulationStateError(
+                f"sub-envs {np.flatnonzero(self._ended).tolist()} ended and autoreset is DISABLED: "
+                "reset them with reset(options={'reset_mask': mask}) before the next step"
+            )
         obs, rewards, terminated, truncated, raw = self._sim.step(a)
         stepped = ~raw["reset_mask"]
         self._episode_steps = np.where(stepped, self._episode_steps + 1, 0)
@@ -172,7 +194,45 @@ class ThrusterBipedVectorEnv(VectorEnv):
                 info["final_info"], info["_final_info"] = final_info, done.copy()
                 obs = self._sim.reset_where(done)
                 self._episode_steps[done] = 0
+        if self.autoreset_mode == _DISABLED:
+            self._ended |= terminated | truncated
         return obs, rewards, terminated, truncated, info
+
+    def _reset_mask(self, options: Any) -> np.ndarray | None:
+        """The ``reset_mask`` option (gymnasium's, a boolean array of ``num_envs``) or None;
+        ``InvalidParameterError`` for any other option or a mask of the wrong shape or type."""
+        if isinstance(options, dict) and set(options) == {"reset_mask"}:
+            mask = np.asarray(options["reset_mask"])
+            if mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
+                raise InvalidParameterError(f"reset_mask must be a boolean array of shape ({self.num_envs},), got {options['reset_mask']!r}")
+            return mask.copy()
+        check_reset_options(options)
+        return None
+
+    def _reset_where(self, seed: Any, mask: np.ndarray) -> np.ndarray:
+        """Resets the sub-envs where ``mask`` is True (seeded when ``seed`` gives them a seed, as in
+        :meth:`reset`), the others untouched; every sub-env's observation."""
+        n = self.num_envs
+        seeds = list(seed) if isinstance(seed, (list, tuple)) else [None if seed is None else int(seed) + i for i in range(n)]
+        if len(seeds) != n:
+            raise InvalidParameterError(f"seed list has {len(seeds)} entries, expected num_envs = {n}")
+        if any(seeds[i] is not None for i in np.flatnonzero(mask)):
+            # Reseed only the masked sub-envs: reset every one with the masked seeds, then restore
+            # the others exactly (their state is the core's snapshot).
+            before, pending = self._sim.get_state()
+            self._sim.reset([seeds[i] if mask[i] else None for i in range(n)])
+            after, _ = self._sim.get_state()
+            self._sim.set_state([after[i] if mask[i] else before[i] for i in range(n)],
+                                [False if mask[i] else bool(pending[i]) for i in range(n)])
+            obs = self._sim.reset_where(np.zeros(n, bool))
+        else:
+            obs = self._sim.reset_where(mask)
+        self._seeded = True
+        self._episode_steps[mask] = 0
+        self._ended[mask] = False
+        if self._render_sim is not None and mask[0]:
+            self._render_reset(seeds[0], obs[0])
+        return obs
 
     def nmpc_actions(self, horizon: str = "window", model: str = "nominal") -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's actions for every sub-env, computed in Rust in parallel.
@@ -192,7 +252,7 @@ class ThrusterBipedVectorEnv(VectorEnv):
         and ``episode_steps`` (for ``max_episode_steps``). :meth:`set_state` then continues bit for
         bit. Pickling and ``copy.deepcopy`` use it."""
         snapshots, pending = self._sim.get_state()
-        return {"envs": list(snapshots), "pending_reset": pending, "episode_steps": self._episode_steps.copy()}
+        return {"envs": list(snapshots), "pending_reset": pending, "episode_steps": self._episode_steps.copy(), "ended": self._ended.copy()}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restores :meth:`get_state`'s result; anything else raises ``InvalidParameterError`` and
@@ -201,10 +261,12 @@ class ThrusterBipedVectorEnv(VectorEnv):
             snapshots = [bytes(b) for b in state["envs"]]
             pending = [bool(p) for p in np.asarray(state["pending_reset"], dtype=bool)]
             steps = np.asarray(state["episode_steps"], dtype=np.int64).reshape(self.num_envs)
+            ended = np.asarray(state["ended"], dtype=bool).reshape(self.num_envs)
         except (TypeError, KeyError, ValueError) as e:
             raise InvalidParameterError(f"state must be the result of get_state(): {e}") from None
         self._sim.set_state(snapshots, pending)
         self._episode_steps = steps.copy()
+        self._ended = ended.copy()
         self._seeded = True  # the restored generators go on: a reset without a seed continues them
         if getattr(self, "_render_sim", None) is not None:
             self._render_sim.set_state(snapshots[0])  # the rendering mirror of sub-env 0 follows
