@@ -16,7 +16,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2}
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyBool, PyBytes, PyDict, PyList, PyTuple, PyType};
+use pyo3::types::{PyBool, PyBytes, PyDict, PyList, PyString, PyTuple, PyType};
 use thruster_biped_core::env::vec_env::MAX_NUM_ENVS;
 use thruster_biped_core::env::{ConfigKind, ConfigValue, InfoValue, OBS_NAMES};
 use thruster_biped_core::{
@@ -174,9 +174,44 @@ fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDic
             ConfigValue::Flag(v) => d.set_item(key, v)?,
             ConfigValue::Name(v) => d.set_item(key, v)?,
             ConfigValue::None => d.set_item(key, py.None())?,
+            ConfigValue::Thrusters(list) => {
+                let thrusters = PyList::empty(py);
+                for entries in list {
+                    let t = PyDict::new(py);
+                    for (k, v) in entries {
+                        match v {
+                            ConfigValue::Flag(b) => t.set_item(k, b)?,
+                            ConfigValue::Real(x) => t.set_item(k, x)?,
+                            other => t.set_item(k, format!("{other:?}"))?,
+                        }
+                    }
+                    thrusters.append(t)?;
+                }
+                d.set_item(key, thrusters)?
+            }
         }
     }
     Ok(d)
+}
+
+/// A list of thruster dicts as a [`ConfigValue::Thrusters`] (None when `value` is not a list of
+/// dicts with string keys and bool or real values).
+fn thruster_list(value: &Bound<'_, PyAny>) -> Option<ConfigValue> {
+    if value.is_instance_of::<PyString>() {
+        return None;
+    }
+    let mut list = Vec::new();
+    for item in value.try_iter().ok()? {
+        let item = item.ok()?;
+        let dict = item.cast::<PyDict>().ok()?;
+        let mut entries = Vec::new();
+        for (k, v) in dict.iter() {
+            let v = if v.is_instance_of::<PyBool>() { ConfigValue::Flag(v.extract().ok()?) } else { ConfigValue::Real(v.extract().ok()?) };
+            entries.push((k.extract::<String>().ok()?, v));
+        }
+        list.push(entries);
+    }
+    Some(ConfigValue::Thrusters(list))
 }
 
 /// A Python keyword value as the [`ConfigValue`] of a key of kind `kind` (bools are not numbers).
@@ -193,6 +228,7 @@ fn config_value(py: Python<'_>, key: &str, kind: ConfigKind, value: &Bound<'_, P
         }
         ConfigKind::Flag if is_bool => Some(ConfigValue::Flag(value.extract::<bool>()?)),
         ConfigKind::Name => value.extract::<String>().ok().map(ConfigValue::Name),
+        ConfigKind::Thrusters => value.extract::<String>().ok().map(ConfigValue::Name).or_else(|| thruster_list(value)),
         _ => None,
     };
     converted.ok_or_else(|| {
@@ -202,6 +238,7 @@ fn config_value(py: Python<'_>, key: &str, kind: ConfigKind, value: &Bound<'_, P
             ConfigKind::RealOrNone => "a real number or None",
             ConfigKind::Flag => "a bool",
             ConfigKind::Name => "a string",
+            ConfigKind::Thrusters => "a preset name or a list of dicts (thruster keys to numbers or bools)",
         };
         invalid(py, format!("`{key}` must be {expected}, got {value}"))
     })
@@ -272,6 +309,7 @@ fn spec_summary<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyD
     d.set_item("torso_com", spec.sys.model().torso_com)?;
     d.set_item("thruster_direction", spec.sys.model().thrusters.iter().map(|t| t.direction).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("thruster_mount", spec.sys.model().thrusters.iter().map(|t| t.mount_axial).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("thruster_mount_normal", spec.sys.model().thrusters.iter().map(|t| t.mount_normal).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("total_mass", spec.sys.model().total_mass())?;
     d.set_item("nominal_speed", spec.nominal_speed)?;
     d.set_item("gravity", spec.sys.model().gravity)?;

@@ -5,6 +5,7 @@
 
 use crate::control::hzd::ControlParams;
 use crate::error::BipedError;
+use crate::model::params::{Thruster, ThrusterPreset};
 use crate::model::BipedModel;
 use crate::policies::action::ActionMode;
 use crate::sim::system::Biped;
@@ -22,6 +23,9 @@ pub enum ConfigKind {
     Flag,
     /// One of a set of names.
     Name,
+    /// A thruster preset's name, or a list of thrusters, each a list of `(key, value)` pairs
+    /// (the keys of [`THRUSTER_KEYS`]).
+    Thrusters,
 }
 
 /// A configuration value, as read or written by key.
@@ -35,6 +39,8 @@ pub enum ConfigValue {
     Flag(bool),
     /// A name.
     Name(String),
+    /// A list of thrusters, each as `(key, value)` pairs (see [`ConfigKind::Thrusters`]).
+    Thrusters(Vec<Vec<(String, ConfigValue)>>),
     /// No value (only for [`ConfigKind::RealOrNone`]).
     None,
 }
@@ -95,6 +101,139 @@ impl ConfigField for ActionMode {
         match value {
             ConfigValue::Name(name) => ActionMode::parse(&name),
             other => Err(wrong_type(key, "a string", &other)),
+        }
+    }
+}
+
+/// When the thrusters act (the env's `thrust_phases` keyword).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ThrustPhases {
+    /// In the DS window only, as in the paper: one env step is one window interval, and the step
+    /// that ends the window also runs single support up to the next impact.
+    #[default]
+    Window,
+    /// In the window and in single support: one env step is one control interval everywhere, the
+    /// policy's thrust acts in single support too (its hip-torque entries there are ignored: the
+    /// single-support controller sets the torques, accounting for the thrust).
+    Gait,
+}
+
+impl ThrustPhases {
+    /// Every value.
+    pub const ALL: [ThrustPhases; 2] = [Self::Window, Self::Gait];
+
+    /// Name accepted by [`ThrustPhases::parse`].
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Window => "window",
+            Self::Gait => "gait",
+        }
+    }
+
+    /// Parses `"window"` or `"gait"`.
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        Self::ALL.into_iter().find(|m| m.as_str() == name).ok_or_else(|| BipedError::InvalidParameter {
+            name: "thrust_phases",
+            reason: format!("unknown value {name:?}; valid: {:?}", Self::ALL.map(|m| m.as_str())),
+        })
+    }
+}
+
+impl ConfigField for ThrustPhases {
+    fn to_value(&self) -> ConfigValue {
+        ConfigValue::Name(self.as_str().to_string())
+    }
+    fn from_value(key: &'static str, _: ConfigKind, value: ConfigValue) -> Result<Self, BipedError> {
+        match value {
+            ConfigValue::Name(name) => ThrustPhases::parse(&name),
+            other => Err(wrong_type(key, "a string", &other)),
+        }
+    }
+}
+
+/// The thrusters of the env (its `thrusters` keyword).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ThrusterSet {
+    /// A named set, each thruster with the limit `max_thrust`.
+    Preset(ThrusterPreset),
+    /// Thrusters given one by one, each with its own range (`max_thrust` must stay at its default).
+    Custom(Vec<Thruster>),
+}
+
+impl Default for ThrusterSet {
+    fn default() -> Self {
+        Self::Preset(ThrusterPreset::Paper)
+    }
+}
+
+/// Most thrusters an env takes.
+pub const MAX_THRUSTERS: usize = 8;
+
+/// Keys of one thruster of a [`ThrusterSet::Custom`] list, the fields of [`Thruster`]; a missing
+/// key takes [`Thruster::default`]'s value.
+pub const THRUSTER_KEYS: [&str; 7] =
+    ["mount_axial", "mount_normal", "direction", "max_thrust", "bidirectional", "disk_area", "figure_of_merit"];
+
+fn thruster_entries(t: &Thruster) -> Vec<(String, ConfigValue)> {
+    let reals = [t.mount_axial, t.mount_normal, t.direction, t.max_thrust];
+    let mut v: Vec<(String, ConfigValue)> =
+        THRUSTER_KEYS[..4].iter().zip(reals).map(|(k, x)| (k.to_string(), ConfigValue::Real(x))).collect();
+    v.push(("bidirectional".into(), ConfigValue::Flag(t.bidirectional)));
+    v.push(("disk_area".into(), ConfigValue::Real(t.disk_area)));
+    v.push(("figure_of_merit".into(), ConfigValue::Real(t.figure_of_merit)));
+    v
+}
+
+fn thruster_from_entries(index: usize, entries: Vec<(String, ConfigValue)>) -> Result<Thruster, BipedError> {
+    let mut t = Thruster::default();
+    let bad = |reason: String| BipedError::InvalidParameter { name: "thrusters", reason: format!("thruster {index}: {reason}") };
+    for (key, value) in entries {
+        let real = |v: &ConfigValue| match v {
+            ConfigValue::Real(x) => Ok(*x),
+            ConfigValue::Integer(x) => Ok(*x as f64),
+            other => Err(bad(format!("`{key}` must be a real number, got {other:?}"))),
+        };
+        match key.as_str() {
+            "mount_axial" => t.mount_axial = real(&value)?,
+            "mount_normal" => t.mount_normal = real(&value)?,
+            "direction" => t.direction = real(&value)?,
+            "max_thrust" => t.max_thrust = real(&value)?,
+            "disk_area" => t.disk_area = real(&value)?,
+            "figure_of_merit" => t.figure_of_merit = real(&value)?,
+            "bidirectional" => match value {
+                ConfigValue::Flag(b) => t.bidirectional = b,
+                other => return Err(bad(format!("`bidirectional` must be a bool, got {other:?}"))),
+            },
+            other => return Err(bad(format!("unknown key `{other}`; valid: {}", THRUSTER_KEYS.join(", ")))),
+        }
+    }
+    let lengths_ok = t.mount_axial.abs() <= 10.0 && t.mount_normal.abs() <= 10.0;
+    if !lengths_ok || !(0.0..=MAX_THRUST_LIMIT).contains(&t.max_thrust) {
+        return Err(bad(format!("mounts must be within 10 m of the hip and max_thrust in [0, {MAX_THRUST_LIMIT}] N, got {t:?}")));
+    }
+    Ok(t)
+}
+
+impl ConfigField for ThrusterSet {
+    fn to_value(&self) -> ConfigValue {
+        match self {
+            Self::Preset(p) => ConfigValue::Name(p.as_str().to_string()),
+            Self::Custom(list) => ConfigValue::Thrusters(list.iter().map(thruster_entries).collect()),
+        }
+    }
+    fn from_value(key: &'static str, _: ConfigKind, value: ConfigValue) -> Result<Self, BipedError> {
+        match value {
+            ConfigValue::Name(name) => Ok(Self::Preset(ThrusterPreset::parse(&name)?)),
+            ConfigValue::Thrusters(list) => {
+                if list.is_empty() || list.len() > MAX_THRUSTERS {
+                    return Err(BipedError::InvalidParameter {
+                        name: key,
+                        reason: format!("between 1 and {MAX_THRUSTERS} thrusters, got {}", list.len()),
+                    });
+                }
+                Ok(Self::Custom(list.into_iter().enumerate().map(|(i, e)| thruster_from_entries(i, e)).collect::<Result<_, _>>()?))
+            }
+            other => Err(wrong_type(key, "a preset name or a list of thrusters", &other)),
         }
     }
 }
@@ -188,8 +327,20 @@ env_config! {
     action_delay: u32 = 0, Integer;
     /// Static friction coefficient of the ground, the model's `friction` [1] (default: 0.3).
     friction: f64 = 0.3, Real;
-    /// Largest thrust of each thruster, the model's `max_thrust` [N] (default: 60).
+    /// Largest thrust of each thruster of a preset, the model's `max_thrust` [N] (default: 60).
+    /// A custom list of `thrusters` gives each thruster's own and leaves this at its default.
     max_thrust: f64 = 60.0, Real;
+    /// The thrusters on the torso: a preset, `"paper"` (one one-way thruster along the torso
+    /// towards the hip) or `"pair"` (two one-way thrusters at the torso mass, 30 degrees either side
+    /// of the paper's direction), or a list of thrusters, each given by the keys of
+    /// [`THRUSTER_KEYS`] (mount point on the torso [m], direction in the torso frame [rad], range
+    /// [N], one-way or two-way) (default: `"paper"`). The action and the observation have one
+    /// thrust entry per thruster.
+    thrusters: ThrusterSet = ThrusterSet::default(), Thrusters;
+    /// When the thrusters act: `"window"`, in the 20 ms DS window only, one env step per window
+    /// interval with single support run inside the window's last step (the paper); or `"gait"`,
+    /// in single support too, one env step per 2 ms control interval everywhere (default: `"window"`).
+    thrust_phases: ThrustPhases = ThrustPhases::Window, Name;
     /// Saturation of the hip torques in both phases, the actuator limit, the model's
     /// `torque_limit`, and `+1` of a torque action in `"full"` mode [N m] (default: 5).
     torque_limit: f64 = 5.0, Real;
@@ -241,9 +392,10 @@ impl EnvConfig {
         let mut model = base.model().clone();
         model.friction = self.friction * friction;
         model.torque_limit = self.torque_limit;
-        for t in &mut model.thrusters {
-            t.max_thrust = self.max_thrust * thrust;
-        }
+        model.thrusters = match &self.thrusters {
+            ThrusterSet::Preset(preset) => preset.thrusters(self.max_thrust * thrust),
+            ThrusterSet::Custom(list) => list.iter().map(|t| Thruster { max_thrust: t.max_thrust * thrust, ..t.clone() }).collect(),
+        };
         let leg = BipedModel::default();
         model.leg_length = leg.leg_length * length;
         model.leg_com = leg.leg_com * length;
@@ -284,6 +436,12 @@ impl EnvConfig {
             return Err(BipedError::InvalidParameter {
                 name: "max_thrust",
                 reason: format!("must be in [0, {MAX_THRUST_LIMIT}] N, got {}", self.max_thrust),
+            });
+        }
+        if matches!(self.thrusters, ThrusterSet::Custom(_)) && self.max_thrust != EnvConfig::default().max_thrust {
+            return Err(BipedError::InvalidParameter {
+                name: "max_thrust",
+                reason: "applies to a thruster preset; a list of thrusters gives each its own max_thrust".into(),
             });
         }
         for (name, v) in [
@@ -364,6 +522,32 @@ mod tests {
         assert!(c.set("friction", ConfigValue::None).is_err());
         assert!(c.set("no_such_key", ConfigValue::Real(1.0)).is_err());
         assert!(c.get("no_such_key").is_none());
-        assert_eq!(EnvConfig::KEYS.len(), 25);
+        assert_eq!(EnvConfig::KEYS.len(), 27);
+    }
+
+    /// A list of thrusters reads back as written; presets and bad lists are checked.
+    #[test]
+    fn thruster_lists_and_presets() {
+        let mut c = EnvConfig::default();
+        let pair = ThrusterPreset::Pair.thrusters(40.0);
+        c.set("thrusters", ThrusterSet::Custom(pair.clone()).to_value()).unwrap();
+        assert_eq!(c.thrusters, ThrusterSet::Custom(pair.clone()));
+        let sys = c.apply_model(&Biped::default(), 1.0, 1.0, [1.0; 4], 1.0, 1.0).unwrap();
+        assert_eq!(sys.model().thrusters, pair);
+        c.max_thrust = 30.0;
+        assert!(c.validate().is_err(), "max_thrust is a preset's, not a list's");
+        c.set("thrusters", ConfigValue::Name("pair".into())).unwrap();
+        c.validate().unwrap();
+        let sys = c.apply_model(&Biped::default(), 1.0, 1.0, [1.0; 4], 1.0, 1.0).unwrap();
+        assert_eq!(sys.model().thrusters, ThrusterPreset::Pair.thrusters(30.0));
+        assert!(c.set("thrusters", ConfigValue::Name("trio".into())).is_err());
+        assert!(c.set("thrusters", ConfigValue::Thrusters(vec![])).is_err());
+        let unknown = vec![vec![("thrust".to_string(), ConfigValue::Real(1.0))]];
+        assert!(c.set("thrusters", ConfigValue::Thrusters(unknown)).is_err());
+        let negative = vec![vec![("max_thrust".to_string(), ConfigValue::Real(-1.0))]];
+        assert!(c.set("thrusters", ConfigValue::Thrusters(negative)).is_err());
+        assert!(c.set("thrust_phases", ConfigValue::Name("always".into())).is_err());
+        c.set("thrust_phases", ConfigValue::Name("gait".into())).unwrap();
+        assert_eq!(c.thrust_phases, ThrustPhases::Gait);
     }
 }

@@ -20,7 +20,7 @@ use std::sync::Arc;
 
 use rand::RngExt;
 
-pub use config::{ConfigKind, ConfigValue, EnvConfig};
+pub use config::{ConfigKind, ConfigValue, EnvConfig, ThrustPhases, ThrusterSet};
 pub use observation::{OBS_BASE, OBS_NAMES};
 pub use reward::{InfoValue, StepInfo};
 pub use vec_env::{VecEnv, VecStep};
@@ -34,7 +34,7 @@ use crate::policies::nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcVariant};
 use crate::sim::hybrid::ThrustLaw;
 use crate::sim::push::Push;
 use crate::sim::record::{TerminationReason, Trajectory};
-use crate::sim::single_support::single_support_with_push;
+use crate::sim::single_support::{single_support_with_push, SsRun};
 use crate::sim::start::{perturbed_start, seeded_rng, SeededRng};
 use crate::sim::system::Biped;
 use crate::sim::window::{ds_interval, DsAction, HipTorque};
@@ -57,6 +57,9 @@ pub struct EnvSpec {
     /// Mean hip speed of the nominal gait [m/s]: the reference of the speed penalty and of the
     /// benchmark's speed error (see [`nominal_speed`]).
     pub nominal_speed: f64,
+    /// Single-support RK4 steps per control interval (`ds_interval / ss_step`), with
+    /// `thrust_phases="gait"`.
+    pub ss_steps_per_interval: u64,
 }
 
 impl EnvSpec {
@@ -68,7 +71,16 @@ impl EnvSpec {
         let (obs_low, obs_high) = observation::observation_bounds(&sys, config.action_mode.dim(sys.model()));
         let thrust_range = sys.model().thrusters.iter().map(|t| (t.min_thrust(), t.max_thrust)).collect();
         let nominal_speed = nominal_speed(&sys)?;
-        Ok(Self { sys, config, start, obs_low, obs_high, thrust_range, nominal_speed })
+        let settings = sys.settings();
+        let ratio = settings.ds_interval / settings.ss_step;
+        if config.thrust_phases == ThrustPhases::Gait && (ratio.round() < 1.0 || (ratio - ratio.round()).abs() > 1e-9) {
+            return Err(BipedError::InvalidParameter {
+                name: "thrust_phases",
+                reason: format!("\"gait\" needs ds_interval a whole multiple of ss_step, got {ratio}"),
+            });
+        }
+        let ss_steps_per_interval = ratio.round().max(1.0) as u64;
+        Ok(Self { sys, config, start, obs_low, obs_high, thrust_range, nominal_speed, ss_steps_per_interval })
     }
 
     /// Length of the observation vector.
@@ -113,6 +125,9 @@ pub struct Env {
     observation: Vec<f32>,
     /// The domain-randomisation draws of the current episode (None without randomisation).
     episode_draws: Option<[f64; 7]>,
+    /// The single support in progress (`thrust_phases="gait"` only; between the window's end and
+    /// the next impact).
+    ss_run: Option<SsRun>,
 }
 
 /// Error of [`Env::step`] when called before `reset` or after the episode ended.
@@ -148,6 +163,7 @@ impl Env {
             delayed_action: None,
             observation: vec![0.0; spec_obs_dim],
             episode_draws: None,
+            ss_run: None,
         }
     }
 
@@ -196,6 +212,7 @@ impl Env {
             n.reset();
         }
         self.last_action.fill(0.0);
+        self.ss_run = None;
         self.done = false;
         self.gait_step_start = (self.state.time, self.state.qe[3]);
         self.delayed_action = None;
@@ -230,47 +247,14 @@ impl Env {
         } else {
             (decoded.thrust, decoded.hip_torque)
         };
-        let (start_time, start_hip_x) = (self.state.time, self.state.qe[3]);
+        let start_hip_x = self.state.qe[3];
 
         let mut info = StepInfo { thrust: thrust.clone(), ..Default::default() };
-        let mut termination;
-        let mut state = self.state.clone();
-        // The thrusters are on for the DS interval only, up to a termination inside it.
-        let mut thrust_duration = 0.0;
-        match numerical(ds_interval(sys, &state, &DsAction { thrust: &thrust, hip_torque }, self.recording.as_mut()))? {
-            None => termination = Some(TerminationReason::Numerical),
-            Some(out) => {
-                info.thrust = out.thrust.clone();
-                info.min_friction_margin = out.min_friction_margin;
-                info.min_stance_normal = out.min_stance_normal;
-                info.hip_work = out.hip_work;
-                thrust_duration = out.state.time - start_time;
-                let stance = out.forces.stance.unwrap_or_default();
-                info.stance_force = [stance.tangential, stance.normal];
-                if let Some(rear) = out.forces.swing {
-                    info.rear_force = [rear.tangential, rear.normal];
-                }
-                info.rear_contact = out.state.rear_anchor.is_some();
-                termination = out.termination;
-                state = out.state;
-                if termination.is_none() && out.events.window_end {
-                    info.window_end = true;
-                    info.record_invariance(&sys.invariance_error(&state));
-                    let push = self.draw_push();
-                    info.push = push.map_or(0.0, |p| p.impulse[0]);
-                    match numerical(single_support_with_push(sys, &state, push, self.recording.as_mut()))? {
-                        None => termination = Some(TerminationReason::Numerical),
-                        Some(ss) => {
-                            info.min_friction_margin = info.min_friction_margin.min(ss.min_friction_margin);
-                            info.hip_work += ss.hip_work;
-                            termination = ss.termination;
-                            info.step_completed = ss.impact.is_some() && ss.termination.is_none();
-                            state = ss.state;
-                        }
-                    }
-                }
-            }
-        }
+        let (state, termination, thrust_duration) = if self.state.phase == Phase::SingleSupport {
+            self.single_support_interval(sys, &thrust, &mut info)?
+        } else {
+            self.window_interval(sys, &thrust, hip_torque, &mut info)?
+        };
         self.state = state;
         self.last_action = clipped;
         info.thrust_energy = sys.model().thrusters.iter().zip(&info.thrust).map(|(t, &f)| t.power(f) * thrust_duration).sum();
@@ -295,6 +279,97 @@ impl Env {
         Ok(info)
     }
 
+    /// One DS interval, and at the window's end the single support after it (with
+    /// `thrust_phases="window"`) or its start (with `"gait"`): the state reached, the termination and
+    /// how long the thrusters were on [s].
+    fn window_interval(
+        &mut self,
+        sys: &Biped,
+        thrust: &[f64],
+        hip_torque: HipTorque,
+        info: &mut StepInfo,
+    ) -> Result<(BipedState, Option<TerminationReason>, f64), BipedError> {
+        let start_time = self.state.time;
+        let out = match numerical(ds_interval(sys, &self.state, &DsAction { thrust, hip_torque }, self.recording.as_mut()))? {
+            None => return Ok((self.state.clone(), Some(TerminationReason::Numerical), 0.0)),
+            Some(out) => out,
+        };
+        info.thrust = out.thrust.clone();
+        info.min_friction_margin = out.min_friction_margin;
+        info.min_stance_normal = out.min_stance_normal;
+        info.hip_work = out.hip_work;
+        // The thrusters are on for the DS interval only, up to a termination inside it.
+        let thrust_duration = out.state.time - start_time;
+        let stance = out.forces.stance.unwrap_or_default();
+        info.stance_force = [stance.tangential, stance.normal];
+        if let Some(rear) = out.forces.swing {
+            info.rear_force = [rear.tangential, rear.normal];
+        }
+        info.rear_contact = out.state.rear_anchor.is_some();
+        let mut termination = out.termination;
+        let mut state = out.state;
+        if termination.is_none() && out.events.window_end {
+            info.window_end = true;
+            info.record_invariance(&sys.invariance_error(&state));
+            let push = self.draw_push();
+            info.push = push.map_or(0.0, |p| p.impulse[0]);
+            if self.spec.config.thrust_phases == ThrustPhases::Gait {
+                match numerical(SsRun::begin(sys, &state, push, self.recording.as_mut()))? {
+                    None => termination = Some(TerminationReason::Numerical),
+                    Some(run) => {
+                        termination = run.outcome().termination;
+                        state = run.state().clone();
+                        self.ss_run = (!run.finished()).then_some(run);
+                    }
+                }
+            } else {
+                match numerical(single_support_with_push(sys, &state, push, self.recording.as_mut()))? {
+                    None => termination = Some(TerminationReason::Numerical),
+                    Some(ss) => {
+                        info.min_friction_margin = info.min_friction_margin.min(ss.min_friction_margin);
+                        info.hip_work += ss.hip_work;
+                        termination = ss.termination;
+                        info.step_completed = ss.impact.is_some() && ss.termination.is_none();
+                        state = ss.state;
+                    }
+                }
+            }
+        }
+        Ok((state, termination, thrust_duration))
+    }
+
+    /// One control interval of single support under `thrust` (`thrust_phases="gait"`), up to the
+    /// impact: the state reached, the termination and how long the thrusters were on [s].
+    fn single_support_interval(
+        &mut self,
+        sys: &Biped,
+        thrust: &[f64],
+        info: &mut StepInfo,
+    ) -> Result<(BipedState, Option<TerminationReason>, f64), BipedError> {
+        let mut run = self.ss_run.take().ok_or_else(|| BipedError::WrongPhase("single support without a run in progress".into()))?;
+        let steps = self.spec.ss_steps_per_interval;
+        let advanced = numerical(
+            run.set_thrust(sys, thrust, self.recording.as_mut()).and_then(|()| run.advance(sys, steps, self.recording.as_mut())),
+        )?;
+        if advanced.is_none() {
+            return Ok((run.state().clone(), Some(TerminationReason::Numerical), 0.0));
+        }
+        let figures = *run.interval();
+        info.thrust = run.thrust().to_vec();
+        info.min_friction_margin = figures.min_friction_margin;
+        info.min_stance_normal = figures.min_stance_normal;
+        info.stance_force = [figures.stance_force.tangential, figures.stance_force.normal];
+        info.hip_work = figures.hip_work;
+        let state = run.state().clone();
+        if !run.finished() {
+            self.ss_run = Some(run);
+            return Ok((state, None, figures.duration));
+        }
+        let outcome = run.outcome();
+        info.step_completed = outcome.impact.is_some() && outcome.termination.is_none();
+        Ok((state, outcome.termination, figures.duration))
+    }
+
     /// The push of the coming single support, if one is drawn (three draws whenever pushes are on,
     /// so the generator advances the same way).
     fn draw_push(&mut self) -> Option<Push> {
@@ -317,8 +392,12 @@ impl Env {
         // The reference law works from the nominal model, like any controller on the robot (under
         // domain randomisation the episode's plant differs). One that meets singular dynamics leaves
         // the thrusters off: the interval itself then reports the failure.
+        // In single support (`thrust_phases="gait"`) the reference is the thrusters off: the
+        // default law is a window law.
         let seen = nominal_view(&self.spec, &self.state);
-        if numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none() {
+        if self.state.phase != Phase::SingleSupport
+            && numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none()
+        {
             reference.fill(0.0);
         }
         let normalised: Vec<f64> = (0..n)
@@ -353,9 +432,12 @@ impl Env {
             });
         }
         let mut thrust = vec![0.0; self.sys.model().thrusters.len()];
-        // On the nominal model, as the residual reference (see `residual_input`).
-        let seen = nominal_view(&self.spec, &self.state);
-        self.default_law.window_thrust(&self.spec.sys, &seen, &mut thrust)?;
+        // On the nominal model, as the residual reference (see `residual_input`); a window law, so
+        // the thrusters are off in single support.
+        if self.state.phase != Phase::SingleSupport {
+            let seen = nominal_view(&self.spec, &self.state);
+            self.default_law.window_thrust(&self.spec.sys, &seen, &mut thrust)?;
+        }
         Ok(thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(self.sys.model(), i, f)).collect())
     }
 
@@ -368,9 +450,6 @@ impl Env {
     pub fn nmpc_decision(&mut self, variant: NmpcVariant, model: NmpcModel) -> Result<NmpcDecision, BipedError> {
         if self.done {
             return Err(needs_reset_error());
-        }
-        if !matches!(self.state.phase, Phase::Window { .. }) {
-            return Err(BipedError::WrongPhase("the env is always inside a DS window between steps".into()));
         }
         if self.spec.config.residual_actions {
             return Err(BipedError::InvalidParameter {
@@ -392,6 +471,13 @@ impl Env {
                 }
             };
             self.nmpc = Some((Box::new(Nmpc::new(planned, params)?), model));
+        }
+        if self.state.phase == Phase::SingleSupport {
+            // A window controller (`thrust_phases="gait"`): in single support it leaves the
+            // thrusters off, and the torque entries are the single-support controller's anyway.
+            let mut action: Vec<f64> = (0..self.sys.model().thrusters.len()).map(|i| normalise_thrust(self.sys.model(), i, 0.0)).collect();
+            action.resize(self.spec.act_dim(), 0.0);
+            return Ok(NmpcDecision::idle(action, "single support: thrusters off"));
         }
         let seen = match model {
             NmpcModel::Nominal => nominal_view(&self.spec, &self.state),

@@ -3,20 +3,24 @@
 //!
 //! A snapshot holds the simulator state, the generator's position, the episode's domain
 //! randomisation, the last and the delayed action, the episode's bookkeeping, the current
-//! observation (its sensor noise included) and the default law's choice for the current window.
+//! observation (its sensor noise included), the default law's choice for the current window and the
+//! single support in progress (with `thrust_phases="gait"`; its peak figures restart, the env does
+//! not report them).
 //! Stepping a restored env gives bit for bit what the original gives. Not in it: the NMPC's plan
 //! (a restored env's NMPC plans afresh, as after a reset) and the recorded trajectory (it restarts
 //! empty when recording is on).
 
 use std::sync::Arc;
 
-use crate::env::{episode_system, Env};
+use crate::env::{episode_system, Env, ThrustPhases};
 use crate::error::BipedError;
 use crate::model::{BipedState, Phase, Vector5};
+use crate::sim::push::Push;
+use crate::sim::single_support::{SsProgress, SsRun};
 use crate::sim::start::SeededRng;
 
 /// Layout version of [`Env::snapshot`]'s bytes.
-pub const SNAPSHOT_VERSION: u32 = 1;
+pub const SNAPSHOT_VERSION: u32 = 2;
 /// First bytes of every snapshot.
 const MAGIC: &[u8; 8] = b"TBIPSNAP";
 
@@ -137,6 +141,20 @@ impl Env {
         w.u32(step);
         w.u64(start);
         w.f64(level);
+        // The single support in progress (`thrust_phases="gait"`): where it stands and its thrust.
+        w.flag(self.ss_run.is_some());
+        let (progress, thrust) = match &self.ss_run {
+            Some(run) => (run.progress(), run.thrust().to_vec()),
+            None => (SsProgress { start: 0.0, steps: 0, armed: false, push: None }, Vec::new()),
+        };
+        w.f64(progress.start);
+        w.u64(progress.steps);
+        w.flag(progress.armed);
+        w.flag(progress.push.is_some());
+        let push = progress.push.unwrap_or(Push { theta: 0.0, impulse: nalgebra::Vector2::zeros() });
+        [push.theta, push.impulse[0], push.impulse[1]].iter().for_each(|&x| w.f64(x));
+        w.flag(!thrust.is_empty());
+        w.f64s(if thrust.is_empty() { &[] } else { &thrust });
         w.0
     }
 
@@ -183,6 +201,12 @@ impl Env {
         let observation: Vec<f32> = (0..obs_dim).map(|_| r.take::<4>().map(f32::from_le_bytes)).collect::<Result<_, _>>()?;
         let has_chosen = r.flag()?;
         let chosen = (r.u32()?, r.u64()?, r.f64()?);
+        let has_run = r.flag()?;
+        let (run_start, run_steps, armed) = (r.f64()?, r.u64()?, r.flag()?);
+        let has_push = r.flag()?;
+        let push = Push { theta: r.f64()?, impulse: nalgebra::Vector2::new(r.f64()?, r.f64()?) };
+        let thrust_on = r.flag()?;
+        let thrust = r.f64s(if thrust_on { self.spec.thrust_range.len() } else { 0 })?;
         if !r.bytes.is_empty() {
             return Err(corrupt("trailing bytes"));
         }
@@ -193,6 +217,16 @@ impl Env {
         let sys = match &episode_draws {
             Some(u) => Arc::new(episode_system(&self.spec, u)?),
             None => Arc::new(self.spec.sys.clone()),
+        };
+        let gait = self.spec.config.thrust_phases == ThrustPhases::Gait;
+        if has_run != (gait && !done && phase == Phase::SingleSupport) {
+            return Err(corrupt("a single support in progress where there is none, or none where there is one"));
+        }
+        let ss_run = if has_run {
+            let progress = SsProgress { start: run_start, steps: run_steps, armed, push: has_push.then_some(push) };
+            Some(SsRun::resume(&sys, &state, progress, &thrust).map_err(|_| corrupt("a single support that cannot go on"))?)
+        } else {
+            None
         };
         // Everything read and checked: now change the env.
         let mut rng: SeededRng = rand::SeedableRng::from_seed(seed);
@@ -208,6 +242,7 @@ impl Env {
         self.delayed_action = has_delayed.then_some(delayed);
         self.observation = observation;
         self.default_law.set_chosen_level(has_chosen.then_some(chosen));
+        self.ss_run = ss_run;
         self.nmpc = None;
         if let Some(t) = self.recording.as_mut() {
             t.samples.clear();

@@ -73,6 +73,52 @@ impl Thruster {
     }
 }
 
+/// A named set of thrusters (the env's `thrusters` keyword takes these names).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ThrusterPreset {
+    /// The paper's single one-way thruster along the torso, pushing towards the hip
+    /// ([`Thruster::default`]).
+    #[default]
+    Paper,
+    /// Two one-way thrusters at the torso mass, their directions [`PAIR_SPLAY`] either side of the
+    /// paper's: together they push along the torso as the paper's does, and in different shares
+    /// they tilt the net force forwards or backwards, so one net force can be made in several ways.
+    Pair,
+}
+
+/// Angle of each thruster of [`ThrusterPreset::Pair`] from the paper's direction [rad] (30 degrees).
+pub const PAIR_SPLAY: f64 = std::f64::consts::FRAC_PI_6;
+
+impl ThrusterPreset {
+    /// Every preset.
+    pub const ALL: [ThrusterPreset; 2] = [Self::Paper, Self::Pair];
+
+    /// Name accepted by [`ThrusterPreset::parse`].
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Pair => "pair",
+        }
+    }
+
+    /// Parses `"paper"` or `"pair"`.
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        Self::ALL.into_iter().find(|p| p.as_str() == name).ok_or_else(|| BipedError::InvalidParameter {
+            name: "thrusters",
+            reason: format!("unknown thruster preset {name:?}; valid: {:?}, or a list of thrusters", Self::ALL.map(|p| p.as_str())),
+        })
+    }
+
+    /// The preset's thrusters, each with the thrust limit `max_thrust` [N].
+    pub fn thrusters(&self, max_thrust: f64) -> Vec<Thruster> {
+        let paper = Thruster { max_thrust, ..Thruster::default() };
+        match self {
+            Self::Paper => vec![paper],
+            Self::Pair => [-PAIR_SPLAY, PAIR_SPLAY].iter().map(|d| Thruster { direction: paper.direction + d, ..paper.clone() }).collect(),
+        }
+    }
+}
+
 /// Physical parameters of the planar three-link biped with torso thrusters (paper, Table 1).
 #[derive(Clone, Debug, PartialEq)]
 pub struct BipedModel {
@@ -94,8 +140,9 @@ pub struct BipedModel {
     pub friction: f64,
     /// Saturation of each hip torque u2, u3 [N m] (default: 5.0, well above the gait's needs).
     pub torque_limit: f64,
-    /// Thrusters fixed to the torso, active only inside the double-support window (default: one,
-    /// [`Thruster::default`]).
+    /// Thrusters fixed to the torso (default: [`ThrusterPreset::Paper`], one [`Thruster::default`]).
+    /// They act in the double-support window, and in single support too when the simulator is
+    /// given a thrust there (the env's `thrust_phases="gait"`).
     pub thrusters: Vec<Thruster>,
 }
 

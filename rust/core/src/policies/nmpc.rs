@@ -296,6 +296,22 @@ pub struct NmpcDecision {
     pub iterations: u32,
 }
 
+impl NmpcDecision {
+    /// A decision that solved nothing: `action` as given, `status` saying why.
+    pub fn idle(action: Vec<f64>, status: &str) -> Self {
+        Self {
+            action,
+            status: status.to_string(),
+            fallback: false,
+            solve_time: 0.0,
+            qp_time: 0.0,
+            qp_variables: 0,
+            qp_constraints: 0,
+            iterations: 0,
+        }
+    }
+}
+
 /// Values of one DS interval along the nominal rollout.
 #[derive(Clone, Debug)]
 struct IntervalValues {

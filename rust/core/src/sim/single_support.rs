@@ -10,11 +10,11 @@ use crate::error::BipedError;
 use crate::model::params::BipedModel;
 use crate::model::state::{BipedState, Phase, Vector5};
 use crate::physics::contact::{ContactForces, GroundForce};
-use crate::physics::dynamics::pinned_dynamics_at;
+use crate::physics::dynamics::{pinned_dynamics_at, thrust_load_at};
 use crate::physics::impact::{apply_swing_impact, ImpactOutcome};
 use crate::physics::kinematics::{
     com_acceleration_at, foot_jacobian_at, foot_position_at, pinned_accel_to_floating_at, pinned_to_floating, pinned_to_floating_at,
-    Angles, Foot,
+    restrict_to_pinned_at, Angles, Foot,
 };
 use crate::sim::hip_power;
 use crate::sim::integrate::{locate_event, rk4_step_with_slope};
@@ -99,24 +99,35 @@ impl GovernorSummary {
 // ---------------------------------------------------------------------------------------------
 // Single support
 
-/// `(x', q'', applied torque, commanded torque, governor figures)` of [`ss_rhs`].
-type SsRhs = (Vector8, Vector3<f64>, Vector2<f64>, Vector2<f64>, Option<GovernorEval>);
+/// `(x', q'', applied torque, commanded torque, governor figures, net thrust force)` of [`ss_rhs`].
+type SsRhs = (Vector8, Vector3<f64>, Vector2<f64>, Vector2<f64>, Option<GovernorEval>, Vector2<f64>);
 
-/// Closed-loop single-support right-hand side on `x = (q, q', w)`: the derivative, `q''`, the
-/// applied and commanded torques, and the governor's figures when it is on. With the governor off,
-/// the plain HZD law with saturation and `w' = 0` (the `(q, q')` part is then exactly the
-/// ungoverned simulator's).
-fn ss_rhs(sys: &Biped, x: &Vector8) -> Result<SsRhs, BipedError> {
-    ss_rhs_at(sys, x, &Angles::of(&Vector3::new(x[0], x[1], x[2])), false)
+/// Closed-loop single-support right-hand side on `x = (q, q', w)` with the thrusters at `thrust`
+/// [N] (saturated; `None`: off): the derivative, `q''`, the applied and commanded torques, the
+/// governor's figures when it is on, and the thrusters' net force. With the governor off, the plain
+/// HZD law with saturation and `w' = 0` (the `(q, q')` part is then exactly the ungoverned
+/// simulator's).
+fn ss_rhs(sys: &Biped, x: &Vector8, thrust: Option<&[f64]>) -> Result<SsRhs, BipedError> {
+    ss_rhs_at(sys, x, &Angles::of(&Vector3::new(x[0], x[1], x[2])), false, thrust)
 }
 
 /// [`ss_rhs`] with the configuration's angles already evaluated; `margins`: also the governor's
 /// constraint margins at the state (the probes report them; the RK4 stages do not need them).
+///
+/// The thrust enters as the generalized force `Q = J^T F` restricted to the pinned coordinates,
+/// moved into the bias (`H - Q`): the feedback linearisation, the ERG's torque map and its
+/// threshold then see the dynamics with the thrust, as the window's controller does.
 #[inline(always)]
-fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool) -> Result<SsRhs, BipedError> {
+fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool, thrust: Option<&[f64]>) -> Result<SsRhs, BipedError> {
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
-    let pinned = pinned_dynamics_at(sys.model(), angles, &qd);
+    let mut pinned = pinned_dynamics_at(sys.model(), angles, &qd);
+    let mut thrust_force = Vector2::zeros();
+    if let Some(thrust) = thrust {
+        let load = thrust_load_at(sys.model(), angles, thrust);
+        pinned.bias -= restrict_to_pinned_at(sys.model(), angles, &load.generalized);
+        thrust_force = load.force;
+    }
     let (torque, commanded, qdd, eval) = if sys.governor().enabled {
         let w = Vector2::new(x[6], x[7]);
         let (params, gains, gait, u_max) = (&sys.governor(), &sys.control(), &sys.gait(), sys.single_support_torque_limit());
@@ -145,14 +156,22 @@ fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool) -> Result
         dx[6] = ev.w_dot[0];
         dx[7] = ev.w_dot[1];
     }
-    Ok((dx, qdd, torque, commanded, eval))
+    Ok((dx, qdd, torque, commanded, eval, thrust_force))
 }
 
-/// Stance-foot ground force of a pinned motion, from Newton's law on the centre of mass (exactly
-/// the KKT multiplier of the floating model restricted to the pinned manifold).
-fn pinned_ground_force(model: &BipedModel, angles: &Angles, qde: &Vector5, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> GroundForce {
+/// Stance-foot ground force of a pinned motion, from Newton's law on the centre of mass,
+/// `F_ground = M (a_com + g) - F_thrust` (exactly the KKT multiplier of the floating model
+/// restricted to the pinned manifold).
+fn pinned_ground_force(
+    model: &BipedModel,
+    angles: &Angles,
+    qde: &Vector5,
+    qd: &Vector3<f64>,
+    qdd: &Vector3<f64>,
+    thrust_force: &Vector2<f64>,
+) -> GroundForce {
     let qdde = pinned_accel_to_floating_at(model, angles, qd, qdd);
-    let f = model.total_mass() * (com_acceleration_at(model, angles, qde, &qdde) + Vector2::new(0.0, model.gravity));
+    let f = model.total_mass() * (com_acceleration_at(model, angles, qde, &qdde) + Vector2::new(0.0, model.gravity)) - thrust_force;
     GroundForce { tangential: f[0], normal: f[1] }
 }
 
@@ -171,18 +190,42 @@ struct SsProbe {
     q1_dot: f64,
     output_error: f64,
     governor: Option<GovernorEval>,
+    /// Net force of the thrusters [N].
+    thrust_force: Vector2<f64>,
 }
 
-fn ss_probe(sys: &Biped, x: &Vector8) -> Result<SsProbe, BipedError> {
+impl SsProbe {
+    /// A probe of no state (of a run that ended before its first step).
+    fn nan() -> Self {
+        let nan2 = Vector2::repeat(f64::NAN);
+        Self {
+            derivative: Vector8::repeat(f64::NAN),
+            force: GroundForce { tangential: f64::NAN, normal: f64::NAN },
+            torque: nan2,
+            commanded: nan2,
+            swing_height: f64::NAN,
+            swing_ahead: f64::NAN,
+            swing_vertical_velocity: f64::NAN,
+            hip_height: f64::NAN,
+            theta: f64::NAN,
+            q1_dot: f64::NAN,
+            output_error: f64::NAN,
+            governor: None,
+            thrust_force: nan2,
+        }
+    }
+}
+
+fn ss_probe(sys: &Biped, x: &Vector8, thrust: Option<&[f64]>) -> Result<SsProbe, BipedError> {
     let q = Vector3::new(x[0], x[1], x[2]);
     let qd = Vector3::new(x[3], x[4], x[5]);
     let angles = Angles::of(&q);
-    let (derivative, qdd, torque, commanded, governor) = ss_rhs_at(sys, x, &angles, true)?;
+    let (derivative, qdd, torque, commanded, governor, thrust_force) = ss_rhs_at(sys, x, &angles, true, thrust)?;
     let (qe, qde) = pinned_to_floating_at(sys.model(), &angles, &q, &qd, 0.0);
     let swing = foot_position_at(sys.model(), &angles, &qe, Foot::Swing);
     Ok(SsProbe {
         derivative,
-        force: pinned_ground_force(sys.model(), &angles, &qde, &qd, &qdd),
+        force: pinned_ground_force(sys.model(), &angles, &qde, &qd, &qdd, &thrust_force),
         torque,
         commanded,
         swing_height: swing[1],
@@ -193,6 +236,7 @@ fn ss_probe(sys: &Biped, x: &Vector8) -> Result<SsProbe, BipedError> {
         q1_dot: qd[0],
         output_error: governor.map_or_else(|| output_error(sys.gait(), &q, &qd).y.amax(), |g| g.y.amax()),
         governor,
+        thrust_force,
     })
 }
 
@@ -227,117 +271,366 @@ fn arms_touchdown(p: &SsProbe, settings: &SimSettings) -> bool {
     p.theta > 0.5 && p.swing_ahead > 0.0 && p.swing_height > settings.touchdown_arm_height
 }
 
+/// Single support from the end of a DS window (a state in [`Phase::SingleSupport`]) to the swing-foot
 /// impact, which is applied together with the relabelling: the returned state is the first of the
-/// next DS window. Integrates the pinned model with RK4 at `ss_step`; touchdown, stance lift-off,
-/// slip, stall and fall are located to `event_tolerance`.
+/// next DS window. Integrates the pinned model with RK4 at `ss_step`, thrusters off; touchdown,
+/// stance lift-off, slip, stall and fall are located to `event_tolerance`.
 pub fn single_support(sys: &Biped, state: &BipedState, recorder: Option<&mut Trajectory>) -> Result<SsOutcome, BipedError> {
     single_support_with_push(sys, state, None, recorder)
 }
 
+/// [`single_support`] with an optional push on the hip at the push's phase.
 pub fn single_support_with_push(
     sys: &Biped,
     state: &BipedState,
     push: Option<Push>,
     mut recorder: Option<&mut Trajectory>,
 ) -> Result<SsOutcome, BipedError> {
-    state.check_finite()?;
-    if let Some(p) = &push {
-        if !p.theta.is_finite() || p.impulse.iter().any(|v| !v.is_finite()) {
-            return Err(BipedError::NonFinite { what: "push" });
+    let mut run = SsRun::begin(sys, state, push, recorder.as_deref_mut())?;
+    run.advance(sys, u64::MAX, recorder)?;
+    Ok(run.into_outcome())
+}
+
+/// The figures of one [`SsRun::advance`] call.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SsIntervalFigures {
+    /// Smallest stance friction margin `mu N - |T|` at the steps' ends [N] (`+inf` before any step).
+    pub min_friction_margin: f64,
+    /// Smallest stance normal force at the steps' ends [N] (`+inf` before any step).
+    pub min_stance_normal: f64,
+    /// Stance ground force at the last point reached.
+    pub stance_force: GroundForce,
+    /// Mechanical work of the hip motors [J].
+    pub hip_work: f64,
+    /// Simulated time advanced [s].
+    pub duration: f64,
+}
+
+impl SsIntervalFigures {
+    fn new(force: GroundForce) -> Self {
+        Self { min_friction_margin: f64::INFINITY, min_stance_normal: f64::INFINITY, stance_force: force, hip_work: 0.0, duration: 0.0 }
+    }
+}
+
+/// A single-support phase in progress, advanced in pieces: the whole phase at once
+/// ([`single_support_with_push`]), or one control interval at a time with a thrust the caller
+/// chooses before each piece (the env's `thrust_phases="gait"`). The RK4 grid, the event location
+/// and the termination rules are the same either way, so a run advanced in pieces with the thrusters
+/// off is the whole-phase run.
+#[derive(Clone, Debug)]
+pub struct SsRun {
+    /// `(q, q', w)` of the pinned model.
+    x: Vector8,
+    /// The right-hand side and the guards at `x` under `thrust`.
+    probe: SsProbe,
+    /// The floating state at `x`.
+    current: BipedState,
+    outcome: SsOutcome,
+    /// The touchdown guard is armed (see [`arms_touchdown`]).
+    armed: bool,
+    /// The push still to come.
+    push: Option<Push>,
+    /// Time of the phase's start [s].
+    start: f64,
+    /// RK4 steps taken.
+    steps: u64,
+    /// Thrust of each thruster, saturated [N] (empty: off).
+    thrust: Vec<f64>,
+    finished: bool,
+    interval: SsIntervalFigures,
+}
+
+impl SsRun {
+    /// Starts single support at `state` (in [`Phase::SingleSupport`]) with the thrusters off and
+    /// `push` to come. Singular dynamics at the start end the run at once (`Numerical`).
+    pub fn begin(sys: &Biped, state: &BipedState, push: Option<Push>, mut recorder: Option<&mut Trajectory>) -> Result<Self, BipedError> {
+        state.check_finite()?;
+        if let Some(p) = &push {
+            if !p.theta.is_finite() || p.impulse.iter().any(|v| !v.is_finite()) {
+                return Err(BipedError::NonFinite { what: "push" });
+            }
+        }
+        if state.phase != Phase::SingleSupport {
+            return Err(BipedError::WrongPhase("single_support needs a state in single support (the window has not ended)".into()));
+        }
+        // The governor state restarts with each single support (see `erg::initial_reference`).
+        let w0 = erg::initial_reference(sys.governor(), sys.gait(), &state.q(), &state.qd());
+        let x =
+            Vector8::from_column_slice(&[state.qe[0], state.qe[1], state.qe[2], state.qde[0], state.qde[1], state.qde[2], w0[0], w0[1]]);
+        let mut current = state.clone();
+        current.rear_anchor = None;
+        current.governor = w0;
+        let outcome = SsOutcome {
+            state: state.clone(),
+            impact: None,
+            termination: None,
+            duration: 0.0,
+            peak_torque: 0.0,
+            peak_commanded_torque: 0.0,
+            peak_output_error: 0.0,
+            governor: if sys.governor().enabled { Some(GovernorSummary::new()) } else { None },
+            min_friction_margin: f64::INFINITY,
+            step_length: 0.0,
+            hip_work: 0.0,
+        };
+        let probe = match ss_probe(sys, &x, None) {
+            Ok(p) => p,
+            Err(BipedError::Singular { .. }) => {
+                return Ok(Self::ended_at_start(x, current, outcome, push, TerminationReason::Numerical, &mut recorder))
+            }
+            Err(e) => return Err(e),
+        };
+        let mut run = Self {
+            x,
+            probe,
+            current,
+            outcome,
+            armed: false,
+            push,
+            start: state.time,
+            steps: 0,
+            thrust: Vec::new(),
+            finished: false,
+            interval: SsIntervalFigures::new(probe.force),
+        };
+        run.sync(sys, state.time);
+        // The torque and friction extremes are taken over the steps' end points (as before the
+        // governor existed); the output error and the governor figures include the start.
+        run.summarize(false);
+        run.record(&mut recorder);
+        run.armed = arms_touchdown(&run.probe, sys.settings());
+        Ok(run)
+    }
+
+    /// A run that ended before its first step (its probe is never read).
+    fn ended_at_start(
+        x: Vector8,
+        current: BipedState,
+        outcome: SsOutcome,
+        push: Option<Push>,
+        reason: TerminationReason,
+        recorder: &mut Option<&mut Trajectory>,
+    ) -> Self {
+        let probe = SsProbe::nan();
+        let start = current.time;
+        let outcome = ss_terminated(outcome, current.clone(), reason, recorder);
+        let interval = SsIntervalFigures::new(GroundForce::default());
+        Self { x, probe, current, outcome, armed: false, push, start, steps: 0, thrust: Vec::new(), finished: true, interval }
+    }
+
+    /// Resumes a run from a state it reached (in single support), for an env's saved state: the
+    /// integration continues bit for bit; the phase's peak figures restart from that state.
+    pub(crate) fn resume(sys: &Biped, state: &BipedState, progress: SsProgress, thrust: &[f64]) -> Result<Self, BipedError> {
+        state.check_finite()?;
+        if state.phase != Phase::SingleSupport {
+            return Err(BipedError::WrongPhase("a single-support run resumes from a state in single support".into()));
+        }
+        let x = Vector8::from_column_slice(&[
+            state.qe[0],
+            state.qe[1],
+            state.qe[2],
+            state.qde[0],
+            state.qde[1],
+            state.qde[2],
+            state.governor[0],
+            state.governor[1],
+        ]);
+        let thrust_opt = (!thrust.is_empty()).then_some(thrust);
+        let probe = ss_probe(sys, &x, thrust_opt)?;
+        let mut outcome_state = state.clone();
+        outcome_state.time = progress.start;
+        let outcome = SsOutcome {
+            state: outcome_state,
+            impact: None,
+            termination: None,
+            duration: state.time - progress.start,
+            peak_torque: 0.0,
+            peak_commanded_torque: 0.0,
+            peak_output_error: 0.0,
+            governor: if sys.governor().enabled { Some(GovernorSummary::new()) } else { None },
+            min_friction_margin: f64::INFINITY,
+            step_length: 0.0,
+            hip_work: 0.0,
+        };
+        Ok(Self {
+            x,
+            probe,
+            current: state.clone(),
+            outcome,
+            armed: progress.armed,
+            push: progress.push,
+            start: progress.start,
+            steps: progress.steps,
+            thrust: thrust.to_vec(),
+            finished: false,
+            interval: SsIntervalFigures::new(probe.force),
+        })
+    }
+
+    /// What [`SsRun::resume`] needs besides the state and the thrust.
+    pub(crate) fn progress(&self) -> SsProgress {
+        SsProgress { start: self.start, steps: self.steps, armed: self.armed, push: self.push }
+    }
+
+    /// The state reached (after the run ended: the post-impact state, or the state at termination).
+    pub fn state(&self) -> &BipedState {
+        if self.finished {
+            &self.outcome.state
+        } else {
+            &self.current
         }
     }
-    let mut push = push;
-    if state.phase != Phase::SingleSupport {
-        return Err(BipedError::WrongPhase("single_support needs a state in single support (the window has not ended)".into()));
+
+    /// The run has ended: impact (with relabelling) or termination.
+    pub fn finished(&self) -> bool {
+        self.finished
     }
-    let model = &sys.model();
-    let anchor = state.stance_anchor;
-    // The governor state restarts with each single support (see `erg::initial_reference`).
-    let w0 = erg::initial_reference(sys.governor(), sys.gait(), &state.q(), &state.qd());
-    let mut x =
-        Vector8::from_column_slice(&[state.qe[0], state.qe[1], state.qe[2], state.qde[0], state.qde[1], state.qde[2], w0[0], w0[1]]);
-    let mut current = state.clone();
-    current.rear_anchor = None;
-    current.governor = w0;
-    let sync = |current: &mut BipedState, x: &Vector8, time: f64| {
-        let (qe, qde) = pinned_to_floating(model, &Vector3::new(x[0], x[1], x[2]), &Vector3::new(x[3], x[4], x[5]), anchor);
-        current.qe = qe;
-        current.qde = qde;
-        current.time = time;
-        current.governor = Vector2::new(x[6], x[7]);
-    };
-    let mut outcome = SsOutcome {
-        state: state.clone(),
-        impact: None,
-        termination: None,
-        duration: 0.0,
-        peak_torque: 0.0,
-        peak_commanded_torque: 0.0,
-        peak_output_error: 0.0,
-        governor: if sys.governor().enabled { Some(GovernorSummary::new()) } else { None },
-        min_friction_margin: f64::INFINITY,
-        step_length: 0.0,
-        hip_work: 0.0,
-    };
-    let start = state.time;
-    let h = sys.settings().ss_step;
-    let record = |rec: &mut Option<&mut Trajectory>, current: &BipedState, p: &SsProbe| {
-        if let Some(r) = rec.as_deref_mut() {
-            let governor = p.governor.map(|eval| GovernorSample { w: current.governor, eval });
+
+    /// The thrust in use, saturated [N] (empty: off).
+    pub fn thrust(&self) -> &[f64] {
+        &self.thrust
+    }
+
+    /// The phase's figures so far (complete once [`SsRun::finished`]).
+    pub fn outcome(&self) -> &SsOutcome {
+        &self.outcome
+    }
+
+    /// The phase's figures; an unfinished run is reported as it stands.
+    pub fn into_outcome(self) -> SsOutcome {
+        self.outcome
+    }
+
+    /// The figures of the last [`SsRun::advance`] call.
+    pub fn interval(&self) -> &SsIntervalFigures {
+        &self.interval
+    }
+
+    /// Sets the thrust of the coming steps: each entry saturated to its thruster's range [N]. A
+    /// thrust that takes the stance foot out of its friction cone or off the ground at once ends the
+    /// run there (slip or lift-off; the force jumps with the thrust, so there is no crossing to
+    /// locate). Wrong length or non-finite entries are an error, and nothing changes.
+    pub fn set_thrust(&mut self, sys: &Biped, thrust: &[f64], mut recorder: Option<&mut Trajectory>) -> Result<(), BipedError> {
+        let thrusters = &sys.model().thrusters;
+        if thrust.len() != thrusters.len() {
+            return Err(BipedError::WrongLength { what: "thrust", expected: thrusters.len(), got: thrust.len() });
+        }
+        if thrust.iter().any(|v| !v.is_finite()) {
+            return Err(BipedError::NonFinite { what: "thrust" });
+        }
+        if self.finished {
+            return Ok(());
+        }
+        let saturated: Vec<f64> = thrusters.iter().zip(thrust).map(|(t, &f)| t.saturate(f)).collect();
+        if saturated == self.thrust {
+            return Ok(());
+        }
+        let probe = match ss_probe(sys, &self.x, Some(&saturated)) {
+            Ok(p) => p,
+            Err(BipedError::Singular { .. }) => return self.terminate(TerminationReason::Numerical, &mut recorder),
+            Err(e) => return Err(e),
+        };
+        self.thrust = saturated;
+        self.probe = probe;
+        self.record(&mut recorder); // the torques and forces jump with the thrust, at the same time
+        if probe.force.normal < 0.0 {
+            return self.terminate(TerminationReason::StanceLiftoff, &mut recorder);
+        }
+        if probe.force.friction_margin(sys.model().friction) < 0.0 {
+            return self.terminate(TerminationReason::Slip, &mut recorder);
+        }
+        Ok(())
+    }
+
+    fn thrust_arg(&self) -> Option<&[f64]> {
+        (!self.thrust.is_empty()).then_some(self.thrust.as_slice())
+    }
+
+    /// Writes `x` into the floating state at `time`.
+    fn sync(&mut self, sys: &Biped, time: f64) {
+        let x = &self.x;
+        let anchor = self.current.stance_anchor;
+        let (qe, qde) = pinned_to_floating(sys.model(), &Vector3::new(x[0], x[1], x[2]), &Vector3::new(x[3], x[4], x[5]), anchor);
+        self.current.qe = qe;
+        self.current.qde = qde;
+        self.current.time = time;
+        self.current.governor = Vector2::new(x[6], x[7]);
+    }
+
+    fn summarize(&mut self, step_end: bool) {
+        let (probe, outcome) = (&self.probe, &mut self.outcome);
+        if step_end {
+            outcome.peak_torque = outcome.peak_torque.max(probe.torque.amax());
+            outcome.peak_commanded_torque = outcome.peak_commanded_torque.max(probe.commanded.amax());
+        }
+        outcome.peak_output_error = outcome.peak_output_error.max(probe.output_error);
+        if let (Some(summary), Some(ev)) = (outcome.governor.as_mut(), probe.governor.as_ref()) {
+            summary.add(&self.current.governor, ev);
+        }
+    }
+
+    fn record(&self, recorder: &mut Option<&mut Trajectory>) {
+        if let Some(r) = recorder.as_deref_mut() {
+            let p = &self.probe;
+            let governor = p.governor.map(|eval| GovernorSample { w: self.current.governor, eval });
             r.push(
-                current,
+                &self.current,
                 PhaseTag::SingleSupport,
                 p.torque,
-                Vector2::zeros(),
+                p.thrust_force,
                 ContactForces { stance: Some(p.force), swing: None },
                 governor,
             );
         }
-    };
-    let mut probe = match ss_probe(sys, &x) {
-        Ok(p) => p,
-        Err(BipedError::Singular { .. }) => return Ok(ss_terminated(outcome, current, TerminationReason::Numerical, &mut recorder)),
-        Err(e) => return Err(e),
-    };
-    sync(&mut current, &x, start);
-    // The torque and friction extremes are taken over the steps' end points (as before the
-    // governor existed); the output error and the governor figures include the start.
-    let summarize = |outcome: &mut SsOutcome, current: &BipedState, probe: &SsProbe, step_end: bool| {
-        if step_end {
-            outcome.peak_torque = outcome.peak_torque.max(probe.torque.amax());
-            outcome.peak_commanded_torque = outcome.peak_commanded_torque.max(probe.commanded.amax());
-            outcome.min_friction_margin = outcome.min_friction_margin.min(probe.force.friction_margin(model.friction));
+    }
+
+    fn terminate(&mut self, reason: TerminationReason, recorder: &mut Option<&mut Trajectory>) -> Result<(), BipedError> {
+        self.outcome = ss_terminated(self.outcome.clone(), self.current.clone(), reason, recorder);
+        self.finished = true;
+        Ok(())
+    }
+
+    /// Takes up to `steps` RK4 steps of `ss_step` under the current thrust, fewer when the phase
+    /// ends (impact or termination; a phase longer than `max_step_duration` has stalled).
+    pub fn advance(&mut self, sys: &Biped, steps: u64, mut recorder: Option<&mut Trajectory>) -> Result<(), BipedError> {
+        self.interval = SsIntervalFigures::new(self.probe.force);
+        let max_steps = (sys.settings().max_step_duration / sys.settings().ss_step).ceil() as u64;
+        let mut taken = 0;
+        while !self.finished && taken < steps {
+            if self.steps >= max_steps {
+                return self.terminate(TerminationReason::Stalled, &mut recorder);
+            }
+            self.step(sys, &mut recorder)?;
+            taken += 1;
         }
-        outcome.peak_output_error = outcome.peak_output_error.max(probe.output_error);
-        if let (Some(summary), Some(ev)) = (outcome.governor.as_mut(), probe.governor.as_ref()) {
-            summary.add(&current.governor, ev);
-        }
-    };
-    summarize(&mut outcome, &current, &probe, false);
-    record(&mut recorder, &current, &probe);
-    let max_steps = (sys.settings().max_step_duration / h).ceil() as u64;
-    let mut armed = arms_touchdown(&probe, sys.settings());
-    for k in 0..max_steps {
-        let slope = probe.derivative;
-        let advance = |tau: f64| rk4_step_with_slope(&x, &slope, tau, |y| ss_rhs(sys, y).map(|r| r.0));
-        let stepped = advance(h).and_then(|xe| Ok((xe, ss_probe(sys, &xe)?)));
+        Ok(())
+    }
+
+    /// One RK4 step, its events located and handled.
+    fn step(&mut self, sys: &Biped, recorder: &mut Option<&mut Trajectory>) -> Result<(), BipedError> {
+        let model = sys.model();
+        let h = sys.settings().ss_step;
+        let (x, k, start) = (self.x, self.steps, self.start);
+        let thrust = self.thrust_arg();
+        let slope = self.probe.derivative;
+        let advance = |tau: f64| rk4_step_with_slope(&x, &slope, tau, |y| ss_rhs(sys, y, thrust).map(|r| r.0));
+        let stepped = advance(h).and_then(|xe| Ok((xe, ss_probe(sys, &xe, thrust)?)));
         let (x_end, probe_end) = match stepped {
             Ok((xe, pe)) if xe.iter().all(|v| v.is_finite()) => (xe, pe),
-            Ok(_) | Err(BipedError::Singular { .. }) => {
-                return Ok(ss_terminated(outcome, current, TerminationReason::Numerical, &mut recorder))
-            }
+            Ok(_) | Err(BipedError::Singular { .. }) => return self.terminate(TerminationReason::Numerical, recorder),
             Err(e) => return Err(e),
         };
+        let push = self.push.as_ref();
         let mut fired: Option<(SsEvent, f64)> = None;
         for ev in [SsEvent::Push, SsEvent::Touchdown, SsEvent::Liftoff, SsEvent::Slip, SsEvent::Stall, SsEvent::Fall] {
-            let g_end = ss_guard(ev, &probe_end, sys, push.as_ref());
-            let triggered = if ev == SsEvent::Touchdown { touchdown_fires(&probe_end, armed) } else { g_end < 0.0 };
+            let g_end = ss_guard(ev, &probe_end, sys, push);
+            let triggered = if ev == SsEvent::Touchdown { touchdown_fires(&probe_end, self.armed) } else { g_end < 0.0 };
             if !triggered {
                 continue;
             }
-            let g0 = ss_guard(ev, &probe, sys, push.as_ref());
+            let g0 = ss_guard(ev, &self.probe, sys, push);
             let tau = locate_event(h, g0, g_end, sys.settings().event_tolerance, |tau| {
-                Ok(ss_guard(ev, &ss_probe(sys, &advance(tau)?)?, sys, push.as_ref()))
+                Ok(ss_guard(ev, &ss_probe(sys, &advance(tau)?, thrust)?, sys, push))
             })?;
             if fired.is_none_or(|(_, t)| tau < t) {
                 fired = Some((ev, tau));
@@ -346,58 +639,67 @@ pub fn single_support_with_push(
         let (x_next, probe_next, time) = match fired {
             Some((_, tau)) if tau < h => {
                 let xt = advance(tau)?;
-                (xt, ss_probe(sys, &xt)?, start + k as f64 * h + tau)
+                (xt, ss_probe(sys, &xt, thrust)?, start + k as f64 * h + tau)
             }
             _ => (x_end, probe_end, start + (k + 1) as f64 * h),
         };
-        let step_time = time - (start + outcome.duration);
-        outcome.hip_work += 0.5 * step_time * (hip_power(&probe.torque, x[4], x[5]) + hip_power(&probe_next.torque, x_next[4], x_next[5]));
-        x = x_next;
-        probe = probe_next;
-        armed |= arms_touchdown(&probe, sys.settings());
-        sync(&mut current, &x, time);
-        summarize(&mut outcome, &current, &probe, true);
-        record(&mut recorder, &current, &probe);
-        outcome.duration = time - start;
+        let step_time = time - (start + self.outcome.duration);
+        let work = 0.5 * step_time * (hip_power(&self.probe.torque, x[4], x[5]) + hip_power(&probe_next.torque, x_next[4], x_next[5]));
+        self.outcome.hip_work += work;
+        self.interval.hip_work += work;
+        self.interval.duration += step_time;
+        self.x = x_next;
+        self.probe = probe_next;
+        self.steps += 1;
+        self.armed |= arms_touchdown(&self.probe, sys.settings());
+        self.sync(sys, time);
+        self.summarize(true);
+        let margin = self.probe.force.friction_margin(model.friction);
+        self.outcome.min_friction_margin = self.outcome.min_friction_margin.min(margin);
+        self.interval.min_friction_margin = self.interval.min_friction_margin.min(margin);
+        self.interval.min_stance_normal = self.interval.min_stance_normal.min(self.probe.force.normal);
+        self.interval.stance_force = self.probe.force;
+        self.record(recorder);
+        self.outcome.duration = time - start;
         match fired {
-            None => continue,
+            None => Ok(()),
             Some((SsEvent::Push, _)) => {
-                let p = push.take().expect("a push event needs a pending push");
+                let p = self.push.take().expect("a push event needs a pending push");
+                let x = &mut self.x;
                 let dq = push_velocity_change(model, &Vector3::new(x[0], x[1], x[2]), &Vector3::new(x[3], x[4], x[5]), &p.impulse)?;
                 for i in 0..3 {
                     x[3 + i] += dq[i];
                 }
-                probe = ss_probe(sys, &x)?;
-                sync(&mut current, &x, time);
+                self.probe = ss_probe(sys, &self.x, self.thrust_arg())?;
+                self.sync(sys, time);
                 if let Some(r) = recorder.as_deref_mut() {
-                    r.event(&current, EventKind::Push(p.impulse));
+                    r.event(&self.current, EventKind::Push(p.impulse));
                 }
-                record(&mut recorder, &current, &probe); // the post-push state, at the same time
-                continue;
+                self.record(recorder); // the post-push state, at the same time
+                Ok(())
             }
             Some((SsEvent::Touchdown, _)) => {
-                let (post, impact) = match apply_swing_impact(model, &current) {
+                let (post, impact) = match apply_swing_impact(model, &self.current) {
                     // No admissible impact law: outside the model's domain.
                     Ok((_, impact)) if !impact.consistent => {
                         if let Some(r) = recorder.as_deref_mut() {
-                            r.event(&current, EventKind::SwingTouchdown(impact));
+                            r.event(&self.current, EventKind::SwingTouchdown(impact));
                         }
-                        outcome.impact = Some(impact);
-                        return Ok(ss_terminated(outcome, current, TerminationReason::Numerical, &mut recorder));
+                        self.outcome.impact = Some(impact);
+                        return self.terminate(TerminationReason::Numerical, recorder);
                     }
                     Ok(r) => r,
-                    Err(BipedError::Singular { .. }) => {
-                        return Ok(ss_terminated(outcome, current, TerminationReason::Numerical, &mut recorder))
-                    }
+                    Err(BipedError::Singular { .. }) => return self.terminate(TerminationReason::Numerical, recorder),
                     Err(e) => return Err(e),
                 };
-                outcome.step_length = post.stance_anchor - anchor;
+                self.outcome.step_length = post.stance_anchor - self.current.stance_anchor;
                 if let Some(r) = recorder.as_deref_mut() {
                     r.event(&post, EventKind::SwingTouchdown(impact));
                 }
-                outcome.state = post;
-                outcome.impact = Some(impact);
-                return Ok(outcome);
+                self.outcome.state = post;
+                self.outcome.impact = Some(impact);
+                self.finished = true;
+                Ok(())
             }
             Some((ev, _)) => {
                 let reason = match ev {
@@ -406,11 +708,23 @@ pub fn single_support_with_push(
                     SsEvent::Stall => TerminationReason::Stalled,
                     _ => TerminationReason::Fall,
                 };
-                return Ok(ss_terminated(outcome, current, reason, &mut recorder));
+                self.terminate(reason, recorder)
             }
         }
     }
-    Ok(ss_terminated(outcome, current, TerminationReason::Stalled, &mut recorder))
+}
+
+/// Where a single-support run stands besides its state (see [`SsRun::resume`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct SsProgress {
+    /// Time of the phase's start [s].
+    pub start: f64,
+    /// RK4 steps taken.
+    pub steps: u64,
+    /// The touchdown guard is armed.
+    pub armed: bool,
+    /// The push still to come.
+    pub push: Option<Push>,
 }
 
 fn ss_terminated(
