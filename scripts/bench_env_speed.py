@@ -1,7 +1,11 @@
 """Env steps per second: ThrusterBiped-v0 (single env from Python, native vector env at 1, 64 and
 256 envs) beside Gymnasium's Hopper-v5, measured in the same run on the same machine.
 
-    python scripts/bench_env_speed.py [--seconds 3] [--repeats 5] [--markdown out.md]
+    python scripts/bench_env_speed.py [--seconds 3] [--repeats 5] [--markdown out.md] [--gait]
+
+With ``--gait`` it also measures the vector env with thrust through the whole gait and the
+two-thruster preset (``thrust_phases="gait", thrusters="pair"``): there one env step is one 2 ms
+control interval in single support too, so a gait step takes about 17 times as many env steps.
 
 Each figure is the median over `--repeats` timed runs of about `--seconds` each. Two workloads
 for ThrusterBiped, both through the public `step` (observation, reward and info included):
@@ -97,9 +101,13 @@ def single_env_walking():
     return run
 
 
-def vector_env_walking(num_envs: int):
-    """The vector env replaying recorded default-law actions from `reset(seed=0)`."""
-    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs)
+GAIT_KWARGS = {"thrust_phases": "gait", "thrusters": "pair"}
+
+
+def vector_env_walking(num_envs: int, **kwargs):
+    """The vector env replaying recorded default-law actions from `reset(seed=0)` (in single
+    support, with ``thrust_phases="gait"``, the law's thrusters-off)."""
+    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs, **kwargs)
     envs.reset(seed=0)
     recorded = []
     for _ in range(RECORDED_STEPS):
@@ -121,11 +129,12 @@ def vector_env_walking(num_envs: int):
     return run
 
 
-def vector_env_random(num_envs: int):
-    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs)
+def vector_env_random(num_envs: int, **kwargs):
+    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs, **kwargs)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
-    actions = [(-0.1 + 0.2 * rng.uniform(-1, 1, (num_envs, 1))).astype(np.float32) for _ in range(64)]
+    shape = (num_envs, envs.single_action_space.shape[0])
+    actions = [(-0.1 + 0.2 * rng.uniform(-1, 1, shape)).astype(np.float32) for _ in range(64)]
 
     def run(n: int) -> int:
         for k in range(n):
@@ -148,6 +157,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="length of one timed run [s] (default 3)")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure; the median is kept (default 5)")
     parser.add_argument("--markdown", help="also write the table to this file")
+    parser.add_argument("--gait", action="store_true", help='also the vector env with thrust_phases="gait", thrusters="pair"')
     args = parser.parse_args()
 
     rows = []
@@ -164,6 +174,13 @@ def main() -> None:
             timed(vector_env_walking(n), args.seconds, args.repeats),
             timed(vector_env_random(n), args.seconds, args.repeats),
         ))
+    if args.gait:
+        for n in (64, 256):
+            rows.append((
+                f'ThrusterBiped-v0 thrust_phases="gait", thrusters="pair", native vector env, {n} envs',
+                timed(vector_env_walking(n, **GAIT_KWARGS), args.seconds, args.repeats),
+                timed(vector_env_random(n, **GAIT_KWARGS), args.seconds, args.repeats),
+            ))
 
     cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
     lines = [

@@ -10,11 +10,15 @@
 #     baseline: the NMPCs, the default thrust law and zero thrust.
 #  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust) and run
 #     every scenario of train/scenarios.py for both learned policies and every baseline.
+#  4. Thrust through the whole gait with two thrusters (issue 15): PPO with thrusters="pair",
+#     thrust_phases="gait" under pushes (--scenario hard-pushes), $GAIT_SEEDS training seeds, each
+#     benchmarked on the nominal, pushes and strong-pushes scenarios beside the window-only
+#     policies (the paper's channels' learned policy and NMPC, the thrust-only NMPC, the default law).
 # Prints the tables and writes runs/main/sweep/ (summary.txt/csv/json/png, trials.csv, the trials'
-# folders under trials/) and runs/main/{full,thrust,robust}/benchmark/ (benchmark.png,
-# results.json/csv; the robustness block also curve_*.png). Rerun in the same checkout with the
+# folders under trials/) and runs/main/{full,thrust,robust,gait}/benchmark/ (benchmark.png,
+# results.json/csv; the robustness and gait blocks also curve_*.png). Rerun in the same checkout with the
 # same settings, the sweep resumes (finished trials are kept).
-#   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 bash scripts/main-job.sh
+#   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 GAIT_SEEDS=3 bash scripts/main-job.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
@@ -22,6 +26,7 @@ TIMESTEPS="${TIMESTEPS:-600000}"
 SEEDS="${SEEDS:-50}"
 ROBUST_SEEDS="${ROBUST_SEEDS:-40}"
 SWEEP_SEEDS="${SWEEP_SEEDS:-5}"
+GAIT_SEEDS="${GAIT_SEEDS:-3}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_ROOT_USER_ACTION=ignore
 "$PYTHON" -m pip install --quiet "maturin>=1.9.4,<2" "numpy>=1.24" "gymnasium>=1.0" "stable-baselines3>=2.3" matplotlib tensorboard tqdm rich \
     "ray[tune]>=2.41" "rliable>=1.2" "pandas<3"
@@ -51,4 +56,14 @@ echo "== robustness: every scenario =="
 "$PYTHON" train/train.py --algo ppo --scenario robust --timesteps "$TIMESTEPS" --out runs/main/robust
 "$PYTHON" train/benchmark.py --scenario all --seeds "$ROBUST_SEEDS" --gait-steps 20 --out runs/main/robust/benchmark \
     --policies zero default nmpc nmpc-full nmpc-full-impact runs/main/full/final_model.zip runs/main/robust/final_model.zip
-echo "sweep summary: runs/main/sweep/summary.txt; plots and tables: runs/main/{full,thrust,robust}/benchmark/"
+
+echo "== thrust through the whole gait, two thrusters: $GAIT_SEEDS training seeds under pushes =="
+gait_policies=()
+for seed in $(seq 0 $((GAIT_SEEDS - 1))); do
+    "$PYTHON" train/train.py --algo ppo --action-mode thrust --thrusters pair --thrust-phases gait --scenario hard-pushes \
+        --seed "$seed" --timesteps "$TIMESTEPS" --out "runs/main/gait/seed$seed" --no-progress-bar
+    gait_policies+=("runs/main/gait/seed$seed/final_model.zip")
+done
+"$PYTHON" train/benchmark.py --scenario nominal pushes strong-pushes --seeds "$SEEDS" --gait-steps 20 --out runs/main/gait/benchmark \
+    --policies "${gait_policies[@]}" runs/main/full/final_model.zip nmpc-full nmpc default
+echo "sweep summary: runs/main/sweep/summary.txt; plots and tables: runs/main/{full,thrust,robust,gait}/benchmark/"

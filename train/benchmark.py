@@ -110,7 +110,8 @@ class LearnedPolicy:
 
 #: The env keywords of a learned policy's channels and their encoding (the evaluation conditions are
 #: the benchmark's own).
-CHANNEL_KEYWORDS = ("action_mode", "residual_actions", "residual_thrust_scale", "residual_torque_scale", "action_delay")
+CHANNEL_KEYWORDS = ("action_mode", "residual_actions", "residual_thrust_scale", "residual_torque_scale", "action_delay",
+                    "thrusters", "thrust_phases")
 
 
 def run_env_kwargs(path: Path, action_dim: int) -> dict[str, Any]:
@@ -247,6 +248,7 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
             failures["controller_unavailable"] += int(active.sum())
             break
         latency.append((time.perf_counter() - t0) / seeds)
+        in_window = obs[:, 6] > 0  # time left in the window; 0 in single support (thrust_phases="gait")
         obs, _, terminated, truncated, info = envs.step(np.asarray(actions, np.float32))
         a = active.copy()
         min_margin = min(min_margin, float(info["min_friction_margin"][a].min()))
@@ -257,8 +259,9 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         distance += float(info["hip_advance"][a].sum())
         ended_window = a & (info["window_end"] | terminated)
         windows += int(ended_window.sum())
-        # A termination in a window-end step happened in the single support after it (stall, fall).
-        failed_in_window = terminated & ~info["window_end"]
+        # A termination in a window-end step happened in the single support after it (stall, fall),
+        # and so did one in a single-support step of thrust_phases="gait".
+        failed_in_window = terminated & ~info["window_end"] & in_window
         violating += int((ended_window & (window_bad | failed_in_window)).sum())
         window_bad[ended_window] = False
         at_window_end = a & info["window_end"]
@@ -387,11 +390,17 @@ def plot(results: list[Result], path: Path) -> None:
     plt.close(fig)
 
 
+#: Sweeps drawn as one curve: the strong pushes continue the pushes' axis.
+CURVE_OF = {"strong-pushes": "pushes"}
+
+
 def survived_impulse(results: list[Result], policy: str, level: float = 0.9) -> float:
-    """The largest push impulse of the ``pushes`` sweep at which ``policy`` succeeds on at least
-    ``level`` of the seeds, every smaller impulse of the sweep included (0 if none)."""
+    """The largest push impulse of the ``pushes`` sweep (continued by ``strong-pushes`` when it
+    ran) at which ``policy`` succeeds on at least ``level`` of the seeds, every smaller impulse of
+    the sweeps included (0 if none)."""
     best = 0.0
-    for r in sorted((r for r in results if r.scenario == "pushes" and r.policy == policy), key=lambda r: r.value):
+    rows = {r.value: r for r in results if CURVE_OF.get(r.scenario, r.scenario) == "pushes" and r.policy == policy}
+    for r in sorted(rows.values(), key=lambda r: r.value):
         if r.success_rate < level:
             break
         best = r.value
@@ -407,7 +416,10 @@ def plot_curves(results: list[Result], out: Path) -> list[Path]:
 
     paths = []
     for name, sc in SCENARIOS.items():
-        rows = [r for r in results if r.scenario == name]
+        if name in CURVE_OF:
+            continue
+        merged = {(r.policy, r.value): r for r in results if CURVE_OF.get(r.scenario, r.scenario) == name}
+        rows = list(merged.values())
         if len(sc.points) < 2 or not rows:
             continue
         fig, ax = plt.subplots(figsize=(5.5, 3.8))

@@ -9,6 +9,7 @@ rebuilt from this call's arguments, so pass the same channel flags as the run re
 
     python train/train.py --timesteps 600000 --out runs/full
     python train/train.py --action-mode thrust --scenario robust --out runs/thrust_robust
+    python train/train.py --action-mode thrust --thrusters pair --thrust-phases gait --scenario hard-pushes --out runs/gait
     python train/train.py --resume runs/full/final_model.zip --timesteps 100000 --out runs/full2
 
 Outputs in ``--out``: ``final_model.zip`` and ``final_model_vecnormalize.pkl``,
@@ -52,6 +53,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "torques) rather than absolute inputs (default: on)")
     p.add_argument("--residual-thrust-scale", type=float, default=None, help="largest thrust correction [N] (default: the env's)")
     p.add_argument("--residual-torque-scale", type=float, default=None, help="largest hip-torque correction [N m] (default: the env's)")
+    p.add_argument("--thrusters", default="paper",
+                   help='thruster set: "paper" (one, along the torso) or "pair" (two, 30 degrees either side) (default: paper)')
+    p.add_argument("--thrust-phases", choices=["window", "gait"], default="window",
+                   help="when the thrusters act: the DS window only (the paper) or the whole gait (default: window)")
     p.add_argument("--scenario", choices=sorted(TRAINING), default="nominal",
                    help="training conditions (train/scenarios.py): nominal; mismatch (plant masses, lengths, friction and "
                         "thrust limit drawn per episode); pushes (a push of up to 0.03 N s each single support); robust "
@@ -90,7 +95,8 @@ def vecnormalize_path(model_path: Path) -> Path:
 
 def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     """The env keywords of a run (saved in run.json, so the benchmark rebuilds the same env)."""
-    kwargs: dict[str, Any] = dict(action_mode=args.action_mode, max_gait_steps=args.max_gait_steps,
+    kwargs: dict[str, Any] = dict(action_mode=args.action_mode, thrusters=args.thrusters, thrust_phases=args.thrust_phases,
+                                  max_gait_steps=args.max_gait_steps,
                                   reset_noise_scale=args.reset_noise_scale, residual_actions=args.residual_actions,
                                   **TRAINING[args.scenario])
     if args.residual_thrust_scale is not None:

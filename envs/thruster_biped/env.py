@@ -104,7 +104,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Description
 
     A planar biped with two point-foot legs and a torso (three point masses on rigid links), walking
-    on flat ground with Coulomb friction, with one thruster fixed to the torso. Its hip torques come
+    on flat ground with Coulomb friction, with thrusters fixed to the torso (one by default, the
+    paper's; ``thrusters`` sets others). Its hip torques come
     from the built-in hybrid-zero-dynamics controller (feedback linearisation plus PD on the virtual
     constraints of the default gait); the agent commands the thrust (with ``action_mode="full"``,
     the thrust and the two hip torques), and only inside the *double-support (DS) window*: the first ``window_intervals * ds_interval`` = 10 x 2 ms = 20 ms
@@ -119,10 +120,22 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     relabelling, and returns the first observation of the next window. So an episode of ``k`` gait
     steps lasts ``10 k`` env steps, and the env never asks for an action outside a window.
 
+    **Thrust through the whole gait** (``thrust_phases="gait"``): the thrusters act in single
+    support too, and one env step is one 2 ms control interval everywhere (about 170 per single
+    support of the nominal gait). In single support the step holds the action's thrust for the
+    interval while the built-in HZD controller and its explicit reference governor (ERG) set the
+    hip torques, both accounting for the thrust (the thrust's generalized force enters their
+    model, as in the window); the torque entries of a ``"full"`` action are ignored there. The
+    window, the impacts and the relabelling are the same, and with the thrusters off in single
+    support the gait is bit for bit the ``"window"`` env's. Observation entry 6 (time left in the
+    window) is 0 exactly in single support. Rewards and truncation stay per gait step (the
+    invariance term at window ends, the step and speed terms at impacts); the friction and thrust
+    terms are charged every step, so in single support too.
+
     ## Action Space
 
-    ``Box(-1, 1, (n_thrusters,), float32)``, plus two entries in ``"full"`` mode; with the default
-    model one thruster. Entry ``i`` is
+    ``Box(-1, 1, (n_thrusters,), float32)``, plus two entries in ``"full"`` mode; one thruster with
+    the default ``thrusters="paper"``, two with ``"pair"``. Entry ``i`` is
     scaled affinely to the thruster's range: ``thrust_i = min_i + (a_i + 1) / 2 * (max_i - min_i)``.
     The default thruster is unidirectional with ``max = 60 N``: ``-1 -> 0 N``, ``0 -> 30 N``,
     ``+1 -> 60 N`` (a bidirectional thruster would map ``[-1, 1]`` to ``[-max, max]``). The thrust
@@ -151,7 +164,21 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     built-in virtual-constraint controller's hip torques (evaluated continuously, with the thrust),
     saturated together at ``torque_limit``. A zero action is exactly the default law with the
     built-in controller (:class:`thruster_biped.DefaultLawPolicy` on the absolute thrust env, bit
-    for bit). The NMPC decides absolute inputs and refuses a residual env. docs/MODEL.md §15.
+    for bit). In single support (``thrust_phases="gait"``) the reference is the thrusters off, so
+    thruster entry ``i`` gives ``max(0, a_i) * residual_thrust_scale`` newtons for a one-way
+    thruster. The NMPC decides absolute inputs and refuses a residual env. docs/MODEL.md §15.
+
+    **Thrusters** (``thrusters``): ``"paper"`` is one one-way thruster at the torso mass pushing
+    along the torso towards the hip; ``"pair"`` two one-way thrusters at the torso mass, their
+    directions 30 degrees either side of the paper's (thruster 0 turned backwards, towards the
+    torso's back, thruster 1 forwards), so that together they push along the torso and in unequal
+    shares tilt the net force: one net force can be made in several ways. Each preset thruster has
+    the range ``[0, max_thrust]``. A list of dicts gives thrusters one by one, each with the keys
+    ``mount_axial`` (along the torso from the hip [m]), ``mount_normal`` (along its forward
+    normal [m]), ``direction`` (of positive thrust, from the torso axis, clockwise [rad]; pi
+    points at the hip), ``max_thrust`` [N], ``bidirectional`` (range ``[-max, max]`` instead of
+    ``[0, max]``), ``disk_area`` [m^2] and ``figure_of_merit`` (the fan's energy model); a missing
+    key takes the paper thruster's value; at most 8 thrusters.
 
     ## Observation Space
 
@@ -177,8 +204,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | 12  | ``y1'``                                                             | -50     | 50     | rad/s |
     | 13  | ``y2'``                                                             | -50     | 50     | rad/s |
     | 14  | phase-velocity error ``q1' - q1'_nominal(theta)``                    | -50     | 50     | rad/s |
-    | 15  | last (clipped) action of thruster 0 (0 after reset)                  | -1      | 1      | -     |
-    | 16, 17 | last (clipped) torque actions (``"full"`` mode only)              | -1      | 1      | -     |
+    | 15 ... 14 + n | last (clipped) action of each thruster (0 after reset)        | -1      | 1      | -     |
+    | 15 + n, 16 + n | last (clipped) torque actions (``"full"`` mode only)     | -1      | 1      | -     |
 
     ``theta = (q1 - q1_start) / (q1_end - q1_start)`` is the gait phase; ``q1'_nominal`` is the
     stance velocity of the nominal orbit (the zero dynamics), looked up at ``theta`` clamped to
@@ -201,8 +228,9 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``reward_friction = -friction_weight * (p(m_f) + p(N_min))`` every step, with
       ``p(m) = clip(1 - m / (c W), 0, 2)^2``, ``W = M g`` the robot's weight, ``c =
       friction_margin_threshold``, ``m_f`` the smallest friction margin ``mu N - |T|`` over the feet
-      in contact during the step (the DS interval and, at a window end, the single support) and
-      ``N_min`` the smallest stance normal force during the DS interval. Each part is 0 while its
+      in contact during the step (the DS interval and, at a window end, the single support; with
+      ``thrust_phases="gait"`` the step's interval) and ``N_min`` the smallest stance normal force
+      during the step's interval (the DS interval; in gait mode also a single-support one). Each part is 0 while its
       margin exceeds ``c W``, 1 on the friction-cone boundary / at zero normal force, and saturates
       at 4 beyond.
     - ``reward_thrust = -thrust_weight * sum_i (F_i / F_max,i)^2`` every step (effort; ``F_i`` the
@@ -247,7 +275,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     ``reward_*`` (the six terms), ``stance_force`` and ``rear_force`` (``[tangential, normal]`` at
     the end of the DS interval [N]; the rear force is zero when that foot is up), ``rear_contact``,
     ``min_friction_margin`` [N] and ``min_stance_normal`` [N] (as above; bounded by ``-W`` after a
-    termination), ``push`` (horizontal impulse of this step's push [N s], 0 without),
+    termination), ``push`` (horizontal impulse of the push drawn for the single support that
+    starts in this step, the window-end step [N s], 0 without),
     ``window_end``, ``invariance_error``, ``invariance_output_error`` [rad] and
     ``phase_velocity_error`` [rad/s] (as above), ``gait_steps`` (completed in the episode),
     ``step_completed``, ``gait_step_speed`` [m/s] (0 unless a gait step was completed),
@@ -279,7 +308,9 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``observation_noise_scale`` | 0.0       | Gaussian sensor noise: std on the observed joint angles [rad], ten times it on the joint velocities [rad/s]; outputs, phase-velocity error and foot height follow from the noisy values; in [0, 0.1] |
     | ``action_delay``            | 0         | control intervals between an action and its application, 0 or 1 (with 1 the first step after a reset applies its own action) |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
-    | ``max_thrust``              | 60.0      | thrust limit [N] (``+1`` of the action), [0, 1000]       |
+    | ``max_thrust``              | 60.0      | thrust limit of each preset thruster [N] (``+1`` of the action), [0, 1000]; leave it with a list of ``thrusters`` |
+    | ``thrusters``               | "paper"   | ``"paper"``, ``"pair"`` or a list of thruster dicts (see Action Space) |
+    | ``thrust_phases``           | "window"  | ``"window"``: thrust in the DS window only, one step per window interval; ``"gait"``: thrust in single support too, one step per 2 ms control interval everywhere |
     | ``torque_limit``            | 5.0       | actuator hip-torque limit, both phases [N m] (``+1`` in ``"full"`` mode) |
     | ``single_support_torque_limit`` | inf | hip-torque limit of the single-support controller and its ERG only [N m] (the paper's Fig. 9 presets 5.0 / 0.85 / 0.75); ``inf`` or ``None``: ``torque_limit`` alone |
     | ``randomize_masses``        | 0.0       | domain randomisation per reset: each point mass x ``1 + r U(-1, 1)``, ``r`` in [0, 0.5) |
@@ -347,7 +378,10 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       of the reward's invariance error: the phase is no longer clamped to [0, 1] before the
       nominal orbit is read, and where the orbit is undefined the entry is +50 rad/s instead of 0
       (the two used to differ right after some impacts); every other entry, reward and info value
-      is bit for bit the same (tests/python/test_behaviour_hash.py).
+      is bit for bit the same (tests/python/test_behaviour_hash.py). Then the keywords
+      ``thrusters`` (presets ``"paper"``, the default, and ``"pair"``, or a list) and
+      ``thrust_phases`` (``"window"``, the default, or ``"gait"``): with the defaults every
+      episode is bit for bit what it was (the same test).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}

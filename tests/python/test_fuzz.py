@@ -109,6 +109,14 @@ class Fuzzer:
                 kwargs[key] = self.pick(["thrust", "full", "bogus", 3])
             elif key == "max_gait_steps":
                 kwargs[key] = self.pick([1, 2, 0, -1, 2.5, True, 2**40])
+            elif key == "thrust_phases":
+                kwargs[key] = self.pick(["window", "gait", "gait", "always", None, 1])
+            elif key == "thrusters":
+                kwargs[key] = self.pick([
+                    "paper", "pair", "pair", "trio", 3, None, [], [{}], [{"max_thrust": self.number(-10, 100)}],
+                    [{"direction": self.number(-10, 10), "bidirectional": True}, {"mount_normal": self.number(-1, 1)}],
+                    [{"direction": math.nan}], [{"nozzle": 1.0}], [{"max_thrust": "big"}], [1.0, 2.0], [{}] * 9,
+                ])
             else:
                 kwargs[key] = self.number()
         return kwargs

@@ -1,0 +1,129 @@
+"""Thrust through the whole gait (``thrust_phases="gait"``): one env step per control interval in
+single support too, the thrust reaching single support, the window mode's gait with the thrusters
+off, the baselines, state save and restore inside single support, and the vector env."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import thruster_biped
+from thruster_biped import DefaultLawPolicy, InvalidParameterError, NmpcPolicy
+
+GAIT = {"thrust_phases": "gait", "thrusters": "pair"}
+
+
+def _in_single_support(obs: np.ndarray) -> bool:
+    return bool(obs[6] == 0.0)  # time left in the window: 0 exactly in single support
+
+
+def test_one_step_per_control_interval_and_thrust_in_single_support() -> None:
+    env = thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True)
+    obs, _ = env.reset(seed=3)
+    steps_in_ss, window_steps, ss_energy, times = 0, 0, 0.0, []
+    while True:
+        in_ss = _in_single_support(obs)
+        action = np.array([0.0, 0.1 if in_ss else 0.0], np.float32)  # 2 N on thruster 1 in single support
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert np.isfinite(reward)
+        times.append(info["time"])
+        if in_ss:
+            steps_in_ss += 1
+            ss_energy += info["thrust_energy"]
+            assert info["thrust"][0] == 0.0 and info["thrust"][1] == pytest.approx(2.0)
+        else:
+            window_steps += 1
+        if info["step_completed"] or terminated:
+            break
+    assert not terminated
+    assert window_steps == 10 and steps_in_ss > 50
+    # Every step but the impact's (cut at the touchdown) and the window's last lasts one 2 ms interval.
+    dt = np.diff(times)
+    assert np.median(dt) == pytest.approx(0.002) and dt.max() <= 0.002 + 1e-12
+    assert ss_energy > 0.0
+
+
+def test_thrusters_off_in_single_support_walk_the_window_gait() -> None:
+    window = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05)
+    gait = thruster_biped.ThrusterBipedEnv(thrust_phases="gait", reset_noise_scale=0.05)
+    obs_w, _ = window.reset(seed=11)
+    obs_g, _ = gait.reset(seed=11)
+    law = DefaultLawPolicy(window)
+    for _ in range(3):  # gait steps
+        for _ in range(10):
+            a, _ = law.predict(obs_w)
+            obs_w, _, _, _, info_w = window.step(a)
+            obs_g, _, _, _, info_g = gait.step(a)
+        while _in_single_support(obs_g):
+            obs_g, _, _, _, info_g = gait.step(np.array([-1.0], np.float32))
+        np.testing.assert_array_equal(obs_w[:15], obs_g[:15])  # entry 15: the last action differs
+        assert info_w["gait_steps"] == info_g["gait_steps"]
+        assert info_w["time"] == info_g["time"]
+
+
+@pytest.mark.parametrize("mode", ["thrust", "full"])
+def test_nmpc_is_a_window_controller_in_gait_mode(mode: str) -> None:
+    env = thruster_biped.ThrusterBipedEnv(**GAIT, action_mode=mode, max_gait_steps=2)
+    policy = NmpcPolicy(env)
+    obs, _ = env.reset(seed=1)
+    while True:
+        action, _ = policy.predict(obs)
+        if _in_single_support(obs):
+            np.testing.assert_array_equal(action[:2], [-1.0, -1.0])  # thrusters off
+            _, info = env.unwrapped.nmpc_action()
+            assert info["nmpc_status"] == "single support: thrusters off"
+        obs, _, terminated, truncated, info = env.step(action)
+        assert not terminated, info.get("termination_reason")
+        if truncated:
+            break
+
+
+def test_state_restored_inside_single_support_continues_exactly() -> None:
+    env = thruster_biped.ThrusterBipedEnv(**GAIT, push_probability=1.0, push_impulse=0.02, residual_actions=True)
+    obs, _ = env.reset(seed=5)
+    for _ in range(60):
+        obs, *_ = env.step(np.array([0.05, 0.1], np.float32))
+    assert _in_single_support(obs)
+    saved = env.get_state()
+    copy = thruster_biped.ThrusterBipedEnv(**GAIT, push_probability=1.0, push_impulse=0.02, residual_actions=True)
+    copy.set_state(saved)
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        a = rng.uniform(-0.2, 0.3, 2).astype(np.float32)
+        out_a, out_b = env.step(a), copy.step(a)
+        np.testing.assert_array_equal(out_a[0], out_b[0])
+        assert out_a[1:4] == out_b[1:4]
+        if out_a[2] or out_a[3]:
+            break
+    with pytest.raises(InvalidParameterError):
+        thruster_biped.ThrusterBipedEnv().set_state(saved)  # a window env has no single support to resume
+
+
+def test_vector_env_in_gait_mode_matches_single_envs() -> None:
+    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=3, **GAIT, max_gait_steps=1)
+    singles = [thruster_biped.ThrusterBipedEnv(**GAIT, max_gait_steps=1) for _ in range(3)]
+    obs, _ = envs.reset(seed=20)
+    single_obs = [e.reset(seed=20 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(obs, np.stack(single_obs))
+    rng = np.random.default_rng(1)
+    running = [True] * 3
+    for _ in range(400):
+        a = rng.uniform(-1.0, -0.6, (3, 2)).astype(np.float32)
+        obs, rewards, terminated, truncated, _ = envs.step(a)
+        for i, env in enumerate(singles):
+            if not running[i]:
+                continue  # the vector env autoresets it; the single env's episode is over
+            o, r, te, tr, _ = env.step(a[i])
+            assert r == rewards[i] and (te, tr) == (terminated[i], truncated[i])
+            np.testing.assert_array_equal(o, obs[i])
+            running[i] = not (te or tr)
+        if not any(running):
+            break
+    assert not any(running)
+
+
+@pytest.mark.parametrize("value", ["always", "", 1, None])
+def test_bad_thrust_phases_are_refused(value: object) -> None:
+    with pytest.raises(InvalidParameterError):
+        thruster_biped.ThrusterBipedEnv(thrust_phases=value)
