@@ -40,17 +40,25 @@ class DefaultLawPolicy:
 
 
 class ZeroThrustPolicy:
-    """Thrusters off (action -1 on every thruster channel): the gait must fail within a few steps."""
+    """Thrusters off: every thruster channel at the entry of zero thrust (``-1`` for a one-way
+    thruster, ``0`` for a bidirectional one), the torque channels of ``"full"`` mode at zero; the
+    gait must fail within a few steps. Meant for absolute actions (``residual_actions=False``)."""
 
     def __init__(self, env: Any) -> None:
         self.env, self.vectorized = _bind(env, "ZeroThrustPolicy")
         self.shape = self.env.single_action_space.shape if self.vectorized else self.env.action_space.shape
+        # The inverse of the env's affine thrust map at 0 N, per thruster (-1 for an empty range, as the core's).
+        low = np.asarray(self.env._spec["thrust_low"], np.float64)
+        high = np.asarray(self.env._spec["thrust_high"], np.float64)
+        self.action = np.zeros(self.shape, np.float32)
+        span = high - low
+        self.action[: len(low)] = np.where(span > 0, -1.0 - 2.0 * low / np.where(span > 0, span, 1.0), -1.0)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
         obs = np.asarray(observation)
         batch = obs.shape[:-1]
-        return np.full((*batch, *self.shape), -1.0, np.float32), None
+        return np.broadcast_to(self.action, (*batch, *self.shape)).copy(), None
 
 
 class NmpcPolicy:

@@ -46,8 +46,11 @@ def _disc(img: np.ndarray, c: np.ndarray, radius: int, color: tuple[int, int, in
 
 def draw_frame(state: dict[str, Any], spec: dict[str, Any], info: dict[str, Any] | None) -> np.ndarray:
     """An RGB frame ``(HEIGHT, WIDTH, 3)`` uint8 of the robot at ``state``: legs (stance darker),
-    torso, hip and torso masses, the ground, the thrust of the last step as an exhaust plume
-    (orange, opposite to the force it applies) and its ground forces (green), 1 cm per newton."""
+    torso, hip and torso masses, the ground, the thrust of the last step as exhaust plumes
+    (orange, opposite to the force each applies), one per thruster at its mount point, and its
+    ground forces (green), 1 cm per newton. ``info["thrust"]`` holds one thrust per thruster [N];
+    without it, ``info["thrust_force"]`` (the net thrust force [N], as recorded samples hold it)
+    is drawn as one plume at the mean mount point."""
     q1, q2, q3, xh, yh = (float(v) for v in state["qe"])
     l, lt = spec["leg_length"], spec["torso_com"]
     hip = np.array([xh, yh])
@@ -74,15 +77,22 @@ def draw_frame(state: dict[str, Any], spec: dict[str, Any], info: dict[str, Any]
     _disc(img, px(torso), 9, _TORSO)
     if info:
         metres_per_newton = 0.01
-        thrust = np.atleast_1d(np.asarray(info.get("thrust", [0.0]), float))
-        for magnitude, direction, mount in zip(thrust, spec["thruster_direction"], spec["thruster_mount"]):
-            if abs(magnitude) > 1e-9:
-                normal = np.array([axis[1], -axis[0]])
-                d = np.cos(direction) * axis + np.sin(direction) * normal
-                # The exhaust plume, opposite to the force on the robot (the force itself would lie
-                # along the torso for the default thruster and hide behind it).
-                p = hip + mount * axis
-                _line(img, px(p), px(p - metres_per_newton * magnitude * d), _THRUST, 5)
+        normal = np.array([axis[1], -axis[0]])  # the torso's forward normal
+        mounts = [hip + s * axis + e * normal for s, e in zip(spec["thruster_mount"], spec["thruster_mount_normal"])]
+        if "thrust" in info:
+            thrust = np.atleast_1d(np.asarray(info["thrust"], float))
+            for magnitude, direction, mount in zip(thrust, spec["thruster_direction"], mounts):
+                if abs(magnitude) > 1e-9:
+                    force = magnitude * (np.cos(direction) * axis + np.sin(direction) * normal)
+                    # The exhaust plume, opposite to the force on the robot (the force itself would
+                    # lie along the torso for the default thruster and hide behind it).
+                    _line(img, px(mount), px(mount - metres_per_newton * force), _THRUST, 5)
+        elif "thrust_force" in info:
+            # A recorded sample holds the net thrust force only: one plume at the mean mount point.
+            force = np.asarray(info["thrust_force"], float)
+            if np.any(np.abs(force) > 1e-9):
+                mount = np.mean(mounts, axis=0)
+                _line(img, px(mount), px(mount - metres_per_newton * force), _THRUST, 5)
         for key, which in (("stance_force", q1), ("rear_force", q1 + q2)):
             f = np.asarray(info.get(key, [0.0, 0.0]), float)
             if np.any(np.abs(f) > 1e-9):
@@ -95,8 +105,8 @@ def sample_frame(walk: dict[str, Any], i: int, spec: dict[str, Any]) -> np.ndarr
     """The frame of sample ``i`` of a recorded trajectory (``env.trajectory()`` or
     ``model.simulate_walk``), with that sample's thrust and ground forces."""
     info = {
-        # The recorded thrust is the net force magnitude: drawn as the default single thruster's.
-        "thrust": [walk["thrust"][i]],
+        # A sample records the net thrust force, not each thruster's thrust.
+        "thrust_force": np.asarray(walk["thrust_force"][i]),
         "stance_force": np.nan_to_num(walk["stance_force"][i]),
         "rear_force": np.nan_to_num(walk["rear_force"][i]),
     }
@@ -107,7 +117,7 @@ def _sample(walk: dict[str, Any], i: int) -> dict[str, Any]:
     """What :func:`sample_frame` draws of sample ``i``, detached from the trajectory arrays."""
     return {
         "qe": np.array(walk["qe"][i]),
-        "thrust": np.array([walk["thrust"][i]]),
+        "thrust_force": np.array(walk["thrust_force"][i]),
         "stance_force": np.nan_to_num(walk["stance_force"][i]),
         "rear_force": np.nan_to_num(walk["rear_force"][i]),
     }
@@ -117,7 +127,7 @@ def _draw(sample: dict[str, Any], spec: dict[str, Any]) -> np.ndarray:
     """The sample's frame, drawn once (a recorder may ask for a step's frames and the list since
     the last render, which share samples); each call returns its own copy."""
     if "image" not in sample:
-        info = {k: sample[k] for k in ("thrust", "stance_force", "rear_force")} if "thrust" in sample else None
+        info = {k: sample[k] for k in ("thrust_force", "stance_force", "rear_force")} if "thrust_force" in sample else None
         sample["image"] = draw_frame({"qe": sample["qe"]}, spec, info)
     return sample["image"].copy()
 

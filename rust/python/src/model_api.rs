@@ -287,8 +287,9 @@ pub fn simulate_walk<'py>(
 }
 
 /// Recorded samples of a rollout as numpy arrays (`time`, `in_window`, `gait_step`, `qe`,
-/// `qde`, `torque`, `thrust_force`, `stance_force`, `rear_force` (NaN off contact),
-/// `stance_anchor`, `thrust`), its `events` as `(time, gait_step, name)` and the given
+/// `qde`, `torque`, `thrust_force` (net, all thrusters), `stance_force`, `rear_force` (NaN off
+/// contact), `stance_anchor`, `thrust` (the net thrust force's magnitude: a sample does not keep
+/// each thruster's thrust)), its `events` as `(time, gait_step, name)` and the given
 /// `completed_steps` and `termination_reason`.
 pub(crate) fn trajectory_dict<'py>(
     py: Python<'py>,

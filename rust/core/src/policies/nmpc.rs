@@ -8,7 +8,9 @@
 //! in the output coordinates of the zero-dynamics manifold, `e(x) = (y, q1' - q1'_nominal(theta), y')`
 //! (zero exactly on the nominal orbit), with `r_j = (1 - j/W) e(x_window)` the paper's linear
 //! interpolation from the window's post-impact state to the nominal single-support start (optionally
-//! with an adapted phase-velocity offset at the window's end, for torque-limited systems).
+//! with an adapted phase-velocity offset at the window's end, for torque-limited systems), plus, with
+//! several thrusters, the spread of their levels `F_i / F_max,i` (docs/MODEL.md §17): every thruster
+//! is its own decision variable within its own range.
 //! Constraints: input box, state box, and at each interval's start and end, at each foot in
 //! contact, `|lambda_T| <= (1 - backoff) mu lambda_N` and `lambda_N >= min_normal_force`, with the
 //! forces linearised in the inputs. See docs/MODEL.md §12.
@@ -65,6 +67,14 @@ pub struct NmpcParams {
     pub weight_increment: f64,
     /// Weight on normalised input magnitude, keeps the QP strictly convex (default: 1e-4).
     pub weight_effort: f64,
+    /// Weight on the spread of the thrusters' levels `F_i / F_max,i` about their mean, per
+    /// interval [1] (default: 10). Zero for one thruster. Why: where several splits of the thrust
+    /// have the same predicted effect (the pair in thrust mode, where the built-in torques cancel
+    /// all the thrust does but along the zero dynamics), the state cost is flat along the split and
+    /// the split drifts window to window until it slips; this term picks the default law's split
+    /// (every thruster at one level of its range) unless the state cost or the constraints gain from
+    /// another. docs/MODEL.md §17.
+    pub weight_thrust_spread: f64,
     /// Smallest admissible normal force at a foot in contact [N] (default: 1.0).
     pub min_normal_force: f64,
     /// Fraction of the friction cone kept in reserve for linearisation error (default: 0.05).
@@ -172,6 +182,7 @@ impl Default for NmpcParams {
             path_factor: 1.0,
             weight_increment: 0.01,
             weight_effort: 1e-4,
+            weight_thrust_spread: 10.0,
             min_normal_force: 1.0,
             friction_backoff: 0.05,
             friction_reserve: 0.0,
@@ -243,6 +254,7 @@ impl NmpcParams {
             self.terminal_factor,
             self.weight_increment,
             self.weight_effort,
+            self.weight_thrust_spread,
             self.min_normal_force,
             self.friction_backoff,
             self.friction_reserve,
@@ -750,6 +762,42 @@ impl Nmpc {
         (e - r, jac)
     }
 
+    /// Adds `weight_thrust_spread * sum_i (l_i - mean(l))^2` per interval to the (half-scaled) QP
+    /// cost `z' P z / 2 + q' z`, with `l_i = F_i / F_max,i` the level of thruster `i`, affine in its
+    /// normalised entry: `l_i = c_i + g_i a_i`. With `C = I - 1 1' / k` (k thrusters; `C^2 = C`) the
+    /// term is `w (c + G a)' C (c + G a)`. Nothing to add for one thruster (`C = 0`).
+    fn add_thrust_spread_cost(&self, sys: &Biped, intervals: usize, width: usize, p: &mut DMatrix<f64>, q: &mut DVector<f64>) {
+        let thrusters = &sys.model().thrusters;
+        let k = thrusters.len();
+        let w = self.params.weight_thrust_spread;
+        if k < 2 || w == 0.0 {
+            return;
+        }
+        // Level of thruster i at the normalised entry a: (lo + (a + 1) (hi - lo) / 2) / max.
+        let (offset, gain): (Vec<f64>, Vec<f64>) = thrusters
+            .iter()
+            .map(|t| {
+                let (lo, hi) = (t.min_thrust(), t.max_thrust);
+                if hi > 0.0 {
+                    (0.5 * (lo + hi) / hi, 0.5 * (hi - lo) / hi)
+                } else {
+                    (0.0, 0.0)
+                }
+            })
+            .collect();
+        let spread = |i: usize, c: usize| if i == c { 1.0 } else { 0.0 } - 1.0 / k as f64;
+        for j in 0..intervals {
+            let level: Vec<f64> = (0..k).map(|i| offset[i] + gain[i] * self.plan[j][i]).collect();
+            for i in 0..k {
+                let deviation: f64 = (0..k).map(|c| spread(i, c) * level[c]).sum();
+                q[j * width + i] += w * gain[i] * deviation;
+                for c in 0..k {
+                    p[(j * width + i, j * width + c)] += w * gain[i] * spread(i, c) * gain[c];
+                }
+            }
+        }
+    }
+
     /// Decides the normalised action for the DS interval starting at `state` (which must be in
     /// the window). Never fails on a solver problem: it falls back to the shifted previous plan.
     pub fn decide(&mut self, sys: &Biped, state: &BipedState) -> Result<NmpcDecision, BipedError> {
@@ -893,6 +941,8 @@ impl Nmpc {
                 }
             }
         }
+
+        self.add_thrust_spread_cost(sys, n, m, &mut p, &mut q);
 
         // Inequalities G z <= h.
         let mu_eff = (1.0 - self.params.friction_backoff) * sys.model().friction;
@@ -1079,5 +1129,157 @@ impl crate::sim::hybrid::ThrustLaw for NmpcThrustLaw {
         out.copy_from_slice(&decoded.thrust);
         self.decisions.push(decision);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The NMPC with several thrusters: one decision variable per thruster, each within its own
+    //! range, and walks with the pair preset.
+
+    use super::*;
+    use crate::env::{Env, EnvConfig, ThrustPhases, ThrusterSet};
+    use crate::model::params::{BipedModel, Thruster, ThrusterPreset};
+    use crate::sim::system::{Biped, SimSettings};
+    use crate::{ControlParams, Gait, GovernorParams};
+
+    /// The default system with `thrusters` in place of the paper's one.
+    fn system_with(thrusters: Vec<Thruster>) -> Biped {
+        Biped::with_parts(
+            BipedModel { thrusters, ..Default::default() },
+            Gait::default_gait(),
+            ControlParams::default(),
+            SimSettings::default(),
+            GovernorParams::default(),
+        )
+        .unwrap()
+    }
+
+    fn pair() -> Biped {
+        system_with(ThrusterPreset::Pair.thrusters(60.0))
+    }
+
+    /// Per thruster, the largest thrust any decision applied, from a walk of `steps` gait steps
+    /// from the nominal start; every decision is checked to be finite, solved and within each
+    /// thruster's own range.
+    fn walk(sys: &Biped, mode: ActionMode, steps: u32) -> Vec<f64> {
+        let n = sys.model().thrusters.len();
+        let mut nmpc = Nmpc::new(sys, NmpcParams { mode, ..NmpcParams::default() }).unwrap();
+        let mut peak = vec![0.0f64; n];
+        let mut s = sys.nominal_start();
+        for step in 0..steps {
+            while let Phase::Window { .. } = s.phase {
+                let d = nmpc.decide(sys, &s).unwrap();
+                assert_eq!(d.action.len(), mode.dim(sys.model()));
+                assert!(!d.fallback, "step {step}: {}", d.status);
+                assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0), "{:?}", d.action);
+                let decoded = decode_action(sys.model(), mode, &d.action).unwrap();
+                for ((f, t), p) in decoded.thrust.iter().zip(&sys.model().thrusters).zip(peak.iter_mut()) {
+                    assert!((t.min_thrust()..=t.max_thrust).contains(f), "thrust {f} outside [{}, {}]", t.min_thrust(), t.max_thrust);
+                    *p = p.max(f.abs());
+                }
+                let out = ds_interval(sys, &s, &DsAction { thrust: &decoded.thrust, hip_torque: decoded.hip_torque }, None).unwrap();
+                assert!(out.termination.is_none(), "step {step}: {:?}", out.termination);
+                s = out.state;
+            }
+            let ss = single_support(sys, &s, None).unwrap();
+            assert!(ss.termination.is_none() && ss.impact.is_some(), "step {step}: {:?}", ss.termination);
+            s = ss.state;
+        }
+        peak
+    }
+
+    #[test]
+    fn the_pair_walks_the_nominal_start_with_both_thrusters_in_both_modes() {
+        let sys = pair();
+        for mode in ActionMode::ALL {
+            let peak = walk(&sys, mode, 6);
+            // Both thrusters carry the window's thrust (the default law's level needs about a third
+            // of the pair's range at the nominal start).
+            assert!(peak.iter().all(|p| *p > 5.0), "{mode:?}: peak thrusts {peak:?}");
+        }
+    }
+
+    #[test]
+    fn each_thruster_has_its_own_variable_and_range_with_a_bidirectional_one() {
+        // The paper's thruster plus a small bidirectional one along the forward normal, off the axis.
+        let side = Thruster {
+            mount_axial: 0.2,
+            mount_normal: 0.05,
+            direction: std::f64::consts::FRAC_PI_2,
+            max_thrust: 10.0,
+            bidirectional: true,
+            ..Thruster::default()
+        };
+        let sys = system_with(vec![Thruster::default(), side]);
+        let s = sys.nominal_start();
+        for mode in ActionMode::ALL {
+            let mut nmpc = Nmpc::new(&sys, NmpcParams { mode, ..NmpcParams::default() }).unwrap();
+            let d = nmpc.decide(&sys, &s).unwrap();
+            let window = sys.settings().window_intervals as usize;
+            assert_eq!(d.qp_variables, window * mode.dim(sys.model()), "one variable per entry and interval");
+            walk(&sys, mode, 4);
+        }
+        // A bidirectional thruster's normalised 0 is zero thrust, its range [-max, max].
+        assert_eq!(normalise_thrust(sys.model(), 1, 0.0), 0.0);
+        let decoded = decode_action(sys.model(), ActionMode::Thrust, &[-1.0, -1.0]).unwrap();
+        assert_eq!(decoded.thrust, vec![0.0, -10.0]);
+    }
+
+    /// Two identical thrusters at one mount make the same net force in every split of the same
+    /// total: the state cost is flat along the split, and the effort and increment terms, symmetric
+    /// in the two, pick the even one. The allocation is finite, in range and solved.
+    #[test]
+    fn a_net_force_made_in_several_ways_is_allocated_finite_and_in_range() {
+        let half = Thruster { max_thrust: 30.0, ..Thruster::default() };
+        let sys = system_with(vec![half.clone(), half]);
+        for mode in ActionMode::ALL {
+            let mut nmpc = Nmpc::new(&sys, NmpcParams { mode, ..NmpcParams::default() }).unwrap();
+            let mut s = sys.nominal_start();
+            while let Phase::Window { .. } = s.phase {
+                let d = nmpc.decide(&sys, &s).unwrap();
+                assert!(!d.fallback, "{}", d.status);
+                assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0), "{:?}", d.action);
+                assert!((d.action[0] - d.action[1]).abs() < 1e-6, "uneven split {:?}", d.action);
+                let decoded = decode_action(sys.model(), mode, &d.action).unwrap();
+                s = ds_interval(&sys, &s, &DsAction { thrust: &decoded.thrust, hip_torque: decoded.hip_torque }, None).unwrap().state;
+            }
+        }
+        // The pair too: in thrust mode the built-in torques cancel all the thrust does but along the
+        // zero dynamics, so the state cost sees one combination of the two thrusts.
+        let sys = pair();
+        let mut nmpc = Nmpc::new(&sys, NmpcParams::default()).unwrap();
+        let d = nmpc.decide(&sys, &sys.nominal_start()).unwrap();
+        assert!(!d.fallback && d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0), "{d:?}");
+    }
+
+    /// With `thrust_phases="gait"` the env's NMPC stays a window controller: zero thrust on every
+    /// thruster in single support.
+    #[test]
+    fn in_single_support_the_env_nmpc_leaves_every_thruster_off() {
+        for mode in ActionMode::ALL {
+            let config = EnvConfig {
+                thrusters: ThrusterSet::Preset(ThrusterPreset::Pair),
+                thrust_phases: ThrustPhases::Gait,
+                action_mode: mode,
+                ..Default::default()
+            };
+            let mut env = Env::new(config, 0).unwrap();
+            let mut obs = vec![0.0f32; env.spec().obs_dim()];
+            env.reset(Some(0), &mut obs).unwrap();
+            let mut single_support_decisions = 0;
+            for _ in 0..40 {
+                let d = env.nmpc_decision(NmpcVariant::WindowOnly, crate::NmpcModel::Nominal).unwrap();
+                assert_eq!(d.action.len(), mode.dim(env.spec().sys.model()));
+                if env.state().phase == Phase::SingleSupport {
+                    single_support_decisions += 1;
+                    let decoded = decode_action(env.spec().sys.model(), mode, &d.action).unwrap();
+                    assert_eq!(decoded.thrust, vec![0.0, 0.0]);
+                }
+                let info = env.step(&d.action, &mut obs).unwrap();
+                assert!(info.termination.is_none(), "{:?}", info.termination);
+            }
+            assert!(single_support_decisions > 0);
+        }
     }
 }
