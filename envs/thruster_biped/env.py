@@ -381,7 +381,10 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       is bit for bit the same (tests/python/test_behaviour_hash.py). Then the keywords
       ``thrusters`` (presets ``"paper"``, the default, and ``"pair"``, or a list) and
       ``thrust_phases`` (``"window"``, the default, or ``"gait"``): with the defaults every
-      episode is bit for bit what it was (the same test).
+      episode is bit for bit what it was (the same test). With them a fix of the clock after a
+      push: the integration step after a push ended ``ss_step - tau`` too late on the clock (``tau``
+      the push's time in its step), which inflated the step's duration, the hip work and the
+      gait step's time by up to 2 ms per push; the motion itself is unchanged.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}

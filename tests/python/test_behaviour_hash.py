@@ -1,14 +1,18 @@
 """Behaviour pinned across refactors: digests of long seeded rollouts of the single and the vector
 env, both action modes, with domain randomisation, pushes and reset noise on.
 
-The digests were recorded before the env moved from the binding into the Rust core (issue 14) and
-are asserted after it: moving code must not change a single bit of an episode. Each digest covers
-the observations (float32 bytes), rewards, both flags and a fixed set of info values (float64
-bytes, in a fixed key order), over 10,000 env steps with a reset (a new seed) at every episode end.
+Each digest covers the observations (float32 bytes), rewards, both flags and a fixed set of info
+values (float64 bytes, in a fixed key order), over 10,000 env steps with a reset (a new seed) at
+every episode end.
 
-``OBS14`` digests leave observation entry 14 (the phase-velocity error) out: its definition was
-unified with the reward's (issue 14, Version History), which changed only that entry; the digest
-without it was recorded before the unification and still holds after it.
+History: the digests were recorded before the env moved from the binding into the Rust core (issue
+14) and held after it, but for observation entry 14, whose definition was unified then (Version
+History). Issue 15 (thrust through the whole gait, thruster sets) kept them; its landing also fixed
+the clock after a push (a push cut an integration step short, and the next step's end time
+skipped the rest of the cut step), which changes the time, the hip work and the gait-step speed
+after each push, nothing else. So ``EXPECTED_WITHOUT_PUSHES``, the same rollouts with pushes off,
+recorded before issue 15, asserts that the new keywords at their defaults change nothing, and
+``EXPECTED`` (pushes on) was recorded after the fix.
 
 The digests are bit-exact on one platform (x86_64, this Rust toolchain); another libm may differ
 in the last bit, and then these tests say so rather than pass.
@@ -42,34 +46,30 @@ INFO_KEYS = (
 )
 
 EXPECTED = {
-    ("single", "thrust"): "8d79584d20dd660be686ec37caf746bb1a0234e4698756e2eb155ba5a68a4557",
-    ("single", "full"): "68f1f5dc115e93c0c5025fa2ca5dfd4fc8ff1d34055331b19b5d0bc77f0da660",
-    ("vector", "thrust"): "b868185593be1c57fbac19727683edfb9ae7a4da78e8d250f2346c0299c57108",
-    ("vector", "full"): "2f77abaa97c33b250194bad637aef2e5f6d2d0708e59e513209cc512ca403019",
+    ("single", "thrust"): "aa007fbfe942434860ef25506665a19210c9214925b8978ea9dbd2d54702e515",
+    ("single", "full"): "af25c07a77cb33da4234380c1334bfa842a12d713831ae77a5ec9696d232720d",
+    ("vector", "thrust"): "78833d13e9cc09d17f776715e37b8f787b1ab063a949ad8ceec2dc3274a418e4",
+    ("vector", "full"): "2a6820a5a72da68aed58cdce77779cd4e1033e4450ff57cf33ba14bbf68fc5ea",
 }
-EXPECTED_WITHOUT_OBS14 = {
-    ("single", "thrust"): "4c03396b7155ea25810e1ef23f8d187675502cf14a5a28b33ed325150922acda",
-    ("single", "full"): "f8d12948cfa03a88370cb14a9b17b9d295e7b22a804e0fed28ab969296f3fa00",
-    ("vector", "thrust"): "b2153f9961c9768676d0d538f5fabda45880aa5e34c00f399c83533fb651c162",
-    ("vector", "full"): "7016356093d92836d8bd0eefb897b260c6da86abba7ea27327a050e6c106566e",
+EXPECTED_WITHOUT_PUSHES = {
+    ("single", "thrust"): "a8cd21f6a304451f8e852156e178919c287ba9d6311580f271e05f3d858cbfef",
+    ("single", "full"): "04d23c0d7b38b777c874ac444bb20ca3b57b9800e4bc52a98da6d1b2669d6cbc",
+    ("vector", "thrust"): "07e58d2cae4148515d0daa6c5f375117e7f9357ee4fedb7661dc658e8432db63",
+    ("vector", "full"): "a026443e0e7b2ecfcb665865cde884aa2da44c5cbdf5a334a3dbffcd767c85f8",
 }
+NO_PUSHES = {k: v for k, v in KWARGS.items() if not k.startswith("push")}
 
 
 class Digest:
     def __init__(self) -> None:
         self.full = hashlib.sha256()
-        self.without_obs14 = hashlib.sha256()
 
     def add_obs(self, obs: np.ndarray) -> None:
-        obs = np.ascontiguousarray(obs, dtype=np.float32)
-        self.full.update(obs.tobytes())
-        self.without_obs14.update(np.delete(obs, 14, axis=-1).tobytes())
+        self.full.update(np.ascontiguousarray(obs, dtype=np.float32).tobytes())
 
     def add(self, *values: object) -> None:
         for v in values:
-            b = np.ascontiguousarray(np.asarray(v, dtype=np.float64)).tobytes()
-            self.full.update(b)
-            self.without_obs14.update(b)
+            self.full.update(np.ascontiguousarray(np.asarray(v, dtype=np.float64)).tobytes())
 
 
 def actions(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
@@ -77,8 +77,8 @@ def actions(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
     return rng.uniform(-0.4, 0.4, size=shape)
 
 
-def single_digest(mode: str) -> Digest:
-    env = ThrusterBipedEnv(action_mode=mode, **KWARGS)
+def single_digest(mode: str, kwargs: dict[str, object] = KWARGS) -> Digest:
+    env = ThrusterBipedEnv(action_mode=mode, **kwargs)
     rng = np.random.default_rng(7)
     d = Digest()
     seed = 100
@@ -95,9 +95,9 @@ def single_digest(mode: str) -> Digest:
     return d
 
 
-def vector_digest(mode: str) -> Digest:
+def vector_digest(mode: str, kwargs: dict[str, object] = KWARGS) -> Digest:
     n = 8
-    envs = ThrusterBipedVectorEnv(num_envs=n, action_mode=mode, **KWARGS)
+    envs = ThrusterBipedVectorEnv(num_envs=n, action_mode=mode, **kwargs)
     rng = np.random.default_rng(11)
     d = Digest()
     obs, _ = envs.reset(seed=200)
@@ -111,7 +111,8 @@ def vector_digest(mode: str) -> Digest:
 
 @pytest.mark.parametrize("mode", ["thrust", "full"])
 @pytest.mark.parametrize("kind", ["single", "vector"])
-def test_rollout_digest_is_unchanged(kind: str, mode: str) -> None:
-    d = single_digest(mode) if kind == "single" else vector_digest(mode)
-    assert d.without_obs14.hexdigest() == EXPECTED_WITHOUT_OBS14[(kind, mode)]
-    assert d.full.hexdigest() == EXPECTED[(kind, mode)]
+@pytest.mark.parametrize("pushes", [True, False])
+def test_rollout_digest_is_unchanged(kind: str, mode: str, pushes: bool) -> None:
+    kwargs = KWARGS if pushes else NO_PUSHES
+    d = single_digest(mode, kwargs) if kind == "single" else vector_digest(mode, kwargs)
+    assert d.full.hexdigest() == (EXPECTED if pushes else EXPECTED_WITHOUT_PUSHES)[(kind, mode)]

@@ -54,3 +54,21 @@ fn non_finite_pushes_are_refused() {
     assert!(single_support_with_push(&sys, &s, Some(Push { theta: f64::NAN, impulse: Vector2::zeros() }), None).is_err());
     assert!(single_support_with_push(&sys, &s, Some(Push { theta: 0.5, impulse: Vector2::new(f64::INFINITY, 0.0) }), None).is_err());
 }
+
+/// The clock goes on from the push: a step cut short by a push is followed by full steps from the
+/// push's time (no step of the record is longer than `ss_step`), so a zero push leaves the phase's
+/// duration and hip work as they are, to the integrator's accuracy (the trapezoidal work on the
+/// shifted grid differs at O(h^2); a push that stole `h - tau` from the clock would add ~1e-3).
+#[test]
+fn time_runs_on_from_the_push() {
+    let sys = Biped::default();
+    let s = window_end(&sys);
+    let plain = single_support(&sys, &s, None).unwrap();
+    let mut rec = Trajectory::default();
+    let zero = single_support_with_push(&sys, &s, Some(Push { theta: 0.5, impulse: Vector2::zeros() }), Some(&mut rec)).unwrap();
+    let h = sys.settings().ss_step;
+    let longest = rec.samples.windows(2).map(|w| w[1].time - w[0].time).fold(0.0, f64::max);
+    assert!(longest <= h * (1.0 + 1e-9), "a step of {longest} s");
+    assert!((plain.duration - zero.duration).abs() < 1e-7, "{} vs {} s", plain.duration, zero.duration);
+    assert!((plain.hip_work - zero.hip_work).abs() < 1e-4 * plain.hip_work, "{} vs {} J", plain.hip_work, zero.hip_work);
+}

@@ -1,5 +1,6 @@
 //! Layer 6, the reinforcement-learning environment: one env step is one DS control interval, plus
-//! the single-support phase after the window's last interval. [`Env`] is one environment (its
+//! the single-support phase after the window's last interval (`thrust_phases="window"`, the
+//! default), or one control interval everywhere, single support included (`"gait"`). [`Env`] is one environment (its
 //! configuration, observation, rewards and episode end); [`VecEnv`] steps many in parallel with
 //! autoreset. The Python package's `ThrusterBipedEnv` and `ThrusterBipedVectorEnv` are thin shells
 //! around them, and the user documentation is the docstring of `thruster_biped.env.ThrusterBipedEnv`;
@@ -447,6 +448,7 @@ impl Env {
     /// [`NmpcParams::across_impact`] (keeping the system's speed adaptation). Asking for the other
     /// variant than the bound one builds it anew (its plan starts over). `model`: the system it plans
     /// on, the nominal one or the episode's plant (they differ under domain randomisation only).
+    /// A window controller: in single support (`thrust_phases="gait"`) it leaves the thrusters off.
     pub fn nmpc_decision(&mut self, variant: NmpcVariant, model: NmpcModel) -> Result<NmpcDecision, BipedError> {
         if self.done {
             return Err(needs_reset_error());

@@ -145,10 +145,11 @@ impl Env {
         w.flag(self.ss_run.is_some());
         let (progress, thrust) = match &self.ss_run {
             Some(run) => (run.progress(), run.thrust().to_vec()),
-            None => (SsProgress { start: 0.0, steps: 0, armed: false, push: None }, Vec::new()),
+            None => (SsProgress { start: 0.0, steps: 0, time_shift: 0.0, armed: false, push: None }, Vec::new()),
         };
         w.f64(progress.start);
         w.u64(progress.steps);
+        w.f64(progress.time_shift);
         w.flag(progress.armed);
         w.flag(progress.push.is_some());
         let push = progress.push.unwrap_or(Push { theta: 0.0, impulse: nalgebra::Vector2::zeros() });
@@ -202,7 +203,7 @@ impl Env {
         let has_chosen = r.flag()?;
         let chosen = (r.u32()?, r.u64()?, r.f64()?);
         let has_run = r.flag()?;
-        let (run_start, run_steps, armed) = (r.f64()?, r.u64()?, r.flag()?);
+        let (run_start, run_steps, time_shift, armed) = (r.f64()?, r.u64()?, r.f64()?, r.flag()?);
         let has_push = r.flag()?;
         let push = Push { theta: r.f64()?, impulse: nalgebra::Vector2::new(r.f64()?, r.f64()?) };
         let thrust_on = r.flag()?;
@@ -223,7 +224,7 @@ impl Env {
             return Err(corrupt("a single support in progress where there is none, or none where there is one"));
         }
         let ss_run = if has_run {
-            let progress = SsProgress { start: run_start, steps: run_steps, armed, push: has_push.then_some(push) };
+            let progress = SsProgress { start: run_start, steps: run_steps, time_shift, armed, push: has_push.then_some(push) };
             Some(SsRun::resume(&sys, &state, progress, &thrust).map_err(|_| corrupt("a single support that cannot go on"))?)
         } else {
             None

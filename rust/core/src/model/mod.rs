@@ -6,5 +6,5 @@ pub mod params;
 pub mod state;
 
 pub use gait::{ConstraintEval, Gait, GaitDesign};
-pub use params::{BipedModel, Thruster, AIR_DENSITY};
+pub use params::{BipedModel, Thruster, ThrusterPreset, AIR_DENSITY, PAIR_SPLAY};
 pub use state::{BipedState, ContactState, Phase, Vector5};

@@ -334,6 +334,9 @@ pub struct SsRun {
     start: f64,
     /// RK4 steps taken.
     steps: u64,
+    /// Sum of `tau - ss_step` over the steps a push cut short [s]: the step grid's time is
+    /// `start + steps ss_step + time_shift` (0 without pushes).
+    time_shift: f64,
     /// Thrust of each thruster, saturated [N] (empty: off).
     thrust: Vec<f64>,
     finished: bool,
@@ -389,6 +392,7 @@ impl SsRun {
             push,
             start: state.time,
             steps: 0,
+            time_shift: 0.0,
             thrust: Vec::new(),
             finished: false,
             interval: SsIntervalFigures::new(probe.force),
@@ -415,7 +419,20 @@ impl SsRun {
         let start = current.time;
         let outcome = ss_terminated(outcome, current.clone(), reason, recorder);
         let interval = SsIntervalFigures::new(GroundForce::default());
-        Self { x, probe, current, outcome, armed: false, push, start, steps: 0, thrust: Vec::new(), finished: true, interval }
+        Self {
+            x,
+            probe,
+            current,
+            outcome,
+            armed: false,
+            push,
+            start,
+            steps: 0,
+            time_shift: 0.0,
+            thrust: Vec::new(),
+            finished: true,
+            interval,
+        }
     }
 
     /// Resumes a run from a state it reached (in single support), for an env's saved state: the
@@ -461,6 +478,7 @@ impl SsRun {
             push: progress.push,
             start: progress.start,
             steps: progress.steps,
+            time_shift: progress.time_shift,
             thrust: thrust.to_vec(),
             finished: false,
             interval: SsIntervalFigures::new(probe.force),
@@ -469,7 +487,7 @@ impl SsRun {
 
     /// What [`SsRun::resume`] needs besides the state and the thrust.
     pub(crate) fn progress(&self) -> SsProgress {
-        SsProgress { start: self.start, steps: self.steps, armed: self.armed, push: self.push }
+        SsProgress { start: self.start, steps: self.steps, time_shift: self.time_shift, armed: self.armed, push: self.push }
     }
 
     /// The state reached (after the run ended: the post-impact state, or the state at termination).
@@ -610,7 +628,8 @@ impl SsRun {
     fn step(&mut self, sys: &Biped, recorder: &mut Option<&mut Trajectory>) -> Result<(), BipedError> {
         let model = sys.model();
         let h = sys.settings().ss_step;
-        let (x, k, start) = (self.x, self.steps, self.start);
+        let (x, k) = (self.x, self.steps);
+        let grid_start = self.start + self.time_shift;
         let thrust = self.thrust_arg();
         let slope = self.probe.derivative;
         let advance = |tau: f64| rk4_step_with_slope(&x, &slope, tau, |y| ss_rhs(sys, y, thrust).map(|r| r.0));
@@ -639,11 +658,11 @@ impl SsRun {
         let (x_next, probe_next, time) = match fired {
             Some((_, tau)) if tau < h => {
                 let xt = advance(tau)?;
-                (xt, ss_probe(sys, &xt, thrust)?, start + k as f64 * h + tau)
+                (xt, ss_probe(sys, &xt, thrust)?, grid_start + k as f64 * h + tau)
             }
-            _ => (x_end, probe_end, start + (k + 1) as f64 * h),
+            _ => (x_end, probe_end, grid_start + (k + 1) as f64 * h),
         };
-        let step_time = time - (start + self.outcome.duration);
+        let step_time = time - (self.start + self.outcome.duration);
         let work = 0.5 * step_time * (hip_power(&self.probe.torque, x[4], x[5]) + hip_power(&probe_next.torque, x_next[4], x_next[5]));
         self.outcome.hip_work += work;
         self.interval.hip_work += work;
@@ -660,11 +679,13 @@ impl SsRun {
         self.interval.min_stance_normal = self.interval.min_stance_normal.min(self.probe.force.normal);
         self.interval.stance_force = self.probe.force;
         self.record(recorder);
-        self.outcome.duration = time - start;
+        self.outcome.duration = time - self.start;
         match fired {
             None => Ok(()),
             Some((SsEvent::Push, _)) => {
                 let p = self.push.take().expect("a push event needs a pending push");
+                // The step ended at the push: later steps start from its time, not the grid's.
+                self.time_shift += time - (grid_start + (k + 1) as f64 * h);
                 let x = &mut self.x;
                 let dq = push_velocity_change(model, &Vector3::new(x[0], x[1], x[2]), &Vector3::new(x[3], x[4], x[5]), &p.impulse)?;
                 for i in 0..3 {
@@ -721,6 +742,8 @@ pub(crate) struct SsProgress {
     pub start: f64,
     /// RK4 steps taken.
     pub steps: u64,
+    /// See [`SsRun`]'s field of that name [s].
+    pub time_shift: f64,
     /// The touchdown guard is armed.
     pub armed: bool,
     /// The push still to come.
