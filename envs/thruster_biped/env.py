@@ -172,7 +172,9 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     along the torso towards the hip; ``"pair"`` two one-way thrusters at the torso mass, their
     directions 30 degrees either side of the paper's (thruster 0 turned backwards, towards the
     torso's back, thruster 1 forwards), so that together they push along the torso and in unequal
-    shares tilt the net force: one net force can be made in several ways. Each preset thruster has
+    shares tilt the net force (each net force in their cone has one split); ``"trio"`` is the
+    paper's thruster and the pair's, so a net force in that cone can be made in many ways (a force
+    along the torso by the middle thruster alone or by the outer two). Each preset thruster has
     the range ``[0, max_thrust]``. A list of dicts gives thrusters one by one, each with the keys
     ``mount_axial`` (along the torso from the hip [m]), ``mount_normal`` (along its forward
     normal [m]), ``direction`` (of positive thrust, from the torso axis, clockwise [rad]; pi
@@ -309,7 +311,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``action_delay``            | 0         | control intervals between an action and its application, 0 or 1 (with 1 the first step after a reset applies its own action) |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
     | ``max_thrust``              | 60.0      | thrust limit of each preset thruster [N] (``+1`` of the action), [0, 1000]; leave it with a list of ``thrusters`` |
-    | ``thrusters``               | "paper"   | ``"paper"``, ``"pair"`` or a list of thruster dicts (see Action Space) |
+    | ``thrusters``               | "paper"   | ``"paper"``, ``"pair"``, ``"trio"`` or a list of thruster dicts (see Action Space) |
     | ``thrust_phases``           | "window"  | ``"window"``: thrust in the DS window only, one step per window interval; ``"gait"``: thrust in single support too, one step per 2 ms control interval everywhere |
     | ``torque_limit``            | 5.0       | actuator hip-torque limit, both phases [N m] (``+1`` in ``"full"`` mode) |
     | ``single_support_torque_limit`` | inf | hip-torque limit of the single-support controller and its ERG only [N m] (the paper's Fig. 9 presets 5.0 / 0.85 / 0.75); ``inf`` or ``None``: ``torque_limit`` alone |
@@ -379,7 +381,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       nominal orbit is read, and where the orbit is undefined the entry is +50 rad/s instead of 0
       (the two used to differ right after some impacts); every other entry, reward and info value
       is bit for bit the same (tests/python/test_behaviour_hash.py). Then the keywords
-      ``thrusters`` (presets ``"paper"``, the default, and ``"pair"``, or a list) and
+      ``thrusters`` (presets ``"paper"``, the default, ``"pair"`` and ``"trio"``, or a list) and
       ``thrust_phases`` (``"window"``, the default, or ``"gait"``): with the defaults every
       episode is bit for bit what it was (the same test). With them a fix of the clock after a
       push: the integration step after a push ended ``ss_step - tau`` too late on the clock (``tau``

@@ -1,4 +1,4 @@
-"""Thruster sets (``thrusters="paper" | "pair" | [dicts]``): action and observation sizes, the
+"""Thruster sets (``thrusters="paper" | "pair" | "trio" | [dicts]``): action and observation sizes, the
 config read-back, refused lists, the NMPC, rendering one plume per thruster and the env checker."""
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def _plume_pixels(frame: np.ndarray) -> np.ndarray:
     return np.abs(frame.astype(int) - _PLUME).sum(axis=-1) == 0
 
 
-@pytest.mark.parametrize("thrusters, count", [("paper", 1), ("pair", 2), (CUSTOM, 2)])
+@pytest.mark.parametrize("thrusters, count", [("paper", 1), ("pair", 2), ("trio", 3), (CUSTOM, 2)])
 @pytest.mark.parametrize("mode, extra", [("thrust", 0), ("full", 2)])
 def test_action_and_observation_sizes_follow_the_thrusters(thrusters, count, mode, extra) -> None:
     env = gym.make(thruster_biped.ENV_ID, thrusters=thrusters, action_mode=mode)
@@ -79,7 +79,7 @@ def test_the_thrusters_read_back_from_the_config() -> None:
         {"thrusters": []},
         {"thrusters": [{}] * 9},
         {"thrusters": [0.3, math.pi]},  # not a list of dicts
-        {"thrusters": "trio"},  # not a preset
+        {"thrusters": "quartet"},  # not a preset
         {"thrusters": [{"bidirectional": "yes"}]},
         {"thrusters": [{"max_thrust": 20.0}], "max_thrust": 30.0},  # the limit goes in the list
     ],
@@ -90,12 +90,13 @@ def test_bad_thruster_lists_are_refused(keywords) -> None:
 
 
 @pytest.mark.parametrize("mode", ["thrust", "full"])
-def test_the_nmpc_walks_with_the_pair(mode) -> None:
-    env = gym.make(thruster_biped.ENV_ID, thrusters="pair", action_mode=mode)
+@pytest.mark.parametrize("thrusters", ["pair", "trio"])
+def test_the_nmpc_walks_with_several_thrusters(mode, thrusters) -> None:
+    env = gym.make(thruster_biped.ENV_ID, thrusters=thrusters, action_mode=mode)
     policy = NmpcPolicy(env)
     obs, _ = env.reset(seed=0)
     steps = 0
-    thrust_peak = np.zeros(2)
+    thrust_peak = np.zeros({"pair": 2, "trio": 3}[thrusters])
     while steps < 3:  # gait steps
         action, _ = policy.predict(obs)
         assert action.shape == env.action_space.shape and np.all(np.abs(action) <= 1.0)

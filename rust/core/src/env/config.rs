@@ -331,8 +331,8 @@ env_config! {
     /// A custom list of `thrusters` gives each thruster's own and leaves this at its default.
     max_thrust: f64 = 60.0, Real;
     /// The thrusters on the torso: a preset, `"paper"` (one one-way thruster along the torso
-    /// towards the hip) or `"pair"` (two one-way thrusters at the torso mass, 30 degrees either side
-    /// of the paper's direction), or a list of thrusters, each given by the keys of
+    /// towards the hip), `"pair"` (two one-way thrusters at the torso mass, 30 degrees either side
+    /// of the paper's direction) or `"trio"` (the paper's and the pair's), or a list of thrusters, each given by the keys of
     /// [`THRUSTER_KEYS`] (mount point on the torso [m], direction in the torso frame [rad], range
     /// [N], one-way or two-way) (default: `"paper"`). The action and the observation have one
     /// thrust entry per thruster.
@@ -540,7 +540,9 @@ mod tests {
         c.validate().unwrap();
         let sys = c.apply_model(&Biped::default(), 1.0, 1.0, [1.0; 4], 1.0, 1.0).unwrap();
         assert_eq!(sys.model().thrusters, ThrusterPreset::Pair.thrusters(30.0));
-        assert!(c.set("thrusters", ConfigValue::Name("trio".into())).is_err());
+        assert!(c.set("thrusters", ConfigValue::Name("quartet".into())).is_err());
+        c.set("thrusters", ConfigValue::Name("trio".into())).unwrap();
+        assert_eq!(c.apply_model(&Biped::default(), 1.0, 1.0, [1.0; 4], 1.0, 1.0).unwrap().model().thrusters.len(), 3);
         assert!(c.set("thrusters", ConfigValue::Thrusters(vec![])).is_err());
         let unknown = vec![vec![("thrust".to_string(), ConfigValue::Real(1.0))]];
         assert!(c.set("thrusters", ConfigValue::Thrusters(unknown)).is_err());

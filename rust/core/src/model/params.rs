@@ -82,8 +82,12 @@ pub enum ThrusterPreset {
     Paper,
     /// Two one-way thrusters at the torso mass, their directions [`PAIR_SPLAY`] either side of the
     /// paper's: together they push along the torso as the paper's does, and in different shares
-    /// they tilt the net force forwards or backwards, so one net force can be made in several ways.
+    /// they tilt the net force forwards or backwards (each net force in their cone has one split).
     Pair,
+    /// The paper's thruster and the pair's two, all at the torso mass: a net force in the pair's
+    /// cone can be made in many ways (a force along the torso by the middle one alone, or by the
+    /// outer two), so the allocation is redundant.
+    Trio,
 }
 
 /// Angle of each thruster of [`ThrusterPreset::Pair`] from the paper's direction [rad] (30 degrees).
@@ -91,17 +95,18 @@ pub const PAIR_SPLAY: f64 = std::f64::consts::FRAC_PI_6;
 
 impl ThrusterPreset {
     /// Every preset.
-    pub const ALL: [ThrusterPreset; 2] = [Self::Paper, Self::Pair];
+    pub const ALL: [ThrusterPreset; 3] = [Self::Paper, Self::Pair, Self::Trio];
 
     /// Name accepted by [`ThrusterPreset::parse`].
     pub fn as_str(&self) -> &'static str {
         match self {
             Self::Paper => "paper",
             Self::Pair => "pair",
+            Self::Trio => "trio",
         }
     }
 
-    /// Parses `"paper"` or `"pair"`.
+    /// Parses `"paper"`, `"pair"` or `"trio"`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
         Self::ALL.into_iter().find(|p| p.as_str() == name).ok_or_else(|| BipedError::InvalidParameter {
             name: "thrusters",
@@ -115,6 +120,9 @@ impl ThrusterPreset {
         match self {
             Self::Paper => vec![paper],
             Self::Pair => [-PAIR_SPLAY, PAIR_SPLAY].iter().map(|d| Thruster { direction: paper.direction + d, ..paper.clone() }).collect(),
+            Self::Trio => {
+                [0.0, -PAIR_SPLAY, PAIR_SPLAY].iter().map(|d| Thruster { direction: paper.direction + d, ..paper.clone() }).collect()
+            }
         }
     }
 }
