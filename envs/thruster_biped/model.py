@@ -1,6 +1,7 @@
 """The model itself, for researchers: equations of motion, contact Jacobians and forces, the
 impact map, the gait and simulated walks, all as numpy arrays, on the default system (the
-paper's parameters, the shipped gait, the ERG on). Conventions and equations: docs/MODEL.md.
+paper's parameters, the shipped gait, the ERG on; ``simulate_walk(..., thrusters=...)`` takes
+the env's thruster sets). Conventions and equations: docs/MODEL.md.
 
 Coordinates: floating ``qe = (q1, q2, q3, x_hip, y_hip)`` [rad, m]; pinned ``q = (q1, q2, q3)``.
 ``q1`` is the absolute stance-leg angle (clockwise from vertical, hip ahead of the stance foot

@@ -175,3 +175,18 @@ def test_check_env_passes_with_the_pair_in_gait_mode() -> None:
     check_env(gym.make(thruster_biped.ENV_ID, thrusters="pair", thrust_phases="gait").unwrapped, skip_render_check=True)
     check_env(gym.make(thruster_biped.ENV_ID, thrusters=CUSTOM, thrust_phases="gait", action_mode="full").unwrapped,
               skip_render_check=True)
+
+
+def test_simulate_walk_takes_the_thrusters() -> None:
+    from thruster_biped import model
+
+    for thrusters in ("pair", "trio", CUSTOM):
+        walk = model.simulate_walk(3, thrusters=thrusters, record=False)
+        assert walk["completed_steps"] == 3, (thrusters, walk["termination_reason"])
+    paper = model.simulate_walk(2, thrust_law=10.0)
+    pair = model.simulate_walk(2, thrust_law=10.0, thrusters="pair")
+    assert not np.array_equal(paper["qde"], pair["qde"][: len(paper["qde"])])
+    with pytest.raises(InvalidParameterError):
+        model.simulate_walk(2, thrusters="quartet")
+    with pytest.raises(InvalidParameterError):
+        model.simulate_walk(2, thrusters=[{"max_thrust": -3.0}])

@@ -215,7 +215,7 @@ fn thruster_list(value: &Bound<'_, PyAny>) -> Option<ConfigValue> {
 }
 
 /// A Python keyword value as the [`ConfigValue`] of a key of kind `kind` (bools are not numbers).
-fn config_value(py: Python<'_>, key: &str, kind: ConfigKind, value: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
+pub(crate) fn config_value(py: Python<'_>, key: &str, kind: ConfigKind, value: &Bound<'_, PyAny>) -> PyResult<ConfigValue> {
     let is_bool = value.is_instance_of::<PyBool>();
     let converted = match kind {
         ConfigKind::Integer if !is_bool => value.extract::<u64>().ok().map(ConfigValue::Integer),

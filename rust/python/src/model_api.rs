@@ -16,7 +16,10 @@ use thruster_biped_core::{
     ZeroThrust,
 };
 
-use crate::{detached, invalid, shielded};
+use thruster_biped_core::env::ConfigKind;
+use thruster_biped_core::EnvConfig;
+
+use crate::{detached, invalid, shielded, to_pyerr};
 
 /// Largest magnitude of an entry of a state, velocity or force given to the model functions [SI
 /// units]: the dynamics square velocities, so unbounded finite inputs (>= 1e155) overflow to
@@ -191,8 +194,10 @@ pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> 
 /// `completed_steps`, `termination_reason` and the final `final_time`, `final_qe`, `final_qde`
 /// (those three are in the recorded result too). `steps` is at most [`MAX_RECORDED_WALK_STEPS`]
 /// recorded, [`MAX_WALK_STEPS`] without; Ctrl-C interrupts the walk between gait steps.
+/// `thrusters` takes the env's keyword of that name (a preset or a list of thruster dicts; default
+/// the paper's one); a constant thrust then applies to each thruster.
 #[pyfunction]
-#[pyo3(signature = (steps, thrust_law = None, seed = None, noise = 0.0, torque_limit = None, single_support_torque_limit = None, record = true))]
+#[pyo3(signature = (steps, thrust_law = None, seed = None, noise = 0.0, torque_limit = None, single_support_torque_limit = None, record = true, thrusters = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_walk<'py>(
     py: Python<'py>,
@@ -203,6 +208,7 @@ pub fn simulate_walk<'py>(
     torque_limit: Option<f64>,
     single_support_torque_limit: Option<f64>,
     record: bool,
+    thrusters: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     shielded(py, || {
         let limit = if record { MAX_RECORDED_WALK_STEPS } else { MAX_WALK_STEPS };
@@ -219,6 +225,13 @@ pub fn simulate_walk<'py>(
         };
         let seed = seed.map(|s| crate::seed_value(py, s)).transpose()?.unwrap_or(0);
         let mut sys = Biped::default();
+        if let Some(t) = thrusters {
+            // The env's `thrusters` keyword, read and validated the same way.
+            let mut config = EnvConfig::default();
+            let value = crate::config_value(py, "thrusters", ConfigKind::Thrusters, t)?;
+            config.set("thrusters", value).map_err(|e| to_pyerr(py, e.into()))?;
+            sys = detached(py, || config.apply_model(&sys, 1.0, 1.0, [1.0; 4], 1.0, 1.0))?;
+        }
         if let Some(u) = torque_limit {
             let model = BipedModel { torque_limit: u, ..sys.model().clone() };
             sys = detached(py, || sys.with_model(model))?;
