@@ -18,7 +18,7 @@
 # folders under trials/) and runs/main/{full,thrust,robust,gait}/benchmark/ (benchmark.png,
 # results.json/csv; the robustness and gait blocks also curve_*.png). Rerun in the same checkout with the
 # same settings, the sweep resumes (finished trials are kept).
-#   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 GAIT_SEEDS=3 bash scripts/main-job.sh
+#   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 GAIT_SEEDS=5 bash scripts/main-job.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
@@ -26,7 +26,7 @@ TIMESTEPS="${TIMESTEPS:-600000}"
 SEEDS="${SEEDS:-50}"
 ROBUST_SEEDS="${ROBUST_SEEDS:-40}"
 SWEEP_SEEDS="${SWEEP_SEEDS:-5}"
-GAIT_SEEDS="${GAIT_SEEDS:-3}"
+GAIT_SEEDS="${GAIT_SEEDS:-5}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_ROOT_USER_ACTION=ignore
 "$PYTHON" -m pip install --quiet "maturin>=1.9.4,<2" "numpy>=1.24" "gymnasium>=1.0" "stable-baselines3>=2.3" matplotlib tensorboard tqdm rich \
     "ray[tune]>=2.41" "rliable>=1.2" "pandas<3"

@@ -52,6 +52,25 @@ pub struct SsOutcome {
     pub hip_work: f64,
 }
 
+impl SsOutcome {
+    /// The figures of a phase starting at `state`, before its first step.
+    fn starting(sys: &Biped, state: BipedState) -> Self {
+        Self {
+            state,
+            impact: None,
+            termination: None,
+            duration: 0.0,
+            peak_torque: 0.0,
+            peak_commanded_torque: 0.0,
+            peak_output_error: 0.0,
+            governor: if sys.governor().enabled { Some(GovernorSummary::new()) } else { None },
+            min_friction_margin: f64::INFINITY,
+            step_length: 0.0,
+            hip_work: 0.0,
+        }
+    }
+}
+
 /// Governor figures of one single-support phase, over its integration steps.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GovernorSummary {
@@ -363,19 +382,7 @@ impl SsRun {
         let mut current = state.clone();
         current.rear_anchor = None;
         current.governor = w0;
-        let outcome = SsOutcome {
-            state: state.clone(),
-            impact: None,
-            termination: None,
-            duration: 0.0,
-            peak_torque: 0.0,
-            peak_commanded_torque: 0.0,
-            peak_output_error: 0.0,
-            governor: if sys.governor().enabled { Some(GovernorSummary::new()) } else { None },
-            min_friction_margin: f64::INFINITY,
-            step_length: 0.0,
-            hip_work: 0.0,
-        };
+        let outcome = SsOutcome::starting(sys, state.clone());
         let probe = match ss_probe(sys, &x, None) {
             Ok(p) => p,
             Err(BipedError::Singular { .. }) => {
@@ -454,21 +461,8 @@ impl SsRun {
         ]);
         let thrust_opt = (!thrust.is_empty()).then_some(thrust);
         let probe = ss_probe(sys, &x, thrust_opt)?;
-        let mut outcome_state = state.clone();
-        outcome_state.time = progress.start;
-        let outcome = SsOutcome {
-            state: outcome_state,
-            impact: None,
-            termination: None,
-            duration: state.time - progress.start,
-            peak_torque: 0.0,
-            peak_commanded_torque: 0.0,
-            peak_output_error: 0.0,
-            governor: if sys.governor().enabled { Some(GovernorSummary::new()) } else { None },
-            min_friction_margin: f64::INFINITY,
-            step_length: 0.0,
-            hip_work: 0.0,
-        };
+        let mut outcome = SsOutcome::starting(sys, BipedState { time: progress.start, ..state.clone() });
+        outcome.duration = state.time - progress.start;
         Ok(Self {
             x,
             probe,
