@@ -87,7 +87,10 @@ def test_simulate_walk_is_capped_under_a_memory_limit() -> None:
 
 
 def test_simulate_walk_stops_on_ctrl_c() -> None:
-    code = _PRELUDE + "print('started', flush=True)\noutcome('walk', lambda: model.simulate_walk(1_000_000, record=False))\n"
+    # Python's Ctrl-C handler, even when the test runner was started with SIGINT ignored (as a
+    # background job of a non-interactive shell is, and its children inherit).
+    restore = "import signal\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+    code = _PRELUDE + restore + "print('started', flush=True)\noutcome('walk', lambda: model.simulate_walk(1_000_000, record=False))\n"
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     assert proc.stdout.readline().strip() == "started"
