@@ -24,3 +24,21 @@ pub enum BipedError {
     #[error("wrong phase: {0}")]
     WrongPhase(String),
 }
+
+/// The member of `all` whose `name_of` is `name`, else an `InvalidParameter` for the parameter
+/// `key` that lists the valid names (`what` names the kind of value, `also` what else `key`
+/// takes, e.g. ", or a list of thrusters"): the one parser of the named choices (action modes,
+/// thrust phases, thruster presets).
+pub(crate) fn parse_named<T: Copy, const N: usize>(
+    all: [T; N],
+    name_of: fn(&T) -> &'static str,
+    key: &'static str,
+    what: &str,
+    also: &str,
+    name: &str,
+) -> Result<T, BipedError> {
+    all.into_iter().find(|v| name_of(v) == name).ok_or_else(|| BipedError::InvalidParameter {
+        name: key,
+        reason: format!("unknown {what} {name:?}; valid: {:?}{also}", all.map(|v| name_of(&v))),
+    })
+}

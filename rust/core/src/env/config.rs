@@ -4,7 +4,7 @@
 //! spec's `config`), they do not list them.
 
 use crate::control::hzd::ControlParams;
-use crate::error::BipedError;
+use crate::error::{parse_named, BipedError};
 use crate::model::params::{Thruster, ThrusterPreset};
 use crate::model::BipedModel;
 use crate::policies::action::ActionMode;
@@ -93,17 +93,24 @@ impl ConfigField for bool {
     }
 }
 
-impl ConfigField for ActionMode {
-    fn to_value(&self) -> ConfigValue {
-        ConfigValue::Name(self.as_str().to_string())
-    }
-    fn from_value(key: &'static str, _: ConfigKind, value: ConfigValue) -> Result<Self, BipedError> {
-        match value {
-            ConfigValue::Name(name) => ActionMode::parse(&name),
-            other => Err(wrong_type(key, "a string", &other)),
+/// [`ConfigField`] for named choices: read and written by their `as_str` / `parse` names.
+macro_rules! named_config_field {
+    ($($ty:ty),*) => {$(
+        impl ConfigField for $ty {
+            fn to_value(&self) -> ConfigValue {
+                ConfigValue::Name(self.as_str().to_string())
+            }
+            fn from_value(key: &'static str, _: ConfigKind, value: ConfigValue) -> Result<Self, BipedError> {
+                match value {
+                    ConfigValue::Name(name) => <$ty>::parse(&name),
+                    other => Err(wrong_type(key, "a string", &other)),
+                }
+            }
         }
-    }
+    )*};
 }
+
+named_config_field!(ActionMode, ThrustPhases);
 
 /// When the thrusters act (the env's `thrust_phases` keyword).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -132,22 +139,7 @@ impl ThrustPhases {
 
     /// Parses `"window"` or `"gait"`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
-        Self::ALL.into_iter().find(|m| m.as_str() == name).ok_or_else(|| BipedError::InvalidParameter {
-            name: "thrust_phases",
-            reason: format!("unknown value {name:?}; valid: {:?}", Self::ALL.map(|m| m.as_str())),
-        })
-    }
-}
-
-impl ConfigField for ThrustPhases {
-    fn to_value(&self) -> ConfigValue {
-        ConfigValue::Name(self.as_str().to_string())
-    }
-    fn from_value(key: &'static str, _: ConfigKind, value: ConfigValue) -> Result<Self, BipedError> {
-        match value {
-            ConfigValue::Name(name) => ThrustPhases::parse(&name),
-            other => Err(wrong_type(key, "a string", &other)),
-        }
+        parse_named(Self::ALL, Self::as_str, "thrust_phases", "thrust phases", "", name)
     }
 }
 

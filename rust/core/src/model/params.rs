@@ -7,7 +7,7 @@
 //! `phi_stance = q1`, `phi_swing = q1 + q2`, `phi_torso = q1 + q2 + q3`; `q1 > 0` means the hip is
 //! ahead of the stance foot and `phi_torso > 0` is a forward lean.
 
-use crate::error::BipedError;
+use crate::error::{parse_named, BipedError};
 
 /// One thruster fixed to the torso.
 #[derive(Clone, Debug, PartialEq)]
@@ -108,10 +108,7 @@ impl ThrusterPreset {
 
     /// Parses `"paper"`, `"pair"` or `"trio"`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
-        Self::ALL.into_iter().find(|p| p.as_str() == name).ok_or_else(|| BipedError::InvalidParameter {
-            name: "thrusters",
-            reason: format!("unknown thruster preset {name:?}; valid: {:?}, or a list of thrusters", Self::ALL.map(|p| p.as_str())),
-        })
+        parse_named(Self::ALL, Self::as_str, "thrusters", "thruster preset", ", or a list of thrusters", name)
     }
 
     /// The preset's thrusters, each with the thrust limit `max_thrust` [N].

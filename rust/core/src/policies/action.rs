@@ -3,7 +3,7 @@
 
 use nalgebra::Vector2;
 
-use crate::error::BipedError;
+use crate::error::{parse_named, BipedError};
 use crate::model::params::BipedModel;
 use crate::sim::window::HipTorque;
 
@@ -23,10 +23,7 @@ impl ActionMode {
 
     /// Parses a name of [`ActionMode::as_str`]: `"thrust"` or `"full"`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
-        Self::ALL.into_iter().find(|m| m.as_str() == name).ok_or_else(|| BipedError::InvalidParameter {
-            name: "action_mode",
-            reason: format!("unknown action mode {name:?}; valid: {:?}", Self::ALL.map(|m| m.as_str())),
-        })
+        parse_named(Self::ALL, Self::as_str, "action_mode", "action mode", "", name)
     }
 
     /// Name accepted by [`ActionMode::parse`].

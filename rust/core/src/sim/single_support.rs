@@ -7,7 +7,7 @@ use nalgebra::{SVector, Vector2, Vector3};
 use crate::control::erg::{self, GovernorEval, GovernorSample};
 use crate::control::hzd::{hzd_target, output_error, saturate, PinnedResponse};
 use crate::error::BipedError;
-use crate::model::params::BipedModel;
+use crate::model::params::{BipedModel, Thruster};
 use crate::model::state::{BipedState, Phase, Vector5};
 use crate::physics::contact::{ContactForces, GroundForce};
 use crate::physics::dynamics::{pinned_dynamics_at, thrust_load_at};
@@ -533,16 +533,18 @@ impl SsRun {
         if self.finished {
             return Ok(());
         }
-        let saturated: Vec<f64> = thrusters.iter().zip(thrust).map(|(t, &f)| t.saturate(f)).collect();
-        if saturated == self.thrust {
+        let held = |(t, &f): (&Thruster, &f64)| t.saturate(f);
+        if self.thrust.len() == thrust.len() && thrusters.iter().zip(thrust).map(held).eq(self.thrust.iter().copied()) {
             return Ok(());
         }
-        let probe = match ss_probe(sys, &self.x, Some(&saturated)) {
+        // Refilled in place: the env sets a thrust every control interval.
+        self.thrust.clear();
+        self.thrust.extend(thrusters.iter().zip(thrust).map(held));
+        let probe = match ss_probe(sys, &self.x, Some(&self.thrust)) {
             Ok(p) => p,
             Err(BipedError::Singular { .. }) => return self.terminate(TerminationReason::Numerical, &mut recorder),
             Err(e) => return Err(e),
         };
-        self.thrust = saturated;
         self.probe = probe;
         self.record(&mut recorder); // the torques and forces jump with the thrust, at the same time
         if probe.force.normal < 0.0 {
