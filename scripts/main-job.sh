@@ -8,12 +8,16 @@
 #     intervals over seeds, probability of improvement over each NMPC) in runs/main/sweep/.
 #  2. Seed 0 of each channel set (copied to runs/main/{full,thrust}/) benchmarked against every
 #     baseline: the NMPCs, the default thrust law and zero thrust.
-#  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust) and run
-#     every scenario of train/scenarios.py for both learned policies and every baseline.
+#  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust), and one
+#     with two thrusters thrusting through the whole gait (thrusters="pair", thrust_phases="gait",
+#     --scenario robust-gait: mismatch and pushes up to 0.04 N s), and run every scenario of
+#     train/scenarios.py for the learned policies and every baseline: the paper's robot's, and the
+#     pair robot's NMPCs with their stance guard in single support (docs/MODEL.md §18).
 #  4. Thrust through the whole gait with two thrusters (issue 15): PPO with thrusters="pair",
 #     thrust_phases="gait" under pushes (--scenario hard-pushes), $GAIT_SEEDS training seeds, each
 #     benchmarked on the nominal, pushes and strong-pushes scenarios beside the window-only
-#     policies (the paper's channels' learned policy and NMPC, the thrust-only NMPC, the default law).
+#     policies (the paper's channels' learned policy and NMPC, the thrust-only NMPC, the default law)
+#     and the pair robot's full NMPC with its stance guard.
 # Prints the tables and writes runs/main/sweep/ (summary.txt/csv/json/png, trials.csv, the trials'
 # folders under trials/) and runs/main/{full,thrust,robust,gait}/benchmark/ (benchmark.png,
 # results.json/csv; the robustness and gait blocks also curve_*.png). Rerun in the same checkout with the
@@ -53,9 +57,13 @@ echo "== seed 0 against every baseline: thrust only =="
     --seeds "$SEEDS" --gait-steps 20 --out runs/main/thrust/benchmark
 
 echo "== robustness: every scenario =="
+pair_gait="thrusters=pair,thrust_phases=gait"
 "$PYTHON" train/train.py --algo ppo --scenario robust --timesteps "$TIMESTEPS" --out runs/main/robust
+"$PYTHON" train/train.py --algo ppo --action-mode thrust --thrusters pair --thrust-phases gait --scenario robust-gait \
+    --timesteps "$TIMESTEPS" --out runs/main/robust-gait --no-progress-bar
 "$PYTHON" train/benchmark.py --scenario all --seeds "$ROBUST_SEEDS" --gait-steps 20 --out runs/main/robust/benchmark \
-    --policies zero default nmpc nmpc-full nmpc-full-impact runs/main/full/final_model.zip runs/main/robust/final_model.zip
+    --policies zero default nmpc nmpc-full nmpc-full-impact runs/main/full/final_model.zip runs/main/robust/final_model.zip \
+    "nmpc:$pair_gait" "nmpc-full:$pair_gait" runs/main/robust-gait/final_model.zip
 
 echo "== thrust through the whole gait, two thrusters: $GAIT_SEEDS training seeds under pushes =="
 gait_policies=()
@@ -65,5 +73,5 @@ for seed in $(seq 0 $((GAIT_SEEDS - 1))); do
     gait_policies+=("runs/main/gait/seed$seed/final_model.zip")
 done
 "$PYTHON" train/benchmark.py --scenario nominal pushes strong-pushes --seeds "$SEEDS" --gait-steps 20 --out runs/main/gait/benchmark \
-    --policies "${gait_policies[@]}" runs/main/full/final_model.zip nmpc-full nmpc default
+    --policies "${gait_policies[@]}" "nmpc-full:$pair_gait" runs/main/full/final_model.zip nmpc-full nmpc default
 echo "sweep summary: runs/main/sweep/summary.txt; plots and tables: runs/main/{full,thrust,robust,gait}/benchmark/"

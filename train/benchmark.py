@@ -24,7 +24,9 @@ writes ``results.json``, ``results.csv`` and ``benchmark.png`` into ``--out``.
 Policy names: ``nmpc`` (thrust channels), ``nmpc-full`` (thrust and hip torques), their
 across-impact variants ``nmpc-impact`` and ``nmpc-full-impact`` (``NmpcPolicy(env,
 horizon="impact")``, docs/MODEL.md §12; every NMPC plans on the nominal model), ``default``,
-``zero``, or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
+``zero`` (a baseline's name takes options after a colon: ``nmpc-full:thrusters=pair,thrust_phases=gait``
+runs it on that robot, and ``single_support=off`` turns off an NMPC's stance guard in single support,
+see ``BASELINE_OPTIONS``), or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
 the env keywords it was trained with in the ``run.json`` of its run folder, written by
 train/train.py: residual actions, action mode). An RL Zoo model (``python -m rl_zoo3.train ...
 --conf-file train/hyperparams/ppo.yml``) is read from its run folder the same way:
@@ -174,23 +176,46 @@ NMPC_POLICIES = {
 }
 
 
+#: Options a baseline's name takes after a colon, ``nmpc-full:thrusters=pair,thrust_phases=gait``:
+#: the robot's thrusters and thrust phases (env keywords), and for the NMPCs their thrust in single
+#: support (``NmpcPolicy(single_support=...)``, ``"guard"`` by default).
+BASELINE_OPTIONS = {"thrusters": "env", "thrust_phases": "env", "single_support": "nmpc"}
+
+
+def baseline_options(name: str) -> tuple[str, dict[str, str], dict[str, str]]:
+    """A baseline's name split into its base name, its env keywords and its NMPC options."""
+    base, _, options = name.partition(":")
+    env_kwargs: dict[str, str] = {}
+    nmpc_kwargs: dict[str, str] = {}
+    for option in filter(None, options.split(",")):
+        key, eq, value = option.partition("=")
+        if not eq or key not in BASELINE_OPTIONS or (BASELINE_OPTIONS[key] == "nmpc" and base not in NMPC_POLICIES):
+            valid = [k for k, v in BASELINE_OPTIONS.items() if v == "env" or base in NMPC_POLICIES]
+            raise SystemExit(f"bad option {option!r} of baseline {name!r}: valid key=value with key in {valid}")
+        (env_kwargs if BASELINE_OPTIONS[key] == "env" else nmpc_kwargs)[key] = value
+    if base not in NMPC_POLICIES and base not in ("default", "zero"):
+        raise SystemExit(f"unknown baseline {base!r} in {name!r}: valid {[*NMPC_POLICIES, 'default', 'zero']} or an SB3 .zip")
+    return base, env_kwargs, nmpc_kwargs
+
+
 def make_policy(name: str, envs: Any) -> Any:
-    if name in NMPC_POLICIES:
-        return NmpcPolicy(envs, horizon=NMPC_POLICIES[name][1])
-    if name == "default":
+    if name.endswith(".zip"):
+        return LearnedPolicy(Path(name))
+    base, _, nmpc_kwargs = baseline_options(name)
+    if base in NMPC_POLICIES:
+        return NmpcPolicy(envs, horizon=NMPC_POLICIES[base][1], **nmpc_kwargs)
+    if base == "default":
         return DefaultLawPolicy(envs)
-    if name == "zero":
-        return ZeroThrustPolicy(envs)
-    return LearnedPolicy(Path(name))
+    return ZeroThrustPolicy(envs)
 
 
 def policy_env_kwargs(name: str) -> dict[str, Any]:
-    """The env keywords of the channels a policy drives."""
-    if name in NMPC_POLICIES:
-        return {"action_mode": NMPC_POLICIES[name][0]}
+    """The env keywords of the channels a policy drives (a learned policy's from its run, a
+    baseline's from its name)."""
     if name.endswith(".zip"):
         return LearnedPolicy(Path(name)).env_kwargs
-    return {"action_mode": "thrust"}
+    base, env_kwargs, _ = baseline_options(name)
+    return {"action_mode": NMPC_POLICIES[base][0] if base in NMPC_POLICIES else "thrust", **env_kwargs}
 
 
 def single_call_latency(name: str, seed: int, calls: int = 100,
@@ -328,13 +353,26 @@ COLUMNS = [
 ]
 
 
+def short_name(policy: str) -> str:
+    """A policy's name in tables and plots: a checkpoint's run folder (and the folder above it, if
+    any: ``gait/seed3``), a baseline's name with its options' values (``nmpc-full:pair,gait``)."""
+    if policy.endswith(".zip"):
+        path = Path(policy)
+        if path.stem.endswith("final_model") or path.stem.endswith("best_model"):
+            return "/".join(path.parent.parts[-2:]) or path.stem
+        return "/".join([*path.parent.parts[-1:], path.stem])
+    base, _, options = policy.partition(":")
+    values = [o.partition("=")[2] for o in options.split(",") if o]
+    return f"{base}:{','.join(values)}" if values else base
+
+
 def table(results: list[Result]) -> str:
     head = f"{'policy':28} " + " ".join(f"{h:>{w}}" for h, _, w, _, _ in COLUMNS) + "  failures"
     rows = [head, "-" * len(head)]
     for r in results:
         cells = " ".join(_fmt(getattr(r, key) * scale, w, d) for _, key, w, d, scale in COLUMNS)
         failures = ", ".join(f"{k} {v}" for k, v in sorted(r.failures.items())) or "-"
-        rows.append(f"{r.policy[-28:]:28} {cells}  {failures}")
+        rows.append(f"{short_name(r.policy)[-28:]:28} {cells}  {failures}")
     return "\n".join(rows)
 
 
@@ -364,7 +402,7 @@ def plot(results: list[Result], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = [Path(r.policy).parent.name or Path(r.policy).stem if r.policy.endswith(".zip") else r.policy for r in results]
+    names = [short_name(r.policy) for r in results]
     panels = [("success_rate", "success rate"), ("mean_invariance", "mean invariance error [rad]"),
               ("speed", "walking speed [m/s]"), ("cost_of_transport", "cost of transport"),
               ("violation_fraction", "windows with a violation"), ("latency_ms", "decision latency per action [ms]")]
@@ -425,8 +463,7 @@ def plot_curves(results: list[Result], out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(5.5, 3.8))
         for policy in dict.fromkeys(r.policy for r in rows):
             pts = sorted((r.value, r.success_rate) for r in rows if r.policy == policy)
-            label = Path(policy).parent.name if policy.endswith(".zip") else policy
-            ax.plot([v for v, _ in pts], [y for _, y in pts], "o-", label=label)
+            ax.plot([v for v, _ in pts], [y for _, y in pts], "o-", label=short_name(policy))
         ax.set_xlabel(sc.axis)
         ax.set_ylabel(f"success over {rows[0].episodes} seeds")
         ax.set_ylim(-0.05, 1.05)
@@ -468,7 +505,7 @@ def main(argv: list[str] | None = None) -> list[Result]:
         results.extend(block)
     if any(r.scenario == "pushes" for r in results):
         print("\nlargest push impulse survived on 90 % of seeds [N s]: "
-              + ", ".join(f"{Path(n).parent.name if n.endswith('.zip') else n} {survived_impulse(results, n):g}"
+              + ", ".join(f"{short_name(n)} {survived_impulse(results, n):g}"
                           for n in args.policies))
     write_results(results, args.out)
     plot_curves(results, args.out)

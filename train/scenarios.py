@@ -71,6 +71,10 @@ TRAINING: dict[str, dict[str, Any]] = {
     "robust": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.03},
     # The gait-thrust policy's (issue 15): pushes twice the window-only full NMPC's 90 % level.
     "hard-pushes": {"push_probability": 1.0, "push_impulse": 0.04},
+    # The robust gait-thrust policy's: the mismatch of "robust" and the pushes of "hard-pushes".
+    "robust-gait": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04},
+    "robust-gait-noise": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04,
+                          **SCENARIOS["noise"].points[0].env_kwargs},
 }
 
 

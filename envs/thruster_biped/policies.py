@@ -88,10 +88,16 @@ class NmpcPolicy:
     differ only under domain randomisation (``randomize_*``), where a ``"true"`` NMPC is rebuilt
     for each episode.
 
+    ``single_support`` chooses its thrust in single support, where the NMPC itself does not act
+    (only with ``thrust_phases="gait"``; docs/MODEL.md §18): ``"guard"`` (default) the stance
+    guard, the least thrust that keeps the stance foot's friction and normal-force margins now and
+    right after a design push of 0.04 N s either way, planned on the same model as the NMPC;
+    ``"off"`` the thrusters off, the paper's window controller.
+
     Any other name raises :class:`InvalidParameterError`.
     """
 
-    def __init__(self, env: Any, horizon: str = "window", model: str = "nominal") -> None:
+    def __init__(self, env: Any, horizon: str = "window", model: str = "nominal", single_support: str = "guard") -> None:
         self.env, self.vectorized = _bind(env, "NmpcPolicy")
         if horizon not in ("window", "impact"):
             raise InvalidParameterError(f'NmpcPolicy horizon must be "window" or "impact", got {horizon!r}')
@@ -101,6 +107,10 @@ class NmpcPolicy:
         self.horizon = horizon
         #: The system it plans on: ``"nominal"`` or ``"true"``.
         self.model = model
+        if single_support not in ("guard", "off"):
+            raise InvalidParameterError(f'NmpcPolicy single_support must be "guard" or "off", got {single_support!r}')
+        #: Its thrust in single support: ``"guard"`` or ``"off"``.
+        self.single_support = single_support
         #: Solver report of the last :meth:`predict`.
         self.last_info: dict[str, Any] = {}
 
@@ -113,14 +123,14 @@ class NmpcPolicy:
     ) -> tuple[np.ndarray, None]:
         obs = np.asarray(observation)
         if self.vectorized:
-            actions, info = self.env.nmpc_actions(self.horizon, self.model)
+            actions, info = self.env.nmpc_actions(self.horizon, self.model, self.single_support)
             if obs.shape[0] != actions.shape[0]:
                 raise InvalidParameterError(
                     f"observation batch of {obs.shape[0]} does not match the env's {actions.shape[0]} sub-envs"
                 )
             self.last_info = info
             return actions, None
-        action, info = self.env.nmpc_action(self.horizon, self.model)
+        action, info = self.env.nmpc_action(self.horizon, self.model, self.single_support)
         self.last_info = info
         return (action[None, :] if obs.ndim == 2 else action), None
 

@@ -81,9 +81,10 @@ class ThrusterBipedVecEnv(VecEnv):
             obs = self.venv._sim.reset_where(dones)
         return obs, rewards.astype(np.float32), dones, infos
 
-    def nmpc_actions(self) -> tuple[np.ndarray, dict[str, Any]]:
+    def nmpc_actions(self, horizon: str = "window", model: str = "nominal",
+                     single_support: str = "guard") -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's actions for the current states (see ``ThrusterBipedVectorEnv``)."""
-        return self.venv.nmpc_actions()
+        return self.venv.nmpc_actions(horizon, model, single_support)
 
     def close(self) -> None:
         self.venv.close()

@@ -166,6 +166,36 @@ class Fuzzer:
                 obs, rewards, _, _, info = out
                 self.expect_finite(f"vector step {kwargs}", (obs, rewards, info))
 
+    def nmpc(self) -> None:
+        """The NMPC baseline on fuzzed robots, pushes and choices, in both thrust phases (its stance
+        guard in single support)."""
+        kwargs = {
+            "max_gait_steps": 2,
+            "thrust_phases": self.maybe(["gait", "window"], ["bogus"]),
+            "thrusters": self.maybe(["pair", "paper", "trio", [{"direction": self.number(-4, 4)}, {"bidirectional": True}]],
+                                    [[{"direction": math.nan}]]),
+            "action_mode": self.maybe(["full", "thrust"], ["bogus"]),
+            "push_probability": 1.0,
+            "push_impulse": self.maybe([0.0, 0.04, 0.12, 1.0, float(self.rng.uniform(0, 0.2))], [-1.0, math.nan]),
+            "friction": self.maybe([0.3, 0.1, 1.0, float(self.rng.uniform(0.05, 1))], [-0.1]),
+        }
+        ok, env = self.call(f"ThrusterBipedEnv({kwargs})", lambda: self.tb.ThrusterBipedEnv(**kwargs))
+        if not ok:
+            return
+        ok, _ = self.call("reset", lambda: env.reset(seed=int(self.rng.integers(1000))))
+        if not ok:
+            return
+        choice = (self.maybe(["window", "impact"], ["horizon"], 0.95), self.maybe(["nominal", "true"], ["oracle"], 0.95),
+                  self.maybe(["guard", "off"], ["on", 1], 0.9))
+        for _ in range(150):
+            ok, out = self.call(f"nmpc_action{choice} {kwargs}", lambda: env.unwrapped.nmpc_action(*choice))
+            if not ok:
+                return
+            self.expect_finite(f"nmpc_action{choice} {kwargs}", out)
+            ok, step = self.call(f"step {kwargs}", lambda: env.step(out[0]))
+            if not ok or step[2] or step[3]:
+                return
+
     def model_function(self) -> None:
         m = self.tb.model
         qe, qde, q5 = self.vector(5), self.vector(5), self.vector(5)
@@ -226,6 +256,8 @@ class Fuzzer:
             self.single_env()
         for _ in range(60):
             self.vector_env()
+        for _ in range(12):
+            self.nmpc()
         for _ in range(3000):
             self.model_function()
         for _ in range(300):
@@ -241,7 +273,7 @@ def test_fuzz_public_api() -> None:
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["violations"] == [], "\n".join(summary["violations"][:20])
     assert summary["cases"] > 6000
-    for kind in ["step", "vector", "mass_matrix", "ground_forces", "impact_map", "gait", "simulate_walk", "predict"]:
+    for kind in ["step", "vector", "nmpc_action", "mass_matrix", "ground_forces", "impact_map", "gait", "simulate_walk", "predict"]:
         assert summary["returned"].get(kind, 0) >= 50, summary["returned"]  # reached past the checks
 
 

@@ -63,20 +63,67 @@ def test_thrusters_off_in_single_support_walk_the_window_gait() -> None:
 
 
 @pytest.mark.parametrize("mode", ["thrust", "full"])
-def test_nmpc_is_a_window_controller_in_gait_mode(mode: str) -> None:
+def test_nmpc_without_its_guard_is_a_window_controller_in_gait_mode(mode: str) -> None:
     env = thruster_biped.ThrusterBipedEnv(**GAIT, action_mode=mode, max_gait_steps=2)
-    policy = NmpcPolicy(env)
+    policy = NmpcPolicy(env, single_support="off")
     obs, _ = env.reset(seed=1)
     while True:
         action, _ = policy.predict(obs)
         if _in_single_support(obs):
             np.testing.assert_array_equal(action[:2], [-1.0, -1.0])  # thrusters off
-            _, info = env.unwrapped.nmpc_action()
-            assert info["nmpc_status"] == "single support: thrusters off"
+            assert policy.last_info["nmpc_status"] == "single support: thrusters off"
         obs, _, terminated, truncated, info = env.step(action)
         assert not terminated, info.get("termination_reason")
         if truncated:
             break
+
+
+def _pushed_episodes(single_support: str, impulse: float, seeds: int = 8) -> tuple[int, float]:
+    """Episodes (of ``seeds``) of the full NMPC that walk 6 gait steps under a push in every single
+    support, and its mean single-support thrust [N]."""
+    envs = thruster_biped.ThrusterBipedVectorEnv(num_envs=seeds, **GAIT, action_mode="full", max_gait_steps=6,
+                                                 push_probability=1.0, push_impulse=impulse)
+    policy = NmpcPolicy(envs, single_support=single_support)
+    obs, _ = envs.reset(seed=100)
+    active, walked, thrust = np.ones(seeds, bool), np.zeros(seeds, bool), []
+    while active.any():
+        actions, _ = policy.predict(obs)
+        in_ss = active & ~(obs[:, 6] > 0)
+        obs, _, terminated, truncated, info = envs.step(actions)
+        thrust.extend(info["thrust"][in_ss].sum(axis=1).tolist())
+        walked |= active & truncated & ~terminated
+        active &= ~(terminated | truncated)
+    return int(walked.sum()), float(np.mean(thrust))
+
+
+def test_the_stance_guard_holds_the_foot_under_pushes_the_window_nmpc_slips_at() -> None:
+    # 0.04 N s pushes: the window-only NMPC slips on (nearly) every seed; its guard presses the
+    # stance foot in single support and walks them.
+    off, off_thrust = _pushed_episodes("off", 0.04)
+    guard, guard_thrust = _pushed_episodes("guard", 0.04)
+    assert off_thrust == 0.0
+    assert off <= 2
+    assert guard >= 7
+    assert guard_thrust > 1.0
+
+
+def test_the_stance_guard_reports_itself_and_bad_choices_raise() -> None:
+    env = thruster_biped.ThrusterBipedEnv(**GAIT, action_mode="full", max_gait_steps=2)
+    policy = NmpcPolicy(env)
+    assert policy.single_support == "guard"
+    obs, _ = env.reset(seed=1)
+    statuses = set()
+    for _ in range(300):
+        action, _ = policy.predict(obs)
+        statuses.add(policy.last_info["nmpc_status"].split(",")[0])
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    assert "single support: stance guard" in statuses
+    with pytest.raises(InvalidParameterError):
+        NmpcPolicy(env, single_support="always")
+    with pytest.raises(InvalidParameterError, match="single_support"):
+        env.unwrapped.nmpc_action("window", "nominal", "sometimes")
 
 
 def test_state_restored_inside_single_support_continues_exactly() -> None:

@@ -94,3 +94,26 @@ def test_a_baseline_that_cannot_be_built_for_the_plant_is_a_failed_row() -> None
     result = benchmark.evaluate("nmpc-full-impact", seeds=3, gait_steps=3, env_kwargs={"friction": 0.18})
     assert result.success_rate == 0.0 and result.failures == {"controller_unavailable": 3}
     assert np.isnan(result.mean_invariance) and np.isnan(result.latency_single_ms)
+
+
+def test_baseline_names_take_the_robot_and_the_nmpc_guard() -> None:
+    benchmark = load("benchmark")
+    assert benchmark.policy_env_kwargs("nmpc-full") == {"action_mode": "full"}
+    assert benchmark.policy_env_kwargs("nmpc-full:thrusters=pair,thrust_phases=gait") == {
+        "action_mode": "full", "thrusters": "pair", "thrust_phases": "gait"}
+    assert benchmark.policy_env_kwargs("default:thrusters=trio") == {"action_mode": "thrust", "thrusters": "trio"}
+    env = thruster_biped.ThrusterBipedEnv(**benchmark.policy_env_kwargs("nmpc:thrusters=pair,thrust_phases=gait"))
+    policy = benchmark.make_policy("nmpc:thrusters=pair,thrust_phases=gait,single_support=off", env)
+    assert (policy.horizon, policy.single_support) == ("window", "off")
+    assert benchmark.make_policy("nmpc-full-impact:thrusters=pair", env).single_support == "guard"
+    for bad in ["default:single_support=off", "nmpc:thruster=pair", "nmpc:thrusters", "nmpcc:thrusters=pair"]:
+        with pytest.raises(SystemExit, match="baseline"):
+            benchmark.policy_env_kwargs(bad)
+    # The guard earns its keep: under 0.04 N s pushes the pair robot's NMPC walks with it and
+    # slips without it, on the same seeds.
+    pushes = {"push_probability": 1.0, "push_impulse": 0.04}
+    guarded = benchmark.evaluate("nmpc-full:thrusters=pair,thrust_phases=gait", seeds=6, gait_steps=5, env_kwargs=pushes,
+                                 time_single_call=False)
+    window_only = benchmark.evaluate("nmpc-full:thrusters=pair,thrust_phases=gait,single_support=off", seeds=6, gait_steps=5,
+                                     env_kwargs=pushes, time_single_call=False)
+    assert guarded.success_rate > 0.8 > 0.2 > window_only.success_rate

@@ -110,9 +110,9 @@ def test_the_nmpc_walks_with_several_thrusters(mode, thrusters) -> None:
     env.close()
 
 
-def test_the_nmpc_gives_zero_thrust_in_single_support_in_gait_mode() -> None:
+def test_the_nmpc_without_its_guard_gives_zero_thrust_in_single_support_in_gait_mode() -> None:
     env = gym.make(thruster_biped.ENV_ID, thrusters="pair", thrust_phases="gait")
-    policy = NmpcPolicy(env)
+    policy = NmpcPolicy(env, single_support="off")
     obs, _ = env.reset(seed=0)
     seen_single_support = False
     for _ in range(40):

@@ -56,7 +56,7 @@ pub use control::erg::{GovernorParams, TorqueLimitPreset};
 pub use control::hzd::ControlParams;
 pub use control::invariance::{InvarianceError, INVARIANCE_TIME_SCALE};
 pub use control::zero_dynamics::NominalOrbit;
-pub use env::{Env, EnvConfig, EnvSpec, NmpcModel, StepInfo, ThrustPhases, ThrusterSet, VecEnv, VecStep};
+pub use env::{Env, EnvConfig, EnvSpec, NmpcModel, SingleSupportThrust, StepInfo, ThrustPhases, ThrusterSet, VecEnv, VecStep};
 pub use error::BipedError;
 pub use model::{BipedModel, BipedState, ContactState, Gait, GaitDesign, Phase, Thruster, ThrusterPreset, Vector5};
 pub use physics::contact::{ContactForces, GroundForce};
@@ -65,10 +65,13 @@ pub use policies::action::{decode_action, ActionMode, DecodedAction};
 pub use policies::baseline::{ConstantThrust, VelocityRecoveryThrust, ZeroThrust};
 pub use policies::mlp::{Activation, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
 pub use policies::nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw, NmpcVariant, StepToStepModel};
+pub use policies::stance_guard::{stance_guard_thrust, StanceGuardDecision, StanceGuardParams};
 pub use sim::hybrid::{gait_step, simulate, SimulationResult, StepRecord, ThrustLaw, WindowSummary};
 pub use sim::push::Push;
 pub use sim::record::{Event, EventKind, PhaseTag, Sample, TerminationReason, Trajectory};
-pub use sim::single_support::{single_support, single_support_with_push, GovernorSummary, SsIntervalFigures, SsOutcome, SsRun};
+pub use sim::single_support::{
+    single_support, single_support_with_push, stance_response, GovernorSummary, SsIntervalFigures, SsOutcome, SsRun, StanceResponse,
+};
 pub use sim::start::{perturbed_start, seeded_rng, SeededRng};
 pub use sim::system::{Biped, SimSettings};
 pub use sim::window::{ds_interval, window_forces, DsAction, HipTorque, IntervalEvents, IntervalOutcome};

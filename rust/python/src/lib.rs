@@ -20,7 +20,8 @@ use pyo3::types::{PyBool, PyBytes, PyDict, PyList, PyString, PyTuple, PyType};
 use thruster_biped_core::env::vec_env::MAX_NUM_ENVS;
 use thruster_biped_core::env::{ConfigKind, ConfigValue, InfoValue, OBS_NAMES};
 use thruster_biped_core::{
-    ActionMode, Biped, BipedError, Env, EnvConfig, EnvSpec, EventKind, NmpcDecision, NmpcModel, NmpcVariant, Phase, StepInfo, VecEnv,
+    ActionMode, Biped, BipedError, Env, EnvConfig, EnvSpec, EventKind, NmpcDecision, NmpcModel, NmpcVariant, Phase, SingleSupportThrust,
+    StepInfo, VecEnv,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -451,17 +452,21 @@ impl Simulator {
     /// `variant`: `"window"` (default, the paper's window-only NMPC) or `"impact"` (plans across the
     /// impact: the step-to-step value as a terminal cost); another name raises `InvalidParameterError`.
     /// `model`: `"nominal"` (default: the env's nominal model) or `"true"` (the episode's plant).
-    #[pyo3(signature = (variant = "window", model = "nominal"))]
+    /// `single_support`: the thrust in single support with `thrust_phases="gait"`, `"guard"`
+    /// (default: the stance guard) or `"off"`.
+    #[pyo3(signature = (variant = "window", model = "nominal", single_support = "guard"))]
     fn nmpc_action<'py>(
         &mut self,
         py: Python<'py>,
         variant: &str,
         model: &str,
+        single_support: &str,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
         let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
         let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
+        let single_support = SingleSupportThrust::parse(single_support).map_err(|e| to_pyerr(py, e.into()))?;
         let core = &mut self.core;
-        let d = detached(py, || core.nmpc_decision(variant, model))?;
+        let d = detached(py, || core.nmpc_decision_with(variant, model, single_support))?;
         let info = PyDict::new(py);
         info.set_item("nmpc_fallback", d.fallback)?;
         info.set_item("nmpc_status", d.status.clone())?;
@@ -685,19 +690,22 @@ impl VecSimulator {
     /// The reference NMPC's actions for every sub-environment, computed in parallel with the GIL
     /// released: `(actions (num_envs, act_dim), info)` with per-env arrays `nmpc_fallback`,
     /// `nmpc_solve_time` [s] and the list `nmpc_status`. A sub-environment waiting for its autoreset
-    /// gets zeros (its action is ignored by the next step). `variant` as in `Simulator.nmpc_action`.
-    #[pyo3(signature = (variant = "window", model = "nominal"))]
+    /// gets zeros (its action is ignored by the next step). `variant`, `model` and `single_support`
+    /// as in `Simulator.nmpc_action`.
+    #[pyo3(signature = (variant = "window", model = "nominal", single_support = "guard"))]
     fn nmpc_actions<'py>(
         &mut self,
         py: Python<'py>,
         variant: &str,
         model: &str,
+        single_support: &str,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
         let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
         let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
+        let single_support = SingleSupportThrust::parse(single_support).map_err(|e| to_pyerr(py, e.into()))?;
         let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
         let envs = &mut self.envs;
-        let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(variant, model))?;
+        let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(variant, model, single_support))?;
         let mut actions = Vec::with_capacity(n * act);
         let (mut fallback, mut times, mut status) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
         for d in decisions {

@@ -26,14 +26,15 @@ pub use observation::{OBS_BASE, OBS_NAMES};
 pub use reward::{InfoValue, StepInfo};
 pub use vec_env::{VecEnv, VecStep};
 
-use crate::error::BipedError;
+use crate::error::{parse_named, BipedError};
 use crate::model::{BipedState, Phase};
 use crate::physics::kinematics::{foot_position, pinned_to_floating, Foot};
 use crate::policies::action::{decode_action, normalise_thrust, ActionMode};
 use crate::policies::baseline::VelocityRecoveryThrust;
 use crate::policies::nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcVariant};
+use crate::policies::stance_guard::{stance_guard_thrust, StanceGuardParams};
 use crate::sim::hybrid::ThrustLaw;
-use crate::sim::push::Push;
+use crate::sim::push::{Push, PUSH_PHASE_SPAN, PUSH_PHASE_START};
 use crate::sim::record::{TerminationReason, Trajectory};
 use crate::sim::single_support::{single_support_with_push, SsRun};
 use crate::sim::start::{perturbed_start, seeded_rng, SeededRng};
@@ -379,8 +380,10 @@ impl Env {
             return None;
         }
         let u: [f64; 3] = [self.rng.random_range(0.0..1.0), self.rng.random_range(0.0..=1.0), self.rng.random_range(-1.0..=1.0)];
-        (u[0] < cfg.push_probability)
-            .then(|| Push { theta: 0.2 + 0.6 * u[1], impulse: nalgebra::Vector2::new(cfg.push_impulse * u[2], 0.0) })
+        (u[0] < cfg.push_probability).then(|| Push {
+            theta: PUSH_PHASE_START + PUSH_PHASE_SPAN * u[1],
+            impulse: nalgebra::Vector2::new(cfg.push_impulse * u[2], 0.0),
+        })
     }
 
     /// The physical input of a residual action (entries already clipped to [-1, 1]): the default
@@ -448,8 +451,21 @@ impl Env {
     /// [`NmpcParams::across_impact`] (keeping the system's speed adaptation). Asking for the other
     /// variant than the bound one builds it anew (its plan starts over). `model`: the system it plans
     /// on, the nominal one or the episode's plant (they differ under domain randomisation only).
-    /// A window controller: in single support (`thrust_phases="gait"`) it leaves the thrusters off.
+    /// In single support (`thrust_phases="gait"`) it uses the stance guard with its default
+    /// parameters ([`SingleSupportThrust::Guard`]; see [`Env::nmpc_decision_with`]).
     pub fn nmpc_decision(&mut self, variant: NmpcVariant, model: NmpcModel) -> Result<NmpcDecision, BipedError> {
+        self.nmpc_decision_with(variant, model, SingleSupportThrust::Guard)
+    }
+
+    /// [`Env::nmpc_decision`] with the thrust of single support chosen by `single_support`: the
+    /// stance guard ([`stance_guard_thrust`], on the same model the NMPC plans on) or the
+    /// thrusters off (the paper's NMPC is a window controller).
+    pub fn nmpc_decision_with(
+        &mut self,
+        variant: NmpcVariant,
+        model: NmpcModel,
+        single_support: SingleSupportThrust,
+    ) -> Result<NmpcDecision, BipedError> {
         if self.done {
             return Err(needs_reset_error());
         }
@@ -474,17 +490,26 @@ impl Env {
             };
             self.nmpc = Some((Box::new(Nmpc::new(planned, params)?), model));
         }
-        if self.state.phase == Phase::SingleSupport {
-            // A window controller (`thrust_phases="gait"`): in single support it leaves the
-            // thrusters off, and the torque entries are the single-support controller's anyway.
-            let mut action: Vec<f64> = (0..self.sys.model().thrusters.len()).map(|i| normalise_thrust(self.sys.model(), i, 0.0)).collect();
-            action.resize(self.spec.act_dim(), 0.0);
-            return Ok(NmpcDecision::idle(action, "single support: thrusters off"));
-        }
         let seen = match model {
             NmpcModel::Nominal => nominal_view(&self.spec, &self.state),
             NmpcModel::True => Cow::Borrowed(&self.state),
         };
+        if self.state.phase == Phase::SingleSupport {
+            // `thrust_phases="gait"`: the torque entries are the single-support controller's anyway.
+            let started = std::time::Instant::now();
+            let (thrust, status) = match single_support {
+                SingleSupportThrust::Off => (vec![0.0; self.sys.model().thrusters.len()], "single support: thrusters off".to_string()),
+                SingleSupportThrust::Guard => match numerical(stance_guard_thrust(planned, &seen, &StanceGuardParams::default()))? {
+                    Some(d) => (d.thrust, format!("single support: stance guard, {}", d.status)),
+                    None => (vec![0.0; self.sys.model().thrusters.len()], "single support: stance guard, singular dynamics".to_string()),
+                },
+            };
+            let mut action: Vec<f64> = thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(self.sys.model(), i, f)).collect();
+            action.resize(self.spec.act_dim(), 0.0);
+            let mut decision = NmpcDecision::idle(action, &status);
+            decision.solve_time = started.elapsed().as_secs_f64();
+            return Ok(decision);
+        }
         let (nmpc, _) = self.nmpc.as_mut().expect("built above");
         nmpc.decide(planned, &seen)
     }
@@ -578,6 +603,35 @@ impl NmpcModel {
                 reason: format!("unknown NMPC model {other:?}; valid: \"nominal\", \"true\""),
             }),
         }
+    }
+}
+
+/// The NMPC baseline's thrust in single support (`thrust_phases="gait"`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SingleSupportThrust {
+    /// The stance guard ([`stance_guard_thrust`]): the least thrust that keeps the stance foot's
+    /// friction and normal-force margins now and after a design push (the default).
+    #[default]
+    Guard,
+    /// The thrusters off: the paper's NMPC acts in the DS window only.
+    Off,
+}
+
+impl SingleSupportThrust {
+    /// Every choice.
+    pub const ALL: [Self; 2] = [Self::Guard, Self::Off];
+
+    /// The choice's name (`"guard"`, `"off"`).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Guard => "guard",
+            Self::Off => "off",
+        }
+    }
+
+    /// Parses a name of [`SingleSupportThrust::as_str`].
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        parse_named(Self::ALL, Self::as_str, "single_support", "single-support thrust", "", name)
     }
 }
 

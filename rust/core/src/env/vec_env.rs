@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::env::{Env, EnvConfig, EnvSpec, NmpcModel, StepInfo};
+use crate::env::{Env, EnvConfig, EnvSpec, NmpcModel, SingleSupportThrust, StepInfo};
 use crate::error::BipedError;
 use crate::policies::action::validate_action;
 use crate::policies::nmpc::{NmpcDecision, NmpcVariant};
@@ -202,13 +202,18 @@ impl VecEnv {
         Ok(rows.concat())
     }
 
-    /// The reference NMPC's decisions ([`Env::nmpc_decision`]); None for a sub-environment waiting
+    /// The reference NMPC's decisions ([`Env::nmpc_decision_with`]); None for a sub-environment waiting
     /// for its autoreset (its action is ignored by the next step).
-    pub fn nmpc_decisions(&mut self, variant: NmpcVariant, model: NmpcModel) -> Result<Vec<Option<NmpcDecision>>, BipedError> {
+    pub fn nmpc_decisions(
+        &mut self,
+        variant: NmpcVariant,
+        model: NmpcModel,
+        single_support: SingleSupportThrust,
+    ) -> Result<Vec<Option<NmpcDecision>>, BipedError> {
         self.envs
             .par_iter_mut()
             .zip(self.pending_reset.par_iter())
-            .map(|(env, &reset)| if reset { Ok(None) } else { env.nmpc_decision(variant, model).map(Some) })
+            .map(|(env, &reset)| if reset { Ok(None) } else { env.nmpc_decision_with(variant, model, single_support).map(Some) })
             .collect()
     }
 }

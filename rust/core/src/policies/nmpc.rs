@@ -1253,10 +1253,10 @@ mod tests {
         assert!(!d.fallback && d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0), "{d:?}");
     }
 
-    /// With `thrust_phases="gait"` the env's NMPC stays a window controller: zero thrust on every
-    /// thruster in single support.
+    /// With `thrust_phases="gait"` and its stance guard off the env's NMPC is a window
+    /// controller: zero thrust on every thruster in single support.
     #[test]
-    fn in_single_support_the_env_nmpc_leaves_every_thruster_off() {
+    fn in_single_support_the_env_nmpc_without_its_guard_leaves_every_thruster_off() {
         for mode in ActionMode::ALL {
             let config = EnvConfig {
                 thrusters: ThrusterSet::Preset(ThrusterPreset::Pair),
@@ -1269,7 +1269,8 @@ mod tests {
             env.reset(Some(0), &mut obs).unwrap();
             let mut single_support_decisions = 0;
             for _ in 0..40 {
-                let d = env.nmpc_decision(NmpcVariant::WindowOnly, crate::NmpcModel::Nominal).unwrap();
+                let d =
+                    env.nmpc_decision_with(NmpcVariant::WindowOnly, crate::NmpcModel::Nominal, crate::SingleSupportThrust::Off).unwrap();
                 assert_eq!(d.action.len(), mode.dim(env.spec().sys.model()));
                 if env.state().phase == Phase::SingleSupport {
                     single_support_decisions += 1;

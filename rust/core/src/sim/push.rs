@@ -7,7 +7,14 @@ use crate::model::params::BipedModel;
 use crate::physics::dynamics::pinned_dynamics;
 use crate::physics::kinematics::sin_cos;
 
-/// `theta` (the stance foot is pinned, so the ground takes the reaction impulse).
+/// First phase `theta` of single support at which the env's random pushes happen.
+pub const PUSH_PHASE_START: f64 = 0.2;
+/// Width of the phase interval of the env's random pushes: `theta` is drawn in
+/// `[PUSH_PHASE_START, PUSH_PHASE_START + PUSH_PHASE_SPAN]` = [0.2, 0.8].
+pub const PUSH_PHASE_SPAN: f64 = 0.6;
+
+/// A push: an impulse on the hip at the single-support phase `theta` (the stance foot is pinned, so
+/// the ground takes the reaction impulse).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Push {
     /// Phase at which the push happens.

@@ -259,6 +259,52 @@ fn ss_probe(sys: &Biped, x: &Vector8, thrust: Option<&[f64]>) -> Result<SsProbe,
     })
 }
 
+/// `(q, q', w)` of a state in single support: the pinned model's point with the ERG's reference.
+fn pinned_point(state: &BipedState) -> Vector8 {
+    let (qe, qde, w) = (&state.qe, &state.qde, &state.governor);
+    Vector8::from_column_slice(&[qe[0], qe[1], qe[2], qde[0], qde[1], qde[2], w[0], w[1]])
+}
+
+/// What the single-support closed loop does at one instant: the stance ground force and the zero
+/// dynamics' acceleration `q1''` [rad/s^2], for a thrust law that looks ahead (the NMPC's in
+/// single support, `policies::stance_guard`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StanceResponse {
+    /// Stance-foot ground force.
+    pub force: GroundForce,
+    /// Acceleration of the stance-leg angle `q1` [rad/s^2].
+    pub q1_accel: f64,
+}
+
+/// The closed loop's [`StanceResponse`] at `state` (in single support; its `governor` is the
+/// ERG's reference `w`) with the thrusters at `thrust` [N] (saturated to each thruster's range;
+/// one entry per thruster), right after a push of `impulse` [N s] on the hip when given: the
+/// velocity jump of [`push_velocity_change`] and the controller's answer to it at the same instant.
+pub fn stance_response(
+    sys: &Biped,
+    state: &BipedState,
+    thrust: &[f64],
+    impulse: Option<&Vector2<f64>>,
+) -> Result<StanceResponse, BipedError> {
+    let thrusters = &sys.model().thrusters;
+    if thrust.len() != thrusters.len() {
+        return Err(BipedError::WrongLength { what: "thrust", expected: thrusters.len(), got: thrust.len() });
+    }
+    if state.phase != Phase::SingleSupport {
+        return Err(BipedError::WrongPhase("the stance response is of a state in single support".into()));
+    }
+    let held: Vec<f64> = thrusters.iter().zip(thrust).map(|(t, &f)| t.saturate(f)).collect();
+    let mut x = pinned_point(state);
+    if let Some(impulse) = impulse {
+        let dq = push_velocity_change(sys.model(), &Vector3::new(x[0], x[1], x[2]), &Vector3::new(x[3], x[4], x[5]), impulse)?;
+        for i in 0..3 {
+            x[3 + i] += dq[i];
+        }
+    }
+    let probe = ss_probe(sys, &x, Some(&held))?;
+    Ok(StanceResponse { force: probe.force, q1_accel: probe.derivative[3] })
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum SsEvent {
     Push,
@@ -449,16 +495,7 @@ impl SsRun {
         if state.phase != Phase::SingleSupport {
             return Err(BipedError::WrongPhase("a single-support run resumes from a state in single support".into()));
         }
-        let x = Vector8::from_column_slice(&[
-            state.qe[0],
-            state.qe[1],
-            state.qe[2],
-            state.qde[0],
-            state.qde[1],
-            state.qde[2],
-            state.governor[0],
-            state.governor[1],
-        ]);
+        let x = pinned_point(state);
         let thrust_opt = (!thrust.is_empty()).then_some(thrust);
         let probe = ss_probe(sys, &x, thrust_opt)?;
         let mut outcome = SsOutcome::starting(sys, BipedState { time: progress.start, ..state.clone() });
