@@ -25,8 +25,8 @@ Policy names: ``nmpc`` (thrust channels), ``nmpc-full`` (thrust and hip torques)
 across-impact variants ``nmpc-impact`` and ``nmpc-full-impact`` (``NmpcPolicy(env,
 horizon="impact")``, docs/MODEL.md §12; every NMPC plans on the nominal model), ``default``,
 ``zero`` (a baseline's name takes options after a colon: ``nmpc-full:thrusters=pair,thrust_phases=gait``
-runs it on that robot, and ``single_support=off`` turns off an NMPC's stance guard in single support,
-see ``BASELINE_OPTIONS``), or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
+runs it on that robot, ``single_support=off`` turns off an NMPC's stance guard in single support and
+``design_push=0.06`` sets the guard's design impulse, see ``BASELINE_OPTIONS``), or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
 the env keywords it was trained with in the ``run.json`` of its run folder, written by
 train/train.py: residual actions, action mode). An RL Zoo model (``python -m rl_zoo3.train ...
 --conf-file train/hyperparams/ppo.yml``) is read from its run folder the same way:
@@ -178,20 +178,27 @@ NMPC_POLICIES = {
 
 #: Options a baseline's name takes after a colon, ``nmpc-full:thrusters=pair,thrust_phases=gait``:
 #: the robot's thrusters and thrust phases (env keywords), and for the NMPCs their thrust in single
-#: support (``NmpcPolicy(single_support=...)``, ``"guard"`` by default).
-BASELINE_OPTIONS = {"thrusters": "env", "thrust_phases": "env", "single_support": "nmpc"}
+#: support (``NmpcPolicy(single_support=..., design_push=...)``: ``"guard"`` by default, and the
+#: guard's design impulse [N s]).
+BASELINE_OPTIONS = {"thrusters": "env", "thrust_phases": "env", "single_support": "nmpc", "design_push": "nmpc"}
 
 
-def baseline_options(name: str) -> tuple[str, dict[str, str], dict[str, str]]:
+def baseline_options(name: str) -> tuple[str, dict[str, str], dict[str, Any]]:
     """A baseline's name split into its base name, its env keywords and its NMPC options."""
     base, _, options = name.partition(":")
     env_kwargs: dict[str, str] = {}
-    nmpc_kwargs: dict[str, str] = {}
+    nmpc_kwargs: dict[str, Any] = {}
     for option in filter(None, options.split(",")):
         key, eq, value = option.partition("=")
         if not eq or key not in BASELINE_OPTIONS or (BASELINE_OPTIONS[key] == "nmpc" and base not in NMPC_POLICIES):
             valid = [k for k, v in BASELINE_OPTIONS.items() if v == "env" or base in NMPC_POLICIES]
             raise SystemExit(f"bad option {option!r} of baseline {name!r}: valid key=value with key in {valid}")
+        if key == "design_push":
+            try:
+                nmpc_kwargs[key] = float(value)
+            except ValueError:
+                raise SystemExit(f"bad option {option!r} of baseline {name!r}: design_push is a number [N s]") from None
+            continue
         (env_kwargs if BASELINE_OPTIONS[key] == "env" else nmpc_kwargs)[key] = value
     if base not in NMPC_POLICIES and base not in ("default", "zero"):
         raise SystemExit(f"unknown baseline {base!r} in {name!r}: valid {[*NMPC_POLICIES, 'default', 'zero']} or an SB3 .zip")

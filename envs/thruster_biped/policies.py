@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 from typing import Any
 
@@ -91,13 +93,16 @@ class NmpcPolicy:
     ``single_support`` chooses its thrust in single support, where the NMPC itself does not act
     (only with ``thrust_phases="gait"``; docs/MODEL.md §18): ``"guard"`` (default) the stance
     guard, the least thrust that keeps the stance foot's friction and normal-force margins now and
-    right after a design push of 0.04 N s either way, planned on the same model as the NMPC;
-    ``"off"`` the thrusters off, the paper's window controller.
+    right after a design push either way, planned on the same model as the NMPC; ``"off"`` the
+    thrusters off, the paper's window controller. ``design_push`` is the guard's design impulse
+    [N s] (``None``: its default, 0.04 N s, the bound the gait-thrust policies train under); more
+    guards against larger pushes at more thrust.
 
     Any other name raises :class:`InvalidParameterError`.
     """
 
-    def __init__(self, env: Any, horizon: str = "window", model: str = "nominal", single_support: str = "guard") -> None:
+    def __init__(self, env: Any, horizon: str = "window", model: str = "nominal", single_support: str = "guard",
+                 design_push: float | None = None) -> None:
         self.env, self.vectorized = _bind(env, "NmpcPolicy")
         if horizon not in ("window", "impact"):
             raise InvalidParameterError(f'NmpcPolicy horizon must be "window" or "impact", got {horizon!r}')
@@ -111,6 +116,14 @@ class NmpcPolicy:
             raise InvalidParameterError(f'NmpcPolicy single_support must be "guard" or "off", got {single_support!r}')
         #: Its thrust in single support: ``"guard"`` or ``"off"``.
         self.single_support = single_support
+        if design_push is not None:
+            if single_support != "guard":
+                raise InvalidParameterError('NmpcPolicy design_push is the stance guard\'s: it needs single_support="guard"')
+            if isinstance(design_push, bool) or not isinstance(design_push, (int, float)) or not 0 <= design_push < math.inf:
+                raise InvalidParameterError(f"NmpcPolicy design_push must be a finite number >= 0 [N s], got {design_push!r}")
+            design_push = float(design_push)
+        #: The stance guard's design impulse [N s] (``None``: its default).
+        self.design_push = design_push
         #: Solver report of the last :meth:`predict`.
         self.last_info: dict[str, Any] = {}
 
@@ -123,14 +136,14 @@ class NmpcPolicy:
     ) -> tuple[np.ndarray, None]:
         obs = np.asarray(observation)
         if self.vectorized:
-            actions, info = self.env.nmpc_actions(self.horizon, self.model, self.single_support)
+            actions, info = self.env.nmpc_actions(self.horizon, self.model, self.single_support, self.design_push)
             if obs.shape[0] != actions.shape[0]:
                 raise InvalidParameterError(
                     f"observation batch of {obs.shape[0]} does not match the env's {actions.shape[0]} sub-envs"
                 )
             self.last_info = info
             return actions, None
-        action, info = self.env.nmpc_action(self.horizon, self.model, self.single_support)
+        action, info = self.env.nmpc_action(self.horizon, self.model, self.single_support, self.design_push)
         self.last_info = info
         return (action[None, :] if obs.ndim == 2 else action), None
 

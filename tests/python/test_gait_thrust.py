@@ -4,6 +4,8 @@ off, the baselines, state save and restore inside single support, and the vector
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -78,12 +80,12 @@ def test_nmpc_without_its_guard_is_a_window_controller_in_gait_mode(mode: str) -
             break
 
 
-def _pushed_episodes(single_support: str, impulse: float, seeds: int = 8) -> tuple[int, float]:
+def _pushed_episodes(single_support: str, impulse: float, seeds: int = 8, design_push: float | None = None) -> tuple[int, float]:
     """Episodes (of ``seeds``) of the full NMPC that walk 6 gait steps under a push in every single
     support, and its mean single-support thrust [N]."""
     envs = thruster_biped.ThrusterBipedVectorEnv(num_envs=seeds, **GAIT, action_mode="full", max_gait_steps=6,
                                                  push_probability=1.0, push_impulse=impulse)
-    policy = NmpcPolicy(envs, single_support=single_support)
+    policy = NmpcPolicy(envs, single_support=single_support, design_push=design_push)
     obs, _ = envs.reset(seed=100)
     active, walked, thrust = np.ones(seeds, bool), np.zeros(seeds, bool), []
     while active.any():
@@ -97,14 +99,20 @@ def _pushed_episodes(single_support: str, impulse: float, seeds: int = 8) -> tup
 
 
 def test_the_stance_guard_holds_the_foot_under_pushes_the_window_nmpc_slips_at() -> None:
-    # 0.04 N s pushes: the window-only NMPC slips on (nearly) every seed; its guard presses the
-    # stance foot in single support and walks them.
+    # 0.04 N s pushes: the window-only NMPC slips on (nearly) every seed; its guard thrusts in
+    # single support and walks them.
     off, off_thrust = _pushed_episodes("off", 0.04)
     guard, guard_thrust = _pushed_episodes("guard", 0.04)
     assert off_thrust == 0.0
     assert off <= 2
     assert guard >= 7
     assert guard_thrust > 1.0
+    # Designed for no push the guard keeps only the unpushed margins, after the push: at this
+    # impulse that walks too, on a small fraction of the thrust (docs/benchmarks.md, the design
+    # impulse's trade-off).
+    calm, calm_thrust = _pushed_episodes("guard", 0.04, design_push=0.0)
+    assert calm >= 7
+    assert 0.0 < calm_thrust < 0.1 * guard_thrust
 
 
 def test_the_stance_guard_reports_itself_and_bad_choices_raise() -> None:
@@ -122,6 +130,15 @@ def test_the_stance_guard_reports_itself_and_bad_choices_raise() -> None:
     assert "single support: stance guard" in statuses
     with pytest.raises(InvalidParameterError):
         NmpcPolicy(env, single_support="always")
+    for bad in [-0.1, math.nan, math.inf, "0.04", True]:
+        with pytest.raises(InvalidParameterError, match="design_push"):
+            NmpcPolicy(env, design_push=bad)
+    with pytest.raises(InvalidParameterError, match="design_push"):
+        NmpcPolicy(env, single_support="off", design_push=0.04)
+    with pytest.raises(InvalidParameterError, match="design_push"):
+        env.unwrapped.nmpc_action("window", "nominal", "guard", -1.0)
+    with pytest.raises(InvalidParameterError, match="design_push"):
+        env.unwrapped.nmpc_action("window", "nominal", "off", 0.04)
     with pytest.raises(InvalidParameterError, match="single_support"):
         env.unwrapped.nmpc_action("window", "nominal", "sometimes")
 

@@ -106,7 +106,10 @@ def test_baseline_names_take_the_robot_and_the_nmpc_guard() -> None:
     policy = benchmark.make_policy("nmpc:thrusters=pair,thrust_phases=gait,single_support=off", env)
     assert (policy.horizon, policy.single_support) == ("window", "off")
     assert benchmark.make_policy("nmpc-full-impact:thrusters=pair", env).single_support == "guard"
-    for bad in ["default:single_support=off", "nmpc:thruster=pair", "nmpc:thrusters", "nmpcc:thrusters=pair"]:
+    assert benchmark.make_policy("nmpc:thrusters=pair,design_push=0.06", env).design_push == 0.06
+    assert benchmark.short_name("nmpc-full:thrusters=pair,thrust_phases=gait") == "nmpc-full:pair,gait"
+    for bad in ["default:single_support=off", "nmpc:thruster=pair", "nmpc:thrusters", "nmpcc:thrusters=pair",
+                "nmpc:design_push=big", "zero:design_push=0.1"]:
         with pytest.raises(SystemExit, match="baseline"):
             benchmark.policy_env_kwargs(bad)
     # The guard earns its keep: under 0.04 N s pushes the pair robot's NMPC walks with it and

@@ -453,20 +453,22 @@ impl Simulator {
     /// impact: the step-to-step value as a terminal cost); another name raises `InvalidParameterError`.
     /// `model`: `"nominal"` (default: the env's nominal model) or `"true"` (the episode's plant).
     /// `single_support`: the thrust in single support with `thrust_phases="gait"`, `"guard"`
-    /// (default: the stance guard) or `"off"`.
-    #[pyo3(signature = (variant = "window", model = "nominal", single_support = "guard"))]
+    /// (default: the stance guard) or `"off"`; `design_push`: the stance guard's design impulse
+    /// [N s] (default: its own, 0.04).
+    #[pyo3(signature = (variant = "window", model = "nominal", single_support = "guard", design_push = None))]
     fn nmpc_action<'py>(
         &mut self,
         py: Python<'py>,
         variant: &str,
         model: &str,
         single_support: &str,
+        design_push: Option<f64>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
         let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
         let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
-        let single_support = SingleSupportThrust::parse(single_support).map_err(|e| to_pyerr(py, e.into()))?;
+        let single_support = SingleSupportThrust::named(single_support, design_push).map_err(|e| to_pyerr(py, e.into()))?;
         let core = &mut self.core;
-        let d = detached(py, || core.nmpc_decision_with(variant, model, single_support))?;
+        let d = detached(py, || core.nmpc_decision_with(variant, model, &single_support))?;
         let info = PyDict::new(py);
         info.set_item("nmpc_fallback", d.fallback)?;
         info.set_item("nmpc_status", d.status.clone())?;
@@ -691,21 +693,22 @@ impl VecSimulator {
     /// released: `(actions (num_envs, act_dim), info)` with per-env arrays `nmpc_fallback`,
     /// `nmpc_solve_time` [s] and the list `nmpc_status`. A sub-environment waiting for its autoreset
     /// gets zeros (its action is ignored by the next step). `variant`, `model` and `single_support`
-    /// as in `Simulator.nmpc_action`.
-    #[pyo3(signature = (variant = "window", model = "nominal", single_support = "guard"))]
+    /// and `design_push` as in `Simulator.nmpc_action`.
+    #[pyo3(signature = (variant = "window", model = "nominal", single_support = "guard", design_push = None))]
     fn nmpc_actions<'py>(
         &mut self,
         py: Python<'py>,
         variant: &str,
         model: &str,
         single_support: &str,
+        design_push: Option<f64>,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
         let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
         let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
-        let single_support = SingleSupportThrust::parse(single_support).map_err(|e| to_pyerr(py, e.into()))?;
+        let single_support = SingleSupportThrust::named(single_support, design_push).map_err(|e| to_pyerr(py, e.into()))?;
         let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
         let envs = &mut self.envs;
-        let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(variant, model, single_support))?;
+        let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(variant, model, &single_support))?;
         let mut actions = Vec::with_capacity(n * act);
         let (mut fallback, mut times, mut status) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
         for d in decisions {

@@ -452,9 +452,9 @@ impl Env {
     /// variant than the bound one builds it anew (its plan starts over). `model`: the system it plans
     /// on, the nominal one or the episode's plant (they differ under domain randomisation only).
     /// In single support (`thrust_phases="gait"`) it uses the stance guard with its default
-    /// parameters ([`SingleSupportThrust::Guard`]; see [`Env::nmpc_decision_with`]).
+    /// parameters ([`SingleSupportThrust::default`]; see [`Env::nmpc_decision_with`]).
     pub fn nmpc_decision(&mut self, variant: NmpcVariant, model: NmpcModel) -> Result<NmpcDecision, BipedError> {
-        self.nmpc_decision_with(variant, model, SingleSupportThrust::Guard)
+        self.nmpc_decision_with(variant, model, &SingleSupportThrust::default())
     }
 
     /// [`Env::nmpc_decision`] with the thrust of single support chosen by `single_support`: the
@@ -464,8 +464,11 @@ impl Env {
         &mut self,
         variant: NmpcVariant,
         model: NmpcModel,
-        single_support: SingleSupportThrust,
+        single_support: &SingleSupportThrust,
     ) -> Result<NmpcDecision, BipedError> {
+        if let SingleSupportThrust::Guard(params) = single_support {
+            params.validate()?;
+        }
         if self.done {
             return Err(needs_reset_error());
         }
@@ -499,7 +502,7 @@ impl Env {
             let started = std::time::Instant::now();
             let (thrust, status) = match single_support {
                 SingleSupportThrust::Off => (vec![0.0; self.sys.model().thrusters.len()], "single support: thrusters off".to_string()),
-                SingleSupportThrust::Guard => match numerical(stance_guard_thrust(planned, &seen, &StanceGuardParams::default()))? {
+                SingleSupportThrust::Guard(params) => match numerical(stance_guard_thrust(planned, &seen, params))? {
                     Some(d) => (d.thrust, format!("single support: stance guard, {}", d.status)),
                     None => (vec![0.0; self.sys.model().thrusters.len()], "single support: stance guard, singular dynamics".to_string()),
                 },
@@ -607,31 +610,64 @@ impl NmpcModel {
 }
 
 /// The NMPC baseline's thrust in single support (`thrust_phases="gait"`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SingleSupportThrust {
-    /// The stance guard ([`stance_guard_thrust`]): the least thrust that keeps the stance foot's
-    /// friction and normal-force margins now and after a design push (the default).
-    #[default]
-    Guard,
+    /// The stance guard ([`stance_guard_thrust`]) with these parameters: the least thrust that
+    /// keeps the stance foot's friction and normal-force margins now and after a design push (the
+    /// default, with [`StanceGuardParams::default`]).
+    Guard(StanceGuardParams),
     /// The thrusters off: the paper's NMPC acts in the DS window only.
     Off,
 }
 
-impl SingleSupportThrust {
-    /// Every choice.
-    pub const ALL: [Self; 2] = [Self::Guard, Self::Off];
+impl Default for SingleSupportThrust {
+    fn default() -> Self {
+        Self::Guard(StanceGuardParams::default())
+    }
+}
 
-    /// The choice's name (`"guard"`, `"off"`).
-    pub fn as_str(&self) -> &'static str {
+/// The names [`SingleSupportThrust::parse`] takes.
+#[derive(Clone, Copy)]
+enum SingleSupportName {
+    Guard,
+    Off,
+}
+
+impl SingleSupportName {
+    const ALL: [Self; 2] = [Self::Guard, Self::Off];
+
+    fn as_str(&self) -> &'static str {
         match self {
             Self::Guard => "guard",
             Self::Off => "off",
         }
     }
+}
 
-    /// Parses a name of [`SingleSupportThrust::as_str`].
+impl SingleSupportThrust {
+    /// Parses `"guard"` (the stance guard with its default parameters) or `"off"`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
-        parse_named(Self::ALL, Self::as_str, "single_support", "single-support thrust", "", name)
+        Ok(match parse_named(SingleSupportName::ALL, SingleSupportName::as_str, "single_support", "single-support thrust", "", name)? {
+            SingleSupportName::Guard => Self::default(),
+            SingleSupportName::Off => Self::Off,
+        })
+    }
+
+    /// [`SingleSupportThrust::parse`], the guard with `design_push` [N s] when given (the
+    /// keyword of the Python API); a design push for `"off"` is refused.
+    pub fn named(name: &str, design_push: Option<f64>) -> Result<Self, BipedError> {
+        match (Self::parse(name)?, design_push) {
+            (Self::Guard(params), Some(design_push)) => {
+                let params = StanceGuardParams { design_push, ..params };
+                params.validate()?;
+                Ok(Self::Guard(params))
+            }
+            (Self::Off, Some(_)) => Err(BipedError::InvalidParameter {
+                name: "design_push",
+                reason: "is the stance guard's: it needs single_support=\"guard\"".into(),
+            }),
+            (choice, None) => Ok(choice),
+        }
     }
 }
 

@@ -208,7 +208,7 @@ impl VecEnv {
         &mut self,
         variant: NmpcVariant,
         model: NmpcModel,
-        single_support: SingleSupportThrust,
+        single_support: &SingleSupportThrust,
     ) -> Result<Vec<Option<NmpcDecision>>, BipedError> {
         self.envs
             .par_iter_mut()

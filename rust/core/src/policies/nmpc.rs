@@ -1270,7 +1270,7 @@ mod tests {
             let mut single_support_decisions = 0;
             for _ in 0..40 {
                 let d =
-                    env.nmpc_decision_with(NmpcVariant::WindowOnly, crate::NmpcModel::Nominal, crate::SingleSupportThrust::Off).unwrap();
+                    env.nmpc_decision_with(NmpcVariant::WindowOnly, crate::NmpcModel::Nominal, &crate::SingleSupportThrust::Off).unwrap();
                 assert_eq!(d.action.len(), mode.dim(env.spec().sys.model()));
                 if env.state().phase == Phase::SingleSupport {
                     single_support_decisions += 1;
