@@ -1,6 +1,6 @@
 //! The paper's Fig. 9 claim: under each ERG torque-limit preset, does the DS window restore the
 //! orbit after each single support? For every preset, from the scenario start
-//! (`governor::scenario_start(seed, 0.5)`) and from the nominal start, `steps` gait steps under the
+//! (`studies::fig9::scenario_start(seed, 0.5)`) and from the nominal start, `steps` gait steps under the
 //! NMPC (full mode and thrust only, each with [`NmpcParams::for_system`] and with
 //! [`NmpcParams::torque_limited`]), the default thrust law and zero thrust. Per walk: steps walked,
 //! window-end invariance error (mean and at steps 1 / 5 / 10 / last), the window-start
@@ -11,9 +11,9 @@
 //!
 //! `cargo run --release --example erg_nmpc -- [steps=30] [seed=0] [ss|both|sweep]`
 //!
-//! `ss` (default): the presets limit single support only (`governor::preset_system`; the window
+//! `ss` (default): the presets limit single support only (`studies::fig9::preset_system`; the window
 //! keeps the 5 N m actuator limit, the paper's reading). `both`: the presets limit the window too
-//! (`governor::preset_system_both_phases`). `sweep`: single-support limits below the presets
+//! (`studies::fig9::preset_system_both_phases`). `sweep`: single-support limits below the presets
 //! (0.70 to 0.40 N m, window 5 N m), full-mode NMPC and default law only.
 
 use thruster_biped_core::studies::fig9::{preset_system, preset_system_both_phases, scenario_start};

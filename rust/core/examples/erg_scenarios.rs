@@ -5,8 +5,8 @@
 //!
 //! `cargo run --release --example erg_scenarios -- [seed] [scale] [both|ss]` (defaults: seed 0,
 //! scale 0.5 rad/s, `both`). `both`: the presets limit the window too
-//! (`governor::preset_system_both_phases`, the table of docs/MODEL.md §13); `ss`: single support
-//! only (`governor::preset_system`, the window keeps the 5 N m actuator limit).
+//! (`studies::fig9::preset_system_both_phases`, the table of docs/MODEL.md §13); `ss`: single support
+//! only (`studies::fig9::preset_system`, the window keeps the 5 N m actuator limit).
 
 use thruster_biped_core::studies::fig9::{preset_system, preset_system_both_phases, run_scenario, scenario_start};
 use thruster_biped_core::{simulate, Biped, PhaseTag, TorqueLimitPreset, VelocityRecoveryThrust};

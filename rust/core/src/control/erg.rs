@@ -68,17 +68,20 @@ pub const CONSTRAINT_NAMES: [&str; N_CONSTRAINTS] = [
 /// Measured on the default gait (docs/MODEL.md §12 and §13): holding the nominal single-support
 /// orbit needs 0.804 N m at the end of the step (so the conservative preset forces the state off
 /// the orbit before every impact, the moderate one does not), the settled walk's window needs
-/// 1.72 N m right after the impact, and from the perturbed starts of the scenarios single support
-/// commands up to 0.79 N m with a generous limit.
+/// 1.49 N m shortly after the impact (the scenario starts' first windows up to 1.75 N m), and from
+/// the perturbed starts of the scenarios single support commands up to 0.75 N m with a generous
+/// limit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum TorqueLimitPreset {
     /// 5.0 N m: never binds (the model's default torque limit).
     Generous,
     /// 0.85 N m: binds in single support once the gait has been perturbed or slowed (the plain
-    /// controller commands up to 0.92 N m in the scenarios); covers the nominal orbit (0.804 N m).
+    /// controller commands up to 0.94 N m in the scenarios with the window limited too); covers the
+    /// nominal orbit (0.804 N m).
     Moderate,
     /// 0.75 N m: below the nominal orbit's 0.804 N m, so it binds at the end of every single
-    /// support (the plain controller commands up to 1.13 N m in the scenarios).
+    /// support (the plain controller commands up to 1.175 N m in the scenarios with the window
+    /// limited too).
     Conservative,
 }
 

@@ -26,7 +26,7 @@ pub struct ControlParams {
     /// ([`crate::Biped::single_support_torque_limit`]); the DS window is held to the actuator limit
     /// only. Read it as the actuator's continuous rating (the ~0.23 s stance) against its peak
     /// rating for the 20 ms window: the ERG presets of the paper's Fig. 9 set this field
-    /// (`governor::preset_system`, docs/MODEL.md §12, "ERG presets"). Must be > 0 (not NaN).
+    /// (`studies::fig9::preset_system`, docs/MODEL.md §12, "ERG presets"). Must be > 0 (not NaN).
     pub single_support_torque_limit: f64,
 }
 

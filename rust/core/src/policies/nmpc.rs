@@ -204,17 +204,18 @@ impl Default for NmpcParams {
 }
 
 /// Hip-torque limit [N m] under which [`NmpcParams::for_system`] takes the torque-limited
-/// parameters: the settled default walk needs 1.72 N m right after the impact, so below 2 N m the
-/// limit binds in the window (docs/MODEL.md §12, "ERG presets"). The ERG's generous preset (5 N m)
-/// is above, its moderate and conservative presets (0.85, 0.75 N m) below.
+/// parameters: the settled default walk needs 1.49 N m after the impact (the perturbed starts' first
+/// windows up to 1.75 N m), so below 2 N m the limit binds in the window (docs/MODEL.md §12, "ERG
+/// presets"). The ERG's generous preset (5 N m) is above, its moderate and conservative presets
+/// (0.85, 0.75 N m) below.
 pub const TORQUE_LIMITED_BELOW: f64 = 2.0;
 
 impl NmpcParams {
     /// The parameters for a system whose hip-torque limit binds in the window and in single
-    /// support (the ERG's moderate and conservative presets, `governor::TorqueLimitPreset`): the
+    /// support (the ERG's moderate and conservative presets, `control::erg::TorqueLimitPreset`): the
     /// phase velocity weighted like the outputs (`weight_phase_velocity` 100) and the window-end
     /// speed target adapted step to step (`speed_adaptation_gain` 0.5). Measured in
-    /// docs/MODEL.md §12, "ERG presets".
+    /// docs/MODEL.md §12, "Both phases limited" (it walks from four of the five scenario seeds).
     pub fn torque_limited(mode: ActionMode) -> Self {
         Self { mode, weight_phase_velocity: 100.0, speed_adaptation_gain: 0.5, ..Self::default() }
     }

@@ -1,47 +1,25 @@
 //! The paper's Fig. 9 scenarios: the ERG against the plain controller under the torque-limit
 //! presets, from seeded perturbed starts.
 
-use nalgebra::Vector3;
-
-use crate::control::erg::{initial_reference, GovernorParams, TorqueLimitPreset};
+use crate::control::erg::{GovernorParams, TorqueLimitPreset};
 use crate::control::hzd::ControlParams;
 use crate::error::BipedError;
 use crate::model::state::BipedState;
 use crate::model::BipedModel;
-use crate::physics::kinematics::pinned_to_floating;
 use crate::sim::hybrid::{simulate, ThrustLaw};
 use crate::sim::record::TerminationReason;
+use crate::sim::start::{perturb_start, seeded_rng, Perturbation};
 use crate::sim::system::Biped;
 
-/// A seeded perturbation of the nominal start (first state of a DS window): the pinned joint
-/// velocities get uniform offsets, `q1'` in `[-0.15, 0.15] scale`, `q2'` and `q3'` in
-/// `[-scale, scale]` [rad/s]; the stance foot stays put. `seed` picks the offsets (SplitMix64).
-///
-/// Not `sim::start::perturb_start`, on purpose: these starts leave the rear foot's velocity as the
-/// offsets make it (the contact then releases or loads it at once), and docs/MODEL.md's Fig. 9
-/// tables were measured from exactly these draws. From contact-consistent starts
-/// (`Perturbation::Offsets`) some seeds slip at the first instant of the window.
+/// The Fig. 9 scenarios' perturbed start (first state of a DS window): the nominal start with
+/// uniform offsets of the pinned joint velocities, `q1'` in `[-0.15, 0.15] scale`, `q2'` and `q3'`
+/// in `[-scale, scale]` [rad/s], drawn from `seeded_rng(seed)`; the stance foot stays put and the
+/// governor reference follows the perturbed velocities. `sim::start::perturb_start` with
+/// [`Perturbation::UnprojectedOffsets`]`(scale)`. docs/MODEL.md §12 and §13 measure these starts;
+/// at scale 0.5 some of them (seeds 2, 5 and 16 of 0-23) are outside the friction cone under the
+/// built-in window law and slip at t = 0.
 pub fn scenario_start(sys: &Biped, seed: u64, scale: f64) -> Result<BipedState, BipedError> {
-    if !scale.is_finite() || scale < 0.0 {
-        return Err(BipedError::InvalidParameter { name: "scale", reason: format!("must be finite and >= 0, got {scale}") });
-    }
-    let mut state = sys.nominal_start();
-    let mut z = seed;
-    let mut uniform = || {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut x = z;
-        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        x ^= x >> 31;
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let q = state.q();
-    let qd = state.qd() + Vector3::new(0.15 * scale * uniform(), scale * uniform(), scale * uniform());
-    let (qe, qde) = pinned_to_floating(sys.model(), &q, &qd, state.stance_anchor);
-    state.qe = qe;
-    state.qde = qde;
-    state.governor = initial_reference(sys.governor(), sys.gait(), &q, &qd);
-    Ok(state)
+    perturb_start(sys, &mut seeded_rng(seed), Perturbation::UnprojectedOffsets(scale))
 }
 
 /// Figures of one scenario run.
