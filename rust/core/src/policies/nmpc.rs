@@ -801,35 +801,58 @@ impl Nmpc {
 
     /// Decides the normalised action for the DS interval starting at `state` (which must be in
     /// the window). Never fails on a solver problem: it falls back to the shifted previous plan.
+    ///
+    /// One real-time iteration: prepare the plan (a new window's warm start, else the shifted
+    /// plan), roll it out with its Jacobians, condense the QP about it, solve, and step the plan.
     pub fn decide(&mut self, sys: &Biped, state: &BipedState) -> Result<NmpcDecision, BipedError> {
         let t0 = Instant::now();
         let Phase::Window { interval } = state.phase else {
             return Err(BipedError::WrongPhase("the NMPC acts inside the DS window".into()));
         };
-        let m = self.params.mode.dim(sys.model());
-        let total = sys.settings().window_intervals as usize;
         let k = interval as usize;
+        let horizon = self.prepare_plan(sys, state, k)?;
+        let (values, jacobians) = self.roll_out_plan(sys, state, k, horizon)?;
+        if values.is_empty() {
+            return Ok(self.fallback("plan infeasible at the first interval", t0));
+        }
+        let qp = self.build_qp(sys, k, &values, &jacobians)?;
+        let (solver, qp_time) = match self.solve_qp(&qp)? {
+            Ok(solved) => solved,
+            Err(setup) => return Ok(self.fallback(&setup, t0)),
+        };
+        let solution = &solver.solution;
+        if !matches!(solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) || solution.x.iter().any(|v| !v.is_finite()) {
+            let mut d = self.fallback(&format!("{:?}", solution.status), t0);
+            d.qp_time = qp_time;
+            d.qp_variables = qp.q.len();
+            d.qp_constraints = qp.g_rows.len();
+            d.iterations = solution.iterations;
+            return Ok(d);
+        }
+        let action = self.step_plan(&solution.x, values.len(), self.params.mode.dim(sys.model()), k);
+        Ok(NmpcDecision {
+            action,
+            status: format!("{:?}", solution.status),
+            fallback: false,
+            solve_time: t0.elapsed().as_secs_f64(),
+            qp_time,
+            qp_variables: qp.q.len(),
+            qp_constraints: qp.g_rows.len(),
+            iterations: solution.iterations,
+        })
+    }
+
+    /// Makes the plan cover the horizon from interval `k` of the window `state` is in: a new
+    /// window anchors a fresh plan ([`Self::start_window`]), otherwise the plan drops its head (the
+    /// interval just applied); the tail is padded with its last action. Returns the horizon
+    /// [intervals].
+    fn prepare_plan(&mut self, sys: &Biped, state: &BipedState, k: usize) -> Result<usize, BipedError> {
+        let total = sys.settings().window_intervals as usize;
         let remaining = total - k;
         let horizon = self.params.horizon.map_or(remaining, |h| h.min(remaining));
         let key = state.window_key(sys.settings().ds_interval).expect("inside the window");
-        let new_window = self.window.map(|w| w.0) != Some(key);
-        if new_window {
-            // The post-impact state anchors the reference; warm start from the previous window.
-            if self.window.is_some() {
-                let deficit = self.nominal_post_impact_speed - state.qde[0];
-                let bound = self.params.max_speed_offset;
-                self.speed_offset = (self.speed_offset + self.params.speed_adaptation_gain * deficit).clamp(-bound, bound);
-            }
-            self.window = Some((key, reduced(state)));
-            let mut guess = self.previous_window_first.clone().unwrap_or_else(|| self.initial_guess.clone());
-            if self.params.mode == ActionMode::Full && self.previous_window_first.is_none() {
-                let thrust = decode_action(sys.model(), ActionMode::Thrust, &guess[..sys.model().thrusters.len()])?.thrust;
-                let (_, torque) = window_forces(sys, state, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin })?;
-                let n = sys.model().thrusters.len();
-                guess[n] = (torque[0] / sys.model().torque_limit).clamp(-1.0, 1.0);
-                guess[n + 1] = (torque[1] / sys.model().torque_limit).clamp(-1.0, 1.0);
-            }
-            self.plan = vec![guess; remaining];
+        if self.window.map(|w| w.0) != Some(key) {
+            self.start_window(sys, state, key, remaining)?;
         } else if !self.plan.is_empty() {
             // Shift: the head was applied in the previous interval.
             self.plan.remove(0);
@@ -839,9 +862,44 @@ impl Nmpc {
             let last = self.plan.last().cloned().unwrap_or_else(|| self.initial_guess.clone());
             self.plan.push(last);
         }
-        let x_window = self.window.expect("set above").1;
+        Ok(horizon)
+    }
 
-        // Nominal rollout along the plan; fresh Jacobians at the head, cached ones behind it.
+    /// A new window (`key`) starts at `state`: the window-end speed offset adapts to the
+    /// post-impact speed (after the first window), the post-impact state anchors the reference,
+    /// and the `remaining` intervals start from the previous window's first action (the first
+    /// window: the initial guess, with the built-in law's hip torques in full mode).
+    fn start_window(&mut self, sys: &Biped, state: &BipedState, key: (u32, u64), remaining: usize) -> Result<(), BipedError> {
+        // The post-impact state anchors the reference; warm start from the previous window.
+        if self.window.is_some() {
+            let deficit = self.nominal_post_impact_speed - state.qde[0];
+            let bound = self.params.max_speed_offset;
+            self.speed_offset = (self.speed_offset + self.params.speed_adaptation_gain * deficit).clamp(-bound, bound);
+        }
+        self.window = Some((key, reduced(state)));
+        let mut guess = self.previous_window_first.clone().unwrap_or_else(|| self.initial_guess.clone());
+        if self.params.mode == ActionMode::Full && self.previous_window_first.is_none() {
+            let thrust = decode_action(sys.model(), ActionMode::Thrust, &guess[..sys.model().thrusters.len()])?.thrust;
+            let (_, torque) = window_forces(sys, state, &DsAction { thrust: &thrust, hip_torque: HipTorque::Builtin })?;
+            let n = sys.model().thrusters.len();
+            guess[n] = (torque[0] / sys.model().torque_limit).clamp(-1.0, 1.0);
+            guess[n + 1] = (torque[1] / sys.model().torque_limit).clamp(-1.0, 1.0);
+        }
+        self.plan = vec![guess; remaining];
+        Ok(())
+    }
+
+    /// The nominal rollout along the plan from `state` (interval `k`) over `horizon` intervals:
+    /// each interval's values and Jacobians, fresh for the first `fresh_jacobians` intervals and
+    /// cached by absolute interval behind them. Stops before the first interval that (or whose
+    /// perturbed rollout) terminates.
+    fn roll_out_plan(
+        &mut self,
+        sys: &Biped,
+        state: &BipedState,
+        k: usize,
+        horizon: usize,
+    ) -> Result<(Vec<IntervalValues>, Vec<IntervalJacobians>), BipedError> {
         let mut values: Vec<IntervalValues> = Vec::with_capacity(horizon);
         let mut jacobians: Vec<IntervalJacobians> = Vec::with_capacity(horizon);
         let mut s = state.clone();
@@ -864,66 +922,97 @@ impl Nmpc {
             values.push(v);
             jacobians.push(jac);
         }
-        let fallback = |me: &mut Self, status: &str, t0: Instant| -> NmpcDecision {
-            let action = me.plan.first().cloned().unwrap_or_else(|| me.initial_guess.clone());
-            me.last_action = action.clone();
-            NmpcDecision {
-                action,
-                status: status.into(),
-                fallback: true,
-                solve_time: t0.elapsed().as_secs_f64(),
-                qp_time: 0.0,
-                qp_variables: 0,
-                qp_constraints: 0,
-                iterations: 0,
-            }
-        };
-        if values.is_empty() {
-            return Ok(fallback(self, "plan infeasible at the first interval", t0));
+        Ok((values, jacobians))
+    }
+
+    /// The decision without a QP step: the plan's head (the shifted previous plan), flagged, with
+    /// `status` saying why.
+    fn fallback(&mut self, status: &str, t0: Instant) -> NmpcDecision {
+        let action = self.plan.first().cloned().unwrap_or_else(|| self.initial_guess.clone());
+        self.last_action = action.clone();
+        NmpcDecision {
+            action,
+            status: status.into(),
+            fallback: true,
+            solve_time: t0.elapsed().as_secs_f64(),
+            qp_time: 0.0,
+            qp_variables: 0,
+            qp_constraints: 0,
+            iterations: 0,
         }
+    }
+
+    /// The condensed QP about the rolled-out plan (interval `k` on, `values` and `jacobians` of each
+    /// interval): the cost (tracking, across-impact value, increments and effort, thrust spread) and
+    /// the inequalities (input box, force margins, state box, hand-off at the window's end), the
+    /// rows no admissible step can violate dropped.
+    fn build_qp(
+        &self,
+        sys: &Biped,
+        k: usize,
+        values: &[IntervalValues],
+        jacobians: &[IntervalJacobians],
+    ) -> Result<CondensedQp, BipedError> {
+        let m = self.params.mode.dim(sys.model());
         let n = values.len();
-        let nz = n * m;
-
-        // Condensed prediction: dx_{j+1} = Phi_{j+1} z.
-        let mut phi: Vec<DMatrix<f64>> = Vec::with_capacity(n + 1);
-        phi.push(DMatrix::zeros(6, nz));
-        for (j, jac) in jacobians.iter().enumerate() {
-            let a = DMatrix::from_iterator(6, 6, jac.a.iter().cloned());
-            let mut next = &a * &phi[j];
-            for c in 0..m {
-                for r in 0..6 {
-                    next[(r, j * m + c)] += jac.b[(r, c)];
-                }
-            }
-            phi.push(next);
+        let reaches_window_end = k + n == sys.settings().window_intervals as usize;
+        let phi = condensed_prediction(jacobians, m);
+        let (mut p, mut q) = self.tracking_cost(sys, k, values, &phi);
+        if reaches_window_end {
+            self.add_across_impact_cost(values, &phi, &mut p, &mut q);
         }
+        self.add_input_cost(n, m, &mut p, &mut q);
+        self.add_thrust_spread_cost(sys, n, m, &mut p, &mut q);
+        let (mut g_rows, mut h) = self.input_box_rows(n, m);
+        self.add_margin_and_state_rows(values, jacobians, &phi, m, &mut g_rows, &mut h);
+        if reaches_window_end {
+            self.add_handoff_rows(sys, &values[n - 1].next, &phi[n], &mut g_rows, &mut h)?;
+        }
+        let (g_rows, h) = drop_redundant_rows(g_rows, h, n * m);
+        Ok(CondensedQp { p, q, g_rows, h })
+    }
 
-        // Cost.
+    /// Tracking cost `sum_j (e(x_j) - r_j)' Q_j (e(x_j) - r_j)` of the predicted states, linearised
+    /// in the step `z`: `(P, q)` of the half-scaled QP cost `z' P z / 2 + q' z`.
+    fn tracking_cost(&self, sys: &Biped, k: usize, values: &[IntervalValues], phi: &[DMatrix<f64>]) -> (DMatrix<f64>, DVector<f64>) {
+        let total = sys.settings().window_intervals as usize;
+        let nz = phi[0].ncols();
+        let x_window = self.window.expect("set by prepare_plan").1;
         let mut p = DMatrix::<f64>::zeros(nz, nz);
         let mut q = DVector::<f64>::zeros(nz);
         let (wy, wp, wr) = (self.params.weight_output, self.params.weight_phase_velocity, self.params.weight_output_rate);
         let weights = Vector6::new(0.0, wy, wy, wp, wr, wr);
-        for j in 0..n {
+        for (j, value) in values.iter().enumerate() {
             let absolute = k + j + 1; // interval index reached after step j
             let fraction = absolute as f64 / total as f64;
             let factor = if absolute == total { self.params.terminal_factor } else { self.params.path_factor };
-            let (err, de) = self.reference_error(sys, &values[j].x_next, &x_window, fraction);
+            let (err, de) = self.reference_error(sys, &value.x_next, &x_window, fraction);
             let dez = DMatrix::from_iterator(6, 6, de.iter().cloned()) * &phi[j + 1];
             let w = DMatrix::from_diagonal(&DVector::from_iterator(6, weights.iter().map(|w| factor * w)));
             let wdez = &w * &dez;
             p += dez.transpose() * &wdez;
             q += wdez.transpose() * DVector::from_iterator(6, err.iter().cloned());
         }
-        // Across the impact: the step-to-step value of the predicted window-end state,
-        // V(x_end) with x_end = x_bar + Phi_n z (the half-scaled form the QP takes).
-        if let (Some(model), true) = (self.step_to_step.as_deref(), k + n == total) {
-            let d0 = values[n - 1].x_next - reduced(&model.orbit_window_end);
-            let hess = DMatrix::from_iterator(6, 6, model.value_hessian.iter().cloned());
-            let lin = DVector::from_iterator(6, (model.value_hessian * d0 + model.value_gradient).iter().cloned());
-            let ph = &phi[n];
-            p += ph.transpose() * (&hess * ph);
-            q += ph.transpose() * lin;
-        }
+        (p, q)
+    }
+
+    /// Across the impact ([`NmpcVariant::AcrossImpact`], horizon to the window's end): the
+    /// step-to-step value of the predicted window-end state, `V(x_end)` with
+    /// `x_end = x_bar + Phi_n z` (the half-scaled form the QP takes).
+    fn add_across_impact_cost(&self, values: &[IntervalValues], phi: &[DMatrix<f64>], p: &mut DMatrix<f64>, q: &mut DVector<f64>) {
+        let Some(model) = self.step_to_step.as_deref() else { return };
+        let n = values.len();
+        let d0 = values[n - 1].x_next - reduced(&model.orbit_window_end);
+        let hess = DMatrix::from_iterator(6, 6, model.value_hessian.iter().cloned());
+        let lin = DVector::from_iterator(6, (model.value_hessian * d0 + model.value_gradient).iter().cloned());
+        let ph = &phi[n];
+        *p += ph.transpose() * (&hess * ph);
+        *q += ph.transpose() * lin;
+    }
+
+    /// Increment and effort cost `sum_j wi |a_j - a_{j-1}|^2 + we |a_j|^2` of the `n` planned
+    /// actions (`m` entries each) with `a = a_bar + z`, `a_{-1}` the applied action (fixed).
+    fn add_input_cost(&self, n: usize, m: usize, p: &mut DMatrix<f64>, q: &mut DVector<f64>) {
         let (wi, we) = (self.params.weight_increment, self.params.weight_effort);
         for j in 0..n {
             for c in 0..m {
@@ -942,15 +1031,14 @@ impl Nmpc {
                 }
             }
         }
+    }
 
-        self.add_thrust_spread_cost(sys, n, m, &mut p, &mut q);
-
-        // Inequalities G z <= h.
-        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model().friction;
-        let nmin = self.params.min_normal_force;
+    /// The input box `-1 <= a_bar + z <= 1`, rows `2i` and `2i + 1` bounding `z_i` above and below
+    /// (the first rows of `G z <= h`; [`drop_redundant_rows`] reads the box from them).
+    fn input_box_rows(&self, n: usize, m: usize) -> (Vec<DVector<f64>>, Vec<f64>) {
+        let nz = n * m;
         let mut g_rows: Vec<DVector<f64>> = Vec::new();
         let mut h: Vec<f64> = Vec::new();
-        // Input box first (rows 2i, 2i+1 bound z_i above and below; used by the screening below).
         for j in 0..n {
             for c in 0..m {
                 let mut e = DVector::zeros(nz);
@@ -961,95 +1049,106 @@ impl Nmpc {
                 g_rows.push(-e);
             }
         }
-        for j in 0..n {
+        (g_rows, h)
+    }
+
+    /// Per interval: its force margins at its start and end, linearised in the predicted state and
+    /// its action, and the state box on the predicted state after it.
+    fn add_margin_and_state_rows(
+        &self,
+        values: &[IntervalValues],
+        jacobians: &[IntervalJacobians],
+        phi: &[DMatrix<f64>],
+        m: usize,
+        g_rows: &mut Vec<DVector<f64>>,
+        h: &mut Vec<f64>,
+    ) {
+        for (j, (value, jac)) in values.iter().zip(jacobians).enumerate() {
             // Force margins: value + gx . dx_j + ga . z_j >= 0  ->  -(gx Phi_j + ga E_j) z <= value.
-            let jac = &jacobians[j];
-            let pairs = values[j]
-                .end
-                .iter()
-                .zip(jac.end_x.iter().zip(&jac.end_a))
-                .chain(values[j].start.iter().zip(jac.start_x.iter().zip(&jac.start_a)));
-            for (value, (gx, ga)) in pairs {
+            let pairs =
+                value.end.iter().zip(jac.end_x.iter().zip(&jac.end_a)).chain(value.start.iter().zip(jac.start_x.iter().zip(&jac.start_a)));
+            for (margin, (gx, ga)) in pairs {
                 let mut g: DVector<f64> = -(phi[j].transpose() * DVector::from_iterator(6, gx.iter().cloned()));
                 for c in 0..m {
                     g[j * m + c] -= ga[c];
                 }
                 g_rows.push(g);
-                h.push(*value);
+                h.push(*margin);
             }
             // State box on the predicted state after step j.
             let ph = &phi[j + 1];
             for a in 0..6 {
                 let bound = if a < 3 { self.params.max_angle } else { self.params.max_velocity };
                 let row: DVector<f64> = ph.row(a).transpose();
-                h.push(bound - values[j].x_next[a]);
+                h.push(bound - value.x_next[a]);
                 g_rows.push(row.clone());
-                h.push(bound + values[j].x_next[a]);
+                h.push(bound + value.x_next[a]);
                 g_rows.push(-row);
             }
         }
-        // Hand-off: when the horizon reaches the window's end, the single-support controller (thrust
-        // off, built-in torques) must be able to take over inside the friction cone: its forces at
-        // the predicted final state, linearised in that state, are constrained like the others.
-        // Single support starts from the law the window runs, held to its own torque limit (which
-        // may be below the window's, the ERG presets).
-        if k + n == total {
-            let end = &values[n - 1].next;
-            let ss_limit = sys.single_support_torque_limit();
-            let handoff = |s: &BipedState| -> Result<Vec<f64>, BipedError> {
-                let zero = vec![0.0; sys.model().thrusters.len()];
-                let (mut forces, torque) = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Builtin })?;
-                if ss_limit < sys.model().torque_limit && torque.amax() > ss_limit {
-                    let held = saturate(&torque, ss_limit);
-                    forces = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Held(held) })?.0;
-                }
-                let mut m = Vec::with_capacity(6);
-                force_margins(&forces, mu_eff, 0.0, nmin, &mut m);
-                Ok(m)
-            };
-            let base = handoff(end)?;
-            let mut grads = vec![Vector6::zeros(); base.len()];
-            for i in 0..6 {
-                let mut dx = Vector6::zeros();
-                dx[i] = self.params.fd_step;
-                let m = handoff(&displaced(sys, end, &dx))?;
-                if m.len() == base.len() {
-                    for (g, (a, b)) in grads.iter_mut().zip(m.iter().zip(&base)) {
-                        g[i] = (a - b) / self.params.fd_step;
-                    }
-                }
+    }
+
+    /// Hand-off: when the horizon reaches the window's end, the single-support controller (thrust
+    /// off, built-in torques) must be able to take over inside the friction cone: its forces at
+    /// the predicted final state `end`, linearised in that state (`phi_end` its prediction), are
+    /// constrained like the others. Single support starts from the law the window runs, held to
+    /// its own torque limit (which may be below the window's, the ERG presets).
+    fn add_handoff_rows(
+        &self,
+        sys: &Biped,
+        end: &BipedState,
+        phi_end: &DMatrix<f64>,
+        g_rows: &mut Vec<DVector<f64>>,
+        h: &mut Vec<f64>,
+    ) -> Result<(), BipedError> {
+        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model().friction;
+        let nmin = self.params.min_normal_force;
+        let ss_limit = sys.single_support_torque_limit();
+        let handoff = |s: &BipedState| -> Result<Vec<f64>, BipedError> {
+            let zero = vec![0.0; sys.model().thrusters.len()];
+            let (mut forces, torque) = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Builtin })?;
+            if ss_limit < sys.model().torque_limit && torque.amax() > ss_limit {
+                let held = saturate(&torque, ss_limit);
+                forces = window_forces(sys, s, &DsAction { thrust: &zero, hip_torque: HipTorque::Held(held) })?.0;
             }
-            for (value, gx) in base.iter().zip(&grads) {
-                g_rows.push(-(phi[n].transpose() * DVector::from_iterator(6, gx.iter().cloned())));
-                h.push(*value);
+            let mut m = Vec::with_capacity(6);
+            force_margins(&forces, mu_eff, 0.0, nmin, &mut m);
+            Ok(m)
+        };
+        let base = handoff(end)?;
+        let mut grads = vec![Vector6::zeros(); base.len()];
+        for i in 0..6 {
+            let mut dx = Vector6::zeros();
+            dx[i] = self.params.fd_step;
+            let m = handoff(&displaced(sys, end, &dx))?;
+            if m.len() == base.len() {
+                for (g, (a, b)) in grads.iter_mut().zip(m.iter().zip(&base)) {
+                    g[i] = (a - b) / self.params.fd_step;
+                }
             }
         }
-        // Drop rows no admissible input can violate: with z in the box [lo, hi],
-        // max g.z = sum_i max(g_i lo_i, g_i hi_i); if that is <= h the row is redundant. Exact, not
-        // an approximation, and it removes most of the state-box and far-from-active force rows.
-        let box_rows = 2 * nz;
-        let (lo, hi): (Vec<f64>, Vec<f64>) = (0..nz).map(|i| (-h[2 * i + 1], h[2 * i])).unzip();
-        let mut kept_g = Vec::with_capacity(g_rows.len());
-        let mut kept_h = Vec::with_capacity(h.len());
-        for (i, (g, hv)) in g_rows.into_iter().zip(h).enumerate() {
-            let worst: f64 = (0..nz).map(|c| (g[c] * lo[c]).max(g[c] * hi[c])).sum();
-            if i < box_rows || worst > hv {
-                kept_g.push(g);
-                kept_h.push(hv);
-            }
+        for (value, gx) in base.iter().zip(&grads) {
+            g_rows.push(-(phi_end.transpose() * DVector::from_iterator(6, gx.iter().cloned())));
+            h.push(*value);
         }
-        let (g_rows, h) = (kept_g, kept_h);
-        let rows = g_rows.len();
+        Ok(())
+    }
+
+    /// Sets up and runs Clarabel on `qp` within the time and iteration budget; returns the solver
+    /// (its solution) and the solve time [s]. `Ok(Err(status))`: the solver could not be set up.
+    fn solve_qp(&self, qp: &CondensedQp) -> Result<Result<(DefaultSolver, f64), String>, BipedError> {
+        let nz = qp.q.len();
+        let rows = qp.g_rows.len();
         let mut g_dense = vec![vec![0.0; nz]; rows];
-        for (i, r) in g_rows.iter().enumerate() {
+        for (i, r) in qp.g_rows.iter().enumerate() {
             for c in 0..nz {
                 g_dense[i][c] = r[c];
             }
         }
         let mut p_upper = vec![vec![0.0; nz]; nz];
-        for i in 0..nz {
-            for c in i..nz {
-                p_upper[i][c] = 0.5 * (p[(i, c)] + p[(c, i)]);
+        for (i, row) in p_upper.iter_mut().enumerate() {
+            for (c, entry) in row.iter_mut().enumerate().skip(i) {
+                *entry = 0.5 * (qp.p[(i, c)] + qp.p[(c, i)]);
             }
         }
         let p_csc = CscMatrix::from(&p_upper);
@@ -1065,24 +1164,21 @@ impl Nmpc {
             .map_err(|e| BipedError::InvalidParameter { name: "nmpc", reason: format!("clarabel settings: {e:?}") })?;
         let cones = [NonnegativeConeT(rows)];
         let tq = Instant::now();
-        let mut solver = match DefaultSolver::new(&p_csc, q.as_slice(), &g_csc, &h, &cones, settings) {
+        let mut solver = match DefaultSolver::new(&p_csc, qp.q.as_slice(), &g_csc, &qp.h, &cones, settings) {
             Ok(s) => s,
-            Err(e) => return Ok(fallback(self, &format!("clarabel setup: {e:?}"), t0)),
+            Err(e) => return Ok(Err(format!("clarabel setup: {e:?}"))),
         };
         solver.solve();
-        let qp_time = tq.elapsed().as_secs_f64();
-        let status = solver.solution.status;
-        if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) || solver.solution.x.iter().any(|v| !v.is_finite()) {
-            let mut d = fallback(self, &format!("{status:?}"), t0);
-            d.qp_time = qp_time;
-            d.qp_variables = nz;
-            d.qp_constraints = rows;
-            d.iterations = solver.solution.iterations;
-            return Ok(d);
-        }
+        Ok(Ok((solver, tq.elapsed().as_secs_f64())))
+    }
+
+    /// Steps the plan's first `n` intervals (`m` actions each) by the QP solution `z` (clipped to
+    /// the box) and returns its head, the action to apply (kept for the increment cost; the warm
+    /// start of the next window when `k == 0`).
+    fn step_plan(&mut self, z: &[f64], n: usize, m: usize, k: usize) -> Vec<f64> {
         for j in 0..n {
             for c in 0..m {
-                self.plan[j][c] = (self.plan[j][c] + solver.solution.x[j * m + c]).clamp(-1.0, 1.0);
+                self.plan[j][c] = (self.plan[j][c] + z[j * m + c]).clamp(-1.0, 1.0);
             }
         }
         let action = self.plan[0].clone();
@@ -1090,17 +1186,56 @@ impl Nmpc {
         if k == 0 {
             self.previous_window_first = Some(action.clone());
         }
-        Ok(NmpcDecision {
-            action,
-            status: format!("{status:?}"),
-            fallback: false,
-            solve_time: t0.elapsed().as_secs_f64(),
-            qp_time,
-            qp_variables: nz,
-            qp_constraints: rows,
-            iterations: solver.solution.iterations,
-        })
+        action
     }
+}
+
+/// The condensed QP of one decision: `min z' P z / 2 + q' z` subject to `G z <= h`, `z` the step of
+/// the plan's normalised actions, interval by interval, over the rolled-out horizon.
+struct CondensedQp {
+    p: DMatrix<f64>,
+    q: DVector<f64>,
+    /// Rows of `G`: the input box first, then the kept force-margin, state-box and hand-off rows.
+    g_rows: Vec<DVector<f64>>,
+    h: Vec<f64>,
+}
+
+/// Condensed prediction `dx_{j+1} = Phi_{j+1} z` of the rolled-out intervals (`m` actions each),
+/// `Phi_0 = 0`.
+fn condensed_prediction(jacobians: &[IntervalJacobians], m: usize) -> Vec<DMatrix<f64>> {
+    let n = jacobians.len();
+    let nz = n * m;
+    let mut phi: Vec<DMatrix<f64>> = Vec::with_capacity(n + 1);
+    phi.push(DMatrix::zeros(6, nz));
+    for (j, jac) in jacobians.iter().enumerate() {
+        let a = DMatrix::from_iterator(6, 6, jac.a.iter().cloned());
+        let mut next = &a * &phi[j];
+        for c in 0..m {
+            for r in 0..6 {
+                next[(r, j * m + c)] += jac.b[(r, c)];
+            }
+        }
+        phi.push(next);
+    }
+    phi
+}
+
+/// Drops the rows of `G z <= h` (after the `2 nz` input-box rows, which are kept) that no input in
+/// the box `[lo, hi]` can violate: `max g.z = sum_i max(g_i lo_i, g_i hi_i) <= h`. Exact, not an
+/// approximation, and it removes most of the state-box and far-from-active force rows.
+fn drop_redundant_rows(g_rows: Vec<DVector<f64>>, h: Vec<f64>, nz: usize) -> (Vec<DVector<f64>>, Vec<f64>) {
+    let box_rows = 2 * nz;
+    let (lo, hi): (Vec<f64>, Vec<f64>) = (0..nz).map(|i| (-h[2 * i + 1], h[2 * i])).unzip();
+    let mut kept_g = Vec::with_capacity(g_rows.len());
+    let mut kept_h = Vec::with_capacity(h.len());
+    for (i, (g, hv)) in g_rows.into_iter().zip(h).enumerate() {
+        let worst: f64 = (0..nz).map(|c| (g[c] * lo[c]).max(g[c] * hi[c])).sum();
+        if i < box_rows || worst > hv {
+            kept_g.push(g);
+            kept_h.push(hv);
+        }
+    }
+    (kept_g, kept_h)
 }
 
 /// The NMPC as a [`ThrustLaw`](crate::sim::hybrid::ThrustLaw) for [`simulate`](crate::sim::hybrid::simulate)

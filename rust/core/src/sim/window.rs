@@ -1,6 +1,8 @@
 //! One DS control interval: the window dynamics with both feet (or the stance foot) held, thrust
 //! and hip torques, rear-foot lift-off and touchdown, and the termination events.
 
+use std::ops::ControlFlow;
+
 use nalgebra::{SVector, Vector2, Vector3};
 
 use crate::control::erg::CollocatedDynamics;
@@ -209,16 +211,30 @@ fn validate_window_input(sys: &Biped, state: &BipedState, action: &DsAction) -> 
     Ok(())
 }
 
+/// The thrust of `action` saturated to each thruster's range [N].
+fn saturated_thrust(sys: &Biped, action: &DsAction) -> Vec<f64> {
+    sys.model().thrusters.iter().zip(action.thrust).map(|(t, &v)| t.saturate(v)).collect()
+}
+
+/// The window integration state `(q_e, q_e')` of `state`.
+fn window_state(state: &BipedState) -> Vector10 {
+    let mut x = Vector10::zeros();
+    x.fixed_rows_mut::<5>(0).copy_from(&state.qe);
+    x.fixed_rows_mut::<5>(5).copy_from(&state.qde);
+    x
+}
+
+/// Contact points of `state`'s feet on the ground (the rear one at 0 when it is in the air).
+fn window_anchors(state: &BipedState) -> Anchors {
+    Anchors { stance: state.stance_anchor, swing: state.rear_anchor.unwrap_or(0.0) }
+}
+
 /// Ground forces and hip torques of the window dynamics at `state` under `action`, at that
 /// instant: the right-hand side [`ds_interval`] integrates (the NMPC linearises it).
 pub fn window_forces(sys: &Biped, state: &BipedState, action: &DsAction) -> Result<(ContactForces, Vector2<f64>), BipedError> {
     validate_window_input(sys, state, action)?;
-    let thrust: Vec<f64> = sys.model().thrusters.iter().zip(action.thrust).map(|(t, &v)| t.saturate(v)).collect();
-    let mut x = Vector10::zeros();
-    x.fixed_rows_mut::<5>(0).copy_from(&state.qe);
-    x.fixed_rows_mut::<5>(5).copy_from(&state.qde);
-    let anchors = Anchors { stance: state.stance_anchor, swing: state.rear_anchor.unwrap_or(0.0) };
-    let (_, forces, torque) = window_rhs(sys, &x, &thrust, action.hip_torque, state.contacts(), &anchors)?;
+    let thrust = saturated_thrust(sys, action);
+    let (_, forces, torque) = window_rhs(sys, &window_state(state), &thrust, action.hip_torque, state.contacts(), &window_anchors(state))?;
     Ok((forces, torque))
 }
 
@@ -230,243 +246,342 @@ pub fn ds_interval(
     sys: &Biped,
     state: &BipedState,
     action: &DsAction,
-    mut recorder: Option<&mut Trajectory>,
+    recorder: Option<&mut Trajectory>,
 ) -> Result<IntervalOutcome, BipedError> {
     validate_window_input(sys, state, action)?;
     let Phase::Window { interval } = state.phase else {
         return Err(BipedError::WrongPhase("ds_interval needs a state inside the DS window".into()));
     };
-    let model = &sys.model();
-    let settings = &sys.settings();
-    let mu = model.friction;
-    let thrust: Vec<f64> = model.thrusters.iter().zip(action.thrust).map(|(t, &v)| t.saturate(v)).collect();
-    let mut next = state.clone();
-    let mut x = Vector10::zeros();
-    x.fixed_rows_mut::<5>(0).copy_from(&state.qe);
-    x.fixed_rows_mut::<5>(5).copy_from(&state.qde);
-    let mut contacts = state.contacts();
-    let mut anchors = Anchors { stance: state.stance_anchor, swing: state.rear_anchor.unwrap_or(0.0) };
-    let mut events = IntervalEvents::default();
-    let mut rear_impact = None;
-    let mut min_margin = f64::INFINITY;
-    let mut min_normal = f64::INFINITY;
-    let mut hip_work = 0.0;
+    let mut run = match WindowRun::begin(sys, state, action, recorder)? {
+        ControlFlow::Continue(run) => run,
+        ControlFlow::Break(outcome) => return Ok(outcome),
+    };
+    let settings = sys.settings();
     let h = settings.ds_interval / settings.ds_substeps as f64;
-    let thrust_force = |x: &Vector10| thrust_load(model, &x.fixed_rows::<5>(0).into_owned(), &thrust).force;
-
-    let finish = |next: &mut BipedState, x: &Vector10, contacts: ContactState, anchors: &Anchors| {
-        next.qe = x.fixed_rows::<5>(0).into_owned();
-        next.qde = x.fixed_rows::<5>(5).into_owned();
-        next.rear_anchor = if contacts.swing { Some(anchors.swing) } else { None };
-    };
-
-    let mut probe = match window_probe(sys, &x, &thrust, action.hip_torque, contacts, &anchors) {
-        Ok(p) => p,
-        Err(BipedError::Singular { .. }) => {
-            return Ok(terminated(
-                next,
-                ContactForces::default(),
-                Vector2::zeros(),
-                thrust,
-                events,
-                None,
-                TerminationReason::Numerical,
-                &mut recorder,
-            ))
-        }
-        Err(e) => return Err(e),
-    };
     let mut step_start_time = state.time;
     for substep in 0..settings.ds_substeps {
-        let mut remaining = h;
-        let mut elapsed_in_substep = 0.0;
-        for _event_round in 0..16 {
-            // Guards at the start of the (rest of the) substep: an event may hold already.
-            let mut fired: Option<(WindowEvent, f64)> = None;
-            for &ev in active_window_events(contacts) {
-                if window_guard(ev, &probe, mu, settings.min_hip_height) < 0.0 && ev != WindowEvent::RearTouchdown {
-                    fired = Some((ev, 0.0));
-                    break;
-                }
-            }
-            let mut x_end = x;
-            let mut probe_end = probe;
-            if fired.is_none() {
-                let slope = probe.derivative;
-                let advance = |tau: f64| {
-                    rk4_step_with_slope(&x, &slope, tau, |y| {
-                        window_rhs(sys, y, &thrust, action.hip_torque, contacts, &anchors).map(|r| r.0)
-                    })
-                };
-                let stepped =
-                    advance(remaining).and_then(|xe| Ok((xe, window_probe(sys, &xe, &thrust, action.hip_torque, contacts, &anchors)?)));
-                match stepped {
-                    Ok((xe, pe)) if xe.iter().all(|v| v.is_finite()) => {
-                        x_end = xe;
-                        probe_end = pe;
-                    }
-                    Ok(_) | Err(BipedError::Singular { .. }) => {
-                        finish(&mut next, &x, contacts, &anchors);
-                        return Ok(terminated(
-                            next,
-                            probe.forces,
-                            probe.torque,
-                            thrust,
-                            events,
-                            rear_impact,
-                            TerminationReason::Numerical,
-                            &mut recorder,
-                        ));
-                    }
-                    Err(e) => return Err(e),
-                }
-                for &ev in active_window_events(contacts) {
-                    let g_end = window_guard(ev, &probe_end, mu, settings.min_hip_height);
-                    let triggered = g_end < 0.0 && (ev != WindowEvent::RearTouchdown || probe_end.rear_vertical_velocity < 0.0);
-                    if !triggered {
-                        continue;
-                    }
-                    let g0 = window_guard(ev, &probe, mu, settings.min_hip_height);
-                    let tau = locate_event(remaining, g0, g_end, settings.event_tolerance, |tau| {
-                        let xt = advance(tau)?;
-                        Ok(window_guard(
-                            ev,
-                            &window_probe(sys, &xt, &thrust, action.hip_torque, contacts, &anchors)?,
-                            mu,
-                            settings.min_hip_height,
-                        ))
-                    })?;
-                    if fired.is_none_or(|(_, t)| tau < t) {
-                        fired = Some((ev, tau));
-                    }
-                }
-                if let Some((_, tau)) = fired {
-                    if tau < remaining {
-                        x_end = advance(tau)?;
-                        probe_end = window_probe(sys, &x_end, &thrust, action.hip_torque, contacts, &anchors)?;
-                    }
-                }
-            }
-            let tau = fired.map_or(remaining, |(_, t)| t);
-            hip_work += 0.5 * tau * (hip_power(&probe.torque, x[6], x[7]) + hip_power(&probe_end.torque, x_end[6], x_end[7]));
-            x = x_end;
-            probe = probe_end;
-            elapsed_in_substep += tau;
-            remaining -= tau;
-            next.time = step_start_time + elapsed_in_substep;
-            min_margin = min_margin.min(probe.forces.min_friction_margin(mu));
-            min_normal = min_normal.min(probe.forces.stance.map_or(f64::INFINITY, |f| f.normal));
-            finish(&mut next, &x, contacts, &anchors);
-            if let Some(r) = recorder.as_deref_mut() {
-                r.push(&next, PhaseTag::Window, probe.torque, thrust_force(&x), probe.forces, None);
-            }
-            let Some((event, _)) = fired else { break };
-            match event {
-                WindowEvent::StanceLiftoff | WindowEvent::StanceSlip | WindowEvent::Fall => {
-                    let reason = match event {
-                        WindowEvent::StanceLiftoff => TerminationReason::StanceLiftoff,
-                        WindowEvent::Fall => TerminationReason::Fall,
-                        _ => TerminationReason::Slip,
-                    };
-                    let mut out = terminated(next, probe.forces, probe.torque, thrust, events, rear_impact, reason, &mut recorder);
-                    out.min_friction_margin = min_margin;
-                    out.min_stance_normal = min_normal;
-                    out.hip_work = hip_work;
-                    return Ok(out);
-                }
-                WindowEvent::RearRelease => {
-                    contacts.swing = false;
-                    events.rear_liftoff = true;
-                    if let Some(r) = recorder.as_deref_mut() {
-                        r.event(&next, EventKind::RearLiftoff);
-                    }
-                }
-                WindowEvent::RearTouchdown => {
-                    let qe: Vector5 = x.fixed_rows::<5>(0).into_owned();
-                    let qde: Vector5 = x.fixed_rows::<5>(5).into_owned();
-                    let impact = match swing_foot_impact(model, &qe, &qde) {
-                        Ok(i) => i,
-                        Err(BipedError::Singular { .. }) => {
-                            finish(&mut next, &x, contacts, &anchors);
-                            return Ok(terminated(
-                                next,
-                                probe.forces,
-                                probe.torque,
-                                thrust,
-                                events,
-                                rear_impact,
-                                TerminationReason::Numerical,
-                                &mut recorder,
-                            ));
-                        }
-                        Err(e) => return Err(e),
-                    };
-                    events.rear_touchdown = true;
-                    rear_impact = Some(impact);
-                    if let Some(r) = recorder.as_deref_mut() {
-                        r.event(&next, EventKind::RearTouchdown(impact));
-                    }
-                    if impact.kind == ImpactKind::SingleContact || !impact.consistent {
-                        // Landing on the rear foot would pull the stance foot off the ground (or no
-                        // impact law is admissible).
-                        let reason = if impact.consistent { TerminationReason::StanceLiftoff } else { TerminationReason::Numerical };
-                        finish(&mut next, &x, contacts, &anchors);
-                        return Ok(terminated(next, probe.forces, probe.torque, thrust, events, rear_impact, reason, &mut recorder));
-                    }
-                    x.fixed_rows_mut::<5>(5).copy_from(&impact.qde_post);
-                    contacts.swing = true;
-                    anchors.swing = foot_position(model, &qe, Foot::Swing)[0];
-                }
-            }
-            // Forces after the switch, for the guards of the rest of the substep.
-            probe = match window_probe(sys, &x, &thrust, action.hip_torque, contacts, &anchors) {
-                Ok(p) => p,
-                Err(BipedError::Singular { .. }) => {
-                    finish(&mut next, &x, contacts, &anchors);
-                    return Ok(terminated(
-                        next,
-                        ContactForces::default(),
-                        Vector2::zeros(),
-                        thrust,
-                        events,
-                        rear_impact,
-                        TerminationReason::Numerical,
-                        &mut recorder,
-                    ));
-                }
-                Err(e) => return Err(e),
-            };
-            if remaining <= settings.event_tolerance {
-                break;
-            }
+        if let ControlFlow::Break(stop) = run.substep(h, step_start_time)? {
+            return Ok(run.stop(stop));
         }
         // Keep the clock on the interval grid, free of round-off from event splitting.
         step_start_time = state.time + settings.ds_interval * (substep + 1) as f64 / settings.ds_substeps as f64;
-        next.time = step_start_time;
+        run.next.time = step_start_time;
     }
-    finish(&mut next, &x, contacts, &anchors);
-    let interval = interval + 1;
-    if interval >= settings.window_intervals {
-        next.phase = Phase::SingleSupport;
-        events.window_end = true;
-        if let Some(r) = recorder {
-            r.event(&next, EventKind::WindowEnd);
+    Ok(run.end(interval + 1))
+}
+
+/// Why an interval ended before its end, and the forces and torque its outcome reports.
+#[derive(Clone, Copy, Debug)]
+struct Stop {
+    reason: TerminationReason,
+    forces: ContactForces,
+    torque: Vector2<f64>,
+    /// The outcome carries the interval's smallest margins and its hip work (a physical end:
+    /// stance lift-off, slip, fall); otherwise those of [`terminated`].
+    extremes: bool,
+}
+
+impl Stop {
+    /// The state, the impact law or the dynamics could not be evaluated.
+    fn numerical(forces: ContactForces, torque: Vector2<f64>) -> Self {
+        Self { reason: TerminationReason::Numerical, forces, torque, extremes: false }
+    }
+}
+
+/// Where the rest of a substep got to: its end or the earliest located event, and the guards there.
+struct Advance {
+    /// The earliest event and its time from the current state [s] (`None`: the substep's end).
+    event: Option<(WindowEvent, f64)>,
+    x: Vector10,
+    probe: WindowProbe,
+}
+
+/// One DS interval being integrated: the state, the contacts, the guards at the state and the
+/// interval's running figures. [`ds_interval`] drives it substep by substep; after
+/// [`WindowRun::begin`] the integration allocates nothing (a recorder's samples aside).
+struct WindowRun<'a> {
+    sys: &'a Biped,
+    /// Friction coefficient, lowest hip height [m] and event tolerance [s], read once.
+    mu: f64,
+    min_hip_height: f64,
+    event_tolerance: f64,
+    hip_torque: HipTorque,
+    /// Saturated thrust [N], held over the interval.
+    thrust: Vec<f64>,
+    /// Integration state `(q_e, q_e')` and the right-hand side and guards at it.
+    x: Vector10,
+    probe: WindowProbe,
+    contacts: ContactState,
+    anchors: Anchors,
+    /// The state reported so far: its clock, and `x` as of the last [`WindowRun::finish`].
+    next: BipedState,
+    events: IntervalEvents,
+    rear_impact: Option<ImpactOutcome>,
+    min_margin: f64,
+    min_normal: f64,
+    /// Hip-motor work so far [J].
+    hip_work: f64,
+    recorder: Option<&'a mut Trajectory>,
+}
+
+impl<'a> WindowRun<'a> {
+    /// Starts the interval at `state` (inside the window) under `action`. `Break`: the dynamics are
+    /// singular at the start, so the interval ends there (`Numerical`).
+    fn begin(
+        sys: &'a Biped,
+        state: &BipedState,
+        action: &DsAction,
+        mut recorder: Option<&'a mut Trajectory>,
+    ) -> Result<ControlFlow<IntervalOutcome, Self>, BipedError> {
+        let thrust = saturated_thrust(sys, action);
+        let x = window_state(state);
+        let (contacts, anchors) = (state.contacts(), window_anchors(state));
+        let probe = match window_probe(sys, &x, &thrust, action.hip_torque, contacts, &anchors) {
+            Ok(p) => p,
+            Err(BipedError::Singular { .. }) => {
+                let (forces, events) = (ContactForces::default(), IntervalEvents::default());
+                let out =
+                    terminated(state.clone(), forces, Vector2::zeros(), thrust, events, None, TerminationReason::Numerical, &mut recorder);
+                return Ok(ControlFlow::Break(out));
+            }
+            Err(e) => return Err(e),
+        };
+        Ok(ControlFlow::Continue(Self {
+            sys,
+            mu: sys.model().friction,
+            min_hip_height: sys.settings().min_hip_height,
+            event_tolerance: sys.settings().event_tolerance,
+            hip_torque: action.hip_torque,
+            thrust,
+            x,
+            probe,
+            contacts,
+            anchors,
+            next: state.clone(),
+            events: IntervalEvents::default(),
+            rear_impact: None,
+            min_margin: f64::INFINITY,
+            min_normal: f64::INFINITY,
+            hip_work: 0.0,
+            recorder,
+        }))
+    }
+
+    /// Integrates one substep of `h` [s] that starts at time `start_time`, split at each located
+    /// event, where the contacts switch (at most 16 events per substep). `Break`: the interval ends.
+    fn substep(&mut self, h: f64, start_time: f64) -> Result<ControlFlow<Stop>, BipedError> {
+        let mut remaining = h;
+        let mut elapsed = 0.0;
+        for _event_round in 0..16 {
+            let Some(advance) = self.advance_to_event(remaining)? else {
+                return Ok(ControlFlow::Break(Stop::numerical(self.probe.forces, self.probe.torque)));
+            };
+            let event = advance.event;
+            let tau = event.map_or(remaining, |(_, t)| t);
+            self.accept(tau, &advance.x, &advance.probe);
+            elapsed += tau;
+            remaining -= tau;
+            self.next.time = start_time + elapsed;
+            self.finish();
+            self.record_sample();
+            let Some((event, _)) = event else { break };
+            if let ControlFlow::Break(stop) = self.apply_event(event)? {
+                return Ok(ControlFlow::Break(stop));
+            }
+            if remaining <= self.event_tolerance {
+                break;
+            }
         }
-    } else {
-        next.phase = Phase::Window { interval };
+        Ok(ControlFlow::Continue(()))
     }
-    Ok(IntervalOutcome {
-        state: next,
-        forces: probe.forces,
-        min_friction_margin: min_margin,
-        min_stance_normal: min_normal,
-        torque: probe.torque,
-        thrust,
-        hip_work,
-        events,
-        rear_impact,
-        termination: None,
-    })
+
+    /// The rest of the substep, `remaining` [s] from the current state, up to its end or to the
+    /// earliest event, which may hold at once. `None`: the step failed numerically (singular
+    /// dynamics or a non-finite state).
+    fn advance_to_event(&self, remaining: f64) -> Result<Option<Advance>, BipedError> {
+        // Guards at the start of the (rest of the) substep: an event may hold already.
+        for &ev in active_window_events(self.contacts) {
+            if self.guard(ev, &self.probe) < 0.0 && ev != WindowEvent::RearTouchdown {
+                return Ok(Some(Advance { event: Some((ev, 0.0)), x: self.x, probe: self.probe }));
+            }
+        }
+        let stepped = self.advance(remaining).and_then(|xe| Ok((xe, self.probe_at(&xe)?)));
+        let (mut x, mut probe) = match stepped {
+            Ok((xe, pe)) if xe.iter().all(|v| v.is_finite()) => (xe, pe),
+            Ok(_) | Err(BipedError::Singular { .. }) => return Ok(None),
+            Err(e) => return Err(e),
+        };
+        let event = self.earliest_event(remaining, &probe)?;
+        if let Some((_, tau)) = event {
+            if tau < remaining {
+                x = self.advance(tau)?;
+                probe = self.probe_at(&x)?;
+            }
+        }
+        Ok(Some(Advance { event, x, probe }))
+    }
+
+    /// The earliest event whose guard crossed zero over the step to `end` (`remaining` [s] after the
+    /// current state), located by bisection to `event_tolerance`; a touchdown counts only while the
+    /// rear foot moves down.
+    fn earliest_event(&self, remaining: f64, end: &WindowProbe) -> Result<Option<(WindowEvent, f64)>, BipedError> {
+        let mut fired: Option<(WindowEvent, f64)> = None;
+        for &ev in active_window_events(self.contacts) {
+            let g_end = self.guard(ev, end);
+            let triggered = g_end < 0.0 && (ev != WindowEvent::RearTouchdown || end.rear_vertical_velocity < 0.0);
+            if !triggered {
+                continue;
+            }
+            let g0 = self.guard(ev, &self.probe);
+            let tau =
+                locate_event(remaining, g0, g_end, self.event_tolerance, |tau| Ok(self.guard(ev, &self.probe_at(&self.advance(tau)?)?)))?;
+            if fired.is_none_or(|(_, t)| tau < t) {
+                fired = Some((ev, tau));
+            }
+        }
+        Ok(fired)
+    }
+
+    /// RK4 step of `tau` [s] from the current state, its first slope the probe's.
+    fn advance(&self, tau: f64) -> Result<Vector10, BipedError> {
+        rk4_step_with_slope(&self.x, &self.probe.derivative, tau, |y| {
+            window_rhs(self.sys, y, &self.thrust, self.hip_torque, self.contacts, &self.anchors).map(|r| r.0)
+        })
+    }
+
+    /// Right-hand side and guards at `x` with the current contacts.
+    fn probe_at(&self, x: &Vector10) -> Result<WindowProbe, BipedError> {
+        window_probe(self.sys, x, &self.thrust, self.hip_torque, self.contacts, &self.anchors)
+    }
+
+    /// Guard value of `event` at `probe` (positive while it has not happened).
+    fn guard(&self, event: WindowEvent, probe: &WindowProbe) -> f64 {
+        window_guard(event, probe, self.mu, self.min_hip_height)
+    }
+
+    /// Moves the run `tau` [s] on, to `x` with its guards `probe`: the hip work (trapezoidal) and
+    /// the interval's smallest margins.
+    fn accept(&mut self, tau: f64, x: &Vector10, probe: &WindowProbe) {
+        self.hip_work += 0.5 * tau * (hip_power(&self.probe.torque, self.x[6], self.x[7]) + hip_power(&probe.torque, x[6], x[7]));
+        self.x = *x;
+        self.probe = *probe;
+        self.min_margin = self.min_margin.min(self.probe.forces.min_friction_margin(self.mu));
+        self.min_normal = self.min_normal.min(self.probe.forces.stance.map_or(f64::INFINITY, |f| f.normal));
+    }
+
+    /// Handles the located `event`: `Break` for stance lift-off, slip, fall or a rear landing that
+    /// cannot hold; otherwise the rear contact switches and the guards are evaluated anew.
+    fn apply_event(&mut self, event: WindowEvent) -> Result<ControlFlow<Stop>, BipedError> {
+        let physical_end = |reason| Stop { reason, forces: self.probe.forces, torque: self.probe.torque, extremes: true };
+        match event {
+            WindowEvent::StanceLiftoff => return Ok(ControlFlow::Break(physical_end(TerminationReason::StanceLiftoff))),
+            WindowEvent::StanceSlip => return Ok(ControlFlow::Break(physical_end(TerminationReason::Slip))),
+            WindowEvent::Fall => return Ok(ControlFlow::Break(physical_end(TerminationReason::Fall))),
+            WindowEvent::RearRelease => {
+                self.contacts.swing = false;
+                self.events.rear_liftoff = true;
+                if let Some(r) = self.recorder.as_deref_mut() {
+                    r.event(&self.next, EventKind::RearLiftoff);
+                }
+            }
+            WindowEvent::RearTouchdown => {
+                if let ControlFlow::Break(stop) = self.land_rear_foot()? {
+                    return Ok(ControlFlow::Break(stop));
+                }
+            }
+        }
+        // Forces after the switch, for the guards of the rest of the substep.
+        match self.probe_at(&self.x) {
+            Ok(p) => {
+                self.probe = p;
+                Ok(ControlFlow::Continue(()))
+            }
+            Err(BipedError::Singular { .. }) => Ok(ControlFlow::Break(Stop::numerical(ContactForces::default(), Vector2::zeros()))),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The rear foot comes down: the impact law, then both feet held from there on. `Break` when
+    /// landing on the rear foot would pull the stance foot off the ground (`StanceLiftoff`) or no
+    /// impact law is admissible (`Numerical`).
+    fn land_rear_foot(&mut self) -> Result<ControlFlow<Stop>, BipedError> {
+        let model = self.sys.model();
+        let qe: Vector5 = self.x.fixed_rows::<5>(0).into_owned();
+        let qde: Vector5 = self.x.fixed_rows::<5>(5).into_owned();
+        let impact = match swing_foot_impact(model, &qe, &qde) {
+            Ok(i) => i,
+            Err(BipedError::Singular { .. }) => return Ok(ControlFlow::Break(Stop::numerical(self.probe.forces, self.probe.torque))),
+            Err(e) => return Err(e),
+        };
+        self.events.rear_touchdown = true;
+        self.rear_impact = Some(impact);
+        if let Some(r) = self.recorder.as_deref_mut() {
+            r.event(&self.next, EventKind::RearTouchdown(impact));
+        }
+        if impact.kind == ImpactKind::SingleContact || !impact.consistent {
+            let reason = if impact.consistent { TerminationReason::StanceLiftoff } else { TerminationReason::Numerical };
+            return Ok(ControlFlow::Break(Stop { reason, forces: self.probe.forces, torque: self.probe.torque, extremes: false }));
+        }
+        self.x.fixed_rows_mut::<5>(5).copy_from(&impact.qde_post);
+        self.contacts.swing = true;
+        self.anchors.swing = foot_position(model, &qe, Foot::Swing)[0];
+        Ok(ControlFlow::Continue(()))
+    }
+
+    /// Writes the integration state and the rear contact into the reported state.
+    fn finish(&mut self) {
+        self.next.qe = self.x.fixed_rows::<5>(0).into_owned();
+        self.next.qde = self.x.fixed_rows::<5>(5).into_owned();
+        self.next.rear_anchor = if self.contacts.swing { Some(self.anchors.swing) } else { None };
+    }
+
+    /// Records the reported state as a window sample, if there is a recorder.
+    fn record_sample(&mut self) {
+        if let Some(r) = self.recorder.as_deref_mut() {
+            let thrust_force = thrust_load(self.sys.model(), &self.x.fixed_rows::<5>(0).into_owned(), &self.thrust).force;
+            r.push(&self.next, PhaseTag::Window, self.probe.torque, thrust_force, self.probe.forces, None);
+        }
+    }
+
+    /// The outcome of an interval ended by `stop`.
+    fn stop(mut self, stop: Stop) -> IntervalOutcome {
+        self.finish();
+        let mut out =
+            terminated(self.next, stop.forces, stop.torque, self.thrust, self.events, self.rear_impact, stop.reason, &mut self.recorder);
+        if stop.extremes {
+            out.min_friction_margin = self.min_margin;
+            out.min_stance_normal = self.min_normal;
+            out.hip_work = self.hip_work;
+        }
+        out
+    }
+
+    /// The outcome of a completed interval, the window's `interval`-th: after the window's last
+    /// interval the state is in single support.
+    fn end(mut self, interval: u32) -> IntervalOutcome {
+        self.finish();
+        if interval >= self.sys.settings().window_intervals {
+            self.next.phase = Phase::SingleSupport;
+            self.events.window_end = true;
+            if let Some(r) = self.recorder {
+                r.event(&self.next, EventKind::WindowEnd);
+            }
+        } else {
+            self.next.phase = Phase::Window { interval };
+        }
+        IntervalOutcome {
+            state: self.next,
+            forces: self.probe.forces,
+            min_friction_margin: self.min_margin,
+            min_stance_normal: self.min_normal,
+            torque: self.probe.torque,
+            thrust: self.thrust,
+            hip_work: self.hip_work,
+            events: self.events,
+            rear_impact: self.rear_impact,
+            termination: None,
+        }
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
