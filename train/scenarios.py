@@ -73,6 +73,7 @@ TRAINING: dict[str, dict[str, Any]] = {
     "hard-pushes": {"push_probability": 1.0, "push_impulse": 0.04},
     # The robust gait-thrust policy's: the mismatch of "robust" and the pushes of "hard-pushes".
     "robust-gait": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04},
+    # ... and with sensor noise (tried: it walks the noise and loses the pushes, docs/benchmarks.md).
     "robust-gait-noise": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04,
                           **SCENARIOS["noise"].points[0].env_kwargs},
 }

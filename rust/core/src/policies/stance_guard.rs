@@ -1,11 +1,12 @@
 //! A model-based thrust law for single support (`thrust_phases="gait"`): the NMPC baseline's
 //! answer to pushes. A push on the hip changes the joint velocities at once, the single-support
-//! controller answers at once, and the stance force jumps outside the friction cone within the
-//! integration step of the push (docs/MODEL.md §14), too fast for a law that reacts every control
-//! interval. So at each interval this law chooses the least thrust that keeps the stance foot
-//! inside its cone, with a reserve, both now and right after a push of a design impulse either
-//! way, and that leaves the zero dynamics' acceleration as the thrusters off would (so the gait
-//! keeps its speed). docs/MODEL.md §18 has the problem as solved.
+//! controller answers at once, and the stance force jumps with it (docs/MODEL.md §14). At each
+//! control interval this law chooses the least thrust that keeps the stance foot inside its cone,
+//! with a reserve, in the motion as it is (which answers a push in the intervals after it) and,
+//! within the push phases, right after a push of a design impulse either way (which holds the
+//! pushes whose jump leaves the cone at once), and that leaves the zero dynamics' acceleration as
+//! the thrusters off would (so the gait keeps its speed). docs/MODEL.md §18 has the problem as
+//! solved.
 //!
 //! The problem is a small QP in the thrusts (and one slack), the closed loop's stance force and
 //! `q1''` linearised by finite differences of [`stance_response`] and relinearised at the
@@ -35,8 +36,8 @@ pub struct StanceGuardParams {
     /// model the learned policies train under, so both know where pushes come.
     pub design_push_phases: [f64; 2],
     /// How far before `design_push_phases[0]` the guard starts (a push may come within the
-    /// interval the thrust is held for) [phase]. Default 0.02 (about three 2 ms intervals of the
-    /// nominal gait).
+    /// interval the thrust is held for) [phase]. Default 0.02 (a few 2 ms intervals of the nominal
+    /// gait).
     pub phase_lead: f64,
     /// Friction reserve kept in every case, `mu N - |T| >= reserve` [N]. Default 0.5 N: the
     /// force changes over the 2 ms interval the thrust is held for.
@@ -115,8 +116,9 @@ impl StanceGuardParams {
 pub struct StanceGuardDecision {
     /// Thrust of each thruster [N], within its range.
     pub thrust: Vec<f64>,
-    /// Smallest predicted margin over the cases, `min(mu N - |T|, N - min_normal + reserve)`
-    /// minus the reserve [N]: `>= 0` when every margin holds (at the linearisation).
+    /// Smallest margin over the cases, `min(mu N - |T| - friction_reserve, N - min_normal)` [N],
+    /// of the closed loop at the chosen thrust (not its linearisation): `>= 0` when every margin
+    /// holds.
     pub worst_margin: f64,
     /// Clarabel's status of the last round, `"thrusters off suffice"` when no QP was needed, or
     /// why the QP failed (the thrusters are then off).
