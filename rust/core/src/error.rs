@@ -25,6 +25,24 @@ pub enum BipedError {
     WrongPhase(String),
 }
 
+/// `Ok` when every value of `fields` (`(name, value)`) is finite and > 0, else an
+/// `InvalidParameter` naming the first that is not: the one check of the strictly positive
+/// parameters.
+pub(crate) fn require_positive(fields: &[(&'static str, f64)]) -> Result<(), BipedError> {
+    match fields.iter().find(|(_, v)| !v.is_finite() || *v <= 0.0) {
+        Some(&(name, v)) => Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") }),
+        None => Ok(()),
+    }
+}
+
+/// [`require_positive`] for parameters that may be 0 (finite and >= 0).
+pub(crate) fn require_non_negative(fields: &[(&'static str, f64)]) -> Result<(), BipedError> {
+    match fields.iter().find(|(_, v)| !v.is_finite() || *v < 0.0) {
+        Some(&(name, v)) => Err(BipedError::InvalidParameter { name, reason: format!("must be finite and >= 0, got {v}") }),
+        None => Ok(()),
+    }
+}
+
 /// The member of `all` whose `name_of` is `name`, else an `InvalidParameter` for the parameter
 /// `key` that lists the valid names (`what` names the kind of value, `also` what else `key`
 /// takes, e.g. ", or a list of thrusters"): the one parser of the named choices (action modes,

@@ -28,7 +28,7 @@
 use nalgebra::{Matrix2, SVector, Vector2, Vector3};
 
 use crate::control::hzd::{ControlParams, OutputTarget};
-use crate::error::BipedError;
+use crate::error::{require_positive, BipedError};
 use crate::model::gait::Gait;
 use crate::physics::dynamics::PinnedDynamics;
 
@@ -148,20 +148,14 @@ impl GovernorParams {
 
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), BipedError> {
-        let positive = [
+        require_positive(&[
             ("governor.kappa", self.kappa),
             ("governor.max_margin", self.max_margin),
             ("governor.recovery_margin", self.recovery_margin),
             ("governor.attraction_width", self.attraction_width),
             ("governor.q_max", self.q_max),
             ("governor.qd_max", self.qd_max),
-        ];
-        for (name, v) in positive {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
-            }
-        }
-        Ok(())
+        ])
     }
 }
 

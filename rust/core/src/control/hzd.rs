@@ -7,7 +7,7 @@
 
 use nalgebra::{Matrix2, SMatrix, Vector2, Vector3};
 
-use crate::error::BipedError;
+use crate::error::{require_positive, BipedError};
 use crate::model::gait::{ConstraintEval, Gait};
 use crate::physics::dynamics::{actuation_pinned, PinnedDynamics};
 
@@ -40,11 +40,7 @@ impl ControlParams {
     /// Checks the gains (finite, > 0) and the single-support torque limit (> 0, not NaN; `inf` means
     /// no limit beyond the actuator's).
     pub fn validate(&self) -> Result<(), BipedError> {
-        for (name, v) in [("kp", self.kp), ("kd", self.kd)] {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
-            }
-        }
+        require_positive(&[("kp", self.kp), ("kd", self.kd)])?;
         let u = self.single_support_torque_limit;
         if u.is_nan() || u <= 0.0 {
             return Err(BipedError::InvalidParameter {

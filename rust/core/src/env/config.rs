@@ -4,7 +4,7 @@
 //! spec's `config`), they do not list them.
 
 use crate::control::hzd::ControlParams;
-use crate::error::{parse_named, BipedError};
+use crate::error::{parse_named, require_non_negative, require_positive, BipedError};
 use crate::model::params::{Thruster, ThrusterPreset};
 use crate::model::BipedModel;
 use crate::policies::action::ActionMode;
@@ -452,23 +452,14 @@ impl EnvConfig {
                 reason: format!("must be in [0, 1], got {}", self.push_probability),
             });
         }
-        if !self.push_impulse.is_finite() || self.push_impulse < 0.0 {
-            return Err(BipedError::InvalidParameter {
-                name: "push_impulse",
-                reason: format!("must be finite and >= 0, got {}", self.push_impulse),
-            });
-        }
+        require_non_negative(&[("push_impulse", self.push_impulse)])?;
         if self.reset_noise_scale >= 1.0 {
             return Err(BipedError::InvalidParameter {
                 name: "reset_noise_scale",
                 reason: format!("must be < 1 (relative noise), got {}", self.reset_noise_scale),
             });
         }
-        for (name, v) in [("residual_thrust_scale", self.residual_thrust_scale), ("residual_torque_scale", self.residual_torque_scale)] {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
-            }
-        }
+        require_positive(&[("residual_thrust_scale", self.residual_thrust_scale), ("residual_torque_scale", self.residual_torque_scale)])?;
         let noise = self.observation_noise_scale;
         if !noise.is_finite() || !(0.0..=0.1).contains(&noise) {
             return Err(BipedError::InvalidParameter {
@@ -482,14 +473,7 @@ impl EnvConfig {
                 reason: format!("must be 0 or 1 control intervals, got {}", self.action_delay),
             });
         }
-        let t = self.friction_margin_threshold;
-        if !t.is_finite() || t <= 0.0 {
-            return Err(BipedError::InvalidParameter {
-                name: "friction_margin_threshold",
-                reason: format!("must be finite and > 0, got {t}"),
-            });
-        }
-        Ok(())
+        require_positive(&[("friction_margin_threshold", self.friction_margin_threshold)])
     }
 }
 

@@ -7,7 +7,7 @@
 //! `phi_stance = q1`, `phi_swing = q1 + q2`, `phi_torso = q1 + q2 + q3`; `q1 > 0` means the hip is
 //! ahead of the stance foot and `phi_torso > 0` is a forward lean.
 
-use crate::error::{parse_named, BipedError};
+use crate::error::{parse_named, require_positive, BipedError};
 
 /// One thruster fixed to the torso.
 #[derive(Clone, Debug, PartialEq)]
@@ -176,7 +176,7 @@ impl BipedModel {
 
     /// Checks that every parameter is finite and physically meaningful.
     pub fn validate(&self) -> Result<(), BipedError> {
-        let positive = [
+        require_positive(&[
             ("torso_mass", self.torso_mass),
             ("hip_mass", self.hip_mass),
             ("leg_mass", self.leg_mass),
@@ -185,12 +185,7 @@ impl BipedModel {
             ("gravity", self.gravity),
             ("friction", self.friction),
             ("torque_limit", self.torque_limit),
-        ];
-        for (name, value) in positive {
-            if !value.is_finite() || value <= 0.0 {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {value}") });
-            }
-        }
+        ])?;
         if !self.leg_com.is_finite() || self.leg_com <= 0.0 || self.leg_com > self.leg_length {
             return Err(BipedError::InvalidParameter {
                 name: "leg_com",

@@ -17,7 +17,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use nalgebra::Vector2;
 
-use crate::error::BipedError;
+use crate::error::{require_non_negative, require_positive, BipedError};
 use crate::model::state::BipedState;
 use crate::sim::push::{PUSH_PHASE_SPAN, PUSH_PHASE_START};
 use crate::sim::single_support::{stance_response, StanceResponse};
@@ -79,24 +79,15 @@ impl Default for StanceGuardParams {
 impl StanceGuardParams {
     /// Refuses non-finite or out-of-range values.
     pub fn validate(&self) -> Result<(), BipedError> {
-        let nonneg = [
+        require_non_negative(&[
             ("design_push", self.design_push),
             ("friction_reserve", self.friction_reserve),
             ("min_normal", self.min_normal),
             ("weight_thrust", self.weight_thrust),
             ("weight_zero_dynamics", self.weight_zero_dynamics),
             ("phase_lead", self.phase_lead),
-        ];
-        for (name, v) in nonneg {
-            if !(v >= 0.0) || !v.is_finite() {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and >= 0, got {v}") });
-            }
-        }
-        for (name, v) in [("weight_slack", self.weight_slack), ("fd_step", self.fd_step)] {
-            if !(v > 0.0) || !v.is_finite() {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
-            }
-        }
+        ])?;
+        require_positive(&[("weight_slack", self.weight_slack), ("fd_step", self.fd_step)])?;
         let [start, end] = self.design_push_phases;
         if !(start.is_finite() && end.is_finite() && start <= end) {
             return Err(BipedError::InvalidParameter {

@@ -6,7 +6,7 @@ use rand::{Rng, RngExt, SeedableRng};
 use nalgebra::{Matrix2, SMatrix, Vector3};
 
 use crate::control::erg::initial_reference;
-use crate::error::BipedError;
+use crate::error::{require_non_negative, BipedError};
 use crate::model::state::BipedState;
 use crate::physics::kinematics::{foot_jacobian, pinned_to_floating, Foot};
 use crate::sim::system::Biped;
@@ -70,9 +70,7 @@ impl Perturbation {
 /// perturbation routine.
 pub fn perturb_start(sys: &Biped, rng: &mut impl Rng, perturbation: Perturbation) -> Result<BipedState, BipedError> {
     let scale = perturbation.scale();
-    if !scale.is_finite() || scale < 0.0 {
-        return Err(BipedError::InvalidParameter { name: "noise_scale", reason: format!("must be finite and >= 0, got {scale}") });
-    }
+    require_non_negative(&[("noise_scale", scale)])?;
     let mut state = sys.nominal_start();
     let mut qd = state.qd();
     for (k, v) in qd.iter_mut().enumerate() {

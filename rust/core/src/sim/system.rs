@@ -5,7 +5,7 @@ use crate::control::erg::{self, GovernorParams};
 use crate::control::hzd::ControlParams;
 use crate::control::invariance::{invariance_error, InvarianceError};
 use crate::control::zero_dynamics::NominalOrbit;
-use crate::error::BipedError;
+use crate::error::{require_positive, BipedError};
 use crate::model::gait::Gait;
 use crate::model::params::BipedModel;
 use crate::model::state::{BipedState, Phase};
@@ -57,18 +57,13 @@ impl Default for SimSettings {
 impl SimSettings {
     /// Checks the settings.
     pub fn validate(&self) -> Result<(), BipedError> {
-        let positive = [
+        require_positive(&[
             ("ss_step", self.ss_step),
             ("ds_interval", self.ds_interval),
             ("contact_time_constant", self.contact_time_constant),
             ("max_step_duration", self.max_step_duration),
             ("event_tolerance", self.event_tolerance),
-        ];
-        for (name, v) in positive {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(BipedError::InvalidParameter { name, reason: format!("must be finite and > 0, got {v}") });
-            }
-        }
+        ])?;
         if self.ds_substeps == 0 || self.window_intervals == 0 {
             return Err(BipedError::InvalidParameter { name: "ds_substeps/window_intervals", reason: "must be >= 1".into() });
         }
