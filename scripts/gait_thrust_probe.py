@@ -10,7 +10,7 @@ the window, a zero action leaving the thrusters off in single support):
    jumps within the step of the push;
 2. success over ``--seeds`` seeds (100, 101, ...) of 20 gait steps under pushes of 0.04 N s, and
    the mean hip speed against the nominal gait's, for constant single-support thrusts per thruster;
-3. with ``--policy`` (a train/train.py checkpoint), what it does in one episode under 0.06 N s
+3. with ``--policy`` (a train/train.py checkpoint or a benchmark baseline name), what it does in one episode under 0.06 N s
    pushes (held-out seed 10003): its mean thrust per thruster in single support and in the window,
    the stance normal force and the largest ``|T| / N`` in single support.
 """
@@ -72,10 +72,10 @@ def policy_behaviour(path: str, seed: int = 10003, impulse: float = 0.06) -> Non
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "train"))
-    from benchmark import LearnedPolicy
+    from benchmark import make_policy, policy_env_kwargs
 
-    policy = LearnedPolicy(Path(path))
-    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, push_probability=1.0, push_impulse=impulse, **policy.env_kwargs)
+    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, push_probability=1.0, push_impulse=impulse, **policy_env_kwargs(path))
+    policy = make_policy(path, env)
     obs, _ = env.reset(seed=seed)
     single, window, forces = [], [], []
     while True:
@@ -98,7 +98,8 @@ def policy_behaviour(path: str, seed: int = 10003, impulse: float = 0.06) -> Non
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, default=20, help="seeds per constant thrust (default: 20)")
-    p.add_argument("--policy", help="also describe what this learned policy does")
+    p.add_argument("--policy", help="also describe what this policy does: a train/train.py checkpoint or a benchmark "
+                   "baseline name (nmpc-full:thrusters=pair,thrust_phases=gait)")
     args = p.parse_args()
     if args.policy:
         policy_behaviour(args.policy)
