@@ -8,9 +8,11 @@
 #     intervals over seeds, probability of improvement over each NMPC) in runs/main/sweep/.
 #  2. Seed 0 of each channel set (copied to runs/main/{full,thrust}/) benchmarked against every
 #     baseline: the NMPCs, the default thrust law and zero thrust.
-#  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust), and one
-#     with two thrusters thrusting through the whole gait (thrusters="pair", thrust_phases="gait",
-#     --scenario robust-gait: mismatch and pushes up to 0.04 N s), and run every scenario of
+#  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust), and two
+#     training seeds of one with two thrusters thrusting through the whole gait (thrusters="pair",
+#     thrust_phases="gait", --scenario robust-gait: mismatch and pushes up to 0.04 N s), its
+#     residual actions in single support around the NMPC baseline's stance guard
+#     (--residual-single-support guard, corrections of up to 5 N), and run every scenario of
 #     train/scenarios.py for the learned policies and every baseline: the paper's robot's, and the
 #     pair robot's NMPCs with their stance guard in single support (docs/MODEL.md §18).
 #  4. Thrust through the whole gait with two thrusters (issue 15): PPO with thrusters="pair",
@@ -59,11 +61,16 @@ echo "== seed 0 against every baseline: thrust only =="
 echo "== robustness: every scenario =="
 pair_gait="thrusters=pair,thrust_phases=gait"
 "$PYTHON" train/train.py --algo ppo --scenario robust --timesteps "$TIMESTEPS" --out runs/main/robust
-"$PYTHON" train/train.py --algo ppo --action-mode thrust --thrusters pair --thrust-phases gait --scenario robust-gait \
-    --timesteps "$TIMESTEPS" --out runs/main/robust-gait --no-progress-bar
+robust_gait_policies=()
+for seed in 0 1; do  # the pair robot's robust policy: residual around the NMPC baseline's stance guard
+    "$PYTHON" train/train.py --algo ppo --action-mode full --thrusters pair --thrust-phases gait --scenario robust-gait \
+        --residual-single-support guard --residual-thrust-scale 5 --seed "$seed" --timesteps "$TIMESTEPS" \
+        --out "runs/main/robust-gait/seed$seed" --no-progress-bar
+    robust_gait_policies+=("runs/main/robust-gait/seed$seed/final_model.zip")
+done
 "$PYTHON" train/benchmark.py --scenario all --seeds "$ROBUST_SEEDS" --gait-steps 20 --out runs/main/robust/benchmark \
     --policies zero default nmpc nmpc-full nmpc-full-impact runs/main/full/final_model.zip runs/main/robust/final_model.zip \
-    "nmpc:$pair_gait" "nmpc-full:$pair_gait" runs/main/robust-gait/final_model.zip
+    "nmpc:$pair_gait" "nmpc-full:$pair_gait" "${robust_gait_policies[@]}"
 
 echo "== thrust through the whole gait, two thrusters: $GAIT_SEEDS training seeds under pushes =="
 gait_policies=()

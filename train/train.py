@@ -53,6 +53,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "torques) rather than absolute inputs (default: on)")
     p.add_argument("--residual-thrust-scale", type=float, default=None, help="largest thrust correction [N] (default: the env's)")
     p.add_argument("--residual-torque-scale", type=float, default=None, help="largest hip-torque correction [N m] (default: the env's)")
+    p.add_argument("--residual-single-support", choices=["off", "guard"], default=None,
+                   help="reference of residual actions in single support with --thrust-phases gait: the thrusters off, or the "
+                        "NMPC baseline's stance guard, so that the policy corrects the baseline (default: the env's, off)")
     p.add_argument("--thrusters", default="paper",
                    help='thruster set: "paper" (one, along the torso) or "pair" (two, 30 degrees either side) (default: paper)')
     p.add_argument("--thrust-phases", choices=["window", "gait"], default="window",
@@ -103,6 +106,8 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         kwargs["residual_thrust_scale"] = args.residual_thrust_scale
     if args.residual_torque_scale is not None:
         kwargs["residual_torque_scale"] = args.residual_torque_scale
+    if args.residual_single_support is not None:
+        kwargs["residual_single_support"] = args.residual_single_support
     for item in args.env_overrides:
         key, sep, value = item.partition("=")
         if not sep:

@@ -164,9 +164,13 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     built-in virtual-constraint controller's hip torques (evaluated continuously, with the thrust),
     saturated together at ``torque_limit``. A zero action is exactly the default law with the
     built-in controller (:class:`thruster_biped.DefaultLawPolicy` on the absolute thrust env, bit
-    for bit). In single support (``thrust_phases="gait"``) the reference is the thrusters off, so
-    thruster entry ``i`` gives ``max(0, a_i) * residual_thrust_scale`` newtons for a one-way
-    thruster. The NMPC decides absolute inputs and refuses a residual env. docs/MODEL.md §15.
+    for bit). In single support (``thrust_phases="gait"``) the reference is by default the
+    thrusters off, so thruster entry ``i`` gives ``max(0, a_i) * residual_thrust_scale`` newtons
+    for a one-way thruster; with ``residual_single_support="guard"`` it is the NMPC baseline's
+    single-support thrust, its stance guard with the default parameters on the nominal model
+    (docs/MODEL.md §18), so that the policy learns corrections of the baseline there. Like the
+    baselines, the reference reads the simulator's state, not the (possibly noisy) observation.
+    The NMPC decides absolute inputs and refuses a residual env. docs/MODEL.md §15.
 
     **Thrusters** (``thrusters``): ``"paper"`` is one one-way thruster at the torso mass pushing
     along the torso towards the hip; ``"pair"`` two one-way thrusters at the torso mass, their
@@ -307,6 +311,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``residual_actions``        | False     | actions are corrections around the built-in reference (default law thrust; in ``"full"`` mode also the built-in torques) |
     | ``residual_thrust_scale``   | 20.0      | thrust correction of ``+1`` with residual actions [N], > 0 |
     | ``residual_torque_scale``   | 1.0       | hip-torque correction of ``+1`` with residual actions [N m], > 0 |
+    | ``residual_single_support`` | "off"     | reference of residual actions in single support (``thrust_phases="gait"``): ``"off"``, the thrusters off, or ``"guard"``, the NMPC baseline's stance guard |
     | ``observation_noise_scale`` | 0.0       | Gaussian sensor noise: std on the observed joint angles [rad], ten times it on the joint velocities [rad/s]; outputs, phase-velocity error and foot height follow from the noisy values; in [0, 0.1] |
     | ``action_delay``            | 0         | control intervals between an action and its application, 0 or 1 (with 1 the first step after a reset applies its own action) |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
@@ -386,7 +391,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       episode is bit for bit what it was (the same test). With them a fix of the clock after a
       push: the integration step after a push ended ``ss_step - tau`` too late on the clock (``tau``
       the push's time in its step), which inflated the step's duration, the hip work and the
-      gait step's time by up to 2 ms per push; the motion itself is unchanged.
+      gait step's time by up to 2 ms per push; the motion itself is unchanged. Then the keyword
+      ``residual_single_support`` (``"off"`` by default, the earlier behaviour).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}

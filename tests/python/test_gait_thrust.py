@@ -191,3 +191,37 @@ def test_vector_env_in_gait_mode_matches_single_envs() -> None:
 def test_bad_thrust_phases_are_refused(value: object) -> None:
     with pytest.raises(InvalidParameterError):
         thruster_biped.ThrusterBipedEnv(thrust_phases=value)
+
+
+def test_zero_residual_around_the_guard_is_the_default_law_and_the_guard() -> None:
+    """With ``residual_single_support="guard"`` a zero residual action is the default law in the
+    window and the NMPC baseline's stance guard in single support: the absolute thrust env driven by
+    DefaultLawPolicy in the window and the guarded NMPC in single support, under pushes (to the
+    float32 rounding of the NMPC's actions)."""
+    kwargs = dict(GAIT, push_probability=1.0, push_impulse=0.05, reset_noise_scale=0.05, max_gait_steps=3)
+    residual = thruster_biped.ThrusterBipedEnv(**kwargs, residual_actions=True, residual_single_support="guard")
+    absolute = thruster_biped.ThrusterBipedEnv(**kwargs)
+    law, guard = DefaultLawPolicy(absolute), NmpcPolicy(absolute)
+    for seed in (0, 5):
+        obs_r, _ = residual.reset(seed=seed)
+        obs_a, _ = absolute.reset(seed=seed)
+        guarded = 0
+        while True:
+            in_ss = _in_single_support(obs_a)
+            action = (guard if in_ss else law).predict(obs_a)[0]
+            obs_r, rew_r, term_r, trunc_r, info_r = residual.step(np.zeros(residual.action_space.shape))
+            obs_a, rew_a, term_a, trunc_a, info_a = absolute.step(action)
+            guarded += bool(in_ss and info_a["thrust"].any())
+            assert np.allclose(info_r["thrust"], info_a["thrust"], rtol=0, atol=1e-4)  # 60 N x float32 rounding
+            s_r, s_a = residual.state(), absolute.state()
+            assert np.allclose(s_r["qe"], s_a["qe"], rtol=0, atol=1e-6) and np.allclose(s_r["qde"], s_a["qde"], rtol=0, atol=1e-5)
+            assert rew_r == pytest.approx(rew_a, abs=1e-6) and (term_r, trunc_r) == (term_a, trunc_a)
+            if term_r or trunc_r:
+                break
+        assert guarded > 0, "the guard must thrust in single support for this test"
+    # Off by default, and refused where it has no effect.
+    assert thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True).config["residual_single_support"] == "off"
+    for bad in (dict(GAIT, residual_single_support="guard"), dict(residual_actions=True, residual_single_support="guard"),
+                dict(GAIT, residual_actions=True, residual_single_support="always")):
+        with pytest.raises(InvalidParameterError, match="residual_single_support"):
+            thruster_biped.ThrusterBipedEnv(**bad)

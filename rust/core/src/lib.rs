@@ -56,7 +56,9 @@ pub use control::erg::{GovernorParams, TorqueLimitPreset};
 pub use control::hzd::ControlParams;
 pub use control::invariance::{InvarianceError, INVARIANCE_TIME_SCALE};
 pub use control::zero_dynamics::NominalOrbit;
-pub use env::{Env, EnvConfig, EnvSpec, NmpcModel, SingleSupportThrust, StepInfo, ThrustPhases, ThrusterSet, VecEnv, VecStep};
+pub use env::{
+    Env, EnvConfig, EnvSpec, NmpcModel, ResidualSingleSupport, SingleSupportThrust, StepInfo, ThrustPhases, ThrusterSet, VecEnv, VecStep,
+};
 pub use error::BipedError;
 pub use model::{BipedModel, BipedState, ContactState, Gait, GaitDesign, Phase, Thruster, ThrusterPreset, Vector5};
 pub use physics::contact::{ContactForces, GroundForce};

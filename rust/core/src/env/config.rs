@@ -110,7 +110,7 @@ macro_rules! named_config_field {
     )*};
 }
 
-named_config_field!(ActionMode, ThrustPhases);
+named_config_field!(ActionMode, ThrustPhases, ResidualSingleSupport);
 
 /// When the thrusters act (the env's `thrust_phases` keyword).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -140,6 +140,36 @@ impl ThrustPhases {
     /// Parses `"window"` or `"gait"`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
         parse_named(Self::ALL, Self::as_str, "thrust_phases", "thrust phases", "", name)
+    }
+}
+
+/// The reference of a residual action in single support (the env's `residual_single_support`
+/// keyword; `thrust_phases="gait"` only).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ResidualSingleSupport {
+    /// The thrusters off: the policy's thrust is its correction alone.
+    #[default]
+    Off,
+    /// The NMPC baseline's single-support thrust, the stance guard with its default parameters
+    /// on the nominal model (docs/MODEL.md §18): the policy corrects the baseline.
+    Guard,
+}
+
+impl ResidualSingleSupport {
+    /// Every value.
+    pub const ALL: [ResidualSingleSupport; 2] = [Self::Off, Self::Guard];
+
+    /// Name accepted by [`ResidualSingleSupport::parse`].
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Off => "off",
+            Self::Guard => "guard",
+        }
+    }
+
+    /// Parses `"off"` or `"guard"`.
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        parse_named(Self::ALL, Self::as_str, "residual_single_support", "residual single-support reference", "", name)
     }
 }
 
@@ -308,6 +338,10 @@ env_config! {
     residual_thrust_scale: f64 = 20.0, Real;
     /// Largest hip-torque correction of a residual action, `+1` of a torque entry [N m] (default: 1).
     residual_torque_scale: f64 = 1.0, Real;
+    /// The reference of a residual action in single support (`thrust_phases="gait"`): `"off"`,
+    /// the thrusters off, or `"guard"`, the NMPC baseline's stance guard on the nominal model
+    /// (docs/MODEL.md §18), so that a zero action is the baseline's thrust (default: `"off"`).
+    residual_single_support: ResidualSingleSupport = ResidualSingleSupport::Off, Name;
     /// Standard deviation of the Gaussian sensor noise on the observed joint angles [rad]; the
     /// observed joint velocities get ten times it [rad/s] (the invariance error's 0.1 s time
     /// scale), and the derived entries (outputs, phase-velocity error, foot height) are computed
@@ -460,6 +494,15 @@ impl EnvConfig {
             });
         }
         require_positive(&[("residual_thrust_scale", self.residual_thrust_scale), ("residual_torque_scale", self.residual_torque_scale)])?;
+        if self.residual_single_support != ResidualSingleSupport::Off
+            && !(self.residual_actions && self.thrust_phases == ThrustPhases::Gait)
+        {
+            return Err(BipedError::InvalidParameter {
+                name: "residual_single_support",
+                reason: "sets the single-support reference of residual actions: it needs residual_actions=True and thrust_phases=\"gait\""
+                    .into(),
+            });
+        }
         let noise = self.observation_noise_scale;
         if !noise.is_finite() || !(0.0..=0.1).contains(&noise) {
             return Err(BipedError::InvalidParameter {

@@ -21,7 +21,7 @@ use std::sync::Arc;
 
 use rand::RngExt;
 
-pub use config::{ConfigKind, ConfigValue, EnvConfig, ThrustPhases, ThrusterSet};
+pub use config::{ConfigKind, ConfigValue, EnvConfig, ResidualSingleSupport, ThrustPhases, ThrusterSet};
 pub use observation::{OBS_BASE, OBS_NAMES};
 pub use reward::{InfoValue, StepInfo};
 pub use vec_env::{VecEnv, VecStep};
@@ -386,9 +386,11 @@ impl Env {
         })
     }
 
-    /// The physical input of a residual action (entries already clipped to [-1, 1]): the default
-    /// thrust law's thrust (normalised) plus `a_i * residual_thrust_scale`, decoded like an
-    /// absolute action, and in `"full"` mode the built-in controller's torques plus `a * residual_torque_scale`.
+    /// The physical input of a residual action (entries already clipped to [-1, 1]): the
+    /// reference thrust (normalised: the default thrust law's in the window; in single support the
+    /// thrusters off or the stance guard's, by `residual_single_support`) plus
+    /// `a_i * residual_thrust_scale`, decoded like an absolute action, and in `"full"` mode the
+    /// built-in controller's torques plus `a * residual_torque_scale`.
     fn residual_input(&mut self, sys: &Biped, action: &[f64]) -> Result<(Vec<f64>, HipTorque), BipedError> {
         let cfg = &self.spec.config;
         let n = sys.model().thrusters.len();
@@ -396,13 +398,17 @@ impl Env {
         // The reference law works from the nominal model, like any controller on the robot (under
         // domain randomisation the episode's plant differs). One that meets singular dynamics leaves
         // the thrusters off: the interval itself then reports the failure.
-        // In single support (`thrust_phases="gait"`) the reference is the thrusters off: the
-        // default law is a window law.
+        // In single support (`thrust_phases="gait"`) the default law, a window law, has no
+        // thrust: the reference is the thrusters off or the stance guard (`residual_single_support`).
         let seen = nominal_view(&self.spec, &self.state);
-        if self.state.phase != Phase::SingleSupport
-            && numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none()
-        {
-            reference.fill(0.0);
+        if self.state.phase != Phase::SingleSupport {
+            if numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none() {
+                reference.fill(0.0);
+            }
+        } else if cfg.residual_single_support == ResidualSingleSupport::Guard {
+            if let Some(guard) = numerical(stance_guard_thrust(&self.spec.sys, &seen, &StanceGuardParams::default()))? {
+                reference = guard.thrust;
+            }
         }
         let normalised: Vec<f64> = (0..n)
             .map(|i| {

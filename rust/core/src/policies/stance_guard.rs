@@ -11,7 +11,8 @@
 //! The problem is a small QP in the thrusts (and one slack), the closed loop's stance force and
 //! `q1''` linearised by finite differences of [`stance_response`] and relinearised at the
 //! solution (`iterations`), solved by Clarabel. When the thrusters off already keep every margin,
-//! off is the optimum and no QP is solved.
+//! off is the optimum and no QP is solved; when the solution holds them worse than off on the
+//! closed loop (a misleading linearisation), the thrusters stay off.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
@@ -111,8 +112,10 @@ pub struct StanceGuardDecision {
     /// of the closed loop at the chosen thrust (not its linearisation): `>= 0` when every margin
     /// holds.
     pub worst_margin: f64,
-    /// Clarabel's status of the last round, `"thrusters off suffice"` when no QP was needed, or
-    /// why the QP failed (the thrusters are then off).
+    /// Clarabel's status of the last round, `"thrusters off suffice"` when no QP was needed, why
+    /// the first QP failed (the thrusters are then off), that a later round failed (its previous
+    /// round's solution is kept), or that the solution held the margins worse than the thrusters
+    /// off on the closed loop (the thrusters are then off).
     pub status: String,
     /// QPs solved.
     pub qp_solves: usize,
@@ -179,13 +182,24 @@ pub fn stance_guard_thrust(sys: &Biped, state: &BipedState, params: &StanceGuard
                 status = s;
                 solves += 1;
             }
+            Err(why) if solves == 0 => {
+                return Ok(StanceGuardDecision { thrust: off, worst_margin: worst_off, status: why, qp_solves: 0 });
+            }
             Err(why) => {
-                return Ok(StanceGuardDecision { thrust: off, worst_margin: worst_off, status: why, qp_solves: solves });
+                // A later round's failure keeps the last solution, which is no worse for it.
+                status = format!("round {} failed ({why}), round {solves}'s solution kept", solves + 1);
+                break;
             }
         }
     }
     let at_point: Vec<StanceResponse> = cases.iter().map(|c| stance_response(sys, state, &point, c.as_ref())).collect::<Result<_, _>>()?;
-    Ok(StanceGuardDecision { worst_margin: worst(&at_point), thrust: point, status, qp_solves: solves })
+    let worst_point = worst(&at_point);
+    if worst_point < worst_off {
+        // The linearisation misled the QP: on the closed loop its thrust holds the margins worse.
+        let status = format!("{status}; its closed-loop margin below the thrusters off's, thrusters off");
+        return Ok(StanceGuardDecision { thrust: off, worst_margin: worst_off, status, qp_solves: solves });
+    }
+    Ok(StanceGuardDecision { worst_margin: worst_point, thrust: point, status, qp_solves: solves })
 }
 
 /// One round's QP in `z = (F_1 … F_n, s)`: minimise `w_F |F|^2 + w_z (q1''(F) - q1''_off)^2 + w_s s`
@@ -327,6 +341,24 @@ mod tests {
         let early = single_support_at(&sys, 0.05);
         let off_phase = stance_guard_thrust(&sys, &early, &pushed).unwrap();
         assert_eq!(off_phase, stance_guard_thrust(&sys, &early, &calm).unwrap());
+    }
+
+    /// Over single support and design pushes up to well past what the thrusters can hold, the
+    /// guard's thrust never holds the margins worse than the thrusters off on the closed loop, and
+    /// its reported margin is the closed loop's.
+    #[test]
+    fn the_guard_is_never_worse_than_off() {
+        let sys = pair();
+        for theta in [0.1, 0.25, 0.4, 0.55, 0.7, 0.8] {
+            let state = single_support_at(&sys, theta);
+            for design_push in [0.0, 0.04, 0.1, 0.3] {
+                let params = StanceGuardParams { design_push, ..Default::default() };
+                let d = stance_guard_thrust(&sys, &state, &params).unwrap();
+                let off = worst_margin(&sys, &params, &state, &[0.0, 0.0]);
+                assert!(d.worst_margin >= off, "theta {theta}, push {design_push}: {d:?} against off {off}");
+                assert!((worst_margin(&sys, &params, &state, &d.thrust) - d.worst_margin).abs() < 1e-12);
+            }
+        }
     }
 
     #[test]
