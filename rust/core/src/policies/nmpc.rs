@@ -420,116 +420,13 @@ impl StepToStepModel {
     /// Walks the window-only NMPC `helper` from the nominal start for `params.impact_orbit_steps`
     /// gait steps, takes its last window as the periodic orbit and linearises about it.
     fn build(sys: &Biped, helper: &mut Nmpc, params: &NmpcParams) -> Result<Self, BipedError> {
-        let not_walking = |why: &str| BipedError::InvalidParameter {
-            name: "variant",
-            reason: format!("the window-only NMPC must walk from the nominal start to find the periodic orbit: {why}"),
-        };
-        let mut s = sys.nominal_start();
-        let mut window: Vec<(BipedState, Vec<f64>)> = Vec::new();
-        for _ in 0..params.impact_orbit_steps {
-            window.clear();
-            while let Phase::Window { .. } = s.phase {
-                let action = helper.decide(sys, &s)?.action;
-                let d = decode_action(sys.model(), params.mode, &action)?;
-                let out = ds_interval(sys, &s, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque }, None)?;
-                if out.termination.is_some() {
-                    return Err(not_walking("a window terminated"));
-                }
-                window.push((s, action));
-                s = out.state;
-            }
-            let ss = single_support(sys, &s, None)?;
-            if ss.termination.is_some() {
-                return Err(not_walking("a single support terminated"));
-            }
-            if window.len() == sys.settings().window_intervals as usize {
-                // Keep the window-end state of the last window: `s` becomes the next window's start.
-                window.push((s.clone(), Vec::new()));
-            }
-            s = ss.state;
-        }
-        let (orbit_window_end, _) = window.pop().ok_or_else(|| not_walking("no window recorded"))?;
+        let (window, orbit_window_end) = walk_to_orbit(sys, helper, params)?;
         let orbit_window_start = window[0].0.clone();
-        let m = params.mode.dim(sys.model());
-        let total = window.len();
-
-        // The window: A_w = A_{W-1} ... A_0, block j of B_w = A_{W-1} ... A_{j+1} B_j.
-        let mut window_map = Matrix6::identity();
-        let mut window_input = DMatrix::<f64>::zeros(6, total * m);
-        for (j, (state, action)) in window.iter().enumerate() {
-            let values = helper.evaluate(sys, state, action)?.ok_or_else(|| not_walking("the orbit's window does not evaluate"))?;
-            let jac = helper.jacobians(sys, state, action, &values)?.ok_or_else(|| not_walking("a perturbed orbit interval terminated"))?;
-            let a = DMatrix::from_iterator(6, 6, jac.a.iter().cloned());
-            let earlier = &a * &window_input;
-            window_input = earlier;
-            window_input.columns_mut(j * m, m).copy_from(&jac.b);
-            window_map = jac.a * window_map;
-        }
-
-        // Single support, impact and relabelling, by central differences.
-        let mut impact_map = Matrix6::zeros();
-        let h = params.fd_step * 10.0;
-        for i in 0..6 {
-            let mut dx = Vector6::zeros();
-            dx[i] = h;
-            let mut ends = [Vector6::zeros(); 2];
-            for (end, sign) in ends.iter_mut().zip([1.0, -1.0]) {
-                let ss = single_support(sys, &displaced(sys, &orbit_window_end, &(sign * dx)), None)?;
-                if ss.termination.is_some() || ss.impact.is_none() {
-                    return Err(not_walking("a perturbed single support terminated"));
-                }
-                *end = reduced(&ss.state);
-            }
-            impact_map.set_column(i, &((ends[0] - ends[1]) / (2.0 * h)));
-        }
-
-        // Stage cost of a later window: |e* + E dx|^2_W at its end, W the window's terminal weight.
-        let x_end = reduced(&orbit_window_end);
-        let (e_orbit, e_jac) = helper.reference_error(sys, &x_end, &x_end, 1.0);
-        let e_orbit = e_orbit + Vector6::new(0.0, 0.0, 0.0, helper.speed_offset, 0.0, 0.0); // the metric: no offset
-        let (wy, wp, wr) = (params.weight_output, params.weight_phase_velocity, params.weight_output_rate);
-        let w = Matrix6::from_diagonal(&(params.terminal_factor * Vector6::new(0.0, wy, wy, wp, wr, wr)));
-        let q_stage = e_jac.transpose() * w * e_jac;
-        let q_linear = e_jac.transpose() * w * e_orbit;
-
-        // Window end to window end: dx' = A dx + B da. Backward recursion of the affine LQR from
-        // V = 0 until the value is stationary (the orbit is stable, so the gradient converges too).
-        let a = window_map * impact_map;
-        let a_dyn = DMatrix::from_iterator(6, 6, a.iter().cloned());
-        let b = &window_input;
-        let nu = b.ncols();
-        let rho = DMatrix::<f64>::identity(nu, nu) * params.impact_input_weight;
-        let (mut hess, mut grad) = (DMatrix::<f64>::zeros(6, 6), DVector::<f64>::zeros(6));
-        let q_stage = DMatrix::from_iterator(6, 6, q_stage.iter().cloned());
-        let q_linear = DVector::from_iterator(6, q_linear.iter().cloned());
-        let mut iterations = 0;
-        let mut converged = false;
-        while iterations < RICCATI_MAX_ITERATIONS {
-            iterations += 1;
-            let s_next = &q_stage + &hess;
-            let s_lin = &q_linear + &grad;
-            let sb = &s_next * b;
-            let chol = (b.transpose() * &sb + &rho).cholesky().ok_or(BipedError::Singular { what: "step-to-step Riccati input matrix" })?;
-            // P = A'(S - S B M^-1 B' S) A,  p = A'(I - S B M^-1 B') s.
-            let sb_t = sb.transpose();
-            let reduced_s = &s_next - &sb * chol.solve(&sb_t);
-            let new_hess = a_dyn.transpose() * &reduced_s * &a_dyn;
-            let new_grad = a_dyn.transpose() * (&s_lin - &sb * chol.solve(&(b.transpose() * &s_lin)));
-            let change = (&new_hess - &hess).amax().max((&new_grad - &grad).amax());
-            let scale = 1.0 + new_hess.amax().max(new_grad.amax());
-            hess = 0.5 * (&new_hess + new_hess.transpose());
-            grad = new_grad;
-            if !change.is_finite() {
-                break;
-            }
-            if change <= 1e-10 * scale {
-                converged = true;
-                break;
-            }
-        }
-        if !converged {
-            return Err(not_walking("the step-to-step Riccati recursion did not converge"));
-        }
+        let (window_map, window_input) = linearise_window(sys, helper, params, &window)?;
+        let impact_map = linearise_impact(sys, params, &orbit_window_end)?;
+        let (stage_hessian, stage_gradient) = later_window_cost(sys, helper, params, &orbit_window_end);
+        let (value_hessian, value_gradient, riccati_iterations) =
+            riccati_value(&(window_map * impact_map), &window_input, &stage_hessian, &stage_gradient, params.impact_input_weight)?;
         Ok(Self {
             orbit_window_start,
             orbit_window_end,
@@ -537,12 +434,12 @@ impl StepToStepModel {
             impact_map,
             window_map,
             window_input,
-            value_hessian: Matrix6::from_iterator(hess.iter().cloned()),
-            value_gradient: Vector6::from_iterator(grad.iter().cloned()),
-            stage_hessian: Matrix6::from_iterator(q_stage.iter().cloned()),
-            stage_gradient: Vector6::from_iterator(q_linear.iter().cloned()),
+            value_hessian,
+            value_gradient,
+            stage_hessian,
+            stage_gradient,
             input_weight: params.impact_input_weight,
-            riccati_iterations: iterations,
+            riccati_iterations,
         })
     }
 
@@ -589,6 +486,145 @@ impl StepToStepModel {
         let dx = window_end - reduced(&self.orbit_window_end);
         (dx.transpose() * self.value_hessian * dx)[0] + 2.0 * self.value_gradient.dot(&dx)
     }
+}
+
+/// Why the across-impact NMPC cannot be built: the window-only one does not walk to an orbit.
+fn not_walking(why: &str) -> BipedError {
+    BipedError::InvalidParameter {
+        name: "variant",
+        reason: format!("the window-only NMPC must walk from the nominal start to find the periodic orbit: {why}"),
+    }
+}
+
+/// The last window of `params.impact_orbit_steps` gait steps of the window-only NMPC `helper` from
+/// the nominal start: each interval's start state and action, and the window-end state.
+#[allow(clippy::type_complexity)]
+fn walk_to_orbit(sys: &Biped, helper: &mut Nmpc, params: &NmpcParams) -> Result<(Vec<(BipedState, Vec<f64>)>, BipedState), BipedError> {
+    let mut s = sys.nominal_start();
+    let mut window: Vec<(BipedState, Vec<f64>)> = Vec::new();
+    for _ in 0..params.impact_orbit_steps {
+        window.clear();
+        while let Phase::Window { .. } = s.phase {
+            let action = helper.decide(sys, &s)?.action;
+            let d = decode_action(sys.model(), params.mode, &action)?;
+            let out = ds_interval(sys, &s, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque }, None)?;
+            if out.termination.is_some() {
+                return Err(not_walking("a window terminated"));
+            }
+            window.push((s, action));
+            s = out.state;
+        }
+        let ss = single_support(sys, &s, None)?;
+        if ss.termination.is_some() {
+            return Err(not_walking("a single support terminated"));
+        }
+        if window.len() == sys.settings().window_intervals as usize {
+            // Keep the window-end state of the last window: `s` becomes the next window's start.
+            window.push((s.clone(), Vec::new()));
+        }
+        s = ss.state;
+    }
+    let (orbit_window_end, _) = window.pop().ok_or_else(|| not_walking("no window recorded"))?;
+    if window.is_empty() {
+        return Err(not_walking("no window recorded"));
+    }
+    Ok((window, orbit_window_end))
+}
+
+/// The window's maps about the orbit: `A_w = A_{W-1} ... A_0` and block `j` of
+/// `B_w = A_{W-1} ... A_{j+1} B_j`.
+fn linearise_window(
+    sys: &Biped,
+    helper: &Nmpc,
+    params: &NmpcParams,
+    window: &[(BipedState, Vec<f64>)],
+) -> Result<(Matrix6, DMatrix<f64>), BipedError> {
+    let m = params.mode.dim(sys.model());
+    let mut window_map = Matrix6::identity();
+    let mut window_input = DMatrix::<f64>::zeros(6, window.len() * m);
+    for (j, (state, action)) in window.iter().enumerate() {
+        let values = helper.evaluate(sys, state, action)?.ok_or_else(|| not_walking("the orbit's window does not evaluate"))?;
+        let jac = helper.jacobians(sys, state, action, &values)?.ok_or_else(|| not_walking("a perturbed orbit interval terminated"))?;
+        let a = DMatrix::from_iterator(6, 6, jac.a.iter().cloned());
+        let earlier = &a * &window_input;
+        window_input = earlier;
+        window_input.columns_mut(j * m, m).copy_from(&jac.b);
+        window_map = jac.a * window_map;
+    }
+    Ok((window_map, window_input))
+}
+
+/// Single support, impact and relabelling about the orbit's window end, by central differences.
+fn linearise_impact(sys: &Biped, params: &NmpcParams, orbit_window_end: &BipedState) -> Result<Matrix6, BipedError> {
+    let mut impact_map = Matrix6::zeros();
+    let h = params.fd_step * 10.0;
+    for i in 0..6 {
+        let mut dx = Vector6::zeros();
+        dx[i] = h;
+        let mut ends = [Vector6::zeros(); 2];
+        for (end, sign) in ends.iter_mut().zip([1.0, -1.0]) {
+            let ss = single_support(sys, &displaced(sys, orbit_window_end, &(sign * dx)), None)?;
+            if ss.termination.is_some() || ss.impact.is_none() {
+                return Err(not_walking("a perturbed single support terminated"));
+            }
+            *end = reduced(&ss.state);
+        }
+        impact_map.set_column(i, &((ends[0] - ends[1]) / (2.0 * h)));
+    }
+    Ok(impact_map)
+}
+
+/// Stage cost of a later window, `|e* + E dx|^2_W` at its end with `W` the window's terminal
+/// weight: its Hessian `E' W E` and half gradient `E' W e*`.
+fn later_window_cost(sys: &Biped, helper: &Nmpc, params: &NmpcParams, orbit_window_end: &BipedState) -> (Matrix6, Vector6) {
+    let x_end = reduced(orbit_window_end);
+    let (e_orbit, e_jac) = helper.reference_error(sys, &x_end, &x_end, 1.0);
+    let e_orbit = e_orbit + Vector6::new(0.0, 0.0, 0.0, helper.speed_offset, 0.0, 0.0); // the metric: no offset
+    let (wy, wp, wr) = (params.weight_output, params.weight_phase_velocity, params.weight_output_rate);
+    let w = Matrix6::from_diagonal(&(params.terminal_factor * Vector6::new(0.0, wy, wy, wp, wr, wr)));
+    (e_jac.transpose() * w * e_jac, e_jac.transpose() * w * e_orbit)
+}
+
+/// The value of the window-end state, window end to window end `dx' = A dx + B da`: the backward
+/// recursion of the affine LQR from `V = 0` until the value is stationary (the orbit is stable, so
+/// the gradient converges too). Its Hessian, half gradient and the iterations taken.
+fn riccati_value(
+    a: &Matrix6,
+    b: &DMatrix<f64>,
+    stage_hessian: &Matrix6,
+    stage_gradient: &Vector6,
+    input_weight: f64,
+) -> Result<(Matrix6, Vector6, usize), BipedError> {
+    let a_dyn = DMatrix::from_iterator(6, 6, a.iter().cloned());
+    let nu = b.ncols();
+    let rho = DMatrix::<f64>::identity(nu, nu) * input_weight;
+    let (mut hess, mut grad) = (DMatrix::<f64>::zeros(6, 6), DVector::<f64>::zeros(6));
+    let q_stage = DMatrix::from_iterator(6, 6, stage_hessian.iter().cloned());
+    let q_linear = DVector::from_iterator(6, stage_gradient.iter().cloned());
+    let mut iterations = 0;
+    while iterations < RICCATI_MAX_ITERATIONS {
+        iterations += 1;
+        let s_next = &q_stage + &hess;
+        let s_lin = &q_linear + &grad;
+        let sb = &s_next * b;
+        let chol = (b.transpose() * &sb + &rho).cholesky().ok_or(BipedError::Singular { what: "step-to-step Riccati input matrix" })?;
+        // P = A'(S - S B M^-1 B' S) A,  p = A'(I - S B M^-1 B') s.
+        let sb_t = sb.transpose();
+        let reduced_s = &s_next - &sb * chol.solve(&sb_t);
+        let new_hess = a_dyn.transpose() * &reduced_s * &a_dyn;
+        let new_grad = a_dyn.transpose() * (&s_lin - &sb * chol.solve(&(b.transpose() * &s_lin)));
+        let change = (&new_hess - &hess).amax().max((&new_grad - &grad).amax());
+        let scale = 1.0 + new_hess.amax().max(new_grad.amax());
+        hess = 0.5 * (&new_hess + new_hess.transpose());
+        grad = new_grad;
+        if !change.is_finite() {
+            break;
+        }
+        if change <= 1e-10 * scale {
+            return Ok((Matrix6::from_iterator(hess.iter().cloned()), Vector6::from_iterator(grad.iter().cloned()), iterations));
+        }
+    }
+    Err(not_walking("the step-to-step Riccati recursion did not converge"))
 }
 
 /// The NMPC baseline policy. Holds the previous plan between calls (warm start of the
