@@ -47,6 +47,11 @@ SCENARIOS: dict[str, Scenario] = {
                  "thrust limit x(1 +- 0.3); controllers on the nominal model", "", (Point(0.0, {
                      "randomize_masses": 0.2, "randomize_lengths": 0.1, "randomize_friction": 0.2,
                      "randomize_thrust_limit": 0.3}),)),
+        _sweep("mismatch-scale", "the mismatch scenario's plant ranges times s (masses +-0.2 s, lengths +-0.1 s, thrust "
+               "limit +-min(0.3 s, 0.45); friction +-0.2, its own sweep below); controllers on the nominal model",
+               "mismatch scale s", [1.0, 1.5, 2.0], lambda v: {
+                   "randomize_masses": 0.2 * v, "randomize_lengths": 0.1 * v, "randomize_friction": 0.2,
+                   "randomize_thrust_limit": min(0.3 * v, 0.45)}),
         _sweep("masses", "every point mass x(1 + r U(-1, 1)) per episode; controllers on the nominal model",
                "mass mismatch r", [0.1, 0.2, 0.3, 0.4], lambda v: {"randomize_masses": v}),
         _sweep("friction", "a lower ground friction coefficient mu (nominal 0.3)", "friction coefficient mu",

@@ -28,7 +28,7 @@ def test_every_scenario_point_builds_a_valid_env_and_runs(tmp_path: Path) -> Non
     assert len(results) == expected
     saved = json.loads((tmp_path / "results.json").read_text())
     assert {r["scenario"] for r in saved} == set(scenarios.SCENARIOS)
-    for sweep in ("pushes", "masses", "friction", "fig9"):
+    for sweep in ("pushes", "mismatch-scale", "masses", "friction", "fig9"):
         assert (tmp_path / f"curve_{sweep}.png").stat().st_size > 5000
     # A thruster-assisted gait: with the thrust off it stalls in almost every condition.
     zero = np.mean([r.success_rate for r in results if r.policy == "zero"])
