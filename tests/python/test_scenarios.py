@@ -63,6 +63,24 @@ def test_robust_training_takes_a_scenario(tmp_path: Path) -> None:
         train.parse_args(["--scenario", "moon"])
 
 
+def test_a_policy_around_the_guard_is_benchmarked_around_the_guard(tmp_path: Path) -> None:
+    """The residual reference is one of a policy's channels: train.py records it and the benchmark
+    rebuilds the policy's env with it (it once dropped it, and scored such policies on the
+    thrusters-off reference)."""
+    train = load("train")
+    args = train.parse_args(["--thrusters", "pair", "--thrust-phases", "gait", "--scenario", "robust-gait",
+                             "--residual-single-support", "guard", "--residual-thrust-scale", "5", "--timesteps", "256",
+                             "--num-envs", "2", "--n-steps", "128", "--batch-size", "64", "--out", str(tmp_path),
+                             "--no-progress-bar"])
+    train.train(args)
+    benchmark = load("benchmark")
+    kwargs = benchmark.LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
+    assert kwargs["residual_single_support"] == "guard" and kwargs["residual_thrust_scale"] == 5.0
+    assert thruster_biped.ThrusterBipedEnv(**kwargs).config["residual_single_support"] == "guard"
+    with pytest.raises(SystemExit):
+        train.parse_args(["--residual-single-support", "always"])
+
+
 def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> None:
     """Under domain randomisation the default NMPC works from the nominal model: its decisions
     differ from those of an NMPC given the episode's plant, and equal those of an NMPC on the
