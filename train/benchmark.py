@@ -112,8 +112,8 @@ class LearnedPolicy:
 
 #: The env keywords of a learned policy's channels and their encoding (the evaluation conditions are
 #: the benchmark's own).
-CHANNEL_KEYWORDS = ("action_mode", "residual_actions", "residual_thrust_scale", "residual_torque_scale", "residual_single_support", "action_delay",
-                    "thrusters", "thrust_phases")
+CHANNEL_KEYWORDS = ("action_mode", "residual_actions", "residual_thrust_scale", "residual_torque_scale",
+                    "residual_single_support", "action_delay", "thrusters", "thrust_phases")
 
 
 def run_env_kwargs(path: Path, action_dim: int) -> dict[str, Any]:
