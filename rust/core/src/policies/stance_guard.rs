@@ -11,8 +11,7 @@
 //! The problem is a small QP in the thrusts (and one slack), the closed loop's stance force and
 //! `q1''` linearised by finite differences of [`stance_response`] and relinearised at the
 //! solution (`iterations`), solved by Clarabel. When the thrusters off already keep every margin,
-//! off is the optimum and no QP is solved; when the solution holds them worse than off on the
-//! closed loop (a misleading linearisation), the thrusters stay off.
+//! off is the optimum and no QP is solved.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
@@ -113,9 +112,8 @@ pub struct StanceGuardDecision {
     /// holds.
     pub worst_margin: f64,
     /// Clarabel's status of the last round, `"thrusters off suffice"` when no QP was needed, why
-    /// the first QP failed (the thrusters are then off), that a later round failed (its previous
-    /// round's solution is kept), or that the solution held the margins worse than the thrusters
-    /// off on the closed loop (the thrusters are then off).
+    /// the first QP failed (the thrusters are then off), or that a later round failed (its
+    /// previous round's solution is kept).
     pub status: String,
     /// QPs solved.
     pub qp_solves: usize,
@@ -192,14 +190,10 @@ pub fn stance_guard_thrust(sys: &Biped, state: &BipedState, params: &StanceGuard
             }
         }
     }
+    // The solution is kept even where its closed-loop worst margin is below the thrusters off's:
+    // falling back to off there walked fewer of the large pushes (docs/MODEL.md §18).
     let at_point: Vec<StanceResponse> = cases.iter().map(|c| stance_response(sys, state, &point, c.as_ref())).collect::<Result<_, _>>()?;
-    let worst_point = worst(&at_point);
-    if worst_point < worst_off {
-        // The linearisation misled the QP: on the closed loop its thrust holds the margins worse.
-        let status = format!("{status}; its closed-loop margin below the thrusters off's, thrusters off");
-        return Ok(StanceGuardDecision { thrust: off, worst_margin: worst_off, status, qp_solves: solves });
-    }
-    Ok(StanceGuardDecision { worst_margin: worst_point, thrust: point, status, qp_solves: solves })
+    Ok(StanceGuardDecision { worst_margin: worst(&at_point), thrust: point, status, qp_solves: solves })
 }
 
 /// One round's QP in `z = (F_1 … F_n, s)`: minimise `w_F |F|^2 + w_z (q1''(F) - q1''_off)^2 + w_s s`
@@ -344,19 +338,21 @@ mod tests {
     }
 
     /// Over single support and design pushes up to well past what the thrusters can hold, the
-    /// guard's thrust never holds the margins worse than the thrusters off on the closed loop, and
-    /// its reported margin is the closed loop's.
+    /// guard answers within the thrusters' ranges and reports its margin on the closed loop (not the
+    /// linearisation).
     #[test]
-    fn the_guard_is_never_worse_than_off() {
+    fn the_guard_reports_its_closed_loop_margin() {
         let sys = pair();
         for theta in [0.1, 0.25, 0.4, 0.55, 0.7, 0.8] {
             let state = single_support_at(&sys, theta);
             for design_push in [0.0, 0.04, 0.1, 0.3] {
                 let params = StanceGuardParams { design_push, ..Default::default() };
                 let d = stance_guard_thrust(&sys, &state, &params).unwrap();
-                let off = worst_margin(&sys, &params, &state, &[0.0, 0.0]);
-                assert!(d.worst_margin >= off, "theta {theta}, push {design_push}: {d:?} against off {off}");
-                assert!((worst_margin(&sys, &params, &state, &d.thrust) - d.worst_margin).abs() < 1e-12);
+                let closed_loop = worst_margin(&sys, &params, &state, &d.thrust);
+                assert!((closed_loop - d.worst_margin).abs() < 1e-12, "theta {theta}, push {design_push}: {d:?}");
+                for (f, t) in d.thrust.iter().zip(&sys.model().thrusters) {
+                    assert!(*f >= t.min_thrust() && *f <= t.max_thrust);
+                }
             }
         }
     }
