@@ -467,16 +467,18 @@ def plot_curves(results: list[Result], out: Path) -> list[Path]:
         rows = list(merged.values())
         if len(sc.points) < 2 or not rows:
             continue
-        fig, ax = plt.subplots(figsize=(5.5, 3.8))
-        for policy in dict.fromkeys(r.policy for r in rows):
+        fig, ax = plt.subplots(figsize=(7.5, 3.8))
+        for i, policy in enumerate(dict.fromkeys(r.policy for r in rows)):
             pts = sorted((r.value, r.success_rate) for r in rows if r.policy == policy)
-            ax.plot([v for v, _ in pts], [y for _, y in pts], "o-", label=short_name(policy))
+            # Past the ten colours of the cycle, another line style and marker keep lines apart.
+            style = "o-" if i < 10 else "s--"
+            ax.plot([v for v, _ in pts], [y for _, y in pts], style, label=short_name(policy))
         ax.set_xlabel(sc.axis)
         ax.set_ylabel(f"success over {rows[0].episodes} seeds")
         ax.set_ylim(-0.05, 1.05)
         ax.set_title(sc.description if len(sc.description) < 60 else name, fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
         fig.tight_layout()
         path = out / f"curve_{name}.png"
         fig.savefig(path, dpi=110)
