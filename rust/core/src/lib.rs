@@ -57,7 +57,7 @@ pub use control::hzd::ControlParams;
 pub use control::invariance::{InvarianceError, INVARIANCE_TIME_SCALE};
 pub use control::zero_dynamics::NominalOrbit;
 pub use env::{
-    Env, EnvConfig, EnvSpec, NmpcModel, ResidualSingleSupport, SingleSupportThrust, StepInfo, ThrustPhases, ThrusterSet, VecEnv, VecStep,
+    Env, EnvConfig, EnvSpec, NmpcModel, SingleSupportLaw, SingleSupportThrust, StepInfo, ThrustPhases, ThrusterSet, VecEnv, VecStep,
 };
 pub use error::BipedError;
 pub use model::{BipedModel, BipedState, ContactState, Gait, GaitDesign, Phase, Thruster, ThrusterPreset, Vector5};

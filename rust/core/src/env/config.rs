@@ -110,7 +110,7 @@ macro_rules! named_config_field {
     )*};
 }
 
-named_config_field!(ActionMode, ThrustPhases, ResidualSingleSupport);
+named_config_field!(ActionMode, ThrustPhases, SingleSupportLaw);
 
 /// When the thrusters act (the env's `thrust_phases` keyword).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -143,23 +143,23 @@ impl ThrustPhases {
     }
 }
 
-/// The reference of a residual action in single support (the env's `residual_single_support`
-/// keyword; `thrust_phases="gait"` only).
+/// A single-support thrust law by name: the thrusters off or the NMPC baseline's stance guard
+/// (the env's `residual_single_support` keyword, and `NmpcPolicy(single_support=...)` through
+/// [`crate::env::SingleSupportThrust::parse`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum ResidualSingleSupport {
-    /// The thrusters off: the policy's thrust is its correction alone.
+pub enum SingleSupportLaw {
+    /// The thrusters off.
     #[default]
     Off,
-    /// The NMPC baseline's single-support thrust, the stance guard with its default parameters
-    /// on the nominal model (docs/MODEL.md §18): the policy corrects the baseline.
+    /// The stance guard with its default parameters, on the nominal model (docs/MODEL.md §18).
     Guard,
 }
 
-impl ResidualSingleSupport {
+impl SingleSupportLaw {
     /// Every value.
-    pub const ALL: [ResidualSingleSupport; 2] = [Self::Off, Self::Guard];
+    pub const ALL: [SingleSupportLaw; 2] = [Self::Off, Self::Guard];
 
-    /// Name accepted by [`ResidualSingleSupport::parse`].
+    /// Name accepted by [`SingleSupportLaw::parse`].
     pub fn as_str(&self) -> &'static str {
         match self {
             Self::Off => "off",
@@ -167,9 +167,14 @@ impl ResidualSingleSupport {
         }
     }
 
-    /// Parses `"off"` or `"guard"`.
+    /// Parses `"off"` or `"guard"` as the value of `residual_single_support`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
-        parse_named(Self::ALL, Self::as_str, "residual_single_support", "residual single-support reference", "", name)
+        Self::parse_for("residual_single_support", name)
+    }
+
+    /// Parses `"off"` or `"guard"` as the value of the keyword `key` (named in the error).
+    pub fn parse_for(key: &'static str, name: &str) -> Result<Self, BipedError> {
+        parse_named(Self::ALL, Self::as_str, key, "single-support thrust", "", name)
     }
 }
 
@@ -341,7 +346,7 @@ env_config! {
     /// The reference of a residual action in single support (`thrust_phases="gait"`): `"off"`,
     /// the thrusters off, or `"guard"`, the NMPC baseline's stance guard on the nominal model
     /// (docs/MODEL.md §18), so that a zero action is the baseline's thrust (default: `"off"`).
-    residual_single_support: ResidualSingleSupport = ResidualSingleSupport::Off, Name;
+    residual_single_support: SingleSupportLaw = SingleSupportLaw::Off, Name;
     /// Standard deviation of the Gaussian sensor noise on the observed joint angles [rad]; the
     /// observed joint velocities get ten times it [rad/s] (the invariance error's 0.1 s time
     /// scale), and the derived entries (outputs, phase-velocity error, foot height) are computed
@@ -494,9 +499,7 @@ impl EnvConfig {
             });
         }
         require_positive(&[("residual_thrust_scale", self.residual_thrust_scale), ("residual_torque_scale", self.residual_torque_scale)])?;
-        if self.residual_single_support != ResidualSingleSupport::Off
-            && !(self.residual_actions && self.thrust_phases == ThrustPhases::Gait)
-        {
+        if self.residual_single_support != SingleSupportLaw::Off && !(self.residual_actions && self.thrust_phases == ThrustPhases::Gait) {
             return Err(BipedError::InvalidParameter {
                 name: "residual_single_support",
                 reason: "sets the single-support reference of residual actions: it needs residual_actions=True and thrust_phases=\"gait\""

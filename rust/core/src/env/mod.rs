@@ -21,12 +21,12 @@ use std::sync::Arc;
 
 use rand::RngExt;
 
-pub use config::{ConfigKind, ConfigValue, EnvConfig, ResidualSingleSupport, ThrustPhases, ThrusterSet};
+pub use config::{ConfigKind, ConfigValue, EnvConfig, SingleSupportLaw, ThrustPhases, ThrusterSet};
 pub use observation::{OBS_BASE, OBS_NAMES};
 pub use reward::{InfoValue, StepInfo};
 pub use vec_env::{VecEnv, VecStep};
 
-use crate::error::{parse_named, BipedError};
+use crate::error::BipedError;
 use crate::model::{BipedState, Phase};
 use crate::physics::kinematics::{foot_position, pinned_to_floating, Foot};
 use crate::policies::action::{decode_action, normalise_thrust, ActionMode};
@@ -405,10 +405,8 @@ impl Env {
             if numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none() {
                 reference.fill(0.0);
             }
-        } else if cfg.residual_single_support == ResidualSingleSupport::Guard {
-            if let Some(guard) = numerical(stance_guard_thrust(&self.spec.sys, &seen, &StanceGuardParams::default()))? {
-                reference = guard.thrust;
-            }
+        } else {
+            (reference, _) = single_support_thrust(&self.spec.sys, &seen, &cfg.residual_single_support.into())?;
         }
         let normalised: Vec<f64> = (0..n)
             .map(|i| {
@@ -506,13 +504,7 @@ impl Env {
         if self.state.phase == Phase::SingleSupport {
             // `thrust_phases="gait"`: the torque entries are the single-support controller's anyway.
             let started = std::time::Instant::now();
-            let (thrust, status) = match single_support {
-                SingleSupportThrust::Off => (vec![0.0; self.sys.model().thrusters.len()], "single support: thrusters off".to_string()),
-                SingleSupportThrust::Guard(params) => match numerical(stance_guard_thrust(planned, &seen, params))? {
-                    Some(d) => (d.thrust, format!("single support: stance guard, {}", d.status)),
-                    None => (vec![0.0; self.sys.model().thrusters.len()], "single support: stance guard, singular dynamics".to_string()),
-                },
-            };
+            let (thrust, status) = single_support_thrust(planned, &seen, single_support)?;
             let mut action: Vec<f64> = thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(self.sys.model(), i, f)).collect();
             action.resize(self.spec.act_dim(), 0.0);
             let mut decision = NmpcDecision::idle(action, &status);
@@ -632,20 +624,12 @@ impl Default for SingleSupportThrust {
     }
 }
 
-/// The names [`SingleSupportThrust::parse`] takes.
-#[derive(Clone, Copy)]
-enum SingleSupportName {
-    Guard,
-    Off,
-}
-
-impl SingleSupportName {
-    const ALL: [Self; 2] = [Self::Guard, Self::Off];
-
-    fn as_str(&self) -> &'static str {
-        match self {
-            Self::Guard => "guard",
-            Self::Off => "off",
+impl From<SingleSupportLaw> for SingleSupportThrust {
+    /// The law by name, the guard with its default parameters.
+    fn from(law: SingleSupportLaw) -> Self {
+        match law {
+            SingleSupportLaw::Off => Self::Off,
+            SingleSupportLaw::Guard => Self::default(),
         }
     }
 }
@@ -653,10 +637,7 @@ impl SingleSupportName {
 impl SingleSupportThrust {
     /// Parses `"guard"` (the stance guard with its default parameters) or `"off"`.
     pub fn parse(name: &str) -> Result<Self, BipedError> {
-        Ok(match parse_named(SingleSupportName::ALL, SingleSupportName::as_str, "single_support", "single-support thrust", "", name)? {
-            SingleSupportName::Guard => Self::default(),
-            SingleSupportName::Off => Self::Off,
-        })
+        Ok(SingleSupportLaw::parse_for("single_support", name)?.into())
     }
 
     /// [`SingleSupportThrust::parse`], the guard with `design_push` [N s] when given (the
@@ -675,6 +656,20 @@ impl SingleSupportThrust {
             (choice, None) => Ok(choice),
         }
     }
+}
+
+/// The thrust of the single-support law `law` at `seen` on the system `planned` (the model the
+/// controller works from), and its status; the thrusters off where the dynamics are singular.
+/// The NMPC baseline's single support and the guard reference of residual actions both use it.
+fn single_support_thrust(planned: &Biped, seen: &BipedState, law: &SingleSupportThrust) -> Result<(Vec<f64>, String), BipedError> {
+    let off = || vec![0.0; planned.model().thrusters.len()];
+    Ok(match law {
+        SingleSupportThrust::Off => (off(), "single support: thrusters off".to_string()),
+        SingleSupportThrust::Guard(params) => match numerical(stance_guard_thrust(planned, seen, params))? {
+            Some(d) => (d.thrust, format!("single support: stance guard, {}", d.status)),
+            None => (off(), "single support: stance guard, singular dynamics".to_string()),
+        },
+    })
 }
 
 /// Singular dynamics and non-finite states reached while simulating are a `numerical`
