@@ -8,11 +8,12 @@
 #     intervals over seeds, probability of improvement over each NMPC) in runs/main/sweep/.
 #  2. Seed 0 of each channel set (copied to runs/main/{full,thrust}/) benchmarked against every
 #     baseline: the NMPCs, the default thrust law and zero thrust.
-#  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust), and two
+#  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust), and three
 #     training seeds of one with two thrusters thrusting through the whole gait (thrusters="pair",
-#     thrust_phases="gait", --scenario robust-gait: mismatch and pushes up to 0.04 N s), its
-#     residual actions in single support around the NMPC baseline's stance guard
-#     (--residual-single-support guard, corrections of up to 5 N), and run every scenario of
+#     thrust_phases="gait", --scenario robust-gait-friction: mismatch and pushes up to 0.04 N s, half
+#     the envs on a ground of friction 0.26 the controllers know), its residual actions in single
+#     support around the NMPC baseline's stance guard (--residual-single-support guard, corrections
+#     of up to 5 N) inside the guard's margins (--residual-shield), and run every scenario of
 #     train/scenarios.py for the learned policies and every baseline: the paper's robot's, and the
 #     pair robot's NMPCs with their stance guard in single support (docs/MODEL.md §18).
 #  4. Thrust through the whole gait with two thrusters (issue 15): PPO with thrusters="pair",
@@ -62,9 +63,9 @@ echo "== robustness: every scenario =="
 pair_gait="thrusters=pair,thrust_phases=gait"
 "$PYTHON" train/train.py --algo ppo --scenario robust --timesteps "$TIMESTEPS" --out runs/main/robust
 robust_gait_policies=()
-for seed in 0 1; do  # the pair robot's robust policy: residual around the NMPC baseline's stance guard
-    "$PYTHON" train/train.py --algo ppo --action-mode full --thrusters pair --thrust-phases gait --scenario robust-gait \
-        --residual-single-support guard --residual-thrust-scale 5 --seed "$seed" --timesteps "$TIMESTEPS" \
+for seed in 0 1 2; do  # the pair robot's robust policy: residual around the NMPC baseline's stance guard, shielded
+    "$PYTHON" train/train.py --algo ppo --action-mode full --thrusters pair --thrust-phases gait --scenario robust-gait-friction \
+        --residual-single-support guard --residual-shield --residual-thrust-scale 5 --seed "$seed" --timesteps "$TIMESTEPS" \
         --out "runs/main/robust-gait/seed$seed" --no-progress-bar
     robust_gait_policies+=("runs/main/robust-gait/seed$seed/final_model.zip")
 done

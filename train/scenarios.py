@@ -78,9 +78,22 @@ TRAINING: dict[str, dict[str, Any]] = {
     "hard-pushes": {"push_probability": 1.0, "push_impulse": 0.04},
     # The robust gait-thrust policy's: the mismatch of "robust" and the pushes of "hard-pushes".
     "robust-gait": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04},
+    # ... and with the ground's friction, which the controllers know, lower in half of the envs
+    # (TRAINING_GROUPS): the residual policy around the stance guard meets the guard as it acts on a
+    # lower-friction ground (the benchmark's friction sweep), not only the plant's friction mismatch.
+    "robust-gait-friction": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0,
+                             "push_impulse": 0.04},
     # ... and with sensor noise (tried: it walks the noise and loses the pushes, docs/benchmarks.md).
     "robust-gait-noise": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04,
                           **SCENARIOS["noise"].points[0].env_kwargs},
+}
+
+
+#: Training scenarios whose sub-environments differ in a keyword that one env batch shares (the
+#: model's, known to every controller): equal groups of the training envs, each with the
+#: scenario's keywords updated by its group's (train.py steps them as one ``GroupedVecEnv``).
+TRAINING_GROUPS: dict[str, tuple[dict[str, Any], ...]] = {
+    "robust-gait-friction": ({"friction": 0.3}, {"friction": 0.26}),
 }
 
 

@@ -32,10 +32,10 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from thruster_biped.sb3 import ThrusterBipedVecEnv
+from thruster_biped.sb3 import GroupedVecEnv, ThrusterBipedVecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scenarios import TRAINING  # noqa: E402
+from scenarios import TRAINING, TRAINING_GROUPS  # noqa: E402
 
 ALGORITHMS = {"ppo": PPO, "sac": SAC}
 
@@ -56,6 +56,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--residual-single-support", choices=["off", "guard"], default=None,
                    help="reference of residual actions in single support with --thrust-phases gait: the thrusters off, or the "
                         "NMPC baseline's stance guard, so that the policy corrects the baseline (default: the env's, off)")
+    p.add_argument("--residual-shield", action=argparse.BooleanOptionalAction, default=None,
+                   help="with --residual-single-support guard: apply a single-support correction only where it keeps the "
+                        "guard's margins, the guard's thrust otherwise (default: the env's, off)")
     p.add_argument("--thrusters", default="paper",
                    help='thruster set: "paper" (one, along the torso) or "pair" (two, 30 degrees either side) (default: paper)')
     p.add_argument("--thrust-phases", choices=["window", "gait"], default="window",
@@ -63,7 +66,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--scenario", choices=sorted(TRAINING), default="nominal",
                    help="training conditions (train/scenarios.py): nominal; mismatch (plant masses, lengths, friction and "
                         "thrust limit drawn per episode); pushes (a push of up to 0.03 N s each single support); robust "
-                        "(both) (default: nominal)")
+                        "(both); hard-pushes (up to 0.04 N s); robust-gait (mismatch and hard-pushes); robust-gait-friction "
+                        "(robust-gait, half the envs on a ground of friction 0.26 that the controllers know); "
+                        "robust-gait-noise (robust-gait and sensor noise) (default: nominal)")
     p.add_argument("--env", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="any other env keyword, VALUE as JSON (e.g. --env invariance_weight=100 --env push_probability=1); repeatable")
     p.add_argument("--log-std-init", type=float, default=None,
@@ -108,6 +113,8 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         kwargs["residual_torque_scale"] = args.residual_torque_scale
     if args.residual_single_support is not None:
         kwargs["residual_single_support"] = args.residual_single_support
+    if args.residual_shield is not None:
+        kwargs["residual_shield"] = args.residual_shield
     for item in args.env_overrides:
         key, sep, value = item.partition("=")
         if not sep:
@@ -119,8 +126,21 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return kwargs
 
 
-def make_env(args: argparse.Namespace) -> ThrusterBipedVecEnv:
-    return ThrusterBipedVecEnv(num_envs=args.num_envs, seed=args.seed, **env_kwargs(args))
+def env_groups(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """The keywords of each group of training envs: one group, or the scenario's TRAINING_GROUPS."""
+    kwargs = env_kwargs(args)
+    return [{**kwargs, **group} for group in TRAINING_GROUPS.get(args.scenario, ({},))]
+
+
+def make_env(args: argparse.Namespace) -> ThrusterBipedVecEnv | GroupedVecEnv:
+    groups = env_groups(args)
+    if len(groups) == 1:
+        return ThrusterBipedVecEnv(num_envs=args.num_envs, seed=args.seed, **groups[0])
+    if args.num_envs % len(groups):
+        raise SystemExit(f"--scenario {args.scenario} splits the envs into {len(groups)} groups: "
+                         f"--num-envs must be a multiple of {len(groups)}, got {args.num_envs}")
+    size = args.num_envs // len(groups)
+    return GroupedVecEnv([ThrusterBipedVecEnv(num_envs=size, **kwargs) for kwargs in groups], seed=args.seed)
 
 
 def train(args: argparse.Namespace) -> Path:
@@ -152,6 +172,8 @@ def train(args: argparse.Namespace) -> Path:
     )
     record: dict[str, Any] = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     record["env_kwargs"] = env_kwargs(args)
+    if args.scenario in TRAINING_GROUPS:
+        record["env_groups"] = env_groups(args)
     # Written before training too, so that checkpoints can be benchmarked while it runs.
     (args.out / "run.json").write_text(json.dumps(record, indent=2))
     progress = args.progress_bar and all(importlib.util.find_spec(m) for m in ("tqdm", "rich"))

@@ -127,6 +127,82 @@ class ThrusterBipedVecEnv(VecEnv):
         return self.venv.step_frames()
 
 
+class GroupedVecEnv(VecEnv):
+    """Several :class:`ThrusterBipedVecEnv` batches stepped as one SB3 ``VecEnv``: sub-env indices
+    run through the groups in order. For training under conditions that one batch cannot mix,
+    keywords fixed when an env is built and shared by its controllers (``friction``, which the
+    built-in reference and the NMPC know) ::
+
+        venv = GroupedVecEnv([ThrusterBipedVecEnv(num_envs=8, friction=mu) for mu in (0.3, 0.26)], seed=0)
+
+    The groups must share their spaces. ``seed(s)`` seeds sub-env ``i`` with ``s + i`` across the
+    groups, as one batch would. ``get_attr`` and ``env_method`` answer per index from the index's
+    group; ``set_attr`` sets the attribute on every selected index's group.
+    """
+
+    def __init__(self, groups: Sequence[ThrusterBipedVecEnv], seed: int | None = None) -> None:
+        if not groups:
+            raise ValueError("GroupedVecEnv needs at least one group")
+        first = groups[0]
+        for g in groups[1:]:
+            if g.observation_space != first.observation_space or g.action_space != first.action_space:
+                raise ValueError("the groups of a GroupedVecEnv must share their observation and action spaces")
+        self.groups = list(groups)
+        self._starts = np.cumsum([0] + [g.num_envs for g in self.groups])
+        self.render_mode = None
+        super().__init__(int(self._starts[-1]), first.observation_space, first.action_space)
+        self.metadata = first.metadata
+        if seed is not None:
+            self.seed(seed)
+
+    def _locate(self, index: int) -> tuple[ThrusterBipedVecEnv, int]:
+        k = int(np.searchsorted(self._starts, index, side="right")) - 1
+        return self.groups[k], index - int(self._starts[k])
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        seeds = super().seed(seed)
+        for g, start in zip(self.groups, self._starts):
+            g.seed(seeds[start])
+        return seeds
+
+    def reset(self) -> np.ndarray:
+        obs = np.concatenate([g.reset() for g in self.groups])
+        self._reset_seeds()
+        self.reset_infos = [info for g in self.groups for info in g.reset_infos]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions, dtype=np.float32).reshape((self.num_envs, *self.action_space.shape))
+        for g, start, end in zip(self.groups, self._starts, self._starts[1:]):
+            g.step_async(actions[start:end])
+
+    def step_wait(self) -> VecEnvStepReturn:
+        results = [g.step_wait() for g in self.groups]
+        obs, rewards, dones = (np.concatenate([r[i] for r in results]) for i in range(3))
+        return obs, rewards, dones, [info for r in results for info in r[3]]
+
+    def close(self) -> None:
+        for g in self.groups:
+            g.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [g.get_attr(attr_name, [i])[0] for g, i in map(self._locate, self._get_indices(indices))]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        for g in {id(g): g for g, _ in map(self._locate, self._get_indices(indices))}.values():
+            g.set_attr(attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+        return [g.env_method(method_name, *method_args, indices=[i], **method_kwargs)[0]
+                for g, i in map(self._locate, self._get_indices(indices))]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return self.groups[0].get_images()
+
+
 class VecVideoRecorder(_VecVideoRecorder):
     """SB3's ``VecVideoRecorder`` recording every frame of sub-env 0 at ``render_fps`` of simulated
     time, so that the video shows the swing: SB3's records one frame per env step, and a window-end

@@ -225,3 +225,44 @@ def test_zero_residual_around_the_guard_is_the_default_law_and_the_guard() -> No
                 dict(GAIT, residual_actions=True, residual_single_support="always")):
         with pytest.raises(InvalidParameterError, match="residual_single_support"):
             thruster_biped.ThrusterBipedEnv(**bad)
+
+
+def test_the_residual_shield_gives_the_guard_back_where_a_correction_breaks_its_margins() -> None:
+    """``residual_shield=True``: a zero action is never shielded and walks as the unshielded env;
+    corrections that take the guard's thrust away under pushes are overridden in single support
+    (``info["shielded"]``), never in the window, and an overridden step applies the guard's thrust
+    (that of a zero action from the same state)."""
+    kwargs = dict(GAIT, push_probability=1.0, push_impulse=0.08, reset_noise_scale=0.05, max_gait_steps=3,
+                  residual_actions=True, residual_single_support="guard", residual_thrust_scale=5.0)
+    shielded = thruster_biped.ThrusterBipedEnv(**kwargs, residual_shield=True)
+    plain = thruster_biped.ThrusterBipedEnv(**kwargs)
+    zero = np.zeros(shielded.action_space.shape, np.float32)
+    for env in (shielded, plain):
+        env.reset(seed=1)
+    while True:
+        _, _, term, trunc, info = shielded.step(zero)
+        _, _, term_p, trunc_p, info_p = plain.step(zero)
+        assert not info["shielded"] and not info_p["shielded"]
+        assert np.array_equal(info["thrust"], info_p["thrust"]) and (term, trunc) == (term_p, trunc_p)
+        if term or trunc:
+            break
+    cut = -np.ones(shielded.action_space.shape, np.float32)
+    obs, _ = shielded.reset(seed=2)
+    overridden = 0
+    for _ in range(400):
+        in_ss = _in_single_support(obs)
+        saved = shielded.get_state()
+        _, _, _, _, info_zero = shielded.step(zero)
+        shielded.set_state(saved)
+        obs, _, term, trunc, info = shielded.step(cut)
+        assert in_ss or not info["shielded"]
+        if info["shielded"]:
+            overridden += 1
+            np.testing.assert_allclose(info["thrust"], info_zero["thrust"], rtol=0, atol=1e-9)
+        if term or trunc:
+            obs, _ = shielded.reset()
+    assert overridden > 0
+    for bad in (dict(GAIT, residual_actions=True, residual_shield=True),
+                dict(GAIT, residual_actions=True, residual_single_support="off", residual_shield=True)):
+        with pytest.raises(InvalidParameterError, match="residual_shield"):
+            thruster_biped.ThrusterBipedEnv(**bad)

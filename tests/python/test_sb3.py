@@ -13,7 +13,7 @@ from stable_baselines3.common.env_checker import check_env  # noqa: E402
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
 
 import thruster_biped  # noqa: E402
-from thruster_biped.sb3 import ThrusterBipedVecEnv  # noqa: E402
+from thruster_biped.sb3 import GroupedVecEnv, ThrusterBipedVecEnv  # noqa: E402
 
 
 def test_sb3_check_env_passes_without_warnings() -> None:
@@ -81,3 +81,29 @@ def test_per_env_attribute_and_method_access() -> None:
         venv.env_method("no_such_method")
     with pytest.raises(AttributeError):
         venv.get_attr("no_such_attribute")
+
+
+def test_grouped_vec_env_is_its_groups_side_by_side() -> None:
+    """Sub-env i of the grouped env is sub-env i - start of its group, seeded s + i as one batch
+    would be, stepped with its rows of the actions; SB3's per-index methods answer from the group."""
+    frictions = (0.3, 0.26)
+    grouped = GroupedVecEnv([ThrusterBipedVecEnv(num_envs=2, friction=mu, max_gait_steps=2) for mu in frictions], seed=7)
+    alone = [ThrusterBipedVecEnv(num_envs=2, friction=mu, max_gait_steps=2, seed=7 + 2 * k) for k, mu in enumerate(frictions)]
+    assert grouped.num_envs == 4
+    np.testing.assert_array_equal(grouped.reset(), np.concatenate([g.reset() for g in alone]))
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, (4, 1)).astype(np.float32)
+        obs, rewards, dones, infos = grouped.step(actions)
+        parts = [g.step(actions[2 * k:2 * k + 2]) for k, g in enumerate(alone)]
+        np.testing.assert_array_equal(obs, np.concatenate([p[0] for p in parts]))
+        np.testing.assert_array_equal(rewards, np.concatenate([p[1] for p in parts]))
+        np.testing.assert_array_equal(dones, np.concatenate([p[2] for p in parts]))
+        assert [i.get("termination_reason") for i in infos] == [i.get("termination_reason") for p in parts for i in p[3]]
+        ended += int(dones.sum())
+    assert ended > 0  # the autoreset was exercised
+    spec = grouped.get_attr("spec")
+    assert [s.kwargs["friction"] for s in spec] == [0.3, 0.3, 0.26, 0.26]
+    with pytest.raises(ValueError, match="share"):
+        GroupedVecEnv([ThrusterBipedVecEnv(num_envs=1), ThrusterBipedVecEnv(num_envs=1, action_mode="full")])

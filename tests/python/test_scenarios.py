@@ -81,6 +81,26 @@ def test_a_policy_around_the_guard_is_benchmarked_around_the_guard(tmp_path: Pat
         train.parse_args(["--residual-single-support", "always"])
 
 
+def test_a_grouped_training_scenario_trains_on_its_groups(tmp_path: Path) -> None:
+    """robust-gait-friction trains half the envs on a ground of lower friction that the controllers
+    know: run.json records both groups, and the benchmark still rebuilds only the channels."""
+    train, scenarios = load("train"), load("scenarios")
+    flags = ["--thrusters", "pair", "--thrust-phases", "gait", "--scenario", "robust-gait-friction",
+             "--residual-single-support", "guard", "--timesteps", "256", "--n-steps", "64", "--batch-size", "64",
+             "--out", str(tmp_path), "--no-progress-bar"]
+    args = train.parse_args([*flags, "--num-envs", "4"])
+    venv = train.make_env(args)
+    assert venv.num_envs == 4 and [s.kwargs["friction"] for s in venv.get_attr("spec")] == [0.3, 0.3, 0.26, 0.26]
+    train.train(args)
+    run = json.loads((tmp_path / "run.json").read_text())
+    groups = scenarios.TRAINING_GROUPS["robust-gait-friction"]
+    assert [g["friction"] for g in run["env_groups"]] == [g["friction"] for g in groups]
+    assert all(g["push_impulse"] == 0.04 and g["randomize_friction"] == 0.2 for g in run["env_groups"])
+    assert "friction" not in load("benchmark").LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
+    with pytest.raises(SystemExit, match="multiple of 2"):
+        train.make_env(train.parse_args([*flags, "--num-envs", "3"]))
+
+
 def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> None:
     """Under domain randomisation the default NMPC works from the nominal model: its decisions
     differ from those of an NMPC given the episode's plant, and equal those of an NMPC on the

@@ -347,6 +347,12 @@ env_config! {
     /// the thrusters off, or `"guard"`, the NMPC baseline's stance guard on the nominal model
     /// (docs/MODEL.md §18), so that a zero action is the baseline's thrust (default: `"off"`).
     residual_single_support: SingleSupportLaw = SingleSupportLaw::Off, Name;
+    /// With `residual_single_support="guard"`: a single-support correction is applied only where
+    /// the corrected thrust keeps the stance guard's margins (its worst margin on the nominal
+    /// model at least the guard's own, or at least 0 where the guard's is), and the guard's thrust
+    /// otherwise, so that the policy acts inside the baseline's safety constraints (docs/MODEL.md
+    /// §18; the info's `shielded` flags the steps it overrode) (default: false).
+    residual_shield: bool = false, Flag;
     /// Standard deviation of the Gaussian sensor noise on the observed joint angles [rad]; the
     /// observed joint velocities get ten times it [rad/s] (the invariance error's 0.1 s time
     /// scale), and the derived entries (outputs, phase-velocity error, foot height) are computed
@@ -506,6 +512,12 @@ impl EnvConfig {
                     .into(),
             });
         }
+        if self.residual_shield && self.residual_single_support != SingleSupportLaw::Guard {
+            return Err(BipedError::InvalidParameter {
+                name: "residual_shield",
+                reason: "shields corrections of the stance guard: it needs residual_single_support=\"guard\"".into(),
+            });
+        }
         let noise = self.observation_noise_scale;
         if !noise.is_finite() || !(0.0..=0.1).contains(&noise) {
             return Err(BipedError::InvalidParameter {
@@ -544,7 +556,7 @@ mod tests {
         assert!(c.set("friction", ConfigValue::None).is_err());
         assert!(c.set("no_such_key", ConfigValue::Real(1.0)).is_err());
         assert!(c.get("no_such_key").is_none());
-        assert_eq!(EnvConfig::KEYS.len(), 28);
+        assert_eq!(EnvConfig::KEYS.len(), 29);
     }
 
     /// A list of thrusters reads back as written; presets and bad lists are checked.

@@ -32,7 +32,7 @@ use crate::physics::kinematics::{foot_position, pinned_to_floating, Foot};
 use crate::policies::action::{decode_action, normalise_thrust, ActionMode};
 use crate::policies::baseline::VelocityRecoveryThrust;
 use crate::policies::nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcVariant};
-use crate::policies::stance_guard::{stance_guard_thrust, StanceGuardParams};
+use crate::policies::stance_guard::{self, stance_guard_thrust, StanceGuardParams};
 use crate::sim::hybrid::ThrustLaw;
 use crate::sim::push::{Push, PUSH_PHASE_SPAN, PUSH_PHASE_START};
 use crate::sim::record::{TerminationReason, Trajectory};
@@ -241,17 +241,18 @@ impl Env {
         let clipped: Vec<f64> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
         let delayed = if cfg.action_delay > 0 { self.delayed_action.replace(clipped.clone()) } else { None };
         let applied = delayed.as_deref().unwrap_or(&clipped);
-        let (thrust, hip_torque) = if cfg.residual_actions {
-            self.residual_input(sys, applied)?
+        let (thrust, hip_torque, shielded) = if cfg.residual_actions {
+            let input = self.residual_input(sys, applied)?;
+            (input.thrust, input.hip_torque, input.shielded)
         } else if delayed.is_some() {
             let d = decode_action(sys.model(), cfg.action_mode, applied)?;
-            (d.thrust, d.hip_torque)
+            (d.thrust, d.hip_torque, false)
         } else {
-            (decoded.thrust, decoded.hip_torque)
+            (decoded.thrust, decoded.hip_torque, false)
         };
         let start_hip_x = self.state.qe[3];
 
-        let mut info = StepInfo { thrust: thrust.clone(), ..Default::default() };
+        let mut info = StepInfo { thrust: thrust.clone(), shielded, ..Default::default() };
         let (state, termination, thrust_duration) = if self.state.phase == Phase::SingleSupport {
             self.single_support_interval(sys, &thrust, &mut info)?
         } else {
@@ -391,7 +392,7 @@ impl Env {
     /// thrusters off or the stance guard's, by `residual_single_support`) plus
     /// `a_i * residual_thrust_scale`, decoded like an absolute action, and in `"full"` mode the
     /// built-in controller's torques plus `a * residual_torque_scale`.
-    fn residual_input(&mut self, sys: &Biped, action: &[f64]) -> Result<(Vec<f64>, HipTorque), BipedError> {
+    fn residual_input(&mut self, sys: &Biped, action: &[f64]) -> Result<ResidualInput, BipedError> {
         let cfg = &self.spec.config;
         let n = sys.model().thrusters.len();
         let mut reference = vec![0.0; n];
@@ -401,26 +402,47 @@ impl Env {
         // In single support (`thrust_phases="gait"`) the default law, a window law, has no
         // thrust: the reference is the thrusters off or the stance guard (`residual_single_support`).
         let seen = nominal_view(&self.spec, &self.state);
+        let law = SingleSupportThrust::from(cfg.residual_single_support);
         if self.state.phase != Phase::SingleSupport {
             if numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none() {
                 reference.fill(0.0);
             }
         } else {
-            (reference, _) = single_support_thrust(&self.spec.sys, &seen, &cfg.residual_single_support.into())?;
+            (reference, _) = single_support_thrust(&self.spec.sys, &seen, &law)?;
         }
-        let normalised: Vec<f64> = (0..n)
-            .map(|i| {
-                let (lo, hi) = (sys.model().thrusters[i].min_thrust(), sys.model().thrusters[i].max_thrust);
-                let per_unit = if hi > lo { 2.0 * cfg.residual_thrust_scale / (hi - lo) } else { 0.0 };
-                normalise_thrust(sys.model(), i, reference[i]) + action[i] * per_unit
-            })
-            .collect();
-        let thrust = decode_action(sys.model(), ActionMode::Thrust, &normalised)?.thrust;
+        let corrected = |correction: &dyn Fn(usize) -> f64| -> Result<Vec<f64>, BipedError> {
+            let normalised: Vec<f64> = (0..n)
+                .map(|i| {
+                    let (lo, hi) = (sys.model().thrusters[i].min_thrust(), sys.model().thrusters[i].max_thrust);
+                    let per_unit = if hi > lo { 2.0 * cfg.residual_thrust_scale / (hi - lo) } else { 0.0 };
+                    normalise_thrust(sys.model(), i, reference[i]) + correction(i) * per_unit
+                })
+                .collect();
+            Ok(decode_action(sys.model(), ActionMode::Thrust, &normalised)?.thrust)
+        };
+        let mut thrust = corrected(&|i| action[i])?;
+        let mut shielded = false;
+        if let (true, Phase::SingleSupport, SingleSupportThrust::Guard(params)) = (cfg.residual_shield, self.state.phase, law) {
+            // The correction stands where it keeps what the guard keeps: every margin, or the
+            // guard's own worst one where no thrust keeps them all. The guard's thrust is taken as
+            // a zero action applies it (through the action's normalisation), so that a zero action
+            // is never overridden; dynamics singular at either thrust count as a breach.
+            let guarded = corrected(&|_| 0.0)?;
+            let margin = |f: &[f64]| numerical(stance_guard::worst_margin(&self.spec.sys, &seen, &params, f));
+            let keeps = match (margin(&thrust)?, margin(&guarded)?) {
+                (Some(m), Some(m_guard)) => m >= m_guard.min(0.0),
+                _ => false,
+            };
+            if !keeps {
+                thrust = guarded;
+                shielded = true;
+            }
+        }
         let hip_torque = match cfg.action_mode {
             ActionMode::Thrust => HipTorque::Builtin,
             ActionMode::Full => HipTorque::BuiltinPlus(nalgebra::Vector2::new(action[n], action[n + 1]) * cfg.residual_torque_scale),
         };
-        Ok((thrust, hip_torque))
+        Ok(ResidualInput { thrust, hip_torque, shielded })
     }
 
     /// The default thrust law's action (thrust-only mode) for the current state: the level that
@@ -658,6 +680,14 @@ impl SingleSupportThrust {
     }
 }
 
+/// The input of a residual action ([`Env::residual_input`]).
+struct ResidualInput {
+    thrust: Vec<f64>,
+    hip_torque: HipTorque,
+    /// The shield (`residual_shield`) replaced the corrected thrust by the guard's.
+    shielded: bool,
+}
+
 /// The thrust of the single-support law `law` at `seen` on the system `planned` (the model the
 /// controller works from), and its status; the thrusters off where the dynamics are singular.
 /// The NMPC baseline's single support and the guard reference of residual actions both use it.
@@ -702,6 +732,57 @@ mod tests {
         a.step(&[0.0, 0.1, 0.1], &mut o).unwrap();
         b.step(&[0.0, -0.1, -0.1], &mut o).unwrap();
         assert!((a.state().qde - b.state().qde).norm() > 1e-3);
+    }
+
+    /// The residual shield: under pushes, with corrections that take thrust away, a step the
+    /// shield overrides applies the guard's thrust (what a zero action applies, from the same
+    /// snapshot), and every correction it lets through keeps the guard's worst margin (at least
+    /// 0, or the guard's own); a zero action is never overridden.
+    #[test]
+    fn the_shield_keeps_the_guards_margins() {
+        let config = EnvConfig {
+            thrusters: ThrusterSet::Preset(crate::model::params::ThrusterPreset::Pair),
+            thrust_phases: ThrustPhases::Gait,
+            residual_actions: true,
+            residual_single_support: SingleSupportLaw::Guard,
+            residual_shield: true,
+            residual_thrust_scale: 5.0,
+            push_probability: 1.0,
+            push_impulse: 0.08,
+            ..EnvConfig::default()
+        };
+        let mut env = core(config, 5);
+        let mut o = vec![0.0f32; env.spec().obs_dim()];
+        env.reset(Some(5), &mut o).unwrap();
+        let params = StanceGuardParams::default();
+        let (mut overridden, mut passed) = (0, 0);
+        for k in 0..600 {
+            let action = if k % 3 == 0 { [-1.0, -1.0] } else { [0.6, -0.8] };
+            let saved = env.snapshot();
+            let before = env.state().clone();
+            let zero = env.step(&[0.0, 0.0], &mut o).unwrap();
+            assert!(!zero.shielded, "a zero action is the guard's thrust");
+            env.restore(&saved).unwrap();
+            let info = env.step(&action, &mut o).unwrap();
+            if before.phase == Phase::SingleSupport {
+                let sys = &env.spec().sys;
+                if info.shielded {
+                    assert_eq!(info.thrust, zero.thrust);
+                    overridden += 1;
+                } else {
+                    let kept = stance_guard::worst_margin(sys, &before, &params, &info.thrust).unwrap();
+                    let guard_kept = stance_guard::worst_margin(sys, &before, &params, &zero.thrust).unwrap();
+                    assert!(kept >= guard_kept.min(0.0), "step {k}: {kept} against {guard_kept}");
+                    passed += 1;
+                }
+            } else {
+                assert!(!info.shielded, "the shield acts in single support only");
+            }
+            if info.terminated || info.truncated {
+                env.reset(None, &mut o).unwrap();
+            }
+        }
+        assert!(overridden > 10 && passed > 10, "both branches exercised: {overridden} overridden, {passed} passed");
     }
 
     /// The bound NMPC decides inside the window and refuses before reset.

@@ -70,6 +70,9 @@ pub struct StepInfo {
     pub time: f64,
     /// Applied thrust of each thruster [N].
     pub thrust: Vec<f64>,
+    /// The residual shield (`residual_shield`) applied the stance guard's thrust in place of the
+    /// corrected one.
+    pub shielded: bool,
 }
 
 /// The value of one [`StepInfo`] key.
@@ -88,7 +91,7 @@ pub enum InfoValue<'a> {
 }
 
 /// Number of [`StepInfo::entries`].
-pub const INFO_LEN: usize = 24;
+pub const INFO_LEN: usize = 25;
 
 impl StepInfo {
     /// Every key of the info with its value, in the order the env reports them (besides
@@ -122,6 +125,7 @@ impl StepInfo {
             ("step_completed", Flag(self.step_completed)),
             ("time", Real(self.time)),
             ("thrust", PerThruster(&self.thrust)),
+            ("shielded", Flag(self.shielded)),
         ]
     }
 

@@ -192,8 +192,22 @@ pub fn stance_guard_thrust(sys: &Biped, state: &BipedState, params: &StanceGuard
     }
     // The solution is kept even where its closed-loop worst margin is below the thrusters off's:
     // falling back to off there walked fewer of the large pushes (docs/MODEL.md §18).
-    let at_point: Vec<StanceResponse> = cases.iter().map(|c| stance_response(sys, state, &point, c.as_ref())).collect::<Result<_, _>>()?;
-    Ok(StanceGuardDecision { worst_margin: worst(&at_point), thrust: point, status, qp_solves: solves })
+    Ok(StanceGuardDecision { worst_margin: worst_margin(sys, state, params, &point)?, thrust: point, status, qp_solves: solves })
+}
+
+/// The guard's worst margin at `thrust`, on the closed loop (not a linearisation): the smallest
+/// of `mu N - |T| - friction_reserve` and `N - min_normal` [N] over the cases the guard holds at
+/// `state`'s phase (no push, and within the push phases the design push either way). `>= 0`
+/// where `thrust` keeps every margin the guard keeps. Residual actions around the guard use it
+/// as their shield (`residual_shield`, docs/MODEL.md §18).
+pub fn worst_margin(sys: &Biped, state: &BipedState, params: &StanceGuardParams, thrust: &[f64]) -> Result<f64, BipedError> {
+    let theta = sys.gait().phase(state.qe[0]);
+    let mut worst = f64::INFINITY;
+    for case in cases(params, theta) {
+        let response = stance_response(sys, state, thrust, case.as_ref())?;
+        worst = margins(sys, params, &response).into_iter().fold(worst, f64::min);
+    }
+    Ok(worst)
 }
 
 /// One round's QP in `z = (F_1 … F_n, s)`: minimise `w_F |F|^2 + w_z (q1''(F) - q1''_off)^2 + w_s s`
@@ -304,14 +318,6 @@ mod tests {
         run.state().clone()
     }
 
-    fn worst_margin(sys: &Biped, params: &StanceGuardParams, state: &BipedState, thrust: &[f64]) -> f64 {
-        let theta = sys.gait().phase(state.qe[0]);
-        cases(params, theta)
-            .iter()
-            .flat_map(|c| margins(sys, params, &stance_response(sys, state, thrust, c.as_ref()).unwrap()))
-            .fold(f64::INFINITY, f64::min)
-    }
-
     /// Mid single support, the unpushed motion keeps its margins without thrust; against a
     /// 0.06 N s push the thrusters off do not, and the guard's thrust does (the margin of its
     /// solution is re-evaluated on the closed loop, not the linearisation), within the ranges.
@@ -323,11 +329,11 @@ mod tests {
         let decision = stance_guard_thrust(&sys, &state, &calm).unwrap();
         assert_eq!((decision.thrust.as_slice(), decision.qp_solves), (&[0.0, 0.0][..], 0));
         let pushed = StanceGuardParams { design_push: 0.06, ..Default::default() };
-        assert!(worst_margin(&sys, &pushed, &state, &[0.0, 0.0]) < 0.0, "the push must threaten the foot for this test");
+        assert!(worst_margin(&sys, &state, &pushed, &[0.0, 0.0]).unwrap() < 0.0, "the push must threaten the foot for this test");
         let guarded = stance_guard_thrust(&sys, &state, &pushed).unwrap();
         assert!(guarded.qp_solves > 0);
         assert!(guarded.worst_margin >= 0.0, "{guarded:?}");
-        assert!((worst_margin(&sys, &pushed, &state, &guarded.thrust) - guarded.worst_margin).abs() < 1e-12);
+        assert!((worst_margin(&sys, &state, &pushed, &guarded.thrust).unwrap() - guarded.worst_margin).abs() < 1e-12);
         for (f, t) in guarded.thrust.iter().zip(&sys.model().thrusters) {
             assert!(*f >= t.min_thrust() && *f <= t.max_thrust);
         }
@@ -348,7 +354,7 @@ mod tests {
             for design_push in [0.0, 0.04, 0.1, 0.3] {
                 let params = StanceGuardParams { design_push, ..Default::default() };
                 let d = stance_guard_thrust(&sys, &state, &params).unwrap();
-                let closed_loop = worst_margin(&sys, &params, &state, &d.thrust);
+                let closed_loop = worst_margin(&sys, &state, &params, &d.thrust).unwrap();
                 assert!((closed_loop - d.worst_margin).abs() < 1e-12, "theta {theta}, push {design_push}: {d:?}");
                 for (f, t) in d.thrust.iter().zip(&sys.model().thrusters) {
                     assert!(*f >= t.min_thrust() && *f <= t.max_thrust);
