@@ -67,6 +67,8 @@ SCENARIOS: dict[str, Scenario] = {
     ]
 }
 
+_ROBUST_GAIT: dict[str, Any] = {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04}
+
 #: Conditions a robust policy trains under (``train.py --scenario``): the benchmark's hardest
 #: plain scenarios, merged.
 TRAINING: dict[str, dict[str, Any]] = {
@@ -77,15 +79,13 @@ TRAINING: dict[str, dict[str, Any]] = {
     # The gait-thrust policy's (issue 15): pushes twice the window-only full NMPC's 90 % level.
     "hard-pushes": {"push_probability": 1.0, "push_impulse": 0.04},
     # The robust gait-thrust policy's: the mismatch of "robust" and the pushes of "hard-pushes".
-    "robust-gait": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04},
+    "robust-gait": _ROBUST_GAIT,
     # ... and with the ground's friction, which the controllers know, lower in half of the envs
     # (TRAINING_GROUPS): the residual policy around the stance guard meets the guard as it acts on a
     # lower-friction ground (the benchmark's friction sweep), not only the plant's friction mismatch.
-    "robust-gait-friction": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0,
-                             "push_impulse": 0.04},
+    "robust-gait-friction": _ROBUST_GAIT,
     # ... and with sensor noise (tried: it walks the noise and loses the pushes, docs/benchmarks.md).
-    "robust-gait-noise": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04,
-                          **SCENARIOS["noise"].points[0].env_kwargs},
+    "robust-gait-noise": {**_ROBUST_GAIT, **SCENARIOS["noise"].points[0].env_kwargs},
 }
 
 

@@ -348,10 +348,11 @@ env_config! {
     /// (docs/MODEL.md §18), so that a zero action is the baseline's thrust (default: `"off"`).
     residual_single_support: SingleSupportLaw = SingleSupportLaw::Off, Name;
     /// With `residual_single_support="guard"`: a single-support correction is applied only where
-    /// the corrected thrust keeps the stance guard's margins (its worst margin on the nominal
-    /// model at least the guard's own, or at least 0 where the guard's is), and the guard's thrust
-    /// otherwise, so that the policy acts inside the baseline's safety constraints (docs/MODEL.md
-    /// §18; the info's `shielded` flags the steps it overrode) (default: false).
+    /// the corrected thrust keeps the stance guard's margins (its worst margin over the guard's
+    /// cases, on the nominal model, at least 0, or at least the guard's own where that is
+    /// negative), and the guard's thrust otherwise, so that the policy acts inside the baseline's
+    /// safety constraints (docs/MODEL.md §18; the info's `shielded` flags the steps it overrode)
+    /// (default: false).
     residual_shield: bool = false, Flag;
     /// Standard deviation of the Gaussian sensor noise on the observed joint angles [rad]; the
     /// observed joint velocities get ten times it [rad/s] (the invariance error's 0.1 s time

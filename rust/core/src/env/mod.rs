@@ -429,10 +429,11 @@ impl Env {
             // is never overridden; dynamics singular at either thrust count as a breach.
             let guarded = corrected(&|_| 0.0)?;
             let margin = |f: &[f64]| numerical(stance_guard::worst_margin(&self.spec.sys, &seen, &params, f));
-            let keeps = match (margin(&thrust)?, margin(&guarded)?) {
-                (Some(m), Some(m_guard)) => m >= m_guard.min(0.0),
-                _ => false,
-            };
+            let keeps = thrust == guarded
+                || match (margin(&thrust)?, margin(&guarded)?) {
+                    (Some(m), Some(m_guard)) => m >= m_guard.min(0.0),
+                    _ => false,
+                };
             if !keeps {
                 thrust = guarded;
                 shielded = true;
