@@ -148,8 +148,7 @@ pub fn stance_guard_thrust(sys: &Biped, state: &BipedState, params: &StanceGuard
     let cases = cases(params, sys.gait().phase(state.qe[0]));
     let off = vec![0.0; n];
     let at_off: Vec<StanceResponse> = cases.iter().map(|c| stance_response(sys, state, &off, c.as_ref())).collect::<Result<_, _>>()?;
-    let worst = |responses: &[StanceResponse]| responses.iter().flat_map(|r| margins(sys, params, r)).fold(f64::INFINITY, f64::min);
-    let worst_off = worst(&at_off);
+    let worst_off = worst_of(sys, params, &at_off);
     if worst_off >= 0.0 {
         return Ok(StanceGuardDecision { thrust: off, worst_margin: worst_off, status: "thrusters off suffice".into(), qp_solves: 0 });
     }
@@ -201,13 +200,14 @@ pub fn stance_guard_thrust(sys: &Biped, state: &BipedState, params: &StanceGuard
 /// where `thrust` keeps every margin the guard keeps. Residual actions around the guard use it
 /// as their shield (`residual_shield`, docs/MODEL.md §18).
 pub fn worst_margin(sys: &Biped, state: &BipedState, params: &StanceGuardParams, thrust: &[f64]) -> Result<f64, BipedError> {
-    let theta = sys.gait().phase(state.qe[0]);
-    let mut worst = f64::INFINITY;
-    for case in cases(params, theta) {
-        let response = stance_response(sys, state, thrust, case.as_ref())?;
-        worst = margins(sys, params, &response).into_iter().fold(worst, f64::min);
-    }
-    Ok(worst)
+    let cases = cases(params, sys.gait().phase(state.qe[0]));
+    let responses: Vec<StanceResponse> = cases.iter().map(|c| stance_response(sys, state, thrust, c.as_ref())).collect::<Result<_, _>>()?;
+    Ok(worst_of(sys, params, &responses))
+}
+
+/// The smallest margin of `responses` [N] ([`margins`]).
+fn worst_of(sys: &Biped, params: &StanceGuardParams, responses: &[StanceResponse]) -> f64 {
+    responses.iter().flat_map(|r| margins(sys, params, r)).fold(f64::INFINITY, f64::min)
 }
 
 /// One round's QP in `z = (F_1 … F_n, s)`: minimise `w_F |F|^2 + w_z (q1''(F) - q1''_off)^2 + w_s s`
