@@ -83,8 +83,9 @@ class Result:
     failures: dict[str, int] = field(default_factory=dict)
     scenario: str = "nominal"
     value: float = 0.0
-    #: Fraction of the single-support steps in which the residual shield (``residual_shield``)
-    #: applied the stance guard's thrust in place of the policy's correction (0 without a shield).
+    #: Fraction of the steps in which the residual shield (``residual_shield``) applied the
+    #: reference's input (the stance guard's thrust, the NMPC's in the window) in place of the
+    #: policy's correction (0 without a shield).
     shielded_fraction: float = 0.0
 
 
@@ -116,7 +117,7 @@ class LearnedPolicy:
 #: The env keywords of a learned policy's channels and their encoding (the evaluation conditions are
 #: the benchmark's own).
 CHANNEL_KEYWORDS = ("action_mode", "residual_actions", "residual_thrust_scale", "residual_torque_scale",
-                    "residual_single_support", "residual_shield", "action_delay", "thrusters", "thrust_phases")
+                    "residual_single_support", "residual_window", "residual_shield", "action_delay", "thrusters", "thrust_phases")
 
 
 def run_env_kwargs(path: Path, action_dim: int) -> dict[str, Any]:
@@ -264,7 +265,7 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
     impulse = np.zeros(seeds)
     window_bad = np.zeros(seeds, bool)
     windows = violating = 0
-    single_support_steps = shielded_steps = 0
+    steps = shielded_steps = 0
     min_margin = np.inf
     errors: list[float] = []
     output_errors: list[float] = []
@@ -287,7 +288,7 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         in_window = obs[:, 6] > 0  # time left in the window; 0 in single support (thrust_phases="gait")
         obs, _, terminated, truncated, info = envs.step(np.asarray(actions, np.float32))
         a = active.copy()
-        single_support_steps += int((a & ~in_window).sum())
+        steps += int(a.sum())
         shielded_steps += int((a & info["shielded"]).sum())
         min_margin = min(min_margin, float(info["min_friction_margin"][a].min()))
         window_bad |= a & ((info["min_friction_margin"] < 0) | (info["min_stance_normal"] <= 0))
@@ -339,7 +340,7 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         failures=dict(failures),
         scenario=scenario,
         value=value,
-        shielded_fraction=shielded_steps / max(single_support_steps, 1),
+        shielded_fraction=shielded_steps / max(steps, 1),
     )
 
 

@@ -56,9 +56,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--residual-single-support", choices=["off", "guard"], default=None,
                    help="reference of residual actions in single support with --thrust-phases gait: the thrusters off, or the "
                         "NMPC baseline's stance guard, so that the policy corrects the baseline (default: the env's, off)")
+    p.add_argument("--residual-window", choices=["default", "nmpc"], default=None,
+                   help="reference of residual actions in the DS window: the default thrust law and the built-in torques, or "
+                        "the NMPC baseline's inputs, so that the policy corrects the baseline (default: the env's, default)")
     p.add_argument("--residual-shield", action=argparse.BooleanOptionalAction, default=None,
-                   help="with --residual-single-support guard: apply a single-support correction only where it keeps the "
-                        "guard's margins, the guard's thrust otherwise (default: the env's, off)")
+                   help="with --residual-single-support guard or --residual-window nmpc: apply a correction only where it "
+                        "keeps that reference's margins, the reference's input otherwise (default: the env's, off)")
     p.add_argument("--thrusters", default="paper",
                    help='thruster set: "paper" (one, along the torso) or "pair" (two, 30 degrees either side) (default: paper)')
     p.add_argument("--thrust-phases", choices=["window", "gait"], default="window",
@@ -113,6 +116,8 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         kwargs["residual_torque_scale"] = args.residual_torque_scale
     if args.residual_single_support is not None:
         kwargs["residual_single_support"] = args.residual_single_support
+    if args.residual_window is not None:
+        kwargs["residual_window"] = args.residual_window
     if args.residual_shield is not None:
         kwargs["residual_shield"] = args.residual_shield
     for item in args.env_overrides:

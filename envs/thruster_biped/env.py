@@ -168,13 +168,20 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     thrusters off, so thruster entry ``i`` gives ``max(0, a_i) * residual_thrust_scale`` newtons
     for a one-way thruster; with ``residual_single_support="guard"`` it is the NMPC baseline's
     single-support thrust, its stance guard with the default parameters on the nominal model
-    (docs/MODEL.md §18), so that the policy learns corrections of the baseline there, and with
-    ``residual_shield=True`` a correction applies only where the corrected thrust keeps the guard's
-    margins (its worst margin over the guard's cases at least 0, or at least the guard's own where
-    that is negative), the guard's thrust otherwise: the policy acts inside the baseline's safety
-    constraints. Like the
+    (docs/MODEL.md §18), so that the policy learns corrections of the baseline there. With
+    ``residual_window="nmpc"`` the window's reference is the NMPC baseline's inputs (window-only,
+    on the nominal model, thrust and in ``"full"`` mode hip torques, the torque entries adding
+    ``a * residual_torque_scale`` to the NMPC's held torques): with the guard in single support a
+    zero action is the guarded NMPC baseline (bit for bit in the core; to the float32 rounding of
+    its actions against :class:`thruster_biped.NmpcPolicy`), and its decisions run inside the
+    env's step. With ``residual_shield=True`` a correction applies only where the corrected input
+    keeps the reference's margins, the reference's input otherwise: in single support the guard's
+    (its worst margin over the guard's cases at least 0, or at least the guard's own where that is
+    negative), in the window the NMPC's force constraints at the interval's start and end (on the
+    nominal model): the policy acts inside the baseline's constraints. Like the
     baselines, the reference reads the simulator's state, not the (possibly noisy) observation.
-    The NMPC decides absolute inputs and refuses a residual env. docs/MODEL.md §15.
+    The NMPC decides absolute inputs and refuses a residual env; a restored state's (``set_state``,
+    pickling) window reference plans afresh, as after a reset. docs/MODEL.md §15.
 
     **Thrusters** (``thrusters``): ``"paper"`` is one one-way thruster at the torso mass pushing
     along the torso towards the hip; ``"pair"`` two one-way thrusters at the torso mass, their
@@ -293,8 +300,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     ``hip_advance`` (forward hip displacement in the step [m]), ``hip_work`` (hip motors'
     mechanical work ``integral |u2 q2'| + |u3 q3'| dt`` in the step [J]), ``thrust_energy`` (the
     thrusters' energy in the step by the fan model ``|F|^1.5 / (FM sqrt(2 rho A))``, docs/MODEL.md
-    §4 [J]), ``time`` [s], ``thrust`` (applied [N]), ``shielded`` (``residual_shield``: the guard's
-    thrust replaced the corrected one in this step) and, when terminated, ``termination_reason``.
+    §4 [J]), ``time`` [s], ``thrust`` (applied [N]), ``shielded`` (``residual_shield``: the reference's
+    input, the guard's thrust or the NMPC's inputs, replaced the corrected one in this step) and, when terminated, ``termination_reason``.
     The keys are the Rust core's list, ``env.info_keys`` (``termination_reason`` besides).
 
     ## Arguments
@@ -317,9 +324,10 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``residual_thrust_scale``   | 20.0      | thrust correction of ``+1`` with residual actions [N], > 0 |
     | ``residual_torque_scale``   | 1.0       | hip-torque correction of ``+1`` with residual actions [N m], > 0 |
     | ``residual_single_support`` | "off"     | reference of residual actions in single support (``thrust_phases="gait"``): ``"off"``, the thrusters off, or ``"guard"``, the NMPC baseline's stance guard |
-    | ``residual_shield``         | False     | with ``residual_single_support="guard"``: a single-support correction applies only where it keeps the guard's margins (on the nominal model), the guard's thrust otherwise (``info["shielded"]``) |
+    | ``residual_window``         | "default" | reference of residual actions in the DS window: ``"default"``, the default thrust law and the built-in torques, or ``"nmpc"``, the NMPC baseline's inputs (window-only, nominal model) |
+    | ``residual_shield``         | False     | with ``residual_single_support="guard"`` or ``residual_window="nmpc"``: a correction applies only where it keeps that reference's margins (on the nominal model), the reference's input otherwise (``info["shielded"]``) |
     | ``observation_noise_scale`` | 0.0       | Gaussian sensor noise: std on the observed joint angles [rad], ten times it on the joint velocities [rad/s]; outputs, phase-velocity error and foot height follow from the noisy values; in [0, 0.1] |
-    | ``action_delay``            | 0         | control intervals between an action and its application, 0 or 1 (with 1 the first step after a reset applies its own action) |
+    | ``action_delay``            | 0         | control intervals between an action and its application, 0 or 1 (with 1 the first step after a reset applies its own action; an action held back from single support holds its ignored torque entries at 0) |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
     | ``max_thrust``              | 60.0      | thrust limit of each preset thruster [N] (``+1`` of the action), [0, 1000]; leave it with a list of ``thrusters`` |
     | ``thrusters``               | "paper"   | ``"paper"``, ``"pair"``, ``"trio"`` or a list of thruster dicts (see Action Space) |
@@ -399,7 +407,11 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       the push's time in its step), which inflated the step's duration, the hip work and the
       gait step's time by up to 2 ms per push; the motion itself is unchanged. Then the keyword
       ``residual_single_support`` (``"off"`` by default, the earlier behaviour), then
-      ``residual_shield`` (off by default) and the info key ``shielded``.
+      ``residual_shield`` (off by default) and the info key ``shielded``. Then, with
+      ``action_delay=1`` only: an action held back from a single-support step holds its hip-torque
+      entries (ignored in single support) at 0, so the first window interval after an impact no
+      longer applies them. Then the keyword ``residual_window`` (``"default"`` by default, the
+      earlier behaviour) and, with ``"nmpc"``, the shield in the window.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}

@@ -266,3 +266,56 @@ def test_the_residual_shield_gives_the_guard_back_where_a_correction_breaks_its_
                 dict(GAIT, residual_actions=True, residual_single_support="off", residual_shield=True)):
         with pytest.raises(InvalidParameterError, match="residual_shield"):
             thruster_biped.ThrusterBipedEnv(**bad)
+
+
+def test_zero_residual_around_the_nmpc_is_the_guarded_nmpc() -> None:
+    """With ``residual_window="nmpc"`` and ``residual_single_support="guard"`` a zero residual
+    action is the NMPC baseline in both phases: the absolute full-mode env driven by the guarded
+    NmpcPolicy, under pushes (to the float32 rounding of the NMPC's actions, which the residual env
+    does not round). With the shield a zero action is never overridden; at low friction the shield
+    overrides corrections in the window too, and an overridden window step applies the NMPC's
+    inputs (the state a zero action reaches from the same state)."""
+    kwargs = dict(GAIT, action_mode="full", push_probability=1.0, push_impulse=0.04, reset_noise_scale=0.05, max_gait_steps=2)
+    residual = thruster_biped.ThrusterBipedEnv(**kwargs, residual_actions=True, residual_single_support="guard",
+                                               residual_window="nmpc", residual_shield=True, residual_thrust_scale=5.0)
+    absolute = thruster_biped.ThrusterBipedEnv(**kwargs)
+    nmpc = NmpcPolicy(absolute)
+    zero = np.zeros(residual.action_space.shape, np.float32)
+    obs_a, _ = absolute.reset(seed=3)
+    residual.reset(seed=3)
+    windows = 0
+    while True:
+        windows += not _in_single_support(obs_a)
+        obs_a, rew_a, term_a, trunc_a, info_a = absolute.step(nmpc.predict(obs_a)[0])
+        _, rew_r, term_r, trunc_r, info_r = residual.step(zero)
+        assert not info_r["shielded"]
+        assert np.allclose(info_r["thrust"], info_a["thrust"], rtol=0, atol=1e-4)
+        assert np.allclose(residual.state()["qe"], absolute.state()["qe"], rtol=0, atol=1e-6)
+        assert (term_r, trunc_r) == (term_a, trunc_a)
+        if term_r or trunc_r:
+            break
+    assert trunc_r and windows > 10
+    low = thruster_biped.ThrusterBipedEnv(**{**kwargs, "friction": 0.22}, residual_actions=True, residual_single_support="guard",
+                                          residual_window="nmpc", residual_shield=True, residual_thrust_scale=5.0)
+    push = np.array([-1.0, 1.0, 1.0, -1.0], np.float32)
+    obs, _ = low.reset(seed=6)
+    overridden = 0
+    for _ in range(600):
+        in_window = not _in_single_support(obs)
+        saved = low.get_state()
+        low.set_state(saved)  # a restored env's NMPC plans afresh: so do both branches
+        low.step(zero)
+        zero_qe = low.state()["qe"]
+        low.set_state(saved)
+        obs, _, term, trunc, info = low.step(push)
+        if in_window and info["shielded"]:
+            overridden += 1
+            np.testing.assert_array_equal(low.state()["qe"], zero_qe)
+        if term or trunc:
+            obs, _ = low.reset()
+    assert overridden > 0
+    assert thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True).config["residual_window"] == "default"
+    for bad in (dict(GAIT, residual_window="nmpc"), dict(GAIT, residual_actions=True, residual_window="mpc")):
+        with pytest.raises(InvalidParameterError, match="residual_window"):
+            thruster_biped.ThrusterBipedEnv(**bad)
+    thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True, residual_window="nmpc", residual_shield=True)  # a shield of its own

@@ -110,7 +110,7 @@ macro_rules! named_config_field {
     )*};
 }
 
-named_config_field!(ActionMode, ThrustPhases, SingleSupportLaw);
+named_config_field!(ActionMode, ThrustPhases, SingleSupportLaw, WindowLaw);
 
 /// When the thrusters act (the env's `thrust_phases` keyword).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -175,6 +175,36 @@ impl SingleSupportLaw {
     /// Parses `"off"` or `"guard"` as the value of the keyword `key` (named in the error).
     pub fn parse_for(key: &'static str, name: &str) -> Result<Self, BipedError> {
         parse_named(Self::ALL, Self::as_str, key, "single-support thrust", "", name)
+    }
+}
+
+/// The reference of residual actions in the DS window, by name (the env's `residual_window`
+/// keyword).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum WindowLaw {
+    /// The default thrust law and the built-in torques (docs/MODEL.md §10).
+    #[default]
+    Default,
+    /// The NMPC baseline (window-only, on the nominal model, its default parameters for the env's
+    /// action mode): thrust and, in `"full"` mode, hip torques (docs/MODEL.md §12).
+    Nmpc,
+}
+
+impl WindowLaw {
+    /// Every value.
+    pub const ALL: [WindowLaw; 2] = [Self::Default, Self::Nmpc];
+
+    /// Name accepted by [`WindowLaw::parse`].
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Default => "default",
+            Self::Nmpc => "nmpc",
+        }
+    }
+
+    /// Parses `"default"` or `"nmpc"` as the value of `residual_window`.
+    pub fn parse(name: &str) -> Result<Self, BipedError> {
+        parse_named(Self::ALL, Self::as_str, "residual_window", "window reference", "", name)
     }
 }
 
@@ -347,12 +377,18 @@ env_config! {
     /// the thrusters off, or `"guard"`, the NMPC baseline's stance guard on the nominal model
     /// (docs/MODEL.md §18), so that a zero action is the baseline's thrust (default: `"off"`).
     residual_single_support: SingleSupportLaw = SingleSupportLaw::Off, Name;
-    /// With `residual_single_support="guard"`: a single-support correction is applied only where
-    /// the corrected thrust keeps the stance guard's margins (its worst margin over the guard's
+    /// The reference of a residual action in the DS window: `"default"`, the default thrust law
+    /// and the built-in torques, or `"nmpc"`, the NMPC baseline's inputs (window-only, on the
+    /// nominal model), so that a zero action is the baseline's (default: `"default"`).
+    residual_window: WindowLaw = WindowLaw::Default, Name;
+    /// A correction is applied only where it keeps the margins of a reference that has them, and
+    /// that reference's input otherwise (the info's `shielded` flags the steps it overrode), so
+    /// that the policy acts inside the baseline's constraints (docs/MODEL.md §18): in single
+    /// support with `residual_single_support="guard"` the stance guard's (the worst margin over its
     /// cases, on the nominal model, at least 0, or at least the guard's own where that is
-    /// negative), and the guard's thrust otherwise, so that the policy acts inside the baseline's
-    /// safety constraints (docs/MODEL.md §18; the info's `shielded` flags the steps it overrode)
-    /// (default: false).
+    /// negative), in the window with `residual_window="nmpc"` the
+    /// NMPC's force margins at the interval's start and end on the nominal model. Needs one of the
+    /// two (default: false).
     residual_shield: bool = false, Flag;
     /// Standard deviation of the Gaussian sensor noise on the observed joint angles [rad]; the
     /// observed joint velocities get ten times it [rad/s] (the invariance error's 0.1 s time
@@ -360,7 +396,8 @@ env_config! {
     /// from the noisy values (default: 0, exact observations).
     observation_noise_scale: f64 = 0.0, Real;
     /// Control intervals between a policy's action and its application, 0 or 1: with 1, each
-    /// step applies the previous step's action, and the first step after a reset its own
+    /// step applies the previous step's action as it was commanded (from single support without
+    /// its ignored hip-torque entries, held as 0), and the first step after a reset its own
     /// (default: 0).
     action_delay: u32 = 0, Integer;
     /// Static friction coefficient of the ground, the model's `friction` [1] (default: 0.3).
@@ -513,10 +550,17 @@ impl EnvConfig {
                     .into(),
             });
         }
-        if self.residual_shield && self.residual_single_support != SingleSupportLaw::Guard {
+        if self.residual_window != WindowLaw::Default && !self.residual_actions {
+            return Err(BipedError::InvalidParameter {
+                name: "residual_window",
+                reason: "sets the window reference of residual actions: it needs residual_actions=True".into(),
+            });
+        }
+        if self.residual_shield && self.residual_single_support != SingleSupportLaw::Guard && self.residual_window != WindowLaw::Nmpc {
             return Err(BipedError::InvalidParameter {
                 name: "residual_shield",
-                reason: "shields corrections of the stance guard: it needs residual_single_support=\"guard\"".into(),
+                reason: "shields corrections of a reference with margins: it needs residual_single_support=\"guard\" or residual_window=\"nmpc\""
+                    .into(),
             });
         }
         let noise = self.observation_noise_scale;
@@ -557,7 +601,7 @@ mod tests {
         assert!(c.set("friction", ConfigValue::None).is_err());
         assert!(c.set("no_such_key", ConfigValue::Real(1.0)).is_err());
         assert!(c.get("no_such_key").is_none());
-        assert_eq!(EnvConfig::KEYS.len(), 29);
+        assert_eq!(EnvConfig::KEYS.len(), 30);
     }
 
     /// A list of thrusters reads back as written; presets and bad lists are checked.

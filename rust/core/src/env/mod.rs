@@ -21,7 +21,7 @@ use std::sync::Arc;
 
 use rand::RngExt;
 
-pub use config::{ConfigKind, ConfigValue, EnvConfig, SingleSupportLaw, ThrustPhases, ThrusterSet};
+pub use config::{ConfigKind, ConfigValue, EnvConfig, SingleSupportLaw, ThrustPhases, ThrusterSet, WindowLaw};
 pub use observation::{OBS_BASE, OBS_NAMES};
 pub use reward::{InfoValue, StepInfo};
 pub use vec_env::{VecEnv, VecStep};
@@ -31,7 +31,7 @@ use crate::model::{BipedState, Phase};
 use crate::physics::kinematics::{foot_position, pinned_to_floating, Foot};
 use crate::policies::action::{decode_action, normalise_thrust, ActionMode};
 use crate::policies::baseline::VelocityRecoveryThrust;
-use crate::policies::nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcVariant};
+use crate::policies::nmpc::{interval_margin, Nmpc, NmpcDecision, NmpcParams, NmpcVariant};
 use crate::policies::stance_guard::{self, stance_guard_thrust, StanceGuardParams};
 use crate::sim::hybrid::ThrustLaw;
 use crate::sim::push::{Push, PUSH_PHASE_SPAN, PUSH_PHASE_START};
@@ -239,7 +239,7 @@ impl Env {
             return Err(needs_reset_error());
         }
         let clipped: Vec<f64> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
-        let delayed = if cfg.action_delay > 0 { self.delayed_action.replace(clipped.clone()) } else { None };
+        let delayed = if cfg.action_delay > 0 { self.delayed_action.replace(self.commanded(&clipped)) } else { None };
         let applied = delayed.as_deref().unwrap_or(&clipped);
         let (thrust, hip_torque, shielded) = if cfg.residual_actions {
             let input = self.residual_input(sys, applied)?;
@@ -280,6 +280,18 @@ impl Env {
         self.write_observation();
         self.observe(obs);
         Ok(info)
+    }
+
+    /// What `clipped` commands in the current phase, as the delay holds it back: in single support
+    /// the built-in controller drives the hips, so the torque entries (`"full"` mode) command
+    /// nothing and are held as 0 (no correction of the built-in torques, or 0 N m). Otherwise
+    /// a phase's ignored entries would reach the actuators only under a delay (docs/MODEL.md §16).
+    fn commanded(&self, clipped: &[f64]) -> Vec<f64> {
+        let mut held = clipped.to_vec();
+        if self.state.phase == Phase::SingleSupport {
+            held[self.sys.model().thrusters.len()..].fill(0.0);
+        }
+        held
     }
 
     /// One DS interval, and at the window's end the single support after it (with
@@ -388,61 +400,98 @@ impl Env {
     }
 
     /// The physical input of a residual action (entries already clipped to [-1, 1]): the
-    /// reference thrust (normalised: the default thrust law's in the window; in single support the
-    /// thrusters off or the stance guard's, by `residual_single_support`) plus
-    /// `a_i * residual_thrust_scale`, decoded like an absolute action, and in `"full"` mode the
-    /// built-in controller's torques plus `a * residual_torque_scale`.
+    /// reference's normalised input (in the window the default thrust law's thrust and the built-in
+    /// torques, or the NMPC's thrust and torques, by `residual_window`; in single support the
+    /// thrusters off or the stance guard's thrust, by `residual_single_support`) plus
+    /// `a_i * residual_thrust_scale` per thruster and `a * residual_torque_scale` on the torques,
+    /// decoded like an absolute action; then the shield (`residual_shield`).
     fn residual_input(&mut self, sys: &Biped, action: &[f64]) -> Result<ResidualInput, BipedError> {
-        let cfg = &self.spec.config;
-        let n = sys.model().thrusters.len();
-        let mut reference = vec![0.0; n];
-        // The reference law works from the nominal model, like any controller on the robot (under
+        let spec = Arc::clone(&self.spec);
+        let cfg = &spec.config;
+        let model = sys.model();
+        let n = model.thrusters.len();
+        // The reference laws work from the nominal model, like any controller on the robot (under
         // domain randomisation the episode's plant differs). One that meets singular dynamics leaves
         // the thrusters off: the interval itself then reports the failure.
         // In single support (`thrust_phases="gait"`) the default law, a window law, has no
         // thrust: the reference is the thrusters off or the stance guard (`residual_single_support`).
-        let seen = nominal_view(&self.spec, &self.state);
+        let seen = nominal_view(&spec, &self.state);
         let law = SingleSupportThrust::from(cfg.residual_single_support);
-        if self.state.phase != Phase::SingleSupport {
-            if numerical(self.default_law.window_thrust(&self.spec.sys, &seen, &mut reference))?.is_none() {
-                reference.fill(0.0);
-            }
+        let in_window = self.state.phase != Phase::SingleSupport;
+        // The reference as an absolute normalised action (the NMPC's as it decides it, the others'
+        // thrust normalised on the plant's ranges, so that the plant applies their newtons).
+        let mut reference = vec![0.0; spec.act_dim()];
+        let nmpc_window = in_window && cfg.residual_window == WindowLaw::Nmpc;
+        if nmpc_window {
+            let nmpc = match &mut self.nmpc {
+                Some((nmpc, _)) => nmpc,
+                none => {
+                    let params = NmpcParams::for_system(&spec.sys, cfg.action_mode);
+                    &mut none.insert((Box::new(Nmpc::new(&spec.sys, params)?), NmpcModel::Nominal)).0
+                }
+            };
+            reference = nmpc.decide(&spec.sys, &seen)?.action;
         } else {
-            (reference, _) = single_support_thrust(&self.spec.sys, &seen, &law)?;
+            let mut thrust = vec![0.0; n];
+            if in_window {
+                if numerical(self.default_law.window_thrust(&spec.sys, &seen, &mut thrust))?.is_none() {
+                    thrust.fill(0.0);
+                }
+            } else {
+                (thrust, _) = single_support_thrust(&spec.sys, &seen, &law)?;
+            }
+            for (i, f) in thrust.iter().enumerate() {
+                reference[i] = normalise_thrust(model, i, *f);
+            }
         }
-        let corrected = |correction: &dyn Fn(usize) -> f64| -> Result<Vec<f64>, BipedError> {
-            let normalised: Vec<f64> = (0..n)
-                .map(|i| {
-                    let (lo, hi) = (sys.model().thrusters[i].min_thrust(), sys.model().thrusters[i].max_thrust);
-                    let per_unit = if hi > lo { 2.0 * cfg.residual_thrust_scale / (hi - lo) } else { 0.0 };
-                    normalise_thrust(sys.model(), i, reference[i]) + correction(i) * per_unit
-                })
-                .collect();
-            Ok(decode_action(sys.model(), ActionMode::Thrust, &normalised)?.thrust)
+        let per_unit: Vec<f64> = model
+            .thrusters
+            .iter()
+            .map(|t| if t.max_thrust > t.min_thrust() { 2.0 * cfg.residual_thrust_scale / (t.max_thrust - t.min_thrust()) } else { 0.0 })
+            .chain([cfg.residual_torque_scale / model.torque_limit; 2])
+            .collect();
+        let corrected: Vec<f64> = reference.iter().zip(action).zip(&per_unit).map(|((r, a), u)| r + a * u).collect();
+        let absolute = |normalised: &[f64]| -> Result<(Vec<f64>, HipTorque), BipedError> {
+            let d = decode_action(model, cfg.action_mode, normalised)?;
+            let hip_torque = match (cfg.action_mode, nmpc_window) {
+                (ActionMode::Full, false) => {
+                    HipTorque::BuiltinPlus(nalgebra::Vector2::new(action[n], action[n + 1]) * cfg.residual_torque_scale)
+                }
+                _ => d.hip_torque,
+            };
+            Ok((d.thrust, hip_torque))
         };
-        let mut thrust = corrected(&|i| action[i])?;
+        let (mut thrust, mut hip_torque) = absolute(&corrected)?;
         let mut shielded = false;
-        if let (true, Phase::SingleSupport, SingleSupportThrust::Guard(params)) = (cfg.residual_shield, self.state.phase, law) {
-            // The correction stands where it keeps what the guard keeps: every margin, or the
-            // guard's own worst one where no thrust keeps them all. The guard's thrust is taken as
-            // a zero action applies it (through the action's normalisation), so that a zero action
-            // is never overridden; dynamics singular at either thrust count as a breach.
-            let guarded = corrected(&|_| 0.0)?;
-            let margin = |f: &[f64]| numerical(stance_guard::worst_margin(&self.spec.sys, &seen, &params, f));
-            let keeps = thrust == guarded
-                || match (margin(&thrust)?, margin(&guarded)?) {
-                    (Some(m), Some(m_guard)) => m >= m_guard.min(0.0),
-                    _ => false,
-                };
+        if cfg.residual_shield && (thrust.clone(), hip_torque) != absolute(&reference)? {
+            // The correction stands where it keeps what the reference keeps; elsewhere the
+            // reference is in charge. Its input is taken as a zero action applies it (through the
+            // action's normalisation), so that a zero action is never overridden; dynamics
+            // singular at either input count as a breach.
+            let keeps = match (in_window, &law) {
+                (true, _) if nmpc_window => {
+                    // The NMPC's force constraints, on the nominal model.
+                    let params = NmpcParams::for_system(&spec.sys, cfg.action_mode);
+                    let input = DsAction { thrust: &thrust, hip_torque };
+                    numerical(interval_margin(&params, &spec.sys, &seen, &input))?.flatten().is_some_and(|m| m >= 0.0)
+                }
+                (false, SingleSupportThrust::Guard(params)) => {
+                    // Where no thrust keeps every margin, the guard's worst one must not drop.
+                    let at = |f: &[f64]| numerical(stance_guard::worst_margin(&spec.sys, &seen, params, f));
+                    let guard_thrust = absolute(&reference)?.0;
+                    match (at(&thrust)?, at(&guard_thrust)?) {
+                        (Some(m), Some(m_guard)) => m >= m_guard.min(0.0),
+                        _ => false,
+                    }
+                }
+                // The default law keeps no margins of its own.
+                _ => true,
+            };
             if !keeps {
-                thrust = guarded;
+                (thrust, hip_torque) = absolute(&reference)?;
                 shielded = true;
             }
         }
-        let hip_torque = match cfg.action_mode {
-            ActionMode::Thrust => HipTorque::Builtin,
-            ActionMode::Full => HipTorque::BuiltinPlus(nalgebra::Vector2::new(action[n], action[n + 1]) * cfg.residual_torque_scale),
-        };
         Ok(ResidualInput { thrust, hip_torque, shielded })
     }
 
@@ -685,7 +734,7 @@ impl SingleSupportThrust {
 struct ResidualInput {
     thrust: Vec<f64>,
     hip_torque: HipTorque,
-    /// The shield (`residual_shield`) replaced the corrected thrust by the guard's.
+    /// The shield (`residual_shield`) replaced the corrected input by the reference's.
     shielded: bool,
 }
 
@@ -784,6 +833,141 @@ mod tests {
             }
         }
         assert!(overridden > 10 && passed > 10, "both branches exercised: {overridden} overridden, {passed} passed");
+    }
+
+    /// Under `action_delay = 1` an action's hip-torque entries chosen in single support (where they
+    /// are ignored) never reach the hips: the walk is bit for bit the one with them at 0. Those
+    /// chosen in the window do act one interval late.
+    #[test]
+    fn a_delayed_single_support_action_commands_no_hip_torque() {
+        let config = EnvConfig {
+            action_mode: ActionMode::Full,
+            thrusters: ThrusterSet::Preset(crate::model::params::ThrusterPreset::Pair),
+            thrust_phases: ThrustPhases::Gait,
+            residual_actions: true,
+            action_delay: 1,
+            ..EnvConfig::default()
+        };
+        // The thrust entries leave the reference thrust as it is.
+        let walk = |torque: &dyn Fn(usize, Phase) -> [f64; 2]| {
+            let mut env = core(config.clone(), 3);
+            let mut o = vec![0.0f32; env.spec().obs_dim()];
+            env.reset(Some(3), &mut o).unwrap();
+            let mut states = Vec::new();
+            for k in 0..400 {
+                let [a, b] = torque(k, env.state().phase);
+                let info = env.step(&[0.0, 0.0, a, b], &mut o).unwrap();
+                assert!(!info.terminated, "step {k}: {:?}", info.termination);
+                states.push(env.state().clone());
+            }
+            states
+        };
+        let zero = walk(&|_, _| [0.0, 0.0]);
+        let junk_in_single_support = walk(&|k, phase| if phase == Phase::SingleSupport { [1.0, -((k % 3) as f64)] } else { [0.0, 0.0] });
+        let junk_in_window = walk(&|_, phase| if phase == Phase::SingleSupport { [0.0, 0.0] } else { [0.3, -0.3] });
+        assert!(zero.last().unwrap().gait_steps >= 2, "the walk crosses impacts and windows");
+        assert!(zero.iter().zip(&junk_in_single_support).all(|(a, b)| a.qe == b.qe && a.time == b.time));
+        assert!(zero.iter().zip(&junk_in_window).any(|(a, b)| a.qe != b.qe), "window torques act");
+    }
+
+    /// The pair robot with thrust through the gait, residual actions around the NMPC baseline:
+    /// the guard in single support, the NMPC in the window.
+    fn around_the_baseline(shield: bool) -> EnvConfig {
+        EnvConfig {
+            action_mode: ActionMode::Full,
+            thrusters: ThrusterSet::Preset(crate::model::params::ThrusterPreset::Pair),
+            thrust_phases: ThrustPhases::Gait,
+            residual_actions: true,
+            residual_single_support: SingleSupportLaw::Guard,
+            residual_window: WindowLaw::Nmpc,
+            residual_shield: shield,
+            residual_thrust_scale: 5.0,
+            randomize_masses: 0.2,
+            push_probability: 1.0,
+            push_impulse: 0.04,
+            ..EnvConfig::default()
+        }
+    }
+
+    /// A zero residual action around the baseline walks bit for bit as the baseline itself (the
+    /// guarded window-only NMPC on the nominal model, in an env of absolute actions), with the
+    /// shield on or off, on a randomised plant under pushes.
+    #[test]
+    fn a_zero_residual_around_the_nmpc_is_the_nmpc() {
+        let absolute = EnvConfig {
+            residual_actions: false,
+            residual_single_support: SingleSupportLaw::Off,
+            residual_window: WindowLaw::Default,
+            residual_shield: false,
+            ..around_the_baseline(false)
+        };
+        let mut baseline = core(absolute, 4);
+        let mut o = vec![0.0f32; baseline.spec().obs_dim()];
+        baseline.reset(Some(4), &mut o).unwrap();
+        let baseline_states: Vec<BipedState> = (0..300)
+            .map(|_| {
+                let d = baseline.nmpc_decision(NmpcVariant::WindowOnly, NmpcModel::Nominal).unwrap();
+                assert!(!baseline.step(&d.action, &mut o).unwrap().terminated);
+                baseline.state().clone()
+            })
+            .collect();
+        assert!(baseline.state().gait_steps >= 2, "windows and single supports");
+        for shield in [false, true] {
+            let mut residual = core(around_the_baseline(shield), 4);
+            residual.reset(Some(4), &mut o).unwrap();
+            for (k, expected) in baseline_states.iter().enumerate() {
+                let info = residual.step(&[0.0; 4], &mut o).unwrap();
+                assert!(!info.shielded);
+                assert!(residual.state().qe == expected.qe && residual.state().qde == expected.qde, "step {k}");
+            }
+        }
+    }
+
+    /// The shield in the window: a correction it lets through keeps the NMPC's force margins at
+    /// the interval's start and end (checked with an NMPC of its own, which plans afresh as the
+    /// env's does after a restore), one it overrides applies the NMPC's inputs (the state a zero
+    /// action reaches from the same snapshot).
+    #[test]
+    fn the_window_shield_keeps_the_nmpcs_margins() {
+        // On a ground of low friction, where the margins bind.
+        let mut env = core(EnvConfig { friction: 0.22, ..around_the_baseline(true) }, 6);
+        let mut o = vec![0.0f32; env.spec().obs_dim()];
+        env.reset(Some(6), &mut o).unwrap();
+        let sys = env.spec().sys.clone();
+        let params = NmpcParams::for_system(&sys, ActionMode::Full);
+        let per_unit = [2.0 * 5.0 / 60.0, 2.0 * 5.0 / 60.0, 1.0 / sys.model().torque_limit, 1.0 / sys.model().torque_limit];
+        let (mut overridden, mut passed) = (0, 0);
+        for k in 0..900 {
+            let action = if k % 2 == 0 { [-1.0, 1.0, 1.0, -1.0] } else { [0.3, -0.2, 0.1, 0.2] };
+            let saved = env.snapshot();
+            let before = env.state().clone();
+            env.restore(&saved).unwrap();
+            let zero = env.step(&[0.0; 4], &mut o).unwrap();
+            let zero_state = env.state().clone();
+            env.restore(&saved).unwrap();
+            let info = env.step(&action, &mut o).unwrap();
+            if before.phase != Phase::SingleSupport {
+                assert!(!zero.shielded, "a zero action is the NMPC's");
+                if info.shielded {
+                    assert!(info.thrust == zero.thrust && env.state().qe == zero_state.qe && env.state().qde == zero_state.qde);
+                    overridden += 1;
+                } else {
+                    let seen = nominal_view(env.spec(), &before);
+                    let mut own = Nmpc::new(&sys, params.clone()).unwrap();
+                    let reference = own.decide(&sys, &seen).unwrap().action;
+                    let corrected: Vec<f64> = reference.iter().zip(&action).zip(&per_unit).map(|((r, a), u)| r + a * u).collect();
+                    let d = decode_action(sys.model(), ActionMode::Full, &corrected).unwrap();
+                    let input = DsAction { thrust: &d.thrust, hip_torque: d.hip_torque };
+                    let margin = interval_margin(&params, &sys, &seen, &input).unwrap();
+                    assert!(margin.is_some_and(|m| m >= 0.0), "step {k}: {margin:?}");
+                    passed += 1;
+                }
+            }
+            if info.terminated || info.truncated {
+                env.reset(None, &mut o).unwrap();
+            }
+        }
+        assert!(overridden > 5 && passed > 5, "both branches exercised: {overridden} overridden, {passed} passed");
     }
 
     /// The bound NMPC decides inside the window and refuses before reset.

@@ -70,8 +70,8 @@ pub struct StepInfo {
     pub time: f64,
     /// Applied thrust of each thruster [N].
     pub thrust: Vec<f64>,
-    /// The residual shield (`residual_shield`) applied the stance guard's thrust in place of the
-    /// corrected one.
+    /// The residual shield (`residual_shield`) applied the reference's input (the stance guard's
+    /// thrust, the NMPC's inputs in the window) in place of the corrected one.
     pub shielded: bool,
 }
 

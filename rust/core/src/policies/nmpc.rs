@@ -364,6 +364,37 @@ fn displaced(sys: &Biped, state: &BipedState, dx: &Vector6) -> BipedState {
     s
 }
 
+/// One interval of the env's DS transition under the normalised `action` (decoded on `sys`) and
+/// its force margins at the start and the end by `params`; `None` if the rollout would terminate.
+fn evaluate_interval(params: &NmpcParams, sys: &Biped, state: &BipedState, action: &[f64]) -> Result<Option<IntervalValues>, BipedError> {
+    let d = decode_action(sys.model(), params.mode, action)?;
+    interval_values(params, sys, state, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque })
+}
+
+/// [`evaluate_interval`] of a physical input.
+fn interval_values(params: &NmpcParams, sys: &Biped, state: &BipedState, input: &DsAction) -> Result<Option<IntervalValues>, BipedError> {
+    let mu_eff = (1.0 - params.friction_backoff) * sys.model().friction;
+    let nmin = params.min_normal_force;
+    let out = ds_interval(sys, state, input, None)?;
+    if out.termination.is_some() {
+        return Ok(None);
+    }
+    let (mut end, mut start) = (Vec::with_capacity(6), Vec::with_capacity(6));
+    force_margins(&out.forces, mu_eff, params.friction_reserve, nmin, &mut end);
+    force_margins(&window_forces(sys, state, input)?.0, mu_eff, params.friction_reserve, nmin, &mut start);
+    let x_next = reduced(&out.state);
+    Ok(Some(IntervalValues { next: out.state, x_next, end, start }))
+}
+
+/// The worst of the force margins an NMPC with `params` keeps [N] (the backed-off friction cone
+/// less its reserve, the normal force less its minimum, each foot in contact) at the start and the
+/// end of one DS interval from `state` on `sys` under `input`: `>= 0` where the input keeps every
+/// constraint of the NMPC's first interval, `None` where the interval terminates. Residual
+/// actions use it as their shield in the window (`residual_shield`, docs/MODEL.md §18).
+pub fn interval_margin(params: &NmpcParams, sys: &Biped, state: &BipedState, input: &DsAction) -> Result<Option<f64>, BipedError> {
+    Ok(interval_values(params, sys, state, input)?.map(|v| v.start.iter().chain(&v.end).fold(f64::INFINITY, |m, &x| m.min(x))))
+}
+
 /// Friction-cone and normal-force margins of `forces` (one entry per inequality, >= 0 is feasible).
 /// `reserve` [N] is kept on top of the backed-off cone.
 fn force_margins(forces: &ContactForces, mu_eff: f64, reserve: f64, min_normal: f64, out: &mut Vec<f64>) {
@@ -706,19 +737,7 @@ impl Nmpc {
 
     /// Runs one interval of the env's DS transition; `None` if the rollout would terminate.
     fn evaluate(&self, sys: &Biped, state: &BipedState, action: &[f64]) -> Result<Option<IntervalValues>, BipedError> {
-        let mu_eff = (1.0 - self.params.friction_backoff) * sys.model().friction;
-        let nmin = self.params.min_normal_force;
-        let d = decode_action(sys.model(), self.params.mode, action)?;
-        let out = ds_interval(sys, state, &DsAction { thrust: &d.thrust, hip_torque: d.hip_torque }, None)?;
-        if out.termination.is_some() {
-            return Ok(None);
-        }
-        let (mut end, mut start) = (Vec::with_capacity(6), Vec::with_capacity(6));
-        force_margins(&out.forces, mu_eff, self.params.friction_reserve, nmin, &mut end);
-        let action = DsAction { thrust: &d.thrust, hip_torque: d.hip_torque };
-        force_margins(&window_forces(sys, state, &action)?.0, mu_eff, self.params.friction_reserve, nmin, &mut start);
-        let x_next = reduced(&out.state);
-        Ok(Some(IntervalValues { next: out.state, x_next, end, start }))
+        evaluate_interval(&self.params, sys, state, action)
     }
 
     /// Forward-difference Jacobians of [`Self::evaluate`] about `(state, action)`; `None` if a
