@@ -196,6 +196,41 @@ class Fuzzer:
             if not ok or step[2] or step[3]:
                 return
 
+    def residual(self) -> None:
+        """Residual actions around the NMPC baseline (its guard in single support, the NMPC in the
+        window) and their shields, on fuzzed robots, grounds, pushes and delays, under fuzzed
+        actions."""
+        kwargs = {
+            "max_gait_steps": 2,
+            "residual_actions": self.maybe([True], [False], 0.95),
+            "thrust_phases": self.maybe(["gait", "gait", "window"], ["bogus"], 0.95),
+            "thrusters": self.maybe(["pair", "paper", "trio"], [[{"direction": math.nan}]], 0.95),
+            "action_mode": self.maybe(["full", "thrust"], ["bogus"], 0.95),
+            "residual_window": self.maybe(["nmpc", "nmpc", "default"], ["mpc", 1, None]),
+            "residual_single_support": self.maybe(["guard", "off"], ["on", 0]),
+            "residual_shield": self.maybe([True, False], ["yes", 1.5]),
+            "residual_thrust_scale": self.maybe([5.0, 20.0, float(self.rng.uniform(0.1, 60))], [0.0, -1.0, math.nan]),
+            "action_delay": self.maybe([0, 1], [2, -1], 0.95),
+            "push_probability": 1.0,
+            "push_impulse": self.maybe([0.0, 0.04, 0.12, float(self.rng.uniform(0, 0.3))], [-1.0, math.nan], 0.95),
+            "friction": self.maybe([0.3, 0.22, 1.0, float(self.rng.uniform(0.05, 1))], [-0.1], 0.95),
+            "randomize_masses": self.maybe([0.0, 0.2], [0.7], 0.95),
+        }
+        ok, env = self.call(f"ThrusterBipedEnv({kwargs})", lambda: self.tb.ThrusterBipedEnv(**kwargs))
+        if not ok:
+            return
+        ok, _ = self.call("reset", lambda: env.reset(seed=int(self.rng.integers(1000))))
+        if not ok:
+            return
+        for _ in range(60):
+            a = self.action(env.action_space.shape)
+            ok, out = self.call(f"residual step {kwargs}", lambda: env.step(a))
+            if ok:
+                obs, reward, terminated, truncated, info = out
+                self.expect_finite(f"residual step {kwargs}", (obs, reward, info))
+                if terminated or truncated:
+                    return
+
     def model_function(self) -> None:
         m = self.tb.model
         qe, qde, q5 = self.vector(5), self.vector(5), self.vector(5)
@@ -264,6 +299,8 @@ class Fuzzer:
             self.walk()
         for _ in range(400):
             self.policy()
+        for _ in range(100):
+            self.residual()
         return {"cases": self.cases, "returned": self.returned, "violations": self.violations}
 
 
@@ -273,7 +310,8 @@ def test_fuzz_public_api() -> None:
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["violations"] == [], "\n".join(summary["violations"][:20])
     assert summary["cases"] > 6000
-    for kind in ["step", "vector", "nmpc_action", "mass_matrix", "ground_forces", "impact_map", "gait", "simulate_walk", "predict"]:
+    for kind in ["step", "vector", "nmpc_action", "mass_matrix", "ground_forces", "impact_map", "gait", "simulate_walk", "predict",
+                 "residual"]:
         assert summary["returned"].get(kind, 0) >= 50, summary["returned"]  # reached past the checks
 
 

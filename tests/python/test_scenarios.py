@@ -122,6 +122,15 @@ def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> Non
     assert np.array_equal(NmpcPolicy(plain).predict(obs)[0], NmpcPolicy(plain, model="true").predict(obs)[0])
     with pytest.raises(InvalidParameterError):
         NmpcPolicy(plain, model="oracle")
+    # Choices of the wrong type are refused as bad keywords are, for one env and a vector env.
+    vector = thruster_biped.ThrusterBipedVectorEnv(num_envs=2, action_mode="full")
+    vector.reset(seed=3)
+    for bad in (dict(model=1), dict(horizon=2.0), dict(single_support=b"guard"), dict(design_push="big"),
+                dict(design_push=True)):
+        with pytest.raises(InvalidParameterError):
+            plain.unwrapped.nmpc_action(**bad)
+        with pytest.raises(InvalidParameterError):
+            vector.nmpc_actions(**bad)
 
 
 def test_a_baseline_that_cannot_be_built_for_the_plant_is_a_failed_row() -> None:

@@ -123,6 +123,38 @@ pub(crate) fn to_pyerr(py: Python<'_>, failure: Failure) -> PyErr {
     PyErr::from_type(ty.bind(py).clone(), message)
 }
 
+/// The NMPC's choices from a method's arguments (`None`: the defaults `"window"`, `"nominal"`,
+/// `"guard"` and the guard's own design push); a value of the wrong type is an
+/// `InvalidParameterError`, as a keyword's is.
+fn nmpc_choices(
+    py: Python<'_>,
+    variant: Option<&Bound<'_, PyAny>>,
+    model: Option<&Bound<'_, PyAny>>,
+    single_support: Option<&Bound<'_, PyAny>>,
+    design_push: Option<&Bound<'_, PyAny>>,
+) -> PyResult<(NmpcVariant, NmpcModel, SingleSupportThrust)> {
+    let name = |key: &str, value: Option<&Bound<'_, PyAny>>, default: &str| -> PyResult<String> {
+        match value {
+            None => Ok(default.to_string()),
+            Some(v) => v.extract::<String>().map_err(|_| invalid(py, format!("`{key}` must be a string, got {v}"))),
+        }
+    };
+    let design_push = match design_push {
+        Some(v) if !v.is_none() => Some(
+            v.extract::<f64>()
+                .ok()
+                .filter(|_| !v.is_instance_of::<PyBool>())
+                .ok_or_else(|| invalid(py, format!("`design_push` must be a real number or None, got {v}")))?,
+        ),
+        _ => None,
+    };
+    let variant = NmpcVariant::parse(&name("horizon", variant, "window")?).map_err(|e| to_pyerr(py, e.into()))?;
+    let model = NmpcModel::parse(&name("model", model, "nominal")?).map_err(|e| to_pyerr(py, e.into()))?;
+    let single_support =
+        SingleSupportThrust::named(&name("single_support", single_support, "guard")?, design_push).map_err(|e| to_pyerr(py, e.into()))?;
+    Ok((variant, model, single_support))
+}
+
 pub(crate) fn invalid(py: Python<'_>, message: String) -> PyErr {
     match error_types(py) {
         Ok(t) => PyErr::from_type(t.invalid.bind(py).clone(), message),
@@ -454,19 +486,18 @@ impl Simulator {
     /// `model`: `"nominal"` (default: the env's nominal model) or `"true"` (the episode's plant).
     /// `single_support`: the thrust in single support with `thrust_phases="gait"`, `"guard"`
     /// (default: the stance guard) or `"off"`; `design_push`: the stance guard's design impulse
-    /// [N s] (default: its own, 0.04).
-    #[pyo3(signature = (variant = "window", model = "nominal", single_support = "guard", design_push = None))]
+    /// [N s] (default: its own, 0.04). `None` takes the default; a value of another type raises
+    /// `InvalidParameterError`.
+    #[pyo3(signature = (variant = None, model = None, single_support = None, design_push = None))]
     fn nmpc_action<'py>(
         &mut self,
         py: Python<'py>,
-        variant: &str,
-        model: &str,
-        single_support: &str,
-        design_push: Option<f64>,
+        variant: Option<&Bound<'py, PyAny>>,
+        model: Option<&Bound<'py, PyAny>>,
+        single_support: Option<&Bound<'py, PyAny>>,
+        design_push: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
-        let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
-        let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
-        let single_support = SingleSupportThrust::named(single_support, design_push).map_err(|e| to_pyerr(py, e.into()))?;
+        let (variant, model, single_support) = nmpc_choices(py, variant, model, single_support, design_push)?;
         let core = &mut self.core;
         let d = detached(py, || core.nmpc_decision_with(variant, model, &single_support))?;
         let info = PyDict::new(py);
@@ -694,18 +725,16 @@ impl VecSimulator {
     /// `nmpc_solve_time` [s] and the list `nmpc_status`. A sub-environment waiting for its autoreset
     /// gets zeros (its action is ignored by the next step). `variant`, `model` and `single_support`
     /// and `design_push` as in `Simulator.nmpc_action`.
-    #[pyo3(signature = (variant = "window", model = "nominal", single_support = "guard", design_push = None))]
+    #[pyo3(signature = (variant = None, model = None, single_support = None, design_push = None))]
     fn nmpc_actions<'py>(
         &mut self,
         py: Python<'py>,
-        variant: &str,
-        model: &str,
-        single_support: &str,
-        design_push: Option<f64>,
+        variant: Option<&Bound<'py, PyAny>>,
+        model: Option<&Bound<'py, PyAny>>,
+        single_support: Option<&Bound<'py, PyAny>>,
+        design_push: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-        let variant = NmpcVariant::parse(variant).map_err(|e| to_pyerr(py, e.into()))?;
-        let model = NmpcModel::parse(model).map_err(|e| to_pyerr(py, e.into()))?;
-        let single_support = SingleSupportThrust::named(single_support, design_push).map_err(|e| to_pyerr(py, e.into()))?;
+        let (variant, model, single_support) = nmpc_choices(py, variant, model, single_support, design_push)?;
         let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
         let envs = &mut self.envs;
         let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(variant, model, &single_support))?;
