@@ -141,14 +141,18 @@ class Fuzzer:
             ok, _ = self.call(f"reset(seed={seed!r}, options={options!r}) {kwargs}", lambda: env.reset(seed=seed, options=options))
             if not ok:
                 continue
-            for _ in range(40):
-                a = self.action(env.action_space.shape)
-                ok, out = self.call(f"step {kwargs}", lambda: env.step(a))
-                if ok:
-                    obs, reward, terminated, truncated, info = out
-                    self.expect_finite(f"step {kwargs}", (obs, reward, info))
-                    if terminated or truncated:
-                        break
+            self.steps(env, f"step {kwargs}", 40)
+
+    def steps(self, env: Any, label: str, count: int) -> None:
+        """Steps `env` with fuzzed actions, `count` times or to the episode's end."""
+        for _ in range(count):
+            a = self.action(env.action_space.shape)
+            ok, out = self.call(label, lambda: env.step(a))
+            if ok:
+                obs, reward, terminated, truncated, info = out
+                self.expect_finite(label, (obs, reward, info))
+                if terminated or truncated:
+                    return
 
     def vector_env(self) -> None:
         kwargs = self.keywords()
@@ -222,14 +226,7 @@ class Fuzzer:
         ok, _ = self.call("reset", lambda: env.reset(seed=int(self.rng.integers(1000))))
         if not ok:
             return
-        for _ in range(60):
-            a = self.action(env.action_space.shape)
-            ok, out = self.call(f"residual step {kwargs}", lambda: env.step(a))
-            if ok:
-                obs, reward, terminated, truncated, info = out
-                self.expect_finite(f"residual step {kwargs}", (obs, reward, info))
-                if terminated or truncated:
-                    return
+        self.steps(env, f"residual step {kwargs}", 60)
 
     def model_function(self) -> None:
         m = self.tb.model
