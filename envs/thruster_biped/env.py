@@ -339,7 +339,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``randomize_friction``      | 0.0       | ``mu`` x ``1 + r U(-1, 1)``                              |
     | ``randomize_thrust_limit``  | 0.0       | thrust limit x ``1 + r U(-1, 1)``                        |
     | ``push_probability``        | 0.0       | chance of a push on the hip in each single support      |
-    | ``push_impulse``            | 0.01      | largest horizontal push impulse [N s] (drawn ``U(-1, 1)`` times it, at a phase in [0.2, 0.8]) |
+    | ``push_impulse``            | 0.01      | largest horizontal push impulse [N s] (drawn ``U(-1, 1)`` times it, at a phase in [0.2, 0.8]), in [0, 10] |
     | ``action_mode``             | "thrust"  | ``"thrust"`` or ``"full"`` (thrust and hip torques)      |
     | ``render_mode``             | None      | ``"rgb_array"``: stick figure, thrust and ground forces; ``"rgb_array_list"``: the frames at ``render_fps`` of simulated time since the last render, for videos; ``"human"``: the same in a window, in real time (see Rendering) |
     | ``record_trajectory``       | False     | record every integration step of each episode for ``env.unwrapped.trajectory()`` |
@@ -411,7 +411,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       ``action_delay=1`` only: an action held back from a single-support step holds its hip-torque
       entries (ignored in single support) at 0, so the first window interval after an impact no
       longer applies them. Then the keyword ``residual_window`` (``"default"`` by default, the
-      earlier behaviour) and, with ``"nmpc"``, the shield in the window.
+      earlier behaviour) and, with ``"nmpc"``, the shield in the window; ``push_impulse`` above
+      10 N s is refused.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}

@@ -45,7 +45,8 @@ def test_model_keywords_change_the_physics() -> None:
 @pytest.mark.parametrize(
     "kwargs",
     [{"friction": float("nan")}, {"friction": -0.1}, {"max_thrust": float("inf")}, {"torque_limit": 0.0},
-     {"randomize_masses": 0.7}, {"randomize_friction": -0.1}, {"randomize_lengths": float("nan")}],
+     {"randomize_masses": 0.7}, {"randomize_friction": -0.1}, {"randomize_lengths": float("nan")},
+     {"push_impulse": 10.5}, {"push_impulse": float("nan")}, {"push_impulse": -0.01}],
 )
 def test_bad_model_parameters_raise_invalid_parameter_error(kwargs: dict) -> None:
     with pytest.raises(InvalidParameterError) as err:

@@ -288,7 +288,7 @@ class Fuzzer:
             self.single_env()
         for _ in range(60):
             self.vector_env()
-        for _ in range(12):
+        for _ in range(24):
             self.nmpc()
         for _ in range(3000):
             self.model_function()

@@ -4,7 +4,7 @@
 //! spec's `config`), they do not list them.
 
 use crate::control::hzd::ControlParams;
-use crate::error::{parse_named, require_non_negative, require_positive, BipedError};
+use crate::error::{parse_named, require_positive, BipedError};
 use crate::model::params::{Thruster, ThrusterPreset};
 use crate::model::BipedModel;
 use crate::policies::action::ActionMode;
@@ -437,7 +437,7 @@ env_config! {
     /// Probability of a push in each single support [1] (default: 0, off).
     push_probability: f64 = 0.0, Real;
     /// Largest horizontal impulse of a push on the hip; each push draws `U(-1, 1)` times it, at a
-    /// phase drawn in [0.2, 0.8] [N s] (default: 0.01).
+    /// phase drawn in [0.2, 0.8] [N s], in [0, `MAX_PUSH_IMPULSE`] (default: 0.01).
     push_impulse: f64 = 0.01, Real;
 }
 
@@ -445,6 +445,9 @@ env_config! {
 pub const MAX_REWARD_WEIGHT: f64 = 1e6;
 /// Largest thrust limit [N], 17 times the default 60 N: beyond it the dynamics overflow.
 pub const MAX_THRUST_LIMIT: f64 = 1e3;
+/// Largest `push_impulse` [N s]: it changes the hip's speed by more than ten times the gait's.
+/// Far beyond it the integration overflows (a fuzzed 4e8 N s left the hip work NaN at a fall).
+pub const MAX_PUSH_IMPULSE: f64 = 10.0;
 
 impl EnvConfig {
     /// The names of [`EnvConfig::KEYS`].
@@ -535,7 +538,12 @@ impl EnvConfig {
                 reason: format!("must be in [0, 1], got {}", self.push_probability),
             });
         }
-        require_non_negative(&[("push_impulse", self.push_impulse)])?;
+        if !(0.0..=MAX_PUSH_IMPULSE).contains(&self.push_impulse) {
+            return Err(BipedError::InvalidParameter {
+                name: "push_impulse",
+                reason: format!("must be in [0, {MAX_PUSH_IMPULSE}] N s, got {}", self.push_impulse),
+            });
+        }
         if self.reset_noise_scale >= 1.0 {
             return Err(BipedError::InvalidParameter {
                 name: "reset_noise_scale",
