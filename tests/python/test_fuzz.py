@@ -183,11 +183,8 @@ class Fuzzer:
             "push_impulse": self.maybe([0.0, 0.04, 0.12, 1.0, float(self.rng.uniform(0, 0.2))], [-1.0, math.nan]),
             "friction": self.maybe([0.3, 0.1, 1.0, float(self.rng.uniform(0.05, 1))], [-0.1]),
         }
-        ok, env = self.call(f"ThrusterBipedEnv({kwargs})", lambda: self.tb.ThrusterBipedEnv(**kwargs))
-        if not ok:
-            return
-        ok, _ = self.call("reset", lambda: env.reset(seed=int(self.rng.integers(1000))))
-        if not ok:
+        env = self.started_env(kwargs)
+        if env is None:
             return
         choice = (self.maybe(["window", "impact"], ["horizon"], 0.95), self.maybe(["nominal", "true"], ["oracle"], 0.95),
                   self.maybe(["guard", "off"], ["on", 1], 0.9))
@@ -199,6 +196,14 @@ class Fuzzer:
             ok, step = self.call(f"step {kwargs}", lambda: env.step(out[0]))
             if not ok or step[2] or step[3]:
                 return
+
+    def started_env(self, kwargs: dict[str, Any]) -> Any:
+        """An env made with `kwargs` and reset at a fuzzed seed, or None where either is refused."""
+        ok, env = self.call(f"ThrusterBipedEnv({kwargs})", lambda: self.tb.ThrusterBipedEnv(**kwargs))
+        if not ok:
+            return None
+        ok, _ = self.call("reset", lambda: env.reset(seed=int(self.rng.integers(1000))))
+        return env if ok else None
 
     def residual(self) -> None:
         """Residual actions around the NMPC baseline (its guard in single support, the NMPC in the
@@ -220,11 +225,8 @@ class Fuzzer:
             "friction": self.maybe([0.3, 0.22, 1.0, float(self.rng.uniform(0.05, 1))], [-0.1], 0.95),
             "randomize_masses": self.maybe([0.0, 0.2], [0.7], 0.95),
         }
-        ok, env = self.call(f"ThrusterBipedEnv({kwargs})", lambda: self.tb.ThrusterBipedEnv(**kwargs))
-        if not ok:
-            return
-        ok, _ = self.call("reset", lambda: env.reset(seed=int(self.rng.integers(1000))))
-        if not ok:
+        env = self.started_env(kwargs)
+        if env is None:
             return
         self.steps(env, f"residual step {kwargs}", 60)
 
