@@ -133,19 +133,15 @@ fn nmpc_choices(
     single_support: Option<&Bound<'_, PyAny>>,
     design_push: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<(NmpcVariant, NmpcModel, SingleSupportThrust)> {
+    // Read as the env's keywords are (`config_value`), with their type errors.
     let name = |key: &str, value: Option<&Bound<'_, PyAny>>, default: &str| -> PyResult<String> {
-        match value {
-            None => Ok(default.to_string()),
-            Some(v) => v.extract::<String>().map_err(|_| invalid(py, format!("`{key}` must be a string, got {v}"))),
+        match value.map(|v| config_value(py, key, ConfigKind::Name, v)).transpose()? {
+            Some(ConfigValue::Name(name)) => Ok(name),
+            _ => Ok(default.to_string()),
         }
     };
-    let design_push = match design_push {
-        Some(v) if !v.is_none() => Some(
-            v.extract::<f64>()
-                .ok()
-                .filter(|_| !v.is_instance_of::<PyBool>())
-                .ok_or_else(|| invalid(py, format!("`design_push` must be a real number or None, got {v}")))?,
-        ),
+    let design_push = match design_push.map(|v| config_value(py, "design_push", ConfigKind::RealOrNone, v)).transpose()? {
+        Some(ConfigValue::Real(v)) => Some(v),
         _ => None,
     };
     let variant = NmpcVariant::parse(&name("horizon", variant, "window")?).map_err(|e| to_pyerr(py, e.into()))?;

@@ -463,23 +463,23 @@ impl Env {
         };
         let (mut thrust, mut hip_torque) = absolute(&corrected)?;
         let mut shielded = false;
-        if cfg.residual_shield && (thrust.clone(), hip_torque) != absolute(&reference)? {
+        let (reference_thrust, reference_torque) = absolute(&reference)?;
+        if cfg.residual_shield && (thrust != reference_thrust || hip_torque != reference_torque) {
             // The correction stands where it keeps what the reference keeps; elsewhere the
             // reference is in charge. Its input is taken as a zero action applies it (through the
             // action's normalisation), so that a zero action is never overridden; dynamics
             // singular at either input count as a breach.
             let keeps = match (in_window, &law) {
                 (true, _) if nmpc_window => {
-                    // The NMPC's force constraints, on the nominal model.
-                    let params = NmpcParams::for_system(&spec.sys, cfg.action_mode);
+                    // The reference NMPC's force constraints, on the nominal model.
+                    let params = &self.nmpc.as_ref().expect("decided above").0.params;
                     let input = DsAction { thrust: &thrust, hip_torque };
-                    numerical(interval_margin(&params, &spec.sys, &seen, &input))?.flatten().is_some_and(|m| m >= 0.0)
+                    numerical(interval_margin(params, &spec.sys, &seen, &input))?.flatten().is_some_and(|m| m >= 0.0)
                 }
                 (false, SingleSupportThrust::Guard(params)) => {
                     // Where no thrust keeps every margin, the guard's worst one must not drop.
                     let at = |f: &[f64]| numerical(stance_guard::worst_margin(&spec.sys, &seen, params, f));
-                    let guard_thrust = absolute(&reference)?.0;
-                    match (at(&thrust)?, at(&guard_thrust)?) {
+                    match (at(&thrust)?, at(&reference_thrust)?) {
                         (Some(m), Some(m_guard)) => m >= m_guard.min(0.0),
                         _ => false,
                     }
@@ -488,7 +488,7 @@ impl Env {
                 _ => true,
             };
             if !keeps {
-                (thrust, hip_torque) = absolute(&reference)?;
+                (thrust, hip_torque) = (reference_thrust, reference_torque);
                 shielded = true;
             }
         }
