@@ -72,3 +72,22 @@ fn time_runs_on_from_the_push() {
     assert!((plain.duration - zero.duration).abs() < 1e-7, "{} vs {} s", plain.duration, zero.duration);
     assert!((plain.hip_work - zero.hip_work).abs() < 1e-4 * plain.hip_work, "{} vs {} J", plain.hip_work, zero.hip_work);
 }
+
+/// A push far beyond any the robot could survive ends the phase with finite figures: the phase's
+/// hip work, duration and state stay finite whatever the impulse (an overflowing step ends the run
+/// as `Numerical`, see `SsRun::step`).
+#[test]
+fn huge_pushes_end_the_phase_with_finite_figures() {
+    let sys = Biped::default();
+    let s = window_end(&sys);
+    for magnitude in [1e2, 1e4, 1e6, 3.9e8, 1e10, 1e14] {
+        for (dx, dz) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.7, -0.7)] {
+            let push = Push { theta: 0.3, impulse: Vector2::new(dx * magnitude, dz * magnitude) };
+            let out = single_support_with_push(&sys, &s, Some(push), None).unwrap();
+            assert!(out.termination.is_some(), "survived a {magnitude} N s push");
+            assert!(out.hip_work.is_finite() && out.duration.is_finite(), "{magnitude} N s: {out:?}");
+            assert!(out.state.check_finite().is_ok(), "{magnitude} N s: {:?}", out.state);
+            assert!(!out.min_friction_margin.is_nan(), "{magnitude} N s");
+        }
+    }
+}

@@ -697,6 +697,11 @@ impl SsRun {
         };
         let step_time = time - (self.start + self.outcome.duration);
         let work = 0.5 * step_time * (hip_power(&self.probe.torque, x[4], x[5]) + hip_power(&probe_next.torque, x_next[4], x_next[5]));
+        // Far outside the model's domain (a huge push) a finite state can still overflow the
+        // torques' power: the step is then as unusable as a non-finite one.
+        if !work.is_finite() || !x_next.iter().all(|v| v.is_finite()) {
+            return self.terminate(TerminationReason::Numerical, recorder);
+        }
         self.outcome.hip_work += work;
         self.interval.hip_work += work;
         self.interval.duration += step_time;
