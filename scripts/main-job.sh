@@ -8,24 +8,28 @@
 #     intervals over seeds, probability of improvement over each NMPC) in runs/main/sweep/.
 #  2. Seed 0 of each channel set (copied to runs/main/{full,thrust}/) benchmarked against every
 #     baseline: the NMPCs, the default thrust law and zero thrust.
-#  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust), and three
-#     training seeds of one with two thrusters thrusting through the whole gait (thrusters="pair",
+#  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust), and
+#     $PAIR_SEEDS training seeds of one with two thrusters thrusting through the whole gait (thrusters="pair",
 #     thrust_phases="gait", --scenario robust-gait-friction: mismatch and pushes up to 0.04 N s, half
 #     the envs on a ground of friction 0.26 the controllers know), its residual actions in single
 #     support around the NMPC baseline's stance guard (--residual-single-support guard, corrections
-#     of up to 5 N) inside the guard's margins (--residual-shield), and run every scenario of
-#     train/scenarios.py for the learned policies and every baseline: the paper's robot's, and the
-#     pair robot's NMPCs with their stance guard in single support (docs/MODEL.md §18).
+#     of up to 5 N) inside the guard's margins (--residual-shield). Every scenario of
+#     train/scenarios.py on the validation seeds (20000 on) for those seeds and the pair robot's NMPCs
+#     with their stance guard (docs/MODEL.md §18); train/select_policy.py picks one seed by its rule
+#     (fewest points below the better NMPC) into runs/main/robust-gait/selected/. Then every scenario on
+#     the benchmark's seeds for the learned policies and every baseline, the paper's robot's and the
+#     pair robot's, and the pair seeds' point-by-point comparison with the better NMPC there.
 #  4. Thrust through the whole gait with two thrusters (issue 15): PPO with thrusters="pair",
 #     thrust_phases="gait" under pushes (--scenario hard-pushes), $GAIT_SEEDS training seeds, each
 #     benchmarked on the nominal, pushes and strong-pushes scenarios beside the window-only
 #     policies (the paper's channels' learned policy and NMPC, the thrust-only NMPC, the default law)
 #     and the pair robot's full NMPC with its stance guard.
 # Prints the tables and writes runs/main/sweep/ (summary.txt/csv/json/png, trials.csv, the trials'
-# folders under trials/) and runs/main/{full,thrust,robust,gait}/benchmark/ (benchmark.png,
+# folders under trials/), runs/main/robust-gait/ (the pair seeds, validation/, selected/) and
+# runs/main/{full,thrust,robust,gait}/benchmark/ (benchmark.png,
 # results.json/csv; the robustness and gait blocks also curve_*.png). Rerun in the same checkout with the
 # same settings, the sweep resumes (finished trials are kept).
-#   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 GAIT_SEEDS=5 bash scripts/main-job.sh
+#   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 PAIR_SEEDS=5 GAIT_SEEDS=5 bash scripts/main-job.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
@@ -34,6 +38,7 @@ SEEDS="${SEEDS:-50}"
 ROBUST_SEEDS="${ROBUST_SEEDS:-40}"
 SWEEP_SEEDS="${SWEEP_SEEDS:-5}"
 GAIT_SEEDS="${GAIT_SEEDS:-5}"
+PAIR_SEEDS="${PAIR_SEEDS:-5}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_ROOT_USER_ACTION=ignore
 "$PYTHON" -m pip install --quiet "maturin>=1.9.4,<2" "numpy>=1.24" "gymnasium>=1.0" "stable-baselines3>=2.3" matplotlib tensorboard tqdm rich \
     "ray[tune]>=2.41" "rliable>=1.2" "pandas<3"
@@ -62,16 +67,40 @@ echo "== seed 0 against every baseline: thrust only =="
 echo "== robustness: every scenario =="
 pair_gait="thrusters=pair,thrust_phases=gait"
 "$PYTHON" train/train.py --algo ppo --scenario robust --timesteps "$TIMESTEPS" --out runs/main/robust
+# The pair robot's robust policy: residual around the NMPC baseline's stance guard, shielded;
+# $PAIR_SEEDS training seeds, two at a time (one core each, as the sweep's trials).
+train_pair_seed() {
+    RAYON_NUM_THREADS=1 "$PYTHON" train/train.py --algo ppo --action-mode full --thrusters pair --thrust-phases gait \
+        --scenario robust-gait-friction --residual-single-support guard --residual-shield --residual-thrust-scale 5 \
+        --seed "$1" --timesteps "$TIMESTEPS" --out "runs/main/robust-gait/seed$1" --no-progress-bar \
+        > "runs/main/robust-gait/seed$1.log" 2>&1
+}
+mkdir -p runs/main/robust-gait
 robust_gait_policies=()
-for seed in 0 1 2; do  # the pair robot's robust policy: residual around the NMPC baseline's stance guard, shielded
-    "$PYTHON" train/train.py --algo ppo --action-mode full --thrusters pair --thrust-phases gait --scenario robust-gait-friction \
-        --residual-single-support guard --residual-shield --residual-thrust-scale 5 --seed "$seed" --timesteps "$TIMESTEPS" \
-        --out "runs/main/robust-gait/seed$seed" --no-progress-bar
+pids=()
+for seed in $(seq 0 $((PAIR_SEEDS - 1))); do
+    train_pair_seed "$seed" &
+    pids+=("$!")
     robust_gait_policies+=("runs/main/robust-gait/seed$seed/final_model.zip")
+    if (( ${#pids[@]} == 2 )) || (( seed == PAIR_SEEDS - 1 )); then
+        for pid in "${pids[@]}"; do wait "$pid"; done
+        pids=()
+    fi
 done
+tail -n 3 runs/main/robust-gait/seed*.log
+pair_references=("nmpc:$pair_gait" "nmpc-full:$pair_gait")
+echo "-- the pair robot's policy, selected on the validation seeds (20000 on) by train/select_policy.py's rule --"
+"$PYTHON" train/benchmark.py --scenario all --seeds "$ROBUST_SEEDS" --seed-base 20000 --gait-steps 20 \
+    --out runs/main/robust-gait/validation --policies "${pair_references[@]}" "${robust_gait_policies[@]}" \
+    > runs/main/robust-gait/validation.log
+"$PYTHON" train/select_policy.py runs/main/robust-gait/validation/results.json --candidates "${robust_gait_policies[@]}" \
+    --references "${pair_references[@]}" --copy-to runs/main/robust-gait/selected
 "$PYTHON" train/benchmark.py --scenario all --seeds "$ROBUST_SEEDS" --gait-steps 20 --out runs/main/robust/benchmark \
     --policies zero default nmpc nmpc-full nmpc-full-impact runs/main/full/final_model.zip runs/main/robust/final_model.zip \
-    "nmpc:$pair_gait" "nmpc-full:$pair_gait" "${robust_gait_policies[@]}"
+    "${pair_references[@]}" "${robust_gait_policies[@]}"
+echo "-- every pair-robot seed against the better NMPC, point by point, on the benchmark's seeds (a report, not a choice) --"
+"$PYTHON" train/select_policy.py runs/main/robust/benchmark/results.json --candidates "${robust_gait_policies[@]}" \
+    --references "${pair_references[@]}"
 
 echo "== thrust through the whole gait, two thrusters: $GAIT_SEEDS training seeds under pushes =="
 gait_policies=()

@@ -1,0 +1,140 @@
+"""Compare learned policies with baselines point by point in a benchmark's results, and pick one
+policy among training seeds by a rule fixed before their results are seen.
+
+    python train/select_policy.py runs/main/robust-gait/validation/results.json \\
+        --candidates runs/main/robust-gait/seed0/final_model.zip runs/main/robust-gait/seed1/final_model.zip \\
+        --references "nmpc:thrusters=pair,thrust_phases=gait" "nmpc-full:thrusters=pair,thrust_phases=gait" \\
+        --copy-to runs/main/robust-gait/selected
+
+``results.json`` is what train/benchmark.py writes: one row per policy and scenario point. A
+point is a scenario and its value on the scenario's axis. At each point the bar is the best
+success of the ``--references``. A candidate *misses* a point where its success is below the bar.
+It is *ahead* where its success is above it. The rule ranks the candidates by, in turn:
+
+1. the fewest misses;
+2. the largest sum over the points of success minus the bar (more success where it ties on misses);
+3. the order given (the lowest training seed, when they are given in seed order).
+
+The first candidate is the selection. Use the rule on **validation** seeds
+(``benchmark.py --seed-base 20000``), disjoint from the benchmark's seeds (10000 on), and report
+the selected policy on the benchmark's seeds. Run on the benchmark's own results without
+``--copy-to``, it prints the same point-by-point comparison there, as a report and not as a choice.
+
+``--copy-to`` copies the selected checkpoint with its VecNormalize statistics and ``run.json`` into
+that folder, and writes ``selection.json`` there: the rule, each candidate's misses and margin,
+the selection. Prints the table of every point (bar, candidates' successes, ``-`` for a miss and
+``+`` where it is ahead) and the ranking.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchmark import learned_vecnormalize_path, short_name  # noqa: E402
+
+RULE = ("fewest points below the best reference's success; then the largest sum of success minus that best; "
+        "then the order given")
+
+
+def points(rows: list[dict[str, Any]]) -> list[tuple[str, float]]:
+    """The scenario points of ``rows`` in their order of appearance."""
+    return list(dict.fromkeys((r["scenario"], r["value"]) for r in rows))
+
+
+def success_table(rows: list[dict[str, Any]], policies: list[str]) -> dict[str, dict[tuple[str, float], float]]:
+    """``policy -> point -> success rate``; every policy must have a row at every point."""
+    table: dict[str, dict[tuple[str, float], float]] = {p: {} for p in policies}
+    for r in rows:
+        if r["policy"] in table:
+            table[r["policy"]][(r["scenario"], r["value"])] = r["success_rate"]
+    for p in policies:
+        missing = [point_name(pt) for pt in points(rows) if pt not in table[p]]
+        if missing:
+            raise SystemExit(f"{p}: no results at {', '.join(missing) if table[p] else 'any point'} (policies in the file: "
+                             f"{', '.join(dict.fromkeys(r['policy'] for r in rows))})")
+    return table
+
+
+def compare(rows: list[dict[str, Any]], candidates: list[str], references: list[str]) -> list[dict[str, Any]]:
+    """Each candidate's misses, points ahead and margin against the best reference, ranked by the rule."""
+    table = success_table(rows, candidates + references)
+    pts = points(rows)
+    bar = {pt: max(table[r][pt] for r in references) for pt in pts}
+    scores = []
+    for order, c in enumerate(candidates):
+        scores.append({
+            "policy": c,
+            "misses": [list(pt) for pt in pts if table[c][pt] < bar[pt]],
+            "ahead": [list(pt) for pt in pts if table[c][pt] > bar[pt]],
+            "margin": sum(table[c][pt] - bar[pt] for pt in pts),
+            "order": order,
+        })
+    # Successes are multiples of 1/episodes: a margin's rounding error is far below one episode.
+    return sorted(scores, key=lambda s: (len(s["misses"]), -round(s["margin"], 9), s["order"]))
+
+
+def point_name(pt: tuple[str, float]) -> str:
+    scenario, value = pt
+    return f"{scenario} {value:g}" if value else scenario
+
+
+def report(rows: list[dict[str, Any]], candidates: list[str], references: list[str], ranked: list[dict[str, Any]]) -> str:
+    table = success_table(rows, candidates + references)
+    names = [short_name(p)[-22:] for p in candidates]
+    head = f"{'point':22} {'best ref.':>9} " + " ".join(f"{n:>23}" for n in names)
+    lines = [f"bar: the best of {', '.join(short_name(r) for r in references)}", head, "-" * len(head)]
+    for pt in points(rows):
+        bar = max(table[r][pt] for r in references)
+        cells = []
+        for c in candidates:
+            s = table[c][pt]
+            cells.append(f"{s:>22.3f}{'-' if s < bar else '+' if s > bar else ' '}")
+        lines.append(f"{point_name(pt):22} {bar:>9.3f} " + " ".join(cells))
+    lines.append(f"\nranked by the rule ({RULE}):")
+    for s in ranked:
+        missed = ", ".join(point_name((sc, v)) for sc, v in s["misses"]) or "none"
+        lines.append(f"  {short_name(s['policy'])}: {len(s['misses'])} misses ({missed}); ahead at {len(s['ahead'])} points; "
+                     f"margin {s['margin']:+.3f}")
+    return "\n".join(lines)
+
+
+def copy_checkpoint(policy: Path, out: Path) -> None:
+    """The checkpoint, its VecNormalize statistics and its run folder's ``run.json`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(policy, out / "final_model.zip")
+    stats = learned_vecnormalize_path(policy)
+    if stats.exists():
+        shutil.copy2(stats, out / "final_model_vecnormalize.pkl")
+    run = policy.parent / "run.json"
+    if run.exists():
+        shutil.copy2(run, out / "run.json")
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("results", type=Path, help="a results.json of train/benchmark.py")
+    p.add_argument("--candidates", nargs="+", required=True, help="learned policies (as named in the results), in seed order")
+    p.add_argument("--references", nargs="+", required=True, help="baselines whose best success at each point is the bar")
+    p.add_argument("--copy-to", type=Path, default=None,
+                   help="copy the selected checkpoint here and write selection.json (default: only print the comparison)")
+    args = p.parse_args(argv)
+    rows = json.loads(args.results.read_text())
+    ranked = compare(rows, args.candidates, args.references)
+    print(report(rows, args.candidates, args.references, ranked))
+    selection = {"results": str(args.results), "rule": RULE, "references": args.references, "ranked": ranked,
+                 "selected": ranked[0]["policy"]}
+    if args.copy_to is not None:
+        copy_checkpoint(Path(selection["selected"]), args.copy_to)
+        (args.copy_to / "selection.json").write_text(json.dumps(selection, indent=2))
+        print(f"\nselected: {selection['selected']} (copied to {args.copy_to})")
+    return selection
+
+
+if __name__ == "__main__":
+    main()
