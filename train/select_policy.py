@@ -37,22 +37,36 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark import learned_vecnormalize_path, short_name  # noqa: E402
+from scenarios import SCENARIOS  # noqa: E402
 
 RULE = ("fewest points below the best reference's success; then the largest sum of success minus that best; "
         "then the order given")
 
 
+def condition(pt: tuple[str, float]) -> Any:
+    """What a point runs under: its env keywords in train/scenarios.py, so that two names of one
+    condition (``strong-pushes 0.06`` and ``pushes 0.06``) count once; the name for an unknown one."""
+    for point in SCENARIOS[pt[0]].points if pt[0] in SCENARIOS else ():
+        if point.value == pt[1]:
+            return tuple(sorted(point.env_kwargs.items()))
+    return pt
+
+
 def points(rows: list[dict[str, Any]]) -> list[tuple[str, float]]:
-    """The scenario points of ``rows`` in their order of appearance."""
-    return list(dict.fromkeys((r["scenario"], r["value"]) for r in rows))
+    """The scenario points of ``rows`` in their order of appearance, one per condition."""
+    firsts: dict[Any, tuple[str, float]] = {}
+    for r in rows:
+        firsts.setdefault(condition((r["scenario"], r["value"])), (r["scenario"], r["value"]))
+    return list(firsts.values())
 
 
 def success_table(rows: list[dict[str, Any]], policies: list[str]) -> dict[str, dict[tuple[str, float], float]]:
     """``policy -> point -> success rate``; every policy must have a row at every point."""
+    first = {condition(pt): pt for pt in points(rows)}
     table: dict[str, dict[tuple[str, float], float]] = {p: {} for p in policies}
     for r in rows:
         if r["policy"] in table:
-            table[r["policy"]][(r["scenario"], r["value"])] = r["success_rate"]
+            table[r["policy"]].setdefault(first[condition((r["scenario"], r["value"]))], r["success_rate"])
     for p in policies:
         missing = [point_name(pt) for pt in points(rows) if pt not in table[p]]
         if missing:

@@ -89,3 +89,14 @@ def test_it_reads_the_benchmarks_results(tmp_path: Path) -> None:
     assert [s["policy"] for s in ranked] == ["default", "zero"]
     zero = ranked[1]
     assert ["nominal", 0.0] in zero["misses"] and len(zero["misses"]) >= 2
+
+
+def test_two_names_of_one_condition_count_once() -> None:
+    """``strong-pushes 0.06`` is ``pushes 0.06`` and ``mismatch-scale 1`` is ``mismatch``."""
+    select = load("select_policy")
+    pts = [("pushes", 0.06), ("mismatch", 0.0), ("strong-pushes", 0.06), ("mismatch-scale", 1.0), ("strong-pushes", 0.08)]
+    data = rows({"ref": [1.0, 1.0, 1.0, 1.0, 0.5], "s0": [0.9, 1.0, 0.9, 1.0, 0.6]}, pts)
+    assert select.points(data) == [("pushes", 0.06), ("mismatch", 0.0), ("strong-pushes", 0.08)]
+    (s0,) = select.compare(data, ["s0"], ["ref"])
+    assert s0["misses"] == [["pushes", 0.06]] and s0["ahead"] == [["strong-pushes", 0.08]]
+    assert s0["margin"] == pytest.approx(0.0)
