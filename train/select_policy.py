@@ -113,7 +113,8 @@ def report(rows: list[dict[str, Any]], candidates: list[str], references: list[s
     lines.append(f"\nranked by the rule ({RULE}):")
     for s in ranked:
         missed = ", ".join(point_name((sc, v)) for sc, v in s["misses"]) or "none"
-        lines.append(f"  {short_name(s['policy'])}: {len(s['misses'])} misses ({missed}); ahead at {len(s['ahead'])} points; "
+        n = len(s["misses"])
+        lines.append(f"  {short_name(s['policy'])}: {n} miss{'' if n == 1 else 'es'} ({missed}); ahead at {len(s['ahead'])} points; "
                      f"margin {s['margin']:+.3f}")
     return "\n".join(lines)
 
