@@ -281,7 +281,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     - *Termination* (``terminated=True``, ``info["termination_reason"]``): ``"fall"`` (hip below
       0.4 m), ``"stance_liftoff"`` (stance normal force reached zero), ``"slip"`` (a foot in
       contact left the friction cone), ``"stalled"`` (phase stopped advancing, or a step took over
-      3 s), ``"numerical"`` (singular dynamics, a non-finite state, or an impact no admissible
+      3 s), ``"numerical"`` (singular dynamics, a non-finite state or hip work, or an impact no admissible
       impact law resolves).
     - *Truncation* (``truncated=True``): after ``max_gait_steps`` completed gait steps.
 
