@@ -87,6 +87,12 @@ class Result:
     #: reference's input (the stance guard's thrust, the NMPC's in the window) in place of the
     #: policy's correction (0 without a shield).
     shielded_fraction: float = 0.0
+    #: The episodes' seeds are ``seed_base + i``; ``episode_success[i]`` is episode ``i``'s outcome.
+    #: Every policy of one benchmark meets the same plants and starts on the same seed (the
+    #: domain-randomisation draws and the reset noise come from the seed alone), so two policies'
+    #: outcomes pair up episode by episode (train/select_policy.py's paired counts).
+    seed_base: int = 10_000
+    episode_success: list[bool] = field(default_factory=list)
 
 
 class LearnedPolicy:
@@ -117,7 +123,8 @@ class LearnedPolicy:
 #: The env keywords of a learned policy's channels and their encoding (the evaluation conditions are
 #: the benchmark's own).
 CHANNEL_KEYWORDS = ("action_mode", "residual_actions", "residual_thrust_scale", "residual_torque_scale",
-                    "residual_single_support", "residual_window", "residual_shield", "action_delay", "thrusters", "thrust_phases")
+                    "residual_single_support", "residual_window", "residual_shield",
+                    "residual_shield_friction_backoff", "action_delay", "thrusters", "thrust_phases")
 
 
 def run_env_kwargs(path: Path, action_dim: int) -> dict[str, Any]:
@@ -183,20 +190,41 @@ NMPC_POLICIES = {
 #: Options a baseline's name takes after a colon, ``nmpc-full:thrusters=pair,thrust_phases=gait``:
 #: the robot's thrusters and thrust phases (env keywords), and for the NMPCs their thrust in single
 #: support (``NmpcPolicy(single_support=..., design_push=...)``: ``"guard"`` by default, and the
-#: guard's design impulse [N s]).
+#: guard's design impulse [N s]). ``default`` takes ``single_support`` too: ``"off"`` by default
+#: (the thrusters off), ``"guard"`` the NMPC's stance guard with its default parameters (on
+#: ``thrust_phases=gait``): the reference of the residual policies around the guard, run as a
+#: zero correction in their env (``residual_single_support="guard"``).
 BASELINE_OPTIONS = {"thrusters": "env", "thrust_phases": "env", "single_support": "nmpc", "design_push": "nmpc"}
 
 
-def baseline_options(name: str) -> tuple[str, dict[str, str], dict[str, Any]]:
+class ZeroCorrectionPolicy:
+    """A zero residual action: the reference of a residual env, as its own controller."""
+
+    def __init__(self, envs: Any) -> None:
+        self.shape = envs.action_space.shape
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.zeros((*np.shape(obs)[:-1], self.shape[-1]), np.float32), None
+
+
+def baseline_options(name: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
     """A baseline's name split into its base name, its env keywords and its NMPC options."""
     base, _, options = name.partition(":")
-    env_kwargs: dict[str, str] = {}
+    env_kwargs: dict[str, Any] = {}
     nmpc_kwargs: dict[str, Any] = {}
     for option in filter(None, options.split(",")):
         key, eq, value = option.partition("=")
-        if not eq or key not in BASELINE_OPTIONS or (BASELINE_OPTIONS[key] == "nmpc" and base not in NMPC_POLICIES):
+        guard_option = base == "default" and key == "single_support"
+        if not eq or key not in BASELINE_OPTIONS or (BASELINE_OPTIONS[key] == "nmpc" and base not in NMPC_POLICIES and not guard_option):
             valid = [k for k, v in BASELINE_OPTIONS.items() if v == "env" or base in NMPC_POLICIES]
+            valid += ["single_support"] if base == "default" else []
             raise SystemExit(f"bad option {option!r} of baseline {name!r}: valid key=value with key in {valid}")
+        if guard_option:
+            if value not in ("off", "guard"):
+                raise SystemExit(f"bad option {option!r} of baseline {name!r}: single_support is 'off' or 'guard'")
+            if value == "guard":
+                env_kwargs.update(residual_actions=True, residual_single_support="guard")
+            continue
         if key == "design_push":
             try:
                 nmpc_kwargs[key] = float(value)
@@ -216,7 +244,7 @@ def make_policy(name: str, envs: Any) -> Any:
     if base in NMPC_POLICIES:
         return NmpcPolicy(envs, horizon=NMPC_POLICIES[base][1], **nmpc_kwargs)
     if base == "default":
-        return DefaultLawPolicy(envs)
+        return ZeroCorrectionPolicy(envs) if envs.config["residual_actions"] else DefaultLawPolicy(envs)
     return ZeroThrustPolicy(envs)
 
 
@@ -341,6 +369,8 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
         scenario=scenario,
         value=value,
         shielded_fraction=shielded_steps / max(steps, 1),
+        seed_base=seed_base,
+        episode_success=success.tolist(),
     )
 
 
@@ -407,7 +437,7 @@ def write_results(results: list[Result], out: Path) -> None:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         for row in rows:
-            w.writerow({k: ("" if v is None else json.dumps(v) if isinstance(v, dict) else v) for k, v in row.items()})
+            w.writerow({k: ("" if v is None else json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in row.items()})
     first = results[0]
     plot([r for r in results if (r.scenario, r.value) == (first.scenario, first.value)], out / "benchmark.png")
 

@@ -24,12 +24,23 @@ the selected policy on the benchmark's seeds. Run on the benchmark's own results
 that folder, and writes ``selection.json`` there: the rule, each candidate's misses and margin,
 the selection. Prints the table of every point (bar, candidates' successes, ``-`` for a miss and
 ``+`` where it is ahead) and the ranking.
+
+**Paired counts** (a report beside the rule, which they do not change). Every policy of one
+benchmark meets the same plant and start on each seed, so a candidate's episodes pair up with the
+best reference's (``episode_success`` in the results; the first given of the references with the
+best success at the point). At each point the report counts the seeds the reference walks and the
+candidate does not (*lost*) and the reverse (*won*), with the exact two-sided sign test's p-value
+on them (McNemar's test: under "the two policies walk alike" each of the ``lost + won`` discordant
+seeds goes either way with probability 1/2), and the 95 % Wilson interval of each success rate.
+One slip in 40 (0.975 against 1.00) has p = 1: such a miss is not evidence that the candidate walks
+worse; a p below 0.05 with more lost than won is.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -93,6 +104,73 @@ def compare(rows: list[dict[str, Any]], candidates: list[str], references: list[
     return sorted(scores, key=lambda s: (len(s["misses"]), -round(s["margin"], 9), s["order"]))
 
 
+def sign_test(lost: int, won: int) -> float:
+    """Exact two-sided sign test (McNemar's exact test) of ``lost`` against ``won`` discordant pairs:
+    ``min(1, 2 P[X <= min(lost, won)])`` for ``X ~ Binomial(lost + won, 1/2)``; 1 without discordance."""
+    n, k = lost + won, min(lost, won)
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n) if n else 1.0
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95 % for the default ``z``); (0, 1) for n = 0."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def episodes_table(rows: list[dict[str, Any]], policies: list[str]) -> dict[str, dict[tuple[str, float], tuple[int, list[bool]]]]:
+    """``policy -> point -> (seed_base, episode outcomes)`` for the rows that record their episodes."""
+    first = {condition(pt): pt for pt in points(rows)}
+    table: dict[str, dict[tuple[str, float], tuple[int, list[bool]]]] = {p: {} for p in policies}
+    for r in rows:
+        if r["policy"] in table and r.get("episode_success"):
+            table[r["policy"]].setdefault(first[condition((r["scenario"], r["value"]))],
+                                          (int(r.get("seed_base", 10_000)), [bool(v) for v in r["episode_success"]]))
+    return table
+
+
+def paired(rows: list[dict[str, Any]], candidates: list[str], references: list[str]) -> list[dict[str, Any]]:
+    """At each point, each candidate's episodes against the best reference's on the same seeds:
+    lost, won, the sign test's p-value and both success rates' Wilson intervals. Points where
+    either side has no recorded episodes, or their seeds differ, are left out."""
+    success = success_table(rows, candidates + references)
+    episodes = episodes_table(rows, candidates + references)
+    out = []
+    for pt in points(rows):
+        best = max(references, key=lambda r: success[r][pt])  # the first of the best
+        if pt not in episodes[best]:
+            continue
+        ref_base, ref_eps = episodes[best][pt]
+        for c in candidates:
+            if pt not in episodes[c] or episodes[c][pt][0] != ref_base or len(episodes[c][pt][1]) != len(ref_eps):
+                continue
+            eps = episodes[c][pt][1]
+            lost = sum(r and not e for r, e in zip(ref_eps, eps))
+            won = sum(e and not r for r, e in zip(ref_eps, eps))
+            out.append({"point": list(pt), "policy": c, "reference": best, "episodes": len(eps), "lost": lost, "won": won,
+                        "p_value": sign_test(lost, won), "interval": list(wilson_interval(sum(eps), len(eps))),
+                        "reference_interval": list(wilson_interval(sum(ref_eps), len(ref_eps)))})
+    return out
+
+
+def paired_report(pairs: list[dict[str, Any]]) -> str:
+    if not pairs:
+        return "paired counts: the results record no episodes (benchmark.py before episode_success)"
+    lines = ["paired against the best reference on the same seeds (lost: the reference walks, the candidate slips; "
+             "won: the reverse; p: exact sign test; 95 % Wilson intervals):"]
+    for q in pairs:
+        lo, hi = q["interval"]
+        rlo, rhi = q["reference_interval"]
+        flag = "  worse (p < 0.05)" if q["p_value"] < 0.05 and q["lost"] > q["won"] else (
+            "  better (p < 0.05)" if q["p_value"] < 0.05 else "")
+        lines.append(f"  {point_name(tuple(q['point'])):20} {short_name(q['policy'])[-22:]:>22} vs {short_name(q['reference'])[-22:]:<22} "
+                     f"lost {q['lost']:>3} won {q['won']:>3} p {q['p_value']:.3f}  [{lo:.3f}, {hi:.3f}] vs [{rlo:.3f}, {rhi:.3f}]{flag}")
+    return "\n".join(lines)
+
+
 def point_name(pt: tuple[str, float]) -> str:
     scenario, value = pt
     return f"{scenario} {value:g}" if value else scenario
@@ -142,8 +220,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     rows = json.loads(args.results.read_text())
     ranked = compare(rows, args.candidates, args.references)
     print(report(rows, args.candidates, args.references, ranked))
+    pairs = paired(rows, args.candidates, args.references)
+    print("\n" + paired_report(pairs))
     selection = {"results": str(args.results), "rule": RULE, "references": args.references, "ranked": ranked,
-                 "selected": ranked[0]["policy"]}
+                 "selected": ranked[0]["policy"], "paired": pairs}
     if args.copy_to is not None:
         copy_checkpoint(Path(selection["selected"]), args.copy_to)
         (args.copy_to / "selection.json").write_text(json.dumps(selection, indent=2))

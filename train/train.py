@@ -62,6 +62,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--residual-shield", action=argparse.BooleanOptionalAction, default=None,
                    help="with --residual-single-support guard or --residual-window nmpc: apply a correction only where it "
                         "keeps that reference's margins, the reference's input otherwise (default: the env's, off)")
+    p.add_argument("--residual-shield-friction-backoff", type=float, default=None, metavar="B",
+                   help="with --residual-shield: the shield's friction margins on the cone (1 - B) mu, and the default window "
+                        "law's corrections checked too (default: the env's, 0)")
     p.add_argument("--thrusters", default="paper",
                    help='thruster set: "paper" (one, along the torso) or "pair" (two, 30 degrees either side) (default: paper)')
     p.add_argument("--thrust-phases", choices=["window", "gait"], default="window",
@@ -120,6 +123,8 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         kwargs["residual_window"] = args.residual_window
     if args.residual_shield is not None:
         kwargs["residual_shield"] = args.residual_shield
+    if args.residual_shield_friction_backoff is not None:
+        kwargs["residual_shield_friction_backoff"] = args.residual_shield_friction_backoff
     for item in args.env_overrides:
         key, sep, value = item.partition("=")
         if not sep:

@@ -178,7 +178,12 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     keeps the reference's margins, the reference's input otherwise: in single support the guard's
     (its worst margin over the guard's cases at least 0, or at least the guard's own where that is
     negative), in the window the NMPC's force constraints at the interval's start and end (on the
-    nominal model): the policy acts inside the baseline's constraints. Like the
+    nominal model): the policy acts inside the baseline's constraints. With
+    ``residual_shield_friction_backoff=b`` the shield takes those friction margins on the cone
+    ``(1 - b) mu`` (a ground up to a fraction ``b`` less grippy than the model's keeps them too) and
+    checks the default window law's corrections as well (their NMPC force margins of one interval
+    at least 0, or at least the law's own input's where that is negative; an overridden step
+    applies the law's thrust and the built-in torques). Like the
     baselines, the reference reads the simulator's state, not the (possibly noisy) observation.
     The NMPC decides absolute inputs and refuses a residual env; a restored state's (``set_state``,
     pickling) window reference plans afresh, as after a reset. docs/MODEL.md §15.
@@ -249,7 +254,9 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       ``thrust_phases="gait"`` the step's interval) and ``N_min`` the smallest stance normal force
       during the step's interval (the DS interval; in gait mode also a single-support one). Each part is 0 while its
       margin exceeds ``c W``, 1 on the friction-cone boundary / at zero normal force, and saturates
-      at 4 beyond.
+      at 4 beyond. With ``friction_reward_backoff=b > 0``, ``m_f`` is the smaller of that and
+      ``(1 - b) mu_model N - |T|`` of each foot in contact at the step's end (``mu_model`` the
+      nominal model's): the friction a ground ``b`` below the model's lacks is charged on every plant.
     - ``reward_thrust = -thrust_weight * sum_i (F_i / F_max,i)^2`` every step (effort; ``F_i`` the
       applied thrust).
     - ``reward_step = step_bonus`` in each step that completes a gait step (a swing-foot impact).
@@ -316,6 +323,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``invariance_weight``       | 100.0     | weight of the invariance penalty, [0, 1e6]              |
     | ``friction_weight``         | 0.1       | weight of the friction penalty, [0, 1e6]                |
     | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
+    | ``friction_reward_backoff`` | 0.0       | ``b``: the friction penalty also charges the margin on the cone ``(1 - b) mu`` of the nominal model at each step's end; 0 off; in [0, 1) |
     | ``thrust_weight``           | 0.05      | weight of the thrust effort, [0, 1e6]                   |
     | ``step_bonus``              | 1.0       | reward per completed gait step, [0, 1e6]                |
     | ``speed_weight``            | 50.0      | weight of the speed-tracking penalty per gait step, [0, 1e6] |
@@ -326,6 +334,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``residual_single_support`` | "off"     | reference of residual actions in single support (``thrust_phases="gait"``): ``"off"``, the thrusters off, or ``"guard"``, the NMPC baseline's stance guard |
     | ``residual_window``         | "default" | reference of residual actions in the DS window: ``"default"``, the default thrust law and the built-in torques, or ``"nmpc"``, the NMPC baseline's inputs (window-only, nominal model) |
     | ``residual_shield``         | False     | with ``residual_single_support="guard"`` or ``residual_window="nmpc"``: a correction applies only where it keeps that reference's margins (on the nominal model), the reference's input otherwise (``info["shielded"]``) |
+    | ``residual_shield_friction_backoff`` | 0.0 | with ``residual_shield``: the shield's friction margins on the cone ``(1 - b) mu`` of the nominal model, and with ``b > 0`` the default window law's corrections checked too; in [0, 1) |
     | ``observation_noise_scale`` | 0.0       | Gaussian sensor noise: std on the observed joint angles [rad], ten times it on the joint velocities [rad/s]; outputs, phase-velocity error and foot height follow from the noisy values; in [0, 0.1] |
     | ``action_delay``            | 0         | control intervals between an action and its application, 0 or 1 (with 1 the first step after a reset applies its own action; an action held back from single support holds its ignored torque entries at 0) |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
@@ -412,7 +421,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       entries (ignored in single support) at 0, so the first window interval after an impact no
       longer applies them. Then the keyword ``residual_window`` (``"default"`` by default, the
       earlier behaviour) and, with ``"nmpc"``, the shield in the window; ``push_impulse`` above
-      10 N s is refused.
+      10 N s is refused. Then the keywords ``residual_shield_friction_backoff`` and
+      ``friction_reward_backoff`` (0 by default, the earlier behaviour).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}

@@ -218,6 +218,8 @@ class Fuzzer:
             "residual_window": self.maybe(["nmpc", "nmpc", "default"], ["mpc", 1, None]),
             "residual_single_support": self.maybe(["guard", "off"], ["on", 0]),
             "residual_shield": self.maybe([True, False], ["yes", 1.5]),
+            "residual_shield_friction_backoff": self.maybe([0.0, 0.2, float(self.rng.uniform(0, 0.9))], [1.0, -0.1, math.nan]),
+            "friction_reward_backoff": self.maybe([0.0, 0.2, float(self.rng.uniform(0, 0.9))], [1.0, -0.5, math.inf]),
             "residual_thrust_scale": self.maybe([5.0, 20.0, float(self.rng.uniform(0.1, 60))], [0.0, -1.0, math.nan]),
             "action_delay": self.maybe([0, 1], [2, -1], 0.95),
             "push_probability": 1.0,

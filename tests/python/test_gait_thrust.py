@@ -319,3 +319,43 @@ def test_zero_residual_around_the_nmpc_is_the_guarded_nmpc() -> None:
         with pytest.raises(InvalidParameterError, match="residual_window"):
             thruster_biped.ThrusterBipedEnv(**bad)
     thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True, residual_window="nmpc", residual_shield=True)  # a shield of its own
+
+
+def test_the_backed_off_shield_checks_the_window_and_keeps_a_zero_action() -> None:
+    """``residual_shield_friction_backoff``: a zero action is never overridden (it walks as the
+    unshielded env, bit for bit); a correction the shield overrides in the window reaches the state
+    of a zero action (the default law's thrust, the built-in torques); the keyword's checks."""
+    kwargs = dict(GAIT, action_mode="full", residual_actions=True, residual_single_support="guard", residual_shield=True,
+                  residual_thrust_scale=5.0, randomize_friction=0.2)
+    shielded = thruster_biped.ThrusterBipedEnv(**kwargs, residual_shield_friction_backoff=0.2)
+    plain = thruster_biped.ThrusterBipedEnv(**kwargs)
+    zero = np.zeros(4, np.float32)
+    shielded.reset(seed=3)
+    plain.reset(seed=3)
+    for _ in range(300):
+        a, b = shielded.step(zero), plain.step(zero)
+        assert not a[4]["shielded"]
+        np.testing.assert_array_equal(a[0], b[0])
+        if a[2] or a[3]:
+            break
+    # Corrections that raise the stance foot's friction use, mostly in the window.
+    obs, _ = shielded.reset(seed=3)
+    push = np.array([-1.0, 1.0, 1.0, -1.0], np.float32)
+    overridden = 0
+    for _ in range(300):
+        in_window = not _in_single_support(obs)
+        saved = shielded.get_state()
+        shielded.step(zero)
+        zero_qe = shielded.state()["qe"]
+        shielded.set_state(saved)
+        obs, _, term, trunc, info = shielded.step(push)
+        if in_window and info["shielded"]:
+            overridden += 1
+            np.testing.assert_array_equal(shielded.state()["qe"], zero_qe)
+        if term or trunc:
+            obs, _ = shielded.reset()
+    assert overridden > 0
+    for bad in (dict(kwargs, residual_shield=False, residual_shield_friction_backoff=0.2),
+                dict(kwargs, residual_shield_friction_backoff=1.0), dict(kwargs, residual_shield_friction_backoff=-0.1)):
+        with pytest.raises(InvalidParameterError, match="residual_shield_friction_backoff"):
+            thruster_biped.ThrusterBipedEnv(**bad)

@@ -49,6 +49,19 @@ def test_pushes_are_harder_than_nominal_and_friction_matters() -> None:
     assert np.isnan(strong.latency_single_ms)
 
 
+def test_episode_outcomes_are_recorded_by_seed() -> None:
+    """``episode_success[i]`` is the episode of seed ``seed_base + i``: run alone, each seed ends as
+    it did in the batch (what train/select_policy.py's paired counts rely on)."""
+    benchmark = load("benchmark")
+    kwargs = {"push_probability": 1.0, "push_impulse": 0.025}  # some of these seeds slip, some walk
+    batch = benchmark.evaluate("default", seeds=8, gait_steps=6, seed_base=500, env_kwargs=kwargs, time_single_call=False)
+    assert len(batch.episode_success) == 8 and batch.seed_base == 500
+    assert np.mean(batch.episode_success) == batch.success_rate and 0 < batch.success_rate < 1
+    alone = [benchmark.evaluate("default", seeds=1, gait_steps=6, seed_base=500 + i, env_kwargs=kwargs,
+                                time_single_call=False).episode_success[0] for i in range(8)]
+    assert alone == batch.episode_success
+
+
 def test_robust_training_takes_a_scenario(tmp_path: Path) -> None:
     train = load("train")
     args = train.parse_args(["--scenario", "robust", "--timesteps", "256", "--num-envs", "2", "--n-steps", "128",
@@ -155,8 +168,8 @@ def test_baseline_names_take_the_robot_and_the_nmpc_guard() -> None:
     assert benchmark.make_policy("nmpc-full-impact:thrusters=pair", env).single_support == "guard"
     assert benchmark.make_policy("nmpc:thrusters=pair,design_push=0.06", env).design_push == 0.06
     assert benchmark.short_name("nmpc-full:thrusters=pair,thrust_phases=gait") == "nmpc-full:pair,gait"
-    for bad in ["default:single_support=off", "nmpc:thruster=pair", "nmpc:thrusters", "nmpcc:thrusters=pair",
-                "nmpc:design_push=big", "zero:design_push=0.1"]:
+    for bad in ["default:single_support=on", "default:design_push=0.04", "zero:single_support=guard", "nmpc:thruster=pair",
+                "nmpc:thrusters", "nmpcc:thrusters=pair", "nmpc:design_push=big", "zero:design_push=0.1"]:
         with pytest.raises(SystemExit, match="baseline"):
             benchmark.policy_env_kwargs(bad)
     # The guard earns its keep: under 0.04 N s pushes the pair robot's NMPC walks with it and
@@ -167,3 +180,38 @@ def test_baseline_names_take_the_robot_and_the_nmpc_guard() -> None:
     window_only = benchmark.evaluate("nmpc-full:thrusters=pair,thrust_phases=gait,single_support=off", seeds=6, gait_steps=5,
                                      env_kwargs=pushes, time_single_call=False)
     assert guarded.success_rate > 0.8 > 0.2 > window_only.success_rate
+
+
+def test_the_default_law_with_the_guard_is_the_residual_policies_reference() -> None:
+    """``default:...,single_support=guard`` runs a zero correction in the residual env around the
+    guard: the same walk as that env under zero actions, and as the plain default law in the window."""
+    benchmark = load("benchmark")
+    name = "default:thrusters=pair,thrust_phases=gait,single_support=guard"
+    kwargs = benchmark.policy_env_kwargs(name)
+    assert kwargs == {"action_mode": "thrust", "thrusters": "pair", "thrust_phases": "gait", "residual_actions": True,
+                      "residual_single_support": "guard"}
+    assert benchmark.policy_env_kwargs("default:thrusters=pair,single_support=off") == {"action_mode": "thrust", "thrusters": "pair"}
+    env = thruster_biped.ThrusterBipedEnv(**kwargs)
+    policy = benchmark.make_policy(name, env)
+    obs, _ = env.reset(seed=2)
+    plain = thruster_biped.ThrusterBipedEnv(**benchmark.policy_env_kwargs("default:thrusters=pair,thrust_phases=gait"))
+    default = benchmark.make_policy("default:thrusters=pair,thrust_phases=gait", plain)
+    plain_obs, _ = plain.reset(seed=2)
+    thrust_in_single_support = 0.0
+    for _ in range(300):
+        action, _ = policy.predict(obs)
+        assert not action.any()
+        obs, _, term, trunc, info = env.step(action)
+        if obs[6] > 0 or info["window_end"]:
+            continue
+        thrust_in_single_support += float(info["thrust"].sum())
+        if term or trunc:
+            break
+    assert thrust_in_single_support > 0, "the guard thrusts in single support, where the plain default law does not"
+    # In the first window, before any single support, the two walk alike (the observations differ
+    # in their last-action entries: a zero correction against the law's absolute action).
+    obs, _ = env.reset(seed=2)
+    for _ in range(5):
+        obs, *_ = env.step(policy.predict(obs)[0])
+        plain_obs, *_ = plain.step(default.predict(plain_obs)[0])
+        np.testing.assert_allclose(env.state()["qe"], plain.state()["qe"], atol=1e-6)

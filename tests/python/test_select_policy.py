@@ -100,3 +100,35 @@ def test_two_names_of_one_condition_count_once() -> None:
     (s0,) = select.compare(data, ["s0"], ["ref"])
     assert s0["misses"] == [["pushes", 0.06]] and s0["ahead"] == [["strong-pushes", 0.08]]
     assert s0["margin"] == pytest.approx(0.0)
+
+
+def test_paired_counts_compare_the_same_seeds_with_an_exact_sign_test(capsys: pytest.CaptureFixture[str]) -> None:
+    select = load("select_policy")
+    assert select.sign_test(0, 0) == 1.0 and select.sign_test(1, 0) == 1.0
+    assert select.sign_test(5, 0) == pytest.approx(2 / 32) and select.sign_test(0, 6) == pytest.approx(2 / 64)
+    assert select.sign_test(3, 3) == 1.0 and select.sign_test(7, 2) == pytest.approx(2 * (1 + 9 + 36) / 512)
+    lo, hi = select.wilson_interval(39, 40)
+    assert lo == pytest.approx(0.8712, abs=1e-4) and hi == pytest.approx(0.9956, abs=1e-4)
+    assert select.wilson_interval(40, 40)[1] == 1.0 and select.wilson_interval(0, 0) == (0.0, 1.0)
+
+    def row(policy: str, outcomes: list[bool], seed_base: int = 10_000) -> dict:
+        return {"policy": policy, "scenario": "mismatch", "value": 0.0, "success_rate": sum(outcomes) / len(outcomes),
+                "seed_base": seed_base, "episode_success": outcomes}
+
+    n = 40
+    ref_a = [True] * n
+    ref_b = [i != 3 for i in range(n)]
+    one_slip = [i != 7 for i in range(n)]  # 0.975: lost 1 against ref-a, p = 1
+    many = [i >= 8 for i in range(n)]  # lost 8: worse
+    data = [row("ref-b", ref_b), row("ref-a", ref_a), row("s0", one_slip), row("s1", many), row("s2", ref_a, seed_base=20_000)]
+    pairs = select.paired(data, ["s0", "s1", "s2"], ["ref-b", "ref-a"])
+    assert [(q["policy"], q["reference"], q["lost"], q["won"]) for q in pairs] == [("s0", "ref-a", 1, 0), ("s1", "ref-a", 8, 0)]
+    assert pairs[0]["p_value"] == 1.0 and pairs[1]["p_value"] == pytest.approx(2 / 256)
+    # Against ref-b alone, s0's slip and ref-b's are on different seeds: one lost, one won.
+    (q,) = select.paired(data, ["s0"], ["ref-b"])
+    assert (q["lost"], q["won"], q["p_value"]) == (1, 1, 1.0)
+    text = select.paired_report(pairs)
+    assert "lost   8 won   0 p 0.008" in text and text.count("worse (p < 0.05)") == 1
+    # Rows without episodes (results of an older benchmark) are left out, and the report says so.
+    assert select.paired([{k: v for k, v in r.items() if k != "episode_success"} for r in data], ["s0"], ["ref-a"]) == []
+    assert "record no episodes" in select.paired_report([])

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 import thruster_biped
+from thruster_biped import InvalidParameterError
 
 ACTIONS_WALK = np.zeros(1, np.float32)  # 30 N through every window: walks several steps
 
@@ -80,6 +83,42 @@ def test_reward_terms_follow_their_weights() -> None:
     assert i2["reward_friction"] == 0.0
     assert r2 == pytest.approx(-1.0)
     assert i1["reward_friction"] <= 0.0
+
+
+def test_the_friction_penalty_on_a_backed_off_cone() -> None:
+    """``friction_reward_backoff=b`` charges the smaller of the plant's friction margin and
+    ``(1 - b) mu N - |T|`` of the feet in contact at the step's end (``mu`` the nominal model's),
+    on a randomised plant too; the walk itself is unchanged, and 0 is the plain penalty."""
+    kwargs = dict(thrusters="pair", thrust_phases="gait", residual_actions=True, randomize_friction=0.2, reset_noise_scale=0.05)
+    plain = thruster_biped.ThrusterBipedEnv(**kwargs)
+    backed = thruster_biped.ThrusterBipedEnv(**kwargs, friction_reward_backoff=0.2)
+    assert thruster_biped.ThrusterBipedEnv(**kwargs, friction_reward_backoff=0.0).config["friction_reward_backoff"] == 0.0
+    o1, _ = plain.reset(seed=4)
+    o2, _ = backed.reset(seed=4)
+    a = np.zeros(plain.action_space.shape, np.float32)
+    threshold, mu = 0.1, 0.8 * 0.3
+    weight = thruster_biped.ThrusterBipedVectorEnv(num_envs=1, **kwargs).robot_weight
+
+    def cost(margin: float) -> float:
+        return float(np.clip(1.0 - margin / weight / threshold, 0.0, 2.0)) ** 2
+
+    charged = 0
+    for _ in range(400):
+        o1, _, t1, _, i1 = plain.step(a)
+        o2, _, t2, _, i2 = backed.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        if t1:
+            break
+        feet = [i2["stance_force"]] + ([i2["rear_force"]] if i2["rear_contact"] else [])
+        design = min(mu * f[1] - abs(f[0]) for f in feet)
+        margin = min(i2["min_friction_margin"], design)
+        assert i2["reward_friction"] == pytest.approx(-0.1 * (cost(margin) + cost(i2["min_stance_normal"])), abs=1e-12)
+        assert i2["reward_friction"] <= i1["reward_friction"]
+        charged += i2["reward_friction"] < i1["reward_friction"]
+    assert charged > 10, "the backed-off cone binds where the plant's does not"
+    for bad in (1.0, -0.1, math.nan):
+        with pytest.raises(InvalidParameterError, match="friction_reward_backoff"):
+            thruster_biped.ThrusterBipedEnv(friction_reward_backoff=bad)
 
 
 def test_info_contents(env: thruster_biped.ThrusterBipedEnv) -> None:

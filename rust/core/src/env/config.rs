@@ -355,6 +355,12 @@ env_config! {
     /// Friction and normal-force margin, as a fraction of the robot's weight, under which the
     /// friction penalty starts [1] (default: 0.1).
     friction_margin_threshold: f64 = 0.1, Real;
+    /// Relative backoff `b` of a friction cone the friction penalty also measures, `(1 - b) mu`
+    /// with `mu` the nominal model's, in `[0, 1)` [1]: the penalty's friction margin is the smaller
+    /// of the plant's over the step and `(1 - b) mu N - |T|` of the feet in contact at the step's
+    /// end, so that a policy that cannot see the ground's friction is charged for the friction a
+    /// ground `b` below the model's lacks, on every plant (docs/MODEL.md §15) (default: 0, off).
+    friction_reward_backoff: f64 = 0.0, Real;
     /// Weight of the thrust-effort penalty, every step [1] (default: 0.05).
     thrust_weight: f64 = 0.05, Real;
     /// Bonus per completed gait step [1] (default: 1).
@@ -390,6 +396,16 @@ env_config! {
     /// NMPC's force margins at the interval's start and end on the nominal model. Needs one of the
     /// two (default: false).
     residual_shield: bool = false, Flag;
+    /// Relative backoff `b` of the friction coefficient the shield checks corrections on,
+    /// `(1 - b) mu` of the nominal model, in `[0, 1)` [-]: a correction stands only where it keeps
+    /// the reference's margins on that cone (at least 0, or at least the reference input's own
+    /// where that is negative), so that a plant whose friction is up to a fraction `b` below the
+    /// model's keeps them too (docs/MODEL.md §18). With `b > 0` the shield also checks the
+    /// corrections of the default window law (the NMPC's force margins of one interval, on the
+    /// backed-off cone); around the NMPC the larger of `b` and the NMPC's own backoff applies.
+    /// Needs `residual_shield` (default: 0, the reference's own cone and no check of the
+    /// default law's corrections).
+    residual_shield_friction_backoff: f64 = 0.0, Real;
     /// Standard deviation of the Gaussian sensor noise on the observed joint angles [rad]; the
     /// observed joint velocities get ten times it [rad/s] (the invariance error's 0.1 s time
     /// scale), and the derived entries (outputs, phase-velocity error, foot height) are computed
@@ -569,6 +585,25 @@ impl EnvConfig {
                 name: "residual_shield",
                 reason: "shields corrections of a reference with margins: it needs residual_single_support=\"guard\" or residual_window=\"nmpc\""
                     .into(),
+            });
+        }
+        if !(0.0..1.0).contains(&self.friction_reward_backoff) {
+            return Err(BipedError::InvalidParameter {
+                name: "friction_reward_backoff",
+                reason: format!("must be in [0, 1), got {}", self.friction_reward_backoff),
+            });
+        }
+        let backoff = self.residual_shield_friction_backoff;
+        if !(0.0..1.0).contains(&backoff) {
+            return Err(BipedError::InvalidParameter {
+                name: "residual_shield_friction_backoff",
+                reason: format!("must be in [0, 1), got {backoff}"),
+            });
+        }
+        if backoff > 0.0 && !self.residual_shield {
+            return Err(BipedError::InvalidParameter {
+                name: "residual_shield_friction_backoff",
+                reason: "sets the shield's friction cone: it needs residual_shield=True".into(),
             });
         }
         let noise = self.observation_noise_scale;

@@ -269,7 +269,7 @@ impl Env {
             self.gait_step_start = (self.state.time, self.state.qe[3]);
         }
 
-        info.reward(cfg, spec.weight(), &spec.thrust_range, spec.nominal_speed, termination.is_some());
+        info.reward(cfg, spec.weight(), &spec.thrust_range, spec.nominal_speed, spec.sys.model().friction, termination.is_some());
 
         info.termination = termination;
         info.terminated = termination.is_some();
@@ -463,7 +463,13 @@ impl Env {
         };
         let (mut thrust, mut hip_torque) = absolute(&corrected)?;
         let mut shielded = false;
-        let (reference_thrust, reference_torque) = absolute(&reference)?;
+        let (reference_thrust, mut reference_torque) = absolute(&reference)?;
+        let backoff = cfg.residual_shield_friction_backoff;
+        if cfg.residual_shield && backoff > 0.0 && in_window && !nmpc_window && cfg.action_mode == ActionMode::Full {
+            // The default law's own input has the built-in torques alone: the shield checks the
+            // torque corrections too, and an overridden step applies neither.
+            reference_torque = HipTorque::BuiltinPlus(nalgebra::Vector2::zeros());
+        }
         if cfg.residual_shield && (thrust != reference_thrust || hip_torque != reference_torque) {
             // The correction stands where it keeps what the reference keeps; elsewhere the
             // reference is in charge. Its input is taken as a zero action applies it (through the
@@ -472,19 +478,36 @@ impl Env {
             let keeps = match (in_window, &law) {
                 (true, _) if nmpc_window => {
                     // The reference NMPC's force constraints, on the nominal model.
-                    let params = &self.nmpc.as_ref().expect("decided above").0.params;
+                    let mut params = self.nmpc.as_ref().expect("decided above").0.params.clone();
+                    params.friction_backoff = params.friction_backoff.max(backoff);
                     let input = DsAction { thrust: &thrust, hip_torque };
-                    numerical(interval_margin(params, &spec.sys, &seen, &input))?.flatten().is_some_and(|m| m >= 0.0)
+                    numerical(interval_margin(&params, &spec.sys, &seen, &input))?.flatten().is_some_and(|m| m >= 0.0)
+                }
+                (true, _) if backoff > 0.0 => {
+                    // The default law keeps no margins of its own: the correction must not lower
+                    // the worst of the NMPC's force margins of the interval below the law's own
+                    // input's (or below 0 where that keeps them), on the backed-off cone.
+                    let mut params = NmpcParams::for_system(&spec.sys, cfg.action_mode);
+                    params.friction_backoff = backoff;
+                    let at = |thrust: &[f64], hip_torque| {
+                        numerical(interval_margin(&params, &spec.sys, &seen, &DsAction { thrust, hip_torque })).map(Option::flatten)
+                    };
+                    match (at(&thrust, hip_torque)?, at(&reference_thrust, reference_torque)?) {
+                        (Some(m), Some(m_law)) => m >= m_law.min(0.0),
+                        (Some(_), None) => true,
+                        (None, _) => false,
+                    }
                 }
                 (false, SingleSupportThrust::Guard(params)) => {
                     // Where no thrust keeps every margin, the guard's worst one must not drop.
-                    let at = |f: &[f64]| numerical(stance_guard::worst_margin(&spec.sys, &seen, params, f));
+                    let params = StanceGuardParams { friction_backoff: backoff, ..*params };
+                    let at = |f: &[f64]| numerical(stance_guard::worst_margin(&spec.sys, &seen, &params, f));
                     match (at(&thrust)?, at(&reference_thrust)?) {
                         (Some(m), Some(m_guard)) => m >= m_guard.min(0.0),
                         _ => false,
                     }
                 }
-                // The default law keeps no margins of its own.
+                // Without a backoff the default law's corrections are not checked.
                 _ => true,
             };
             if !keeps {
@@ -833,6 +856,78 @@ mod tests {
             }
         }
         assert!(overridden > 10 && passed > 10, "both branches exercised: {overridden} overridden, {passed} passed");
+    }
+
+    /// The shield on a backed-off cone (`residual_shield_friction_backoff`), around the guard and
+    /// the default window law: every correction it lets through keeps the reference's margins on
+    /// the cone `(1 - b) mu` (at least 0, or the reference input's own where that is below 0), in
+    /// single support the guard's, in the window the NMPC's interval margins of the corrected
+    /// input against the law's own; every step it overrides applies the reference's input (the
+    /// state a zero action reaches from the same snapshot); a zero action is never overridden.
+    #[test]
+    fn the_backed_off_shield_keeps_the_margins_of_a_lower_friction() {
+        let backoff = 0.2;
+        let config = EnvConfig {
+            action_mode: ActionMode::Full,
+            thrusters: ThrusterSet::Preset(crate::model::params::ThrusterPreset::Pair),
+            thrust_phases: ThrustPhases::Gait,
+            residual_actions: true,
+            residual_single_support: SingleSupportLaw::Guard,
+            residual_shield: true,
+            residual_shield_friction_backoff: backoff,
+            residual_thrust_scale: 5.0,
+            push_probability: 1.0,
+            push_impulse: 0.04,
+            ..EnvConfig::default()
+        };
+        let mut env = core(config, 7);
+        let mut o = vec![0.0f32; env.spec().obs_dim()];
+        env.reset(Some(7), &mut o).unwrap();
+        let sys = env.spec().sys.clone();
+        let guard = StanceGuardParams { friction_backoff: backoff, ..StanceGuardParams::default() };
+        let mut window = NmpcParams::for_system(&sys, ActionMode::Full);
+        window.friction_backoff = backoff;
+        let (mut overridden, mut passed) = ([0, 0], [0, 0]);
+        for k in 0..900 {
+            let action = match k % 3 {
+                0 => [-1.0, 1.0, 1.0, -1.0],
+                1 => [0.5, 0.8, -0.6, 0.9],
+                _ => [0.2, -0.3, 0.1, 0.1],
+            };
+            let saved = env.snapshot();
+            let before = env.state().clone();
+            let zero = env.step(&[0.0; 4], &mut o).unwrap();
+            let zero_state = env.state().clone();
+            assert!(!zero.shielded, "a zero action is the reference");
+            env.restore(&saved).unwrap();
+            let info = env.step(&action, &mut o).unwrap();
+            let in_window = usize::from(before.phase != Phase::SingleSupport);
+            let seen = nominal_view(env.spec(), &before);
+            if info.shielded {
+                assert!(info.thrust == zero.thrust && env.state().qe == zero_state.qe && env.state().qde == zero_state.qde, "step {k}");
+                overridden[in_window] += 1;
+            } else if in_window == 0 {
+                let kept = stance_guard::worst_margin(&sys, &seen, &guard, &info.thrust).unwrap();
+                let guard_kept = stance_guard::worst_margin(&sys, &seen, &guard, &zero.thrust).unwrap();
+                assert!(kept >= guard_kept.min(0.0), "step {k}: {kept} against {guard_kept}");
+                passed[0] += 1;
+            } else {
+                let torque = HipTorque::BuiltinPlus(nalgebra::Vector2::new(action[2], action[3]));
+                let kept = interval_margin(&window, &sys, &seen, &DsAction { thrust: &info.thrust, hip_torque: torque }).unwrap();
+                let law = HipTorque::BuiltinPlus(nalgebra::Vector2::zeros());
+                let law_kept = interval_margin(&window, &sys, &seen, &DsAction { thrust: &zero.thrust, hip_torque: law }).unwrap();
+                match (kept, law_kept) {
+                    (Some(m), Some(m_law)) => assert!(m >= m_law.min(0.0), "step {k}: {m} against {m_law}"),
+                    (kept, law_kept) => assert!(kept.is_some() && law_kept.is_none(), "step {k}: {kept:?} against {law_kept:?}"),
+                }
+                passed[1] += 1;
+            }
+            if info.terminated || info.truncated {
+                env.reset(None, &mut o).unwrap();
+            }
+        }
+        // Both phases, both branches.
+        assert!(overridden.iter().chain(&passed).all(|&n| n > 5), "overridden {overridden:?}, passed {passed:?}");
     }
 
     /// Under `action_delay = 1` an action's hip-torque entries chosen in single support (where they

@@ -147,10 +147,27 @@ impl StepInfo {
 
     /// Fills in the reward terms and their sum from the step's figures, then bounds the reported
     /// force margins by the robot's weight `weight` [N] (docs/MODEL.md §15). `thrust_range`: each
-    /// thruster's `(min, max)` [N]; `nominal_speed` [m/s].
-    pub(crate) fn reward(&mut self, cfg: &EnvConfig, weight: f64, thrust_range: &[(f64, f64)], nominal_speed: f64, terminates: bool) {
+    /// thruster's `(min, max)` [N]; `nominal_speed` [m/s]; `nominal_friction`: the nominal model's
+    /// friction coefficient (the cone of `friction_reward_backoff`).
+    pub(crate) fn reward(
+        &mut self,
+        cfg: &EnvConfig,
+        weight: f64,
+        thrust_range: &[(f64, f64)],
+        nominal_speed: f64,
+        nominal_friction: f64,
+        terminates: bool,
+    ) {
         self.reward_invariance = -cfg.invariance_weight * self.invariance_error;
-        self.reward_friction = -cfg.friction_weight * friction_cost(cfg, weight, self.min_friction_margin, self.min_stance_normal);
+        let mut margin = self.min_friction_margin;
+        if cfg.friction_reward_backoff > 0.0 {
+            let mu = (1.0 - cfg.friction_reward_backoff) * nominal_friction;
+            let rear = if self.rear_contact { Some(self.rear_force) } else { None };
+            for [tangential, normal] in std::iter::once(self.stance_force).chain(rear) {
+                margin = margin.min(mu * normal - tangential.abs());
+            }
+        }
+        self.reward_friction = -cfg.friction_weight * friction_cost(cfg, weight, margin, self.min_stance_normal);
         let effort: f64 = self
             .thrust
             .iter()

@@ -42,6 +42,12 @@ pub struct StanceGuardParams {
     /// Friction reserve kept in every case, `mu N - |T| >= reserve` [N]. Default 0.5 N: the
     /// force changes over the 2 ms interval the thrust is held for.
     pub friction_reserve: f64,
+    /// Relative backoff `b` of the friction coefficient the margins are taken on, `(1 - b) mu`
+    /// with `mu` the planning model's, in `[0, 1)` [-]. Default 0 (the model's cone). A ground
+    /// whose friction may be lower than the model's by up to a fraction `b` keeps every margin
+    /// the backed-off cone keeps: the shield of residual actions checks corrections on it
+    /// (`residual_shield_friction_backoff`, docs/MODEL.md §18).
+    pub friction_backoff: f64,
     /// Smallest stance normal force kept in every case [N]. Default 1 N.
     pub min_normal: f64,
     /// Weight of each thrust squared [1/N^2]. Default 1e-3.
@@ -66,6 +72,7 @@ impl Default for StanceGuardParams {
             design_push_phases: [PUSH_PHASE_START, PUSH_PHASE_START + PUSH_PHASE_SPAN],
             phase_lead: 0.02,
             friction_reserve: 0.5,
+            friction_backoff: 0.0,
             min_normal: 1.0,
             weight_thrust: 1e-3,
             weight_zero_dynamics: 1.0,
@@ -88,6 +95,12 @@ impl StanceGuardParams {
             ("phase_lead", self.phase_lead),
         ])?;
         require_positive(&[("weight_slack", self.weight_slack), ("fd_step", self.fd_step)])?;
+        if !(0.0..1.0).contains(&self.friction_backoff) {
+            return Err(BipedError::InvalidParameter {
+                name: "friction_backoff",
+                reason: format!("must be in [0, 1), got {}", self.friction_backoff),
+            });
+        }
         let [start, end] = self.design_push_phases;
         if !(start.is_finite() && end.is_finite() && start <= end) {
             return Err(BipedError::InvalidParameter {
@@ -134,7 +147,7 @@ fn cases(params: &StanceGuardParams, theta: f64) -> Vec<Option<Vector2<f64>>> {
 /// The constraint margins of one response [N]: friction either way and the normal force, each
 /// minus what the law keeps (`>= 0` holds).
 fn margins(sys: &Biped, params: &StanceGuardParams, r: &StanceResponse) -> [f64; 3] {
-    let mu = sys.model().friction;
+    let mu = (1.0 - params.friction_backoff) * sys.model().friction;
     let (t, n) = (r.force.tangential, r.force.normal);
     [mu * n - t - params.friction_reserve, mu * n + t - params.friction_reserve, n - params.min_normal]
 }
@@ -195,7 +208,7 @@ pub fn stance_guard_thrust(sys: &Biped, state: &BipedState, params: &StanceGuard
 }
 
 /// The guard's worst margin at `thrust`, on the closed loop (not a linearisation): the smallest
-/// of `mu N - |T| - friction_reserve` and `N - min_normal` [N] over the cases the guard holds at
+/// of `(1 - friction_backoff) mu N - |T| - friction_reserve` and `N - min_normal` [N] over the cases the guard holds at
 /// `state`'s phase (no push, and within the push phases the design push either way). `>= 0`
 /// where `thrust` keeps every margin the guard keeps. Residual actions around the guard use it
 /// as their shield (`residual_shield`, docs/MODEL.md §18).
