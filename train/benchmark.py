@@ -244,7 +244,7 @@ def make_policy(name: str, envs: Any) -> Any:
     if base in NMPC_POLICIES:
         return NmpcPolicy(envs, horizon=NMPC_POLICIES[base][1], **nmpc_kwargs)
     if base == "default":
-        return ZeroCorrectionPolicy(envs) if envs.config["residual_actions"] else DefaultLawPolicy(envs)
+        return ZeroCorrectionPolicy(envs) if envs.unwrapped.config["residual_actions"] else DefaultLawPolicy(envs)
     return ZeroThrustPolicy(envs)
 
 
