@@ -84,6 +84,9 @@ TRAINING: dict[str, dict[str, Any]] = {
     # (TRAINING_GROUPS): the residual policy around the stance guard meets the guard as it acts on a
     # lower-friction ground (the benchmark's friction sweep), not only the plant's friction mismatch.
     "robust-gait-friction": _ROBUST_GAIT,
+    # ... and a quarter of the envs each with a single-support torque limit of 0.8 and 0.7 N m
+    # (TRAINING_GROUPS), between and below the Fig. 9 presets, not on them.
+    "robust-gait-friction-limits": _ROBUST_GAIT,
     # ... and with sensor noise (tried: it walks the noise and loses the pushes, docs/benchmarks.md).
     "robust-gait-noise": {**_ROBUST_GAIT, **SCENARIOS["noise"].points[0].env_kwargs},
 }
@@ -94,6 +97,8 @@ TRAINING: dict[str, dict[str, Any]] = {
 #: scenario's keywords updated by its group's (train.py steps them as one ``GroupedVecEnv``).
 TRAINING_GROUPS: dict[str, tuple[dict[str, Any], ...]] = {
     "robust-gait-friction": ({"friction": 0.3}, {"friction": 0.26}),
+    "robust-gait-friction-limits": ({"friction": 0.3}, {"friction": 0.26}, {"friction": 0.3, "single_support_torque_limit": 0.8},
+                                    {"friction": 0.3, "single_support_torque_limit": 0.7}),
 }
 
 

@@ -4,6 +4,7 @@ name says; robust training takes one."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -112,6 +113,12 @@ def test_a_grouped_training_scenario_trains_on_its_groups(tmp_path: Path) -> Non
     assert "friction" not in load("benchmark").LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
     with pytest.raises(SystemExit, match="multiple of 2"):
         train.make_env(train.parse_args([*flags, "--num-envs", "3"]))
+    # The variant with torque-limited single supports: four groups, each env built on its group's keywords.
+    limits = train.make_env(train.parse_args([*flags[:5], "robust-gait-friction-limits", *flags[6:], "--num-envs", "8"]))
+    specs = [s.kwargs for s in limits.get_attr("spec")]
+    assert [(k["friction"], k.get("single_support_torque_limit")) for k in specs] == [
+        (0.3, None), (0.3, None), (0.26, None), (0.26, None), (0.3, 0.8), (0.3, 0.8), (0.3, 0.7), (0.3, 0.7)]
+    assert [c["single_support_torque_limit"] for c in limits.get_attr("config")] == [math.inf] * 4 + [0.8] * 2 + [0.7] * 2
 
 
 def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> None:
