@@ -85,7 +85,8 @@ TRAINING: dict[str, dict[str, Any]] = {
     # lower-friction ground (the benchmark's friction sweep), not only the plant's friction mismatch.
     "robust-gait-friction": _ROBUST_GAIT,
     # ... and a quarter of the envs each with a single-support torque limit of 0.8 and 0.7 N m
-    # (TRAINING_GROUPS), between and below the Fig. 9 presets, not on them.
+    # (TRAINING_GROUPS), between and below the Fig. 9 presets, not on them (tried: it walks the
+    # presets and loses the pushes, docs/benchmarks.md).
     "robust-gait-friction-limits": _ROBUST_GAIT,
     # ... and with sensor noise (tried: it walks the noise and loses the pushes, docs/benchmarks.md).
     "robust-gait-noise": {**_ROBUST_GAIT, **SCENARIOS["noise"].points[0].env_kwargs},
