@@ -25,8 +25,9 @@ Policy names: ``nmpc`` (thrust channels), ``nmpc-full`` (thrust and hip torques)
 across-impact variants ``nmpc-impact`` and ``nmpc-full-impact`` (``NmpcPolicy(env,
 horizon="impact")``, docs/MODEL.md §12; every NMPC plans on the nominal model), ``default``,
 ``zero`` (a baseline's name takes options after a colon: ``nmpc-full:thrusters=pair,thrust_phases=gait``
-runs it on that robot, ``single_support=off`` turns off an NMPC's stance guard in single support and
-``design_push=0.06`` sets the guard's design impulse, see ``BASELINE_OPTIONS``), or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
+runs it on that robot, ``single_support=off`` turns off an NMPC's stance guard in single support,
+``design_push=0.06`` sets the guard's design impulse, and ``default:thrusters=pair,thrust_phases=gait,single_support=guard``
+is the default law with the stance guard, the residual policies' reference; see ``BASELINE_OPTIONS``), or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
 the env keywords it was trained with in the ``run.json`` of its run folder, written by
 train/train.py: residual actions, action mode). An RL Zoo model (``python -m rl_zoo3.train ...
 --conf-file train/hyperparams/ppo.yml``) is read from its run folder the same way:

@@ -297,28 +297,36 @@ def test_zero_residual_around_the_nmpc_is_the_guarded_nmpc() -> None:
     assert trunc_r and windows > 10
     low = thruster_biped.ThrusterBipedEnv(**{**kwargs, "friction": 0.22}, residual_actions=True, residual_single_support="guard",
                                           residual_window="nmpc", residual_shield=True, residual_thrust_scale=5.0)
-    push = np.array([-1.0, 1.0, 1.0, -1.0], np.float32)
-    obs, _ = low.reset(seed=6)
-    overridden = 0
-    for _ in range(600):
-        in_window = not _in_single_support(obs)
-        saved = low.get_state()
-        low.set_state(saved)  # a restored env's NMPC plans afresh: so do both branches
-        low.step(zero)
-        zero_qe = low.state()["qe"]
-        low.set_state(saved)
-        obs, _, term, trunc, info = low.step(push)
-        if in_window and info["shielded"]:
-            overridden += 1
-            np.testing.assert_array_equal(low.state()["qe"], zero_qe)
-        if term or trunc:
-            obs, _ = low.reset()
-    assert overridden > 0
+    assert _window_overrides_reach_a_zero_actions_state(low, seed=6, steps=600) > 0
     assert thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True).config["residual_window"] == "default"
     for bad in (dict(GAIT, residual_window="nmpc"), dict(GAIT, residual_actions=True, residual_window="mpc")):
         with pytest.raises(InvalidParameterError, match="residual_window"):
             thruster_biped.ThrusterBipedEnv(**bad)
     thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True, residual_window="nmpc", residual_shield=True)  # a shield of its own
+
+
+def _window_overrides_reach_a_zero_actions_state(env: thruster_biped.ThrusterBipedEnv, seed: int, steps: int) -> int:
+    """Steps corrections that press one thruster and ease the other, each from a snapshot: every
+    window step the shield overrides must reach the state a zero action reaches from the same
+    snapshot. Returns how many it overrode."""
+    zero = np.zeros(4, np.float32)
+    push = np.array([-1.0, 1.0, 1.0, -1.0], np.float32)
+    obs, _ = env.reset(seed=seed)
+    overridden = 0
+    for _ in range(steps):
+        in_window = not _in_single_support(obs)
+        saved = env.get_state()
+        env.set_state(saved)  # a restored env's NMPC plans afresh: so do both branches
+        env.step(zero)
+        zero_qe = env.state()["qe"]
+        env.set_state(saved)
+        obs, _, term, trunc, info = env.step(push)
+        if in_window and info["shielded"]:
+            overridden += 1
+            np.testing.assert_array_equal(env.state()["qe"], zero_qe)
+        if term or trunc:
+            obs, _ = env.reset()
+    return overridden
 
 
 def test_the_backed_off_shield_checks_the_window_and_keeps_a_zero_action() -> None:
@@ -338,23 +346,7 @@ def test_the_backed_off_shield_checks_the_window_and_keeps_a_zero_action() -> No
         np.testing.assert_array_equal(a[0], b[0])
         if a[2] or a[3]:
             break
-    # Corrections that raise the stance foot's friction use, mostly in the window.
-    obs, _ = shielded.reset(seed=3)
-    push = np.array([-1.0, 1.0, 1.0, -1.0], np.float32)
-    overridden = 0
-    for _ in range(300):
-        in_window = not _in_single_support(obs)
-        saved = shielded.get_state()
-        shielded.step(zero)
-        zero_qe = shielded.state()["qe"]
-        shielded.set_state(saved)
-        obs, _, term, trunc, info = shielded.step(push)
-        if in_window and info["shielded"]:
-            overridden += 1
-            np.testing.assert_array_equal(shielded.state()["qe"], zero_qe)
-        if term or trunc:
-            obs, _ = shielded.reset()
-    assert overridden > 0
+    assert _window_overrides_reach_a_zero_actions_state(shielded, seed=3, steps=300) > 0
     for bad in (dict(kwargs, residual_shield=False, residual_shield_friction_backoff=0.2),
                 dict(kwargs, residual_shield_friction_backoff=1.0), dict(kwargs, residual_shield_friction_backoff=-0.1)):
         with pytest.raises(InvalidParameterError, match="residual_shield_friction_backoff"):
