@@ -644,7 +644,7 @@ mod tests {
         assert!(c.set("friction", ConfigValue::None).is_err());
         assert!(c.set("no_such_key", ConfigValue::Real(1.0)).is_err());
         assert!(c.get("no_such_key").is_none());
-        assert_eq!(EnvConfig::KEYS.len(), 30);
+        assert_eq!(EnvConfig::KEYS.len(), 32);
     }
 
     /// A list of thrusters reads back as written; presets and bad lists are checked.
