@@ -10,7 +10,9 @@ snapshot three ways: the policy's action, a zero action (the reference: the stan
 single support, the window's default law or NMPC) and the policy's action with its thrust entries
 at -1. It prints each one's applied thrust, the stance foot's ``|T| / N`` at the interval's end,
 the normal force, whether the shield overrode it and the termination, if any. The episode's seed
-fixes its plant (the domain-randomisation draws) and its start, as in the benchmark.
+fixes its plant (the domain-randomisation draws) and its start, as in the benchmark. With
+``--window-starts`` it also prints, at the first interval of every DS window, the policy's action
+and the stance foot's ``|T| / N`` at that interval's end.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--value", type=float, default=None, help="the point on a sweep's axis (default: its first)")
     p.add_argument("--steps", type=int, default=3, help="intervals before the end to replay (default: 3)")
     p.add_argument("--max-steps", type=int, default=20_000, help="longest episode (default: 20000 intervals)")
+    p.add_argument("--window-starts", action="store_true", help="print the action and |T|/N at every window's first interval")
     args = p.parse_args(argv)
     if args.scenario not in SCENARIOS:
         raise SystemExit(f"unknown scenario {args.scenario!r}; valid: {', '.join(SCENARIOS)}")
@@ -50,11 +53,17 @@ def main(argv: list[str] | None = None) -> None:
                                                 **point.env_kwargs, **policy.env_kwargs)
     obs, _ = env.reset(seed=args.seed)
     snapshots = []
+    was_in_window = False
     for t in range(args.max_steps):
         snapshots.append((env.get_state(), obs.copy()))
         snapshots = snapshots[-args.steps:]
         action, _ = policy.predict(obs, deterministic=True)
+        in_window = bool(obs[0, 6] > 0)  # time left in the window; 0 in single support
+        window_start, was_in_window = in_window and not was_in_window, in_window
         obs, _, term, trunc, info = env.step(np.asarray(action, np.float32))
+        if args.window_starts and window_start:
+            tangential, normal = info["stance_force"][0]
+            print(f"window start at interval {t}: action {np.round(action[0], 2)}  |T|/N {abs(tangential) / max(normal, 1e-9):.3f}")
         if term[0] or trunc[0]:
             end = info["termination_reason"][0] if term[0] else "truncated"
             print(f"episode of seed {args.seed} ({args.scenario} {point.value:g}) ended at interval {t}: {end}, "
