@@ -807,13 +807,11 @@ mod tests {
         assert!((a.state().qde - b.state().qde).norm() > 1e-3);
     }
 
-    /// The residual shield: under pushes, with corrections that take thrust away, a step the
-    /// shield overrides applies the guard's thrust (what a zero action applies, from the same
-    /// snapshot), and every correction it lets through keeps the guard's worst margin (at least
-    /// 0, or the guard's own); a zero action is never overridden.
-    #[test]
-    fn the_shield_keeps_the_guards_margins() {
-        let config = EnvConfig {
+    /// The pair robot with thrust through the gait, residual actions around the stance guard
+    /// (corrections of up to 5 N), shielded, under a push of up to `push_impulse` [N s] in every
+    /// single support.
+    fn shielded_around_the_guard(push_impulse: f64) -> EnvConfig {
+        EnvConfig {
             thrusters: ThrusterSet::Preset(crate::model::params::ThrusterPreset::Pair),
             thrust_phases: ThrustPhases::Gait,
             residual_actions: true,
@@ -821,10 +819,18 @@ mod tests {
             residual_shield: true,
             residual_thrust_scale: 5.0,
             push_probability: 1.0,
-            push_impulse: 0.08,
+            push_impulse,
             ..EnvConfig::default()
-        };
-        let mut env = core(config, 5);
+        }
+    }
+
+    /// The residual shield: under pushes, with corrections that take thrust away, a step the
+    /// shield overrides applies the guard's thrust (what a zero action applies, from the same
+    /// snapshot), and every correction it lets through keeps the guard's worst margin (at least
+    /// 0, or the guard's own); a zero action is never overridden.
+    #[test]
+    fn the_shield_keeps_the_guards_margins() {
+        let mut env = core(shielded_around_the_guard(0.08), 5);
         let mut o = vec![0.0f32; env.spec().obs_dim()];
         env.reset(Some(5), &mut o).unwrap();
         let params = StanceGuardParams::default();
@@ -867,19 +873,8 @@ mod tests {
     #[test]
     fn the_backed_off_shield_keeps_the_margins_of_a_lower_friction() {
         let backoff = 0.2;
-        let config = EnvConfig {
-            action_mode: ActionMode::Full,
-            thrusters: ThrusterSet::Preset(crate::model::params::ThrusterPreset::Pair),
-            thrust_phases: ThrustPhases::Gait,
-            residual_actions: true,
-            residual_single_support: SingleSupportLaw::Guard,
-            residual_shield: true,
-            residual_shield_friction_backoff: backoff,
-            residual_thrust_scale: 5.0,
-            push_probability: 1.0,
-            push_impulse: 0.04,
-            ..EnvConfig::default()
-        };
+        let config =
+            EnvConfig { action_mode: ActionMode::Full, residual_shield_friction_backoff: backoff, ..shielded_around_the_guard(0.04) };
         let mut env = core(config, 7);
         let mut o = vec![0.0f32; env.spec().obs_dim()];
         env.reset(Some(7), &mut o).unwrap();
