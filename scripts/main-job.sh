@@ -12,8 +12,9 @@
 #     $PAIR_SEEDS training seeds of one with two thrusters thrusting through the whole gait
 #     (thrusters="pair", thrust_phases="gait", --scenario robust-gait-friction: mismatch and pushes
 #     up to 0.04 N s, half the envs on a ground of friction 0.26 the controllers know), its
-#     residual actions in single support around the NMPC baseline's stance guard (--residual-single-support
-#     guard, corrections of up to 5 N) inside the guard's margins (--residual-shield), its friction penalty also on the cone 0.8 mu of the nominal model (--env
+#     residual actions in single support around the NMPC baseline's stance guard
+#     (--residual-single-support guard, corrections of up to 5 N) inside the guard's margins
+#     (--residual-shield), its friction penalty also on the cone 0.8 mu of the nominal model (--env
 #     friction_reward_backoff=0.2, docs/MODEL.md §15). Every scenario of train/scenarios.py on the
 #     validation seeds (20000 on) for those seeds and the pair robot's NMPCs with their stance
 #     guard (docs/MODEL.md §18); train/select_policy.py picks one seed by its rule (fewest points
