@@ -26,7 +26,8 @@ across-impact variants ``nmpc-impact`` and ``nmpc-full-impact`` (``NmpcPolicy(en
 horizon="impact")``, docs/MODEL.md §12; every NMPC plans on the nominal model), ``default``,
 ``zero`` (a baseline's name takes options after a colon: ``nmpc-full:thrusters=pair,thrust_phases=gait``
 runs it on that robot, ``single_support=off`` turns off an NMPC's stance guard in single support,
-``design_push=0.06`` sets the guard's design impulse, and ``default:thrusters=pair,thrust_phases=gait,single_support=guard``
+``design_push=0.06`` sets the guard's design impulse, ``friction_backoff=0.2`` its friction reserve (its cone and the
+window NMPC's at 0.8 mu), and ``default:thrusters=pair,thrust_phases=gait,single_support=guard``
 is the default law with the stance guard, the residual policies' reference; see ``BASELINE_OPTIONS``), or the path of an SB3 ``.zip`` (PPO or SAC; its VecNormalize statistics next to it, and
 the env keywords it was trained with in the ``run.json`` of its run folder, written by
 train/train.py: residual actions, action mode). An RL Zoo model (``python -m rl_zoo3.train ...
@@ -190,12 +191,13 @@ NMPC_POLICIES = {
 
 #: Options a baseline's name takes after a colon, ``nmpc-full:thrusters=pair,thrust_phases=gait``:
 #: the robot's thrusters and thrust phases (env keywords), and for the NMPCs their thrust in single
-#: support (``NmpcPolicy(single_support=..., design_push=...)``: ``"guard"`` by default, and the
-#: guard's design impulse [N s]). ``default`` takes ``single_support`` too: ``"off"`` by default
+#: support (``NmpcPolicy(single_support=..., design_push=..., friction_backoff=...)``: ``"guard"``
+#: by default, the guard's design impulse [N s] and its friction backoff [-]). ``default`` takes ``single_support`` too: ``"off"`` by default
 #: (the thrusters off), ``"guard"`` the NMPC's stance guard with its default parameters (on
 #: ``thrust_phases=gait``): the reference of the residual policies around the guard, run as a
 #: zero correction in their env (``residual_single_support="guard"``).
-BASELINE_OPTIONS = {"thrusters": "env", "thrust_phases": "env", "single_support": "nmpc", "design_push": "nmpc"}
+BASELINE_OPTIONS = {"thrusters": "env", "thrust_phases": "env", "single_support": "nmpc", "design_push": "nmpc",
+                    "friction_backoff": "nmpc"}
 
 
 class ZeroCorrectionPolicy:
@@ -226,11 +228,12 @@ def baseline_options(name: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
             if value == "guard":
                 env_kwargs.update(residual_actions=True, residual_single_support="guard")
             continue
-        if key == "design_push":
+        if key in ("design_push", "friction_backoff"):
             try:
                 nmpc_kwargs[key] = float(value)
             except ValueError:
-                raise SystemExit(f"bad option {option!r} of baseline {name!r}: design_push is a number [N s]") from None
+                unit = "[N s]" if key == "design_push" else "in [0, 1)"
+                raise SystemExit(f"bad option {option!r} of baseline {name!r}: {key} is a number {unit}") from None
             continue
         (env_kwargs if BASELINE_OPTIONS[key] == "env" else nmpc_kwargs)[key] = value
     if base not in NMPC_POLICIES and base not in ("default", "zero"):

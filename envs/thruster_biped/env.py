@@ -599,12 +599,13 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         return state
 
     def nmpc_action(self, horizon: str = "window", model: str = "nominal",
-                    single_support: str = "guard", design_push: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+                    single_support: str = "guard", design_push: float | None = None,
+                    friction_backoff: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's action for the current state and its solver report.
 
         The NMPC (Rust, Clarabel) reads the full simulator state, not the observation; its plan
-        persists across the episode's steps. ``horizon``, ``model``, ``single_support`` and ``design_push`` as in
-        :class:`thruster_biped.NmpcPolicy`, which gives the Stable-Baselines3 ``predict`` interface.
+        persists across the episode's steps. ``horizon``, ``model``, ``single_support``,
+        ``design_push`` and ``friction_backoff`` as in :class:`thruster_biped.NmpcPolicy`, which gives the Stable-Baselines3 ``predict`` interface.
         """
-        action, info = self._sim.nmpc_action(horizon, model, single_support, design_push)
+        action, info = self._sim.nmpc_action(horizon, model, single_support, design_push, friction_backoff)
         return action.astype(np.float32), info

@@ -96,13 +96,16 @@ class NmpcPolicy:
     right after a design push either way, planned on the same model as the NMPC; ``"off"`` the
     thrusters off, the paper's window controller. ``design_push`` is the guard's design impulse
     [N s] (``None``: its default, 0.04 N s, the bound the gait-thrust policies train under); more
-    guards against larger pushes at more thrust.
+    guards against larger pushes at more thrust. ``friction_backoff`` ``b`` in [0, 1) keeps a
+    reserve for a ground more slippery than the model's: the guard takes its friction margins on
+    the cone ``(1 - b) mu`` of the model it plans on, and the window NMPC plans on at least that
+    backoff (``None``: the guard's 0 and the NMPC's own 0.05; docs/MODEL.md §18).
 
     Any other name raises :class:`InvalidParameterError`.
     """
 
     def __init__(self, env: Any, horizon: str = "window", model: str = "nominal", single_support: str = "guard",
-                 design_push: float | None = None) -> None:
+                 design_push: float | None = None, friction_backoff: float | None = None) -> None:
         self.env, self.vectorized = _bind(env, "NmpcPolicy")
         if horizon not in ("window", "impact"):
             raise InvalidParameterError(f'NmpcPolicy horizon must be "window" or "impact", got {horizon!r}')
@@ -124,6 +127,14 @@ class NmpcPolicy:
             design_push = float(design_push)
         #: The stance guard's design impulse [N s] (``None``: its default).
         self.design_push = design_push
+        if friction_backoff is not None:
+            if single_support != "guard":
+                raise InvalidParameterError('NmpcPolicy friction_backoff is the stance guard\'s: it needs single_support="guard"')
+            if isinstance(friction_backoff, bool) or not isinstance(friction_backoff, (int, float)) or not 0 <= friction_backoff < 1:
+                raise InvalidParameterError(f"NmpcPolicy friction_backoff must be a number in [0, 1), got {friction_backoff!r}")
+            friction_backoff = float(friction_backoff)
+        #: The stance guard's friction backoff, at least the window NMPC's too (``None``: the defaults).
+        self.friction_backoff = friction_backoff
         #: Solver report of the last :meth:`predict`.
         self.last_info: dict[str, Any] = {}
 
@@ -136,14 +147,15 @@ class NmpcPolicy:
     ) -> tuple[np.ndarray, None]:
         obs = np.asarray(observation)
         if self.vectorized:
-            actions, info = self.env.nmpc_actions(self.horizon, self.model, self.single_support, self.design_push)
+            actions, info = self.env.nmpc_actions(self.horizon, self.model, self.single_support, self.design_push,
+                                                 self.friction_backoff)
             if obs.shape[0] != actions.shape[0]:
                 raise InvalidParameterError(
                     f"observation batch of {obs.shape[0]} does not match the env's {actions.shape[0]} sub-envs"
                 )
             self.last_info = info
             return actions, None
-        action, info = self.env.nmpc_action(self.horizon, self.model, self.single_support, self.design_push)
+        action, info = self.env.nmpc_action(self.horizon, self.model, self.single_support, self.design_push, self.friction_backoff)
         self.last_info = info
         return (action[None, :] if obs.ndim == 2 else action), None
 

@@ -82,9 +82,10 @@ class ThrusterBipedVecEnv(VecEnv):
         return obs, rewards.astype(np.float32), dones, infos
 
     def nmpc_actions(self, horizon: str = "window", model: str = "nominal",
-                     single_support: str = "guard", design_push: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+                     single_support: str = "guard", design_push: float | None = None,
+                     friction_backoff: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's actions for the current states (see ``ThrusterBipedVectorEnv``)."""
-        return self.venv.nmpc_actions(horizon, model, single_support, design_push)
+        return self.venv.nmpc_actions(horizon, model, single_support, design_push, friction_backoff)
 
     def close(self) -> None:
         self.venv.close()

@@ -235,15 +235,16 @@ class ThrusterBipedVectorEnv(VectorEnv):
         return obs
 
     def nmpc_actions(self, horizon: str = "window", model: str = "nominal",
-                     single_support: str = "guard", design_push: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+                     single_support: str = "guard", design_push: float | None = None,
+                     friction_backoff: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's actions for every sub-env, computed in Rust in parallel.
 
         Returns ``(actions, info)``, ``actions`` of shape ``(num_envs, act_dim)``; ``info`` has the
         arrays ``nmpc_fallback``, ``nmpc_solve_time`` [s] and ``nmpc_status``. Sub-envs waiting for
         their autoreset get zeros (the next step ignores their action). ``horizon``, ``model``,
-        ``single_support`` and ``design_push`` as in :class:`thruster_biped.NmpcPolicy`.
+        ``single_support``, ``design_push`` and ``friction_backoff`` as in :class:`thruster_biped.NmpcPolicy`.
         """
-        actions, info = self._sim.nmpc_actions(horizon, model, single_support, design_push)
+        actions, info = self._sim.nmpc_actions(horizon, model, single_support, design_push, friction_backoff)
         info["nmpc_status"] = np.array(info["nmpc_status"], dtype=object)
         return actions.astype(np.float32), info
 

@@ -187,7 +187,8 @@ class Fuzzer:
         if env is None:
             return
         choice = (self.maybe(["window", "impact"], ["horizon"], 0.95), self.maybe(["nominal", "true"], ["oracle"], 0.95),
-                  self.maybe(["guard", "off"], ["on", 1], 0.9))
+                  self.maybe(["guard", "off"], ["on", 1], 0.9), self.maybe([None, 0.0, 0.04], [-1.0, math.nan], 0.9),
+                  self.maybe([None, 0.0, 0.2, float(self.rng.uniform(0, 0.95))], [1.0, -0.1, math.nan, "x"], 0.9))
         for _ in range(150):
             ok, out = self.call(f"nmpc_action{choice} {kwargs}", lambda: env.unwrapped.nmpc_action(*choice))
             if not ok:

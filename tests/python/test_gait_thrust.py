@@ -141,6 +141,44 @@ def test_the_stance_guard_reports_itself_and_bad_choices_raise() -> None:
         env.unwrapped.nmpc_action("window", "nominal", "off", 0.04)
     with pytest.raises(InvalidParameterError, match="single_support"):
         env.unwrapped.nmpc_action("window", "nominal", "sometimes")
+    for bad in [-0.1, 1.0, math.nan, "0.2", True]:
+        with pytest.raises(InvalidParameterError, match="friction_backoff"):
+            NmpcPolicy(env, friction_backoff=bad)
+    with pytest.raises(InvalidParameterError, match="friction_backoff"):
+        NmpcPolicy(env, single_support="off", friction_backoff=0.2)
+    with pytest.raises(InvalidParameterError, match="friction_backoff"):
+        env.unwrapped.nmpc_action("window", "nominal", "guard", None, 1.5)
+    with pytest.raises(InvalidParameterError, match="friction_backoff"):
+        env.unwrapped.nmpc_action("window", "nominal", "off", None, 0.2)
+
+
+def _stance_thrust(friction_backoff: float | None, seeds: int = 4) -> tuple[int, float, float]:
+    """Episodes (of ``seeds``) of the pair robot's full NMPC with its guard that walk 4 gait steps
+    nominally, its mean single-support thrust [N] and its mean gait-step speed [m/s]."""
+    envs = thruster_biped.ThrusterBipedVectorEnv(num_envs=seeds, **GAIT, action_mode="full", max_gait_steps=4)
+    policy = NmpcPolicy(envs, friction_backoff=friction_backoff)
+    obs, _ = envs.reset(seed=200)
+    active, walked, thrust, speeds = np.ones(seeds, bool), np.zeros(seeds, bool), [], []
+    while active.any():
+        actions, _ = policy.predict(obs)
+        in_ss = active & ~(obs[:, 6] > 0)
+        obs, _, terminated, truncated, info = envs.step(actions)
+        thrust.extend(info["thrust"][in_ss].sum(axis=1).tolist())
+        speeds.extend(info["gait_step_speed"][active & info["step_completed"]].tolist())
+        walked |= active & truncated & ~terminated
+        active &= ~(terminated | truncated)
+    return int(walked.sum()), float(np.mean(thrust)), float(np.mean(speeds))
+
+
+def test_the_guards_friction_backoff_presses_the_foot_harder() -> None:
+    # Margins on the cone 0.8 mu need a larger normal force: the guard thrusts more in single
+    # support, and the pair's forward-tilted thrust speeds the gait up (docs/benchmarks.md: the
+    # friction-robust guard is the weaker baseline for it).
+    plain_walked, plain_thrust, plain_speed = _stance_thrust(None)
+    backed_walked, backed_thrust, backed_speed = _stance_thrust(0.2)
+    assert plain_walked == backed_walked == 4
+    assert backed_thrust > 1.3 * plain_thrust
+    assert backed_speed > 1.05 * plain_speed
 
 
 def test_state_restored_inside_single_support_continues_exactly() -> None:

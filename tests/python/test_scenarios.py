@@ -146,7 +146,7 @@ def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> Non
     vector = thruster_biped.ThrusterBipedVectorEnv(num_envs=2, action_mode="full")
     vector.reset(seed=3)
     for bad in (dict(model=1), dict(horizon=2.0), dict(single_support=b"guard"), dict(design_push="big"),
-                dict(design_push=True)):
+                dict(design_push=True), dict(friction_backoff="big"), dict(friction_backoff=1.0)):
         with pytest.raises(InvalidParameterError):
             plain.unwrapped.nmpc_action(**bad)
         with pytest.raises(InvalidParameterError):
@@ -174,9 +174,11 @@ def test_baseline_names_take_the_robot_and_the_nmpc_guard() -> None:
     assert (policy.horizon, policy.single_support) == ("window", "off")
     assert benchmark.make_policy("nmpc-full-impact:thrusters=pair", env).single_support == "guard"
     assert benchmark.make_policy("nmpc:thrusters=pair,design_push=0.06", env).design_push == 0.06
+    assert benchmark.make_policy("nmpc:thrusters=pair,friction_backoff=0.2", env).friction_backoff == 0.2
     assert benchmark.short_name("nmpc-full:thrusters=pair,thrust_phases=gait") == "nmpc-full:pair,gait"
     for bad in ["default:single_support=on", "default:design_push=0.04", "zero:single_support=guard", "nmpc:thruster=pair",
-                "nmpc:thrusters", "nmpcc:thrusters=pair", "nmpc:design_push=big", "zero:design_push=0.1"]:
+                "nmpc:thrusters", "nmpcc:thrusters=pair", "nmpc:design_push=big", "zero:design_push=0.1",
+                "nmpc:friction_backoff=big", "default:friction_backoff=0.2"]:
         with pytest.raises(SystemExit, match="baseline"):
             benchmark.policy_env_kwargs(bad)
     # The guard earns its keep: under 0.04 N s pushes the pair robot's NMPC walks with it and

@@ -124,14 +124,15 @@ pub(crate) fn to_pyerr(py: Python<'_>, failure: Failure) -> PyErr {
 }
 
 /// The NMPC's choices from a method's arguments (`None`: the defaults `"window"`, `"nominal"`,
-/// `"guard"` and the guard's own design push); a value of the wrong type is an
-/// `InvalidParameterError`, as a keyword's is.
+/// `"guard"` and the guard's own design push and friction backoff); a value of the wrong type is
+/// an `InvalidParameterError`, as a keyword's is.
 fn nmpc_choices(
     py: Python<'_>,
     variant: Option<&Bound<'_, PyAny>>,
     model: Option<&Bound<'_, PyAny>>,
     single_support: Option<&Bound<'_, PyAny>>,
     design_push: Option<&Bound<'_, PyAny>>,
+    friction_backoff: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<(NmpcVariant, NmpcModel, SingleSupportThrust)> {
     // Read as the env's keywords are (`config_value`), with their type errors.
     let name = |key: &str, value: Option<&Bound<'_, PyAny>>, default: &str| -> PyResult<String> {
@@ -140,14 +141,17 @@ fn nmpc_choices(
             _ => Ok(default.to_string()),
         }
     };
-    let design_push = match design_push.map(|v| config_value(py, "design_push", ConfigKind::RealOrNone, v)).transpose()? {
-        Some(ConfigValue::Real(v)) => Some(v),
-        _ => None,
+    let real = |key: &str, value: Option<&Bound<'_, PyAny>>| -> PyResult<Option<f64>> {
+        match value.map(|v| config_value(py, key, ConfigKind::RealOrNone, v)).transpose()? {
+            Some(ConfigValue::Real(v)) => Ok(Some(v)),
+            _ => Ok(None),
+        }
     };
+    let (design_push, friction_backoff) = (real("design_push", design_push)?, real("friction_backoff", friction_backoff)?);
     let variant = NmpcVariant::parse(&name("horizon", variant, "window")?).map_err(|e| to_pyerr(py, e.into()))?;
     let model = NmpcModel::parse(&name("model", model, "nominal")?).map_err(|e| to_pyerr(py, e.into()))?;
-    let single_support =
-        SingleSupportThrust::named(&name("single_support", single_support, "guard")?, design_push).map_err(|e| to_pyerr(py, e.into()))?;
+    let single_support = SingleSupportThrust::named(&name("single_support", single_support, "guard")?, design_push, friction_backoff)
+        .map_err(|e| to_pyerr(py, e.into()))?;
     Ok((variant, model, single_support))
 }
 
@@ -482,9 +486,11 @@ impl Simulator {
     /// `model`: `"nominal"` (default: the env's nominal model) or `"true"` (the episode's plant).
     /// `single_support`: the thrust in single support with `thrust_phases="gait"`, `"guard"`
     /// (default: the stance guard) or `"off"`; `design_push`: the stance guard's design impulse
-    /// [N s] (default: its own, 0.04). `None` takes the default; a value of another type raises
+    /// [N s] (default: its own, 0.04); `friction_backoff`: the guard's margins taken on the cone
+    /// `(1 - b) mu` of the model, and the window's on at least that (default: 0, the NMPC's own
+    /// 0.05 in the window). `None` takes the default; a value of another type raises
     /// `InvalidParameterError`.
-    #[pyo3(signature = (variant = None, model = None, single_support = None, design_push = None))]
+    #[pyo3(signature = (variant = None, model = None, single_support = None, design_push = None, friction_backoff = None))]
     fn nmpc_action<'py>(
         &mut self,
         py: Python<'py>,
@@ -492,8 +498,9 @@ impl Simulator {
         model: Option<&Bound<'py, PyAny>>,
         single_support: Option<&Bound<'py, PyAny>>,
         design_push: Option<&Bound<'py, PyAny>>,
+        friction_backoff: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
-        let (variant, model, single_support) = nmpc_choices(py, variant, model, single_support, design_push)?;
+        let (variant, model, single_support) = nmpc_choices(py, variant, model, single_support, design_push, friction_backoff)?;
         let core = &mut self.core;
         let d = detached(py, || core.nmpc_decision_with(variant, model, &single_support))?;
         let info = PyDict::new(py);
@@ -719,9 +726,9 @@ impl VecSimulator {
     /// The reference NMPC's actions for every sub-environment, computed in parallel with the GIL
     /// released: `(actions (num_envs, act_dim), info)` with per-env arrays `nmpc_fallback`,
     /// `nmpc_solve_time` [s] and the list `nmpc_status`. A sub-environment waiting for its autoreset
-    /// gets zeros (its action is ignored by the next step). `variant`, `model` and `single_support`
-    /// and `design_push` as in `Simulator.nmpc_action`.
-    #[pyo3(signature = (variant = None, model = None, single_support = None, design_push = None))]
+    /// gets zeros (its action is ignored by the next step). `variant`, `model`, `single_support`,
+    /// `design_push` and `friction_backoff` as in `Simulator.nmpc_action`.
+    #[pyo3(signature = (variant = None, model = None, single_support = None, design_push = None, friction_backoff = None))]
     fn nmpc_actions<'py>(
         &mut self,
         py: Python<'py>,
@@ -729,8 +736,9 @@ impl VecSimulator {
         model: Option<&Bound<'py, PyAny>>,
         single_support: Option<&Bound<'py, PyAny>>,
         design_push: Option<&Bound<'py, PyAny>>,
+        friction_backoff: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-        let (variant, model, single_support) = nmpc_choices(py, variant, model, single_support, design_push)?;
+        let (variant, model, single_support) = nmpc_choices(py, variant, model, single_support, design_push, friction_backoff)?;
         let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
         let envs = &mut self.envs;
         let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(variant, model, &single_support))?;

@@ -581,15 +581,17 @@ impl Env {
             NmpcModel::Nominal => &self.spec.sys,
             NmpcModel::True => &self.sys,
         };
-        if self.nmpc.as_ref().map(|(n, m)| (n.params.variant, *m)) != Some((variant, model)) {
-            let mode = self.spec.config.action_mode;
-            let system = NmpcParams::for_system(planned, mode);
-            let params = match variant {
-                NmpcVariant::WindowOnly => system,
-                NmpcVariant::AcrossImpact => {
-                    NmpcParams { speed_adaptation_gain: system.speed_adaptation_gain, ..NmpcParams::across_impact(mode) }
-                }
-            };
+        let mode = self.spec.config.action_mode;
+        let system = NmpcParams::for_system(planned, mode);
+        let mut params = match variant {
+            NmpcVariant::WindowOnly => system,
+            NmpcVariant::AcrossImpact => {
+                NmpcParams { speed_adaptation_gain: system.speed_adaptation_gain, ..NmpcParams::across_impact(mode) }
+            }
+        };
+        params.friction_backoff = single_support.window_friction_backoff(params.friction_backoff);
+        let bound = self.nmpc.as_ref().map(|(n, m)| (n.params.variant, n.params.friction_backoff, *m));
+        if bound != Some((variant, params.friction_backoff, model)) {
             self.nmpc = Some((Box::new(Nmpc::new(planned, params)?), model));
         }
         let seen = match model {
@@ -735,20 +737,36 @@ impl SingleSupportThrust {
         Ok(SingleSupportLaw::parse_for("single_support", name)?.into())
     }
 
-    /// [`SingleSupportThrust::parse`], the guard with `design_push` [N s] when given (the
-    /// keyword of the Python API); a design push for `"off"` is refused.
-    pub fn named(name: &str, design_push: Option<f64>) -> Result<Self, BipedError> {
-        match (Self::parse(name)?, design_push) {
-            (Self::Guard(params), Some(design_push)) => {
-                let params = StanceGuardParams { design_push, ..params };
+    /// [`SingleSupportThrust::parse`], the guard with `design_push` [N s] and `friction_backoff`
+    /// [-] when given (the keywords of the Python API); either for `"off"` is refused.
+    pub fn named(name: &str, design_push: Option<f64>, friction_backoff: Option<f64>) -> Result<Self, BipedError> {
+        match Self::parse(name)? {
+            Self::Guard(params) => {
+                let params = StanceGuardParams {
+                    design_push: design_push.unwrap_or(params.design_push),
+                    friction_backoff: friction_backoff.unwrap_or(params.friction_backoff),
+                    ..params
+                };
                 params.validate()?;
                 Ok(Self::Guard(params))
             }
-            (Self::Off, Some(_)) => Err(BipedError::InvalidParameter {
-                name: "design_push",
-                reason: "is the stance guard's: it needs single_support=\"guard\"".into(),
-            }),
-            (choice, None) => Ok(choice),
+            Self::Off => match (design_push, friction_backoff) {
+                (None, None) => Ok(Self::Off),
+                (given, _) => Err(BipedError::InvalidParameter {
+                    name: if given.is_some() { "design_push" } else { "friction_backoff" },
+                    reason: "is the stance guard's: it needs single_support=\"guard\"".into(),
+                }),
+            },
+        }
+    }
+
+    /// The backoff of the friction coefficient the NMPC's window plans on with this law, at
+    /// least the guard's: a controller that keeps a reserve for a more slippery ground in single
+    /// support keeps it in the window too.
+    fn window_friction_backoff(&self, own: f64) -> f64 {
+        match self {
+            Self::Guard(params) => own.max(params.friction_backoff),
+            Self::Off => own,
         }
     }
 }
@@ -1058,6 +1076,30 @@ mod tests {
             }
         }
         assert!(overridden > 5 && passed > 5, "both branches exercised: {overridden} overridden, {passed} passed");
+    }
+
+    /// The guard's friction backoff is a guard option ("off" takes neither of its options), and
+    /// the window NMPC bound with such a guard plans on at least that backoff; changing it
+    /// rebuilds the NMPC.
+    #[test]
+    fn the_guards_friction_backoff_reaches_the_window_nmpc() {
+        assert!(SingleSupportThrust::named("off", None, Some(0.2)).is_err());
+        assert!(SingleSupportThrust::named("off", Some(0.04), None).is_err());
+        assert!(SingleSupportThrust::named("guard", None, Some(1.0)).is_err());
+        assert!(SingleSupportThrust::named("guard", None, Some(f64::NAN)).is_err());
+        let backed_off = SingleSupportThrust::named("guard", None, Some(0.2)).unwrap();
+        let SingleSupportThrust::Guard(params) = backed_off else { panic!("a guard") };
+        assert_eq!((params.friction_backoff, params.design_push), (0.2, StanceGuardParams::default().design_push));
+        let mut a = core(EnvConfig::default(), 2);
+        let mut o = vec![0.0f32; a.spec().obs_dim()];
+        a.reset(Some(2), &mut o).unwrap();
+        let own = NmpcParams::for_system(&a.spec.sys, ActionMode::Thrust).friction_backoff;
+        assert!(own < 0.2);
+        let small = SingleSupportThrust::named("guard", None, Some(own / 2.0)).unwrap();
+        for (law, expected) in [(SingleSupportThrust::default(), own), (backed_off, 0.2), (SingleSupportThrust::Off, own), (small, own)] {
+            a.nmpc_decision_with(NmpcVariant::WindowOnly, NmpcModel::Nominal, &law).unwrap();
+            assert_eq!(a.nmpc.as_ref().expect("bound").0.params.friction_backoff, expected);
+        }
     }
 
     /// The bound NMPC decides inside the window and refuses before reset.
