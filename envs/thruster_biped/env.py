@@ -279,7 +279,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     the state is consistent with its contacts. Positions are not perturbed. With any
     ``randomize_*`` keyword above 0, each reset first draws the episode's model (seven uniform
     numbers, before the velocity noise), rebuilds the nominal orbit for it and starts from its
-    nominal start; the gait (virtual constraints) stays the designed one. The random numbers come
+    nominal start; the gait (virtual constraints) stays the designed one; ``env.unwrapped.plant()``
+    (``plants()`` of the vector env) returns the drawn model. The random numbers come
     from a generator in Rust seeded by ``reset(seed=s)`` (``s`` a non-negative int); ``reset()``
     without a seed continues the generator (the first one draws a seed from ``self.np_random``).
 
@@ -574,6 +575,14 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     def state(self) -> dict[str, Any]:
         """The simulator state (floating coordinates, velocities, anchors, phase, time)."""
         return self._sim.state()
+
+    def plant(self) -> dict[str, Any]:
+        """The episode's plant, drawn at the last reset under domain randomisation (``randomize_*``),
+        else the nominal model: ``torso_mass``, ``hip_mass``, ``leg_mass`` [kg], ``leg_length``,
+        ``leg_com``, ``torso_com`` [m], ``friction`` [-], ``torque_limit``,
+        ``single_support_torque_limit`` [N m] and ``max_thrust`` [N] (one per thruster). The
+        controllers of the benchmark plan on the nominal model; this is what they do not see."""
+        return self._sim.plant()
 
     def get_state(self) -> bytes:
         """The env's whole mutable state as bytes: the simulator state, the generator's position,

@@ -234,6 +234,10 @@ class ThrusterBipedVectorEnv(VectorEnv):
             self._render_reset(seeds[0], obs[0])
         return obs
 
+    def plants(self) -> list[dict[str, Any]]:
+        """Every sub-env's plant (:meth:`ThrusterBipedEnv.plant`), drawn at its last reset."""
+        return self._sim.plants()
+
     def nmpc_actions(self, horizon: str = "window", model: str = "nominal",
                      single_support: str = "guard", design_push: float | None = None,
                      friction_backoff: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:

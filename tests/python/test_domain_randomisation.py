@@ -31,6 +31,35 @@ def test_randomised_models_differ_between_seeds_and_repeat_for_a_seed() -> None:
     assert np.abs(a - plain).max() > 1e-3
 
 
+def test_the_plant_is_the_episode_draw_within_its_ranges() -> None:
+    kwargs = {"randomize_masses": 0.2, "randomize_lengths": 0.1, "randomize_friction": 0.2, "randomize_thrust_limit": 0.3}
+    nominal = thruster_biped.ThrusterBipedEnv(thrusters="pair")
+    nominal.reset(seed=1)
+    base = nominal.plant()
+    assert base["friction"] == nominal.unwrapped.config["friction"] == 0.3
+    assert len(base["max_thrust"]) == 2
+    env = thruster_biped.ThrusterBipedEnv(thrusters="pair", **kwargs)
+    vector = thruster_biped.ThrusterBipedVectorEnv(num_envs=3, thrusters="pair", **kwargs)
+    vector.reset(seed=5)
+    drawn = []
+    for i, plant in enumerate(vector.plants()):
+        env.reset(seed=5 + i)
+        single = env.plant()
+        assert single.keys() == plant.keys() == base.keys()
+        for key in ("friction", "torso_mass", "leg_length"):
+            assert single[key] == plant[key]
+        np.testing.assert_array_equal(single["max_thrust"], plant["max_thrust"])
+        assert abs(plant["friction"] / base["friction"] - 1) <= 0.2 + 1e-12
+        assert abs(plant["torso_mass"] / base["torso_mass"] - 1) <= 0.2 + 1e-12
+        assert abs(plant["leg_length"] / base["leg_length"] - 1) <= 0.1 + 1e-12
+        assert np.all(np.abs(plant["max_thrust"] / base["max_thrust"] - 1) <= 0.3 + 1e-12)
+        drawn.append(plant["friction"])
+    assert len(set(drawn)) == 3
+    # A seed draws the same plant again.
+    env.reset(seed=5)
+    assert env.plant()["friction"] == drawn[0]
+
+
 def test_model_keywords_change_the_physics() -> None:
     low = thruster_biped.ThrusterBipedEnv(max_thrust=30.0)
     low.reset(seed=0)

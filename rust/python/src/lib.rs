@@ -325,6 +325,27 @@ fn num_envs_value(py: Python<'_>, num_envs: &Bound<'_, PyAny>) -> PyResult<usize
 // ---------------------------------------------------------------------------------------------
 // Shared read-only properties
 
+/// A system's physical parameters, the keys of `Simulator.plant` (SI units).
+fn plant_summary<'py>(py: Python<'py>, sys: &Biped) -> PyResult<Bound<'py, PyDict>> {
+    let m = sys.model();
+    let d = PyDict::new(py);
+    for (key, value) in [
+        ("torso_mass", m.torso_mass),
+        ("hip_mass", m.hip_mass),
+        ("leg_mass", m.leg_mass),
+        ("leg_length", m.leg_length),
+        ("leg_com", m.leg_com),
+        ("torso_com", m.torso_com),
+        ("friction", m.friction),
+        ("torque_limit", m.torque_limit),
+        ("single_support_torque_limit", sys.single_support_torque_limit()),
+    ] {
+        d.set_item(key, value)?;
+    }
+    d.set_item("max_thrust", m.thrusters.iter().map(|t| t.max_thrust).collect::<Vec<_>>().into_pyarray(py))?;
+    Ok(d)
+}
+
 fn spec_summary<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let mut names: Vec<String> = OBS_NAMES.iter().map(|s| s.to_string()).collect();
@@ -550,6 +571,14 @@ impl Simulator {
         model_api::trajectory_dict(py, &t.samples[from..], &t.events, self.core.state().gait_steps as usize, termination).map(Some)
     }
 
+    /// The episode's plant (the domain-randomised system drawn at the last reset, else the
+    /// nominal one): `torso_mass`, `hip_mass`, `leg_mass` [kg], `leg_length`, `leg_com`,
+    /// `torso_com` [m], `friction` [-], `torque_limit`, `single_support_torque_limit` [N m] and
+    /// `max_thrust` [N], one per thruster.
+    fn plant<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        plant_summary(py, self.core.plant())
+    }
+
     /// The simulator state: floating coordinates `qe`, velocities `qde`, anchors, phase, time,
     /// gait-step count.
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -691,6 +720,12 @@ impl VecSimulator {
     /// Sizes, bounds, names and the validated configuration.
     fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         spec_summary(py, self.envs.spec())
+    }
+
+    /// Every sub-environment's plant (`Simulator.plant`), one dict each.
+    fn plants<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let plants = self.envs.envs().iter().map(|env| plant_summary(py, env.plant())).collect::<PyResult<Vec<_>>>()?;
+        PyList::new(py, plants)
     }
 
     /// Every sub-environment's state (`Simulator.get_state`) and the pending autoresets.

@@ -189,6 +189,12 @@ impl Env {
         &self.state
     }
 
+    /// The system the episode runs on: the domain-randomised plant drawn at the last reset, the
+    /// nominal one (`spec().sys`) without randomisation.
+    pub fn plant(&self) -> &Biped {
+        &self.sys
+    }
+
     /// Starts an episode: reseeds the generator when `seed` is given (otherwise it continues),
     /// draws the initial state and writes the first observation into `obs`.
     pub fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), BipedError> {
