@@ -88,6 +88,9 @@ TRAINING: dict[str, dict[str, Any]] = {
     # (TRAINING_GROUPS), between and below the Fig. 9 presets, not on them (tried: it walks the
     # presets and loses the pushes, docs/benchmarks.md).
     "robust-gait-friction-limits": _ROBUST_GAIT,
+    # ... with an eighth of the envs each at those torque limits, a quarter in all, and the friction
+    # groups on three eighths each: the main job's pair seeds (docs/benchmarks.md).
+    "robust-gait-friction-rare-limits": _ROBUST_GAIT,
     # ... and with sensor noise (tried: it walks the noise and loses the pushes, docs/benchmarks.md).
     "robust-gait-noise": {**_ROBUST_GAIT, **SCENARIOS["noise"].points[0].env_kwargs},
 }
@@ -100,6 +103,9 @@ TRAINING_GROUPS: dict[str, tuple[dict[str, Any], ...]] = {
     "robust-gait-friction": ({"friction": 0.3}, {"friction": 0.26}),
     "robust-gait-friction-limits": ({"friction": 0.3}, {"friction": 0.26}, {"friction": 0.3, "single_support_torque_limit": 0.8},
                                     {"friction": 0.3, "single_support_torque_limit": 0.7}),
+    "robust-gait-friction-rare-limits": (*({"friction": 0.3},) * 3, *({"friction": 0.26},) * 3,
+                                         {"friction": 0.3, "single_support_torque_limit": 0.8},
+                                         {"friction": 0.3, "single_support_torque_limit": 0.7}),
 }
 
 
