@@ -192,10 +192,11 @@ NMPC_POLICIES = {
 #: Options a baseline's name takes after a colon, ``nmpc-full:thrusters=pair,thrust_phases=gait``:
 #: the robot's thrusters and thrust phases (env keywords), and for the NMPCs their thrust in single
 #: support (``NmpcPolicy(single_support=..., design_push=..., friction_backoff=...)``: ``"guard"``
-#: by default, the guard's design impulse [N s] and its friction backoff [-]). ``default`` takes ``single_support`` too: ``"off"`` by default
-#: (the thrusters off), ``"guard"`` the NMPC's stance guard with its default parameters (on
-#: ``thrust_phases=gait``): the reference of the residual policies around the guard, run as a
-#: zero correction in their env (``residual_single_support="guard"``).
+#: by default, the guard's design impulse [N s] and its friction backoff [-]). ``default`` takes
+#: ``single_support`` too: ``"off"`` by default (the thrusters off), ``"guard"`` the NMPC's stance
+#: guard with its default parameters (on ``thrust_phases=gait``): the reference of the residual
+#: policies around the guard, run as a zero correction in their env
+#: (``residual_single_support="guard"``).
 BASELINE_OPTIONS = {"thrusters": "env", "thrust_phases": "env", "single_support": "nmpc", "design_push": "nmpc",
                     "friction_backoff": "nmpc"}
 

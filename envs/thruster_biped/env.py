@@ -614,7 +614,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
         The NMPC (Rust, Clarabel) reads the full simulator state, not the observation; its plan
         persists across the episode's steps. ``horizon``, ``model``, ``single_support``,
-        ``design_push`` and ``friction_backoff`` as in :class:`thruster_biped.NmpcPolicy`, which gives the Stable-Baselines3 ``predict`` interface.
+        ``design_push`` and ``friction_backoff`` as in :class:`thruster_biped.NmpcPolicy`, which
+        gives the Stable-Baselines3 ``predict`` interface.
         """
         action, info = self._sim.nmpc_action(horizon, model, single_support, design_push, friction_backoff)
         return action.astype(np.float32), info
