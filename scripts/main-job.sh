@@ -10,13 +10,14 @@
 #     baseline: the NMPCs, the default thrust law and zero thrust.
 #  3. Robustness: train a PPO policy under model mismatch and pushes (--scenario robust), and
 #     $PAIR_SEEDS training seeds of one with two thrusters thrusting through the whole gait
-#     (thrusters="pair", thrust_phases="gait", --scenario robust-gait-friction-rare-limits:
-#     mismatch and pushes up to 0.04 N s; of the 16 envs six on a ground of friction 0.26 the
-#     controllers know, two each with a single-support torque limit of 0.8 and 0.7 N m, between and
-#     below the Fig. 9 presets), its residual actions in single support around the NMPC baseline's
-#     stance guard (--residual-single-support guard, corrections of up to 5 N) inside the guard's
-#     margins (--residual-shield), its friction penalty also on the cone 0.8 mu of the nominal
-#     model (--env friction_reward_backoff=0.2, docs/MODEL.md §15). Every scenario of
+#     (thrusters="pair", thrust_phases="gait", --scenario robust-gait-strong-pushes: mismatch and
+#     pushes up to 0.06 N s; of the 16 envs six on a ground of friction 0.26 the controllers know,
+#     two with pushes up to 0.12 N s, two each with a single-support torque limit of 0.8 and
+#     0.7 N m, between and below the Fig. 9 presets), its residual actions in single support
+#     around the NMPC baseline's stance guard (--residual-single-support guard, corrections of up
+#     to 5 N) inside the guard's margins (--residual-shield), its friction penalty also on the
+#     cone 0.8 mu of the nominal model (--env friction_reward_backoff=0.2, docs/MODEL.md §15).
+#     Every scenario of
 #     train/scenarios.py on the validation seeds (20000 on) for those seeds and the pair robot's
 #     NMPCs with their stance guard (docs/MODEL.md §18); train/select_policy.py picks one seed by
 #     its rule (fewest points below the better NMPC) into runs/main/robust-gait/selected/. Then
@@ -75,7 +76,7 @@ pair_gait="thrusters=pair,thrust_phases=gait"
 # $PAIR_SEEDS training seeds, two at a time (one core each, as the sweep's trials).
 train_pair_seed() {
     RAYON_NUM_THREADS=1 "$PYTHON" train/train.py --algo ppo --action-mode full --thrusters pair --thrust-phases gait \
-        --scenario robust-gait-friction-rare-limits --residual-single-support guard --residual-shield --residual-thrust-scale 5 \
+        --scenario robust-gait-strong-pushes --residual-single-support guard --residual-shield --residual-thrust-scale 5 \
         --env friction_reward_backoff=0.2 --seed "$1" --timesteps "$TIMESTEPS" --out "runs/main/robust-gait/seed$1" --no-progress-bar \
         > "runs/main/robust-gait/seed$1.log" 2>&1
 }

@@ -89,8 +89,13 @@ TRAINING: dict[str, dict[str, Any]] = {
     # presets and loses the pushes, docs/benchmarks.md).
     "robust-gait-friction-limits": _ROBUST_GAIT,
     # ... with an eighth of the envs each at those torque limits, a quarter in all, and the friction
-    # groups on three eighths each: the main job's pair seeds (docs/benchmarks.md).
+    # groups on three eighths each: the main job's pair seeds up to 2026-12-24 (docs/benchmarks.md).
     "robust-gait-friction-rare-limits": _ROBUST_GAIT,
+    # ... with pushes of up to 0.06 N s in every env and up to 0.12 N s in an eighth of them, the
+    # strong-pushes scenario's largest (TRAINING_GROUPS): the main job's pair seeds (tried: up to
+    # 0.06 or 0.08 N s everywhere without the strong eighth, `--env push_impulse=0.06` on
+    # robust-gait-friction-rare-limits; docs/benchmarks.md).
+    "robust-gait-strong-pushes": {**_ROBUST_GAIT, "push_impulse": 0.06},
     # ... and with sensor noise (tried: it walks the noise and loses the pushes, docs/benchmarks.md).
     "robust-gait-noise": {**_ROBUST_GAIT, **SCENARIOS["noise"].points[0].env_kwargs},
 }
@@ -106,6 +111,9 @@ TRAINING_GROUPS: dict[str, tuple[dict[str, Any], ...]] = {
     "robust-gait-friction-rare-limits": (*({"friction": 0.3},) * 3, *({"friction": 0.26},) * 3,
                                          {"friction": 0.3, "single_support_torque_limit": 0.8},
                                          {"friction": 0.3, "single_support_torque_limit": 0.7}),
+    "robust-gait-strong-pushes": (*({"friction": 0.3},) * 2, {"friction": 0.3, "push_impulse": 0.12},
+                                  *({"friction": 0.26},) * 3, {"friction": 0.3, "single_support_torque_limit": 0.8},
+                                  {"friction": 0.3, "single_support_torque_limit": 0.7}),
 }
 
 

@@ -76,7 +76,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "(robust-gait, half the envs on a ground of friction 0.26 that the controllers know); robust-gait-friction-limits "
                         "(robust-gait-friction in two of four groups, the others with a single-support torque limit of 0.8 "
                         "and 0.7 N m); robust-gait-friction-rare-limits (the same limits on an eighth of the envs each, "
-                        "the friction groups on three eighths each); "
+                        "the friction groups on three eighths each); robust-gait-strong-pushes (its groups with pushes of up to "
+                        "0.06 N s, and up to 0.12 N s in the eighth that replaces one nominal-ground group); "
                         "robust-gait-noise (robust-gait and sensor noise) (default: nominal)")
     p.add_argument("--env", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="any other env keyword, VALUE as JSON (e.g. --env invariance_weight=100 --env push_probability=1); repeatable")

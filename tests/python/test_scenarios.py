@@ -126,6 +126,15 @@ def test_a_grouped_training_scenario_trains_on_its_groups(tmp_path: Path) -> Non
         *[(0.3, None)] * 6, *[(0.26, None)] * 6, (0.3, 0.8), (0.3, 0.8), (0.3, 0.7), (0.3, 0.7)]
     with pytest.raises(SystemExit, match="multiple of 8"):
         train.make_env(train.parse_args([*flags[:5], "robust-gait-friction-rare-limits", *flags[6:], "--num-envs", "12"]))
+    # The main job's now: its groups, pushes of up to 0.06 N s and up to 0.12 N s in the eighth that
+    # replaces one nominal-ground group.
+    strong = train.make_env(train.parse_args([*flags[:5], "robust-gait-strong-pushes", *flags[6:], "--num-envs", "16"]))
+    specs = [s.kwargs for s in strong.get_attr("spec")]
+    assert [(k["friction"], k.get("single_support_torque_limit"), k["push_impulse"]) for k in specs] == [
+        *[(0.3, None, 0.06)] * 4, *[(0.3, None, 0.12)] * 2, *[(0.26, None, 0.06)] * 6, (0.3, 0.8, 0.06), (0.3, 0.8, 0.06),
+        (0.3, 0.7, 0.06), (0.3, 0.7, 0.06)]
+    assert [c["push_impulse"] for c in strong.get_attr("config")] == [0.06] * 4 + [0.12] * 2 + [0.06] * 10
+    assert all(k["push_probability"] == 1.0 and k["randomize_masses"] == 0.2 for k in specs)
 
 
 def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> None:
