@@ -17,13 +17,13 @@
 #     around the NMPC baseline's stance guard (--residual-single-support guard, corrections of up
 #     to 5 N) inside the guard's margins (--residual-shield), its friction penalty also on the
 #     cone 0.8 mu of the nominal model (--env friction_reward_backoff=0.2, docs/MODEL.md §15).
-#     Every scenario of
-#     train/scenarios.py on the validation seeds (20000 on) for those seeds and the pair robot's
-#     NMPCs with their stance guard (docs/MODEL.md §18); train/select_policy.py picks one seed by
-#     its rule (fewest points below the better NMPC) into runs/main/robust-gait/selected/. Then
-#     every scenario on the benchmark's seeds for the learned policies and every baseline, the
-#     paper's robot's and the pair robot's (its NMPCs and its reference alone: the default law with
-#     the stance guard), and the pair seeds' point-by-point comparison with the better NMPC there.
+#     Every scenario of train/scenarios.py on the validation seeds (20000 on) for those seeds and
+#     the pair robot's NMPCs with their stance guard (docs/MODEL.md §18); train/select_policy.py
+#     picks one seed by its rule (fewest points below the better NMPC) into
+#     runs/main/robust-gait/selected/. Then every scenario on the benchmark's seeds for the learned
+#     policies and every baseline, the paper's robot's and the pair robot's (its NMPCs and its
+#     reference alone: the default law with the stance guard), and the pair seeds' point-by-point
+#     comparison with the better NMPC there.
 #  4. Thrust through the whole gait with two thrusters (issue 15): PPO with thrusters="pair",
 #     thrust_phases="gait" under pushes (--scenario hard-pushes), $GAIT_SEEDS training seeds, each
 #     benchmarked on the nominal, pushes and strong-pushes scenarios beside the window-only

@@ -119,14 +119,14 @@ def test_a_grouped_training_scenario_trains_on_its_groups(tmp_path: Path) -> Non
     assert [(k["friction"], k.get("single_support_torque_limit")) for k in specs] == [
         (0.3, None), (0.3, None), (0.26, None), (0.26, None), (0.3, 0.8), (0.3, 0.8), (0.3, 0.7), (0.3, 0.7)]
     assert [c["single_support_torque_limit"] for c in limits.get_attr("config")] == [math.inf] * 4 + [0.8] * 2 + [0.7] * 2
-    # The main job's: a quarter of the envs torque-limited, an eighth at each limit.
+    # The previous main job's: a quarter of the envs torque-limited, an eighth at each limit.
     rare = train.make_env(train.parse_args([*flags[:5], "robust-gait-friction-rare-limits", *flags[6:], "--num-envs", "16"]))
     specs = [s.kwargs for s in rare.get_attr("spec")]
     assert [(k["friction"], k.get("single_support_torque_limit")) for k in specs] == [
         *[(0.3, None)] * 6, *[(0.26, None)] * 6, (0.3, 0.8), (0.3, 0.8), (0.3, 0.7), (0.3, 0.7)]
     with pytest.raises(SystemExit, match="multiple of 8"):
         train.make_env(train.parse_args([*flags[:5], "robust-gait-friction-rare-limits", *flags[6:], "--num-envs", "12"]))
-    # The main job's now: its groups, pushes of up to 0.06 N s and up to 0.12 N s in the eighth that
+    # The main job's: those groups, pushes of up to 0.06 N s and up to 0.12 N s in the eighth that
     # replaces one nominal-ground group.
     strong = train.make_env(train.parse_args([*flags[:5], "robust-gait-strong-pushes", *flags[6:], "--num-envs", "16"]))
     specs = [s.kwargs for s in strong.get_attr("spec")]
