@@ -1,7 +1,11 @@
 """Env steps per second: ThrusterBiped-v0 (single env from Python, native vector env at 1, 64 and
 256 envs) beside Gymnasium's Hopper-v5, measured in the same run on the same machine.
 
-    python scripts/bench_env_speed.py [--seconds 3] [--repeats 5] [--markdown out.md] [--gait]
+    python scripts/bench_env_speed.py [--seconds 3] [--repeats 5] [--gait] [--json results/env-speed.json]
+
+``--json`` writes a results bundle (train/bundle.py: the commit, the machine, the package
+versions and every figure); scripts/make_docs.py turns the committed one into docs/benchmarks.md's
+table.
 
 With ``--gait`` it also measures the vector env with thrust through the whole gait and the
 two-thruster preset (``thrust_phases="gait", thrusters="pair"``): there one env step is one 2 ms
@@ -24,10 +28,10 @@ the timed loop (the vector env autoresets). Needs `gymnasium[mujoco]` for Hopper
 from __future__ import annotations
 
 import argparse
-import platform
+import importlib.util
 import statistics
-import subprocess
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -156,7 +160,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=3.0, help="length of one timed run [s] (default 3)")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure; the median is kept (default 5)")
-    parser.add_argument("--markdown", help="also write the table to this file")
+    parser.add_argument("--json", type=Path, help="also write the results bundle to this file")
     parser.add_argument("--gait", action="store_true", help='also the vector env with thrust_phases="gait", thrusters="pair"')
     args = parser.parse_args()
 
@@ -182,21 +186,27 @@ def main() -> None:
                 timed(vector_env_random(n, **GAIT_KWARGS), args.seconds, args.repeats),
             ))
 
-    cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
-    lines = [
-        f"Machine: {cpu or platform.processor()}, {subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()} cores, "
-        f"Python {platform.python_version()}, gymnasium {gym.__version__}, thruster_biped {thruster_biped.__version__}",
-        "",
-        "| env | walking: env steps / s | vs Hopper-v5 | random actions: env steps / s | vs Hopper-v5 |",
-        "|---|---|---|---|---|",
-    ]
+    bundle = _bundle_module()
+    data = dict(study="env-speed", command="python scripts/bench_env_speed.py --seconds "
+                f"{args.seconds:g} --repeats {args.repeats}" + (" --gait" if args.gait else ""),
+                provenance=bundle.provenance(), seconds=args.seconds, repeats=args.repeats,
+                rows=[dict(env=name, walking=walking, random=random) for name, walking, random in rows])
+    lines = ["| env | walking: env steps / s | vs Hopper-v5 | random actions: env steps / s | vs Hopper-v5 |",
+             "|---|---|---|---|---|"]
     for name, walking, random in rows:
         lines.append(f"| {name} | {walking:,.0f} | {walking / hopper:.1f}x | {random:,.0f} | {random / hopper:.1f}x |")
-    text = "\n".join(lines)
-    print(text)
-    if args.markdown:
-        with open(args.markdown, "w") as f:
-            f.write(text + "\n")
+    print("\n".join(lines))
+    if args.json:
+        bundle.write(args.json, data)
+
+
+def _bundle_module():
+    """train/bundle.py, loaded by its path (scripts/ and train/ are not installed packages)."""
+    path = Path(__file__).resolve().parent.parent / "train" / "bundle.py"
+    spec = importlib.util.spec_from_file_location("bundle", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Where a residual policy's corrections spend friction (docs/benchmarks.md, "Where the mismatch
+"""Where a residual policy's corrections spend friction (docs/notebook.md, "Where the mismatch
 slips happen"):
 
     python scripts/correction_probe.py runs/main/robust-gait/seed4/final_model.zip --seed 10021 --scenario mismatch

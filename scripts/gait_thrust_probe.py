@@ -1,5 +1,5 @@
 """What a push does in single support, and what constant thrust there can do against it
-(docs/benchmarks.md, "Thrust through the whole gait"):
+(docs/notebook.md, "Thrust through the whole gait"):
 
     python scripts/gait_thrust_probe.py [--seeds 20] [--policy runs/main/gait/seed3/final_model.zip]
 

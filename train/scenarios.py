@@ -67,37 +67,23 @@ SCENARIOS: dict[str, Scenario] = {
     ]
 }
 
-_ROBUST_GAIT: dict[str, Any] = {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.04}
+_MISMATCH: dict[str, Any] = dict(SCENARIOS["mismatch"].points[0].env_kwargs)
 
-#: Conditions a robust policy trains under (``train.py --scenario``): the benchmark's hardest
-#: plain scenarios, merged.
+#: Conditions a policy trains under (``train.py --scenario``). The earlier recipes tried for the
+#: pair robot (docs/notebook.md) are not kept: every one here is run by a command of the repository
+#: (train.py's default, scripts/main-job.sh, scripts/reproduce.sh) or is a plain building block.
 TRAINING: dict[str, dict[str, Any]] = {
     "nominal": {},
-    "mismatch": dict(SCENARIOS["mismatch"].points[0].env_kwargs),
+    "mismatch": _MISMATCH,
     "pushes": {"push_probability": 1.0, "push_impulse": 0.03},
-    "robust": {**SCENARIOS["mismatch"].points[0].env_kwargs, "push_probability": 1.0, "push_impulse": 0.03},
-    # The gait-thrust policy's (issue 15): pushes twice the window-only full NMPC's 90 % level.
+    # The paper's robot's robust policy: the mismatch scenario's plants and pushes of up to 0.03 N s.
+    "robust": {**_MISMATCH, "push_probability": 1.0, "push_impulse": 0.03},
+    # The gait-thrust policy's: pushes of up to twice the window-only full NMPC's 90 % level.
     "hard-pushes": {"push_probability": 1.0, "push_impulse": 0.04},
-    # The robust gait-thrust policy's: the mismatch of "robust" and the pushes of "hard-pushes".
-    "robust-gait": _ROBUST_GAIT,
-    # ... and with the ground's friction, which the controllers know, lower in half of the envs
-    # (TRAINING_GROUPS): the residual policy around the stance guard meets the guard as it acts on a
-    # lower-friction ground (the benchmark's friction sweep), not only the plant's friction mismatch.
-    "robust-gait-friction": _ROBUST_GAIT,
-    # ... and a quarter of the envs each with a single-support torque limit of 0.8 and 0.7 N m
-    # (TRAINING_GROUPS), between and below the Fig. 9 presets, not on them (tried: it walks the
-    # presets and loses the pushes, docs/benchmarks.md).
-    "robust-gait-friction-limits": _ROBUST_GAIT,
-    # ... with an eighth of the envs each at those torque limits, a quarter in all, and the friction
-    # groups on three eighths each: the main job's pair seeds up to 2026-12-24 (docs/benchmarks.md).
-    "robust-gait-friction-rare-limits": _ROBUST_GAIT,
-    # ... with pushes of up to 0.06 N s in every env and up to 0.12 N s in an eighth of them, the
-    # strong-pushes scenario's largest (TRAINING_GROUPS): the main job's pair seeds (tried: up to
-    # 0.06 or 0.08 N s everywhere without the strong eighth, `--env push_impulse=0.06` on
-    # robust-gait-friction-rare-limits; docs/benchmarks.md).
-    "robust-gait-strong-pushes": {**_ROBUST_GAIT, "push_impulse": 0.06},
-    # ... and with sensor noise (tried: it walks the noise and loses the pushes, docs/benchmarks.md).
-    "robust-gait-noise": {**_ROBUST_GAIT, **SCENARIOS["noise"].points[0].env_kwargs},
+    # The pair robot's robust policy: the mismatch scenario's plants, pushes of up to 0.06 N s in
+    # every env, and groups of envs (TRAINING_GROUPS) with pushes of up to 0.12 N s, a ground of
+    # friction 0.26 that the controllers know, and single-support torque limits of 0.8 and 0.7 N m.
+    "robust-gait-strong-pushes": {**_MISMATCH, "push_probability": 1.0, "push_impulse": 0.06},
 }
 
 
@@ -105,12 +91,6 @@ TRAINING: dict[str, dict[str, Any]] = {
 #: model's, known to every controller): equal groups of the training envs, each with the
 #: scenario's keywords updated by its group's (train.py steps them as one ``GroupedVecEnv``).
 TRAINING_GROUPS: dict[str, tuple[dict[str, Any], ...]] = {
-    "robust-gait-friction": ({"friction": 0.3}, {"friction": 0.26}),
-    "robust-gait-friction-limits": ({"friction": 0.3}, {"friction": 0.26}, {"friction": 0.3, "single_support_torque_limit": 0.8},
-                                    {"friction": 0.3, "single_support_torque_limit": 0.7}),
-    "robust-gait-friction-rare-limits": (*({"friction": 0.3},) * 3, *({"friction": 0.26},) * 3,
-                                         {"friction": 0.3, "single_support_torque_limit": 0.8},
-                                         {"friction": 0.3, "single_support_torque_limit": 0.7}),
     "robust-gait-strong-pushes": (*({"friction": 0.3},) * 2, {"friction": 0.3, "push_impulse": 0.12},
                                   *({"friction": 0.26},) * 3, {"friction": 0.3, "single_support_torque_limit": 0.8},
                                   {"friction": 0.3, "single_support_torque_limit": 0.7}),

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from thruster_biped.sb3 import GroupedVecEnv, ThrusterBipedVecEnv
@@ -62,23 +62,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--residual-shield", action=argparse.BooleanOptionalAction, default=None,
                    help="with --residual-single-support guard or --residual-window nmpc: apply a correction only where it "
                         "keeps that reference's margins, the reference's input otherwise (default: the env's, off)")
-    p.add_argument("--residual-shield-friction-backoff", type=float, default=None, metavar="B",
-                   help="with --residual-shield: the shield's friction margins on the cone (1 - B) mu, and the default window "
-                        "law's corrections checked too (default: the env's, 0)")
     p.add_argument("--thrusters", default="paper",
                    help='thruster set: "paper" (one, along the torso) or "pair" (two, 30 degrees either side) (default: paper)')
     p.add_argument("--thrust-phases", choices=["window", "gait"], default="window",
                    help="when the thrusters act: the DS window only (the paper) or the whole gait (default: window)")
-    p.add_argument("--scenario", choices=sorted(TRAINING), default="nominal",
-                   help="training conditions (train/scenarios.py): nominal; mismatch (plant masses, lengths, friction and "
-                        "thrust limit drawn per episode); pushes (a push of up to 0.03 N s each single support); robust "
-                        "(both); hard-pushes (up to 0.04 N s); robust-gait (mismatch and hard-pushes); robust-gait-friction "
-                        "(robust-gait, half the envs on a ground of friction 0.26 that the controllers know); robust-gait-friction-limits "
-                        "(robust-gait-friction in two of four groups, the others with a single-support torque limit of 0.8 "
-                        "and 0.7 N m); robust-gait-friction-rare-limits (the same limits on an eighth of the envs each, "
-                        "the friction groups on three eighths each); robust-gait-strong-pushes (its groups with pushes of up to "
-                        "0.06 N s, and up to 0.12 N s in the eighth that replaces one nominal-ground group); "
-                        "robust-gait-noise (robust-gait and sensor noise) (default: nominal)")
+    p.add_argument("--scenario", choices=list(TRAINING), default="nominal",
+                   help="training conditions (train/scenarios.py's TRAINING): nominal; mismatch (plant masses, lengths, "
+                        "friction and thrust limit drawn per episode); pushes (a push of up to 0.03 N s each single "
+                        "support); robust (both); hard-pushes (pushes of up to 0.04 N s); robust-gait-strong-pushes (the "
+                        "pair robot's: mismatch, pushes of up to 0.06 N s and, in groups of envs, up to 0.12 N s, a "
+                        "ground of friction 0.26 and single-support torque limits) (default: nominal)")
     p.add_argument("--env", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="any other env keyword, VALUE as JSON (e.g. --env invariance_weight=100 --env push_probability=1); repeatable")
     p.add_argument("--log-std-init", type=float, default=None,
@@ -97,8 +90,37 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch's intra-op threads (default: 1: the network is small, and more threads contend with the "
                         "vector env's for the cores)")
-    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar (default: on)")
+    p.add_argument("--progress-file", default=None, metavar="PATH",
+                   help="where to write the training's progress (env steps done, the target, seconds) after every "
+                        "rollout; '{seed}' is replaced by the seed (default: progress.json in --out)")
+    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=None,
+                   help="show a progress bar (default: when standard error is a terminal)")
     return p.parse_args(argv)
+
+
+class ProgressFile(BaseCallback):
+    """Writes ``progress.json`` (env steps done, the target, seconds since the start) into the run
+    folder after every rollout, so that a driver running trainings in other processes (the main
+    job) can show their progress."""
+
+    def __init__(self, path: Path, total: int) -> None:
+        super().__init__()
+        self.path, self.total, self.t0 = path, total, time.perf_counter()
+
+    def _write(self) -> None:
+        record = dict(timesteps=int(self.num_timesteps), total=self.total, seconds=time.perf_counter() - self.t0)
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(record))
+        tmp.replace(self.path)
+
+    def _on_rollout_end(self) -> None:
+        self._write()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self._write()
 
 
 def vecnormalize_path(model_path: Path) -> Path:
@@ -127,8 +149,6 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         kwargs["residual_window"] = args.residual_window
     if args.residual_shield is not None:
         kwargs["residual_shield"] = args.residual_shield
-    if args.residual_shield_friction_backoff is not None:
-        kwargs["residual_shield_friction_backoff"] = args.residual_shield_friction_backoff
     for item in args.env_overrides:
         key, sep, value = item.partition("=")
         if not sep:
@@ -190,9 +210,13 @@ def train(args: argparse.Namespace) -> Path:
         record["env_groups"] = env_groups(args)
     # Written before training too, so that checkpoints can be benchmarked while it runs.
     (args.out / "run.json").write_text(json.dumps(record, indent=2))
-    progress = args.progress_bar and all(importlib.util.find_spec(m) for m in ("tqdm", "rich"))
+    wanted = args.progress_bar if args.progress_bar is not None else sys.stderr.isatty()
+    progress = wanted and all(importlib.util.find_spec(m) for m in ("tqdm", "rich"))
     t0 = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=checkpoints, progress_bar=progress,
+    progress_path = Path(args.progress_file.replace("{seed}", str(args.seed))) if args.progress_file else args.out / "progress.json"
+    progress_path.parent.mkdir(parents=True, exist_ok=True)
+    progress_file = ProgressFile(progress_path, args.timesteps)
+    model.learn(total_timesteps=args.timesteps, callback=[checkpoints, progress_file], progress_bar=progress,
                 reset_num_timesteps=args.resume is None)
     elapsed = time.perf_counter() - t0
     final = args.out / "final_model.zip"

@@ -108,7 +108,7 @@ def test_the_stance_guard_holds_the_foot_under_pushes_the_window_nmpc_slips_at()
     assert guard >= 7
     assert guard_thrust > 1.0
     # Designed for no push the guard keeps only the unpushed margins, after the push: at this
-    # impulse that walks too, on a small fraction of the thrust (docs/benchmarks.md, the design
+    # impulse that walks too, on a small fraction of the thrust (docs/notebook.md, the design
     # impulse's trade-off).
     calm, calm_thrust = _pushed_episodes("guard", 0.04, design_push=0.0)
     assert calm >= 7
@@ -172,7 +172,7 @@ def _stance_thrust(friction_backoff: float | None, seeds: int = 4) -> tuple[int,
 
 def test_the_guards_friction_backoff_presses_the_foot_harder() -> None:
     # Margins on the cone 0.8 mu need a larger normal force: the guard thrusts more in single
-    # support, and the pair's forward-tilted thrust speeds the gait up (docs/benchmarks.md: the
+    # support, and the pair's forward-tilted thrust speeds the gait up (docs/notebook.md: the
     # friction-robust guard is the weaker baseline for it).
     plain_walked, plain_thrust, plain_speed = _stance_thrust(None)
     backed_walked, backed_thrust, backed_speed = _stance_thrust(0.2)

@@ -17,9 +17,9 @@ from helpers import TRAIN, load_train_script
 
 # Not imported here: importing rl_zoo3 patches gymnasium's TimeLimit (its info gains
 # "TimeLimit.truncated") for the rest of the test session.
-if importlib.util.find_spec("rl_zoo3") is None:
-    pytest.skip("rl_zoo3 is not installed", allow_module_level=True)
-pytest.importorskip("stable_baselines3")
+# The test extra declares it: a machine without it fails here, never skips.
+assert importlib.util.find_spec("rl_zoo3") is not None, "rl_zoo3 is missing: bash scripts/install.sh test"
+import stable_baselines3  # noqa: F401
 
 CONF = TRAIN / "hyperparams" / "ppo.yml"
 # The README's command; RL Zoo does not give the file's env_kwargs to its evaluation env.

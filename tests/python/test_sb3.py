@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-sb3 = pytest.importorskip("stable_baselines3")
+import stable_baselines3 as sb3
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.env_checker import check_env  # noqa: E402
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402

@@ -82,7 +82,7 @@ def test_a_policy_around_the_guard_is_benchmarked_around_the_guard(tmp_path: Pat
     rebuilds the policy's env with it (it once dropped it, and scored such policies on the
     thrusters-off reference)."""
     train = load("train")
-    args = train.parse_args(["--thrusters", "pair", "--thrust-phases", "gait", "--scenario", "robust-gait",
+    args = train.parse_args(["--thrusters", "pair", "--thrust-phases", "gait", "--scenario", "hard-pushes",
                              "--residual-single-support", "guard", "--residual-thrust-scale", "5", "--timesteps", "256",
                              "--num-envs", "2", "--n-steps", "128", "--batch-size", "64", "--out", str(tmp_path),
                              "--no-progress-bar"])
@@ -96,45 +96,31 @@ def test_a_policy_around_the_guard_is_benchmarked_around_the_guard(tmp_path: Pat
 
 
 def test_a_grouped_training_scenario_trains_on_its_groups(tmp_path: Path) -> None:
-    """robust-gait-friction trains half the envs on a ground of lower friction that the controllers
-    know: run.json records both groups, and the benchmark still rebuilds only the channels."""
+    """robust-gait-strong-pushes trains groups of envs on a ground of lower friction that the
+    controllers know, with stronger pushes and with single-support torque limits: run.json records
+    every group, each env is built on its group's keywords, and the benchmark still rebuilds only
+    the channels."""
     train, scenarios = load("train"), load("scenarios")
-    flags = ["--thrusters", "pair", "--thrust-phases", "gait", "--scenario", "robust-gait-friction",
-             "--residual-single-support", "guard", "--timesteps", "256", "--n-steps", "64", "--batch-size", "64",
+    flags = ["--thrusters", "pair", "--thrust-phases", "gait", "--scenario", "robust-gait-strong-pushes",
+             "--residual-single-support", "guard", "--timesteps", "256", "--n-steps", "32", "--batch-size", "64",
              "--out", str(tmp_path), "--no-progress-bar"]
-    args = train.parse_args([*flags, "--num-envs", "4"])
+    args = train.parse_args([*flags, "--num-envs", "8"])
     venv = train.make_env(args)
-    assert venv.num_envs == 4 and [s.kwargs["friction"] for s in venv.get_attr("spec")] == [0.3, 0.3, 0.26, 0.26]
+    specs = [s.kwargs for s in venv.get_attr("spec")]
+    assert [(k["friction"], k.get("single_support_torque_limit"), k["push_impulse"]) for k in specs] == [
+        (0.3, None, 0.06), (0.3, None, 0.06), (0.3, None, 0.12), (0.26, None, 0.06), (0.26, None, 0.06),
+        (0.26, None, 0.06), (0.3, 0.8, 0.06), (0.3, 0.7, 0.06)]
+    assert [c["push_impulse"] for c in venv.get_attr("config")] == [0.06] * 2 + [0.12] + [0.06] * 5
+    assert [c["single_support_torque_limit"] for c in venv.get_attr("config")] == [math.inf] * 6 + [0.8, 0.7]
+    assert all(k["push_probability"] == 1.0 and k["randomize_masses"] == 0.2 for k in specs)
     train.train(args)
     run = json.loads((tmp_path / "run.json").read_text())
-    groups = scenarios.TRAINING_GROUPS["robust-gait-friction"]
+    groups = scenarios.TRAINING_GROUPS["robust-gait-strong-pushes"]
     assert [g["friction"] for g in run["env_groups"]] == [g["friction"] for g in groups]
-    assert all(g["push_impulse"] == 0.04 and g["randomize_friction"] == 0.2 for g in run["env_groups"])
+    assert all(g["randomize_friction"] == 0.2 for g in run["env_groups"])
     assert "friction" not in load("benchmark").LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
-    with pytest.raises(SystemExit, match="multiple of 2"):
-        train.make_env(train.parse_args([*flags, "--num-envs", "3"]))
-    # The variant with torque-limited single supports: four groups, each env built on its group's keywords.
-    limits = train.make_env(train.parse_args([*flags[:5], "robust-gait-friction-limits", *flags[6:], "--num-envs", "8"]))
-    specs = [s.kwargs for s in limits.get_attr("spec")]
-    assert [(k["friction"], k.get("single_support_torque_limit")) for k in specs] == [
-        (0.3, None), (0.3, None), (0.26, None), (0.26, None), (0.3, 0.8), (0.3, 0.8), (0.3, 0.7), (0.3, 0.7)]
-    assert [c["single_support_torque_limit"] for c in limits.get_attr("config")] == [math.inf] * 4 + [0.8] * 2 + [0.7] * 2
-    # The previous main job's: a quarter of the envs torque-limited, an eighth at each limit.
-    rare = train.make_env(train.parse_args([*flags[:5], "robust-gait-friction-rare-limits", *flags[6:], "--num-envs", "16"]))
-    specs = [s.kwargs for s in rare.get_attr("spec")]
-    assert [(k["friction"], k.get("single_support_torque_limit")) for k in specs] == [
-        *[(0.3, None)] * 6, *[(0.26, None)] * 6, (0.3, 0.8), (0.3, 0.8), (0.3, 0.7), (0.3, 0.7)]
     with pytest.raises(SystemExit, match="multiple of 8"):
-        train.make_env(train.parse_args([*flags[:5], "robust-gait-friction-rare-limits", *flags[6:], "--num-envs", "12"]))
-    # The main job's: those groups, pushes of up to 0.06 N s and up to 0.12 N s in the eighth that
-    # replaces one nominal-ground group.
-    strong = train.make_env(train.parse_args([*flags[:5], "robust-gait-strong-pushes", *flags[6:], "--num-envs", "16"]))
-    specs = [s.kwargs for s in strong.get_attr("spec")]
-    assert [(k["friction"], k.get("single_support_torque_limit"), k["push_impulse"]) for k in specs] == [
-        *[(0.3, None, 0.06)] * 4, *[(0.3, None, 0.12)] * 2, *[(0.26, None, 0.06)] * 6, (0.3, 0.8, 0.06), (0.3, 0.8, 0.06),
-        (0.3, 0.7, 0.06), (0.3, 0.7, 0.06)]
-    assert [c["push_impulse"] for c in strong.get_attr("config")] == [0.06] * 4 + [0.12] * 2 + [0.06] * 10
-    assert all(k["push_probability"] == 1.0 and k["randomize_masses"] == 0.2 for k in specs)
+        train.make_env(train.parse_args([*flags, "--num-envs", "12"]))
 
 
 def test_the_nmpc_plans_on_the_nominal_model_unless_asked_for_the_plant() -> None:

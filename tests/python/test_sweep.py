@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
-pytest.importorskip("ray.tune")
-pytest.importorskip("rliable")
+import stable_baselines3  # noqa: F401
+import ray.tune  # noqa: F401
+import rliable  # noqa: F401
 
 from helpers import TRAIN, load_train_script
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
-pytest.importorskip("matplotlib")
+import stable_baselines3  # noqa: F401
+import matplotlib  # noqa: F401
 
 from helpers import load_train_script as load
 
@@ -38,7 +38,7 @@ def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
     learned = benchmark.LearnedPolicy(final)
     probe = np.random.default_rng(0).standard_normal((32, *learned.model.observation_space.shape)).astype(np.float32)
     np.testing.assert_allclose(learned.predict(probe)[0], learned.sb3_predict(probe)[0], atol=2e-5)
-    assert all(np.isfinite(r.latency_single_ms) and r.latency_single_ms > 0 for r in results)  # speed: benchmarks.md
+    assert all(np.isfinite(r.latency_single_ms) and r.latency_single_ms > 0 for r in results)  # speed: docs/benchmarks.md
     # The paper's figures for the learned policy beside the NMPC.
     figures = load("figures")
     paths = figures.main(["--steps", "2", "--policies", "nmpc", str(final), "--out", str(tmp_path / "figures")])

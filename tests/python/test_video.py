@@ -115,8 +115,8 @@ def test_step_frames_is_refused_without_an_rgb_array_mode() -> None:
 
 @pytest.mark.parametrize("render_mode", ["rgb_array_list", "rgb_array"])
 def test_record_video_writes_every_frame(tmp_path, render_mode: str) -> None:
-    pytest.importorskip("moviepy")
-    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    import moviepy  # noqa: F401
+    import imageio_ffmpeg
     from thruster_biped.video import RecordVideo
 
     env = gym.make(thruster_biped.ENV_ID, render_mode=render_mode, max_gait_steps=4)
@@ -231,9 +231,9 @@ def reference_frames(steps: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
 def test_sb3_vec_video_recorder_records_every_frame_of_sub_env_0(tmp_path) -> None:
     """On the native batch (under VecMonitor and VecNormalize) and on RL Zoo's DummyVecEnv of
     single envs: the frames of sub-env 0 at render_fps, swing included, written to the video."""
-    pytest.importorskip("moviepy")
-    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
-    pytest.importorskip("stable_baselines3")
+    import moviepy  # noqa: F401
+    import imageio_ffmpeg
+    import stable_baselines3  # noqa: F401
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -262,8 +262,8 @@ def test_sb3_vec_video_recorder_records_every_frame_of_sub_env_0(tmp_path) -> No
 
 
 def test_sb3_adapter_renders_sub_env_0_for_sb3s_own_recorder(tmp_path) -> None:
-    pytest.importorskip("moviepy")
-    pytest.importorskip("stable_baselines3")
+    import moviepy  # noqa: F401
+    import stable_baselines3  # noqa: F401
     from stable_baselines3.common.vec_env import VecVideoRecorder as Sb3VecVideoRecorder
 
     from thruster_biped.sb3 import ThrusterBipedVecEnv
@@ -308,8 +308,8 @@ class _Blinker(gym.Env):
 
 
 def test_the_recorders_keep_their_libraries_behaviour_on_other_envs(tmp_path) -> None:
-    pytest.importorskip("moviepy")
-    pytest.importorskip("stable_baselines3")
+    import moviepy  # noqa: F401
+    import stable_baselines3  # noqa: F401
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from thruster_biped.sb3 import VecVideoRecorder

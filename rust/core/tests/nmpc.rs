@@ -126,7 +126,7 @@ fn full_mode_walks_in_the_cone_and_beats_the_simple_laws() {
 /// 1000-1049), 100 gait steps each. Both NMPC modes walk every start with no friction-cone or
 /// normal-force violation and no solver fallback. Full mode's mean window-end invariance error is
 /// far below the default law's and zero thrust's (measured 0.0227 / 0.0986 / 0.117,
-/// docs/benchmarks.md); thrust only ties the default law, which is all thrust can do (docs/MODEL.md
+/// docs/notebook.md); thrust only ties the default law, which is all thrust can do (docs/MODEL.md
 /// §12). Zero thrust fails every start. Two threads over interleaved starts.
 #[test]
 fn acceptance_nominal_and_fifty_perturbed_starts_walk_a_hundred_steps() {

@@ -225,7 +225,7 @@ impl NmpcParams {
     /// the phase velocity weighted like the outputs (`weight_phase_velocity` 100) so that the value
     /// cannot buy a lower error with a slower gait, and a friction reserve of 3 N
     /// (`friction_reserve`) so that the stronger window-end correction does not cost friction
-    /// margin. Measured in docs/benchmarks.md, "NMPC across the impact".
+    /// margin. Measured in docs/notebook.md, "NMPC across the impact".
     pub fn across_impact(mode: ActionMode) -> Self {
         Self {
             mode,
