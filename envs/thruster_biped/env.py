@@ -562,9 +562,12 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         """Every integration step of the episode so far (``record_trajectory=True``), as numpy
         arrays: ``time`` [s], ``in_window``, ``gait_step``, ``qe`` and ``qde`` (floating coordinates
         and velocities, ``(n, 5)``), ``torque`` [N m], ``thrust_force`` [N] and ``thrust`` [N],
+        ``thrusts`` (each thruster's thrust [N], ``(n, n_thrusters)``, 0 while they are off),
         ``stance_force`` and ``rear_force`` (``[tangential, normal]`` [N], NaN off contact),
-        ``stance_anchor`` [m]; ``events`` as ``(time, gait_step, name)``; ``completed_steps`` and
-        ``termination_reason``. The layout of :func:`thruster_biped.model.simulate_walk`, so the
+        ``stance_anchor`` [m]; ``events`` as ``(time, gait_step, name)``; ``pushes`` (``(k, 3)``:
+        time, horizontal and vertical impulse [N s]); ``window_ends`` (``(k, 2)``: time and the
+        invariance error [rad], whose square is ``info["invariance_error"]``); ``plant`` (the
+        episode's :meth:`plant`); ``completed_steps`` and ``termination_reason``. The layout of :func:`thruster_biped.model.simulate_walk`, so the
         figure scripts draw a learned policy's walk and the baselines' the same way.
         """
         t = self._sim.trajectory()
@@ -580,7 +583,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         """The episode's plant, drawn at the last reset under domain randomisation (``randomize_*``),
         else the nominal model: ``torso_mass``, ``hip_mass``, ``leg_mass`` [kg], ``leg_length``,
         ``leg_com``, ``torso_com`` [m], ``friction`` [-], ``torque_limit``,
-        ``single_support_torque_limit`` [N m] and ``max_thrust`` [N] (one per thruster). The
+        ``single_support_torque_limit`` [N m], and per thruster ``max_thrust`` [N],
+        ``thruster_mount``, ``thruster_mount_normal`` [m] and ``thruster_direction`` [rad]. The
         controllers of the benchmark plan on the nominal model; this is what they do not see."""
         return self._sim.plant()
 

@@ -60,6 +60,10 @@ class ThrusterBipedVectorEnv(VectorEnv):
       env does (``render()`` returns a one-element tuple; :meth:`step_frames` its frames of the
       last step). A single recording simulator follows sub-env 0 with its actions (about one
       single env step more per vector step); ``"human"`` is refused.
+    - ``record_trajectory=True`` records every integration step of every sub-env's episode;
+      :meth:`trajectory` returns sub-env ``i``'s, in the single env's ``trajectory()`` layout
+      (each recording restarts at its sub-env's reset, so an episode that ended in a step is there
+      until the next step or reset).
     """
 
     metadata: dict[str, Any] = {
@@ -75,9 +79,13 @@ class ThrusterBipedVectorEnv(VectorEnv):
         action_mode: str = "thrust",
         autoreset_mode: Any = _NEXT_STEP,
         max_episode_steps: int | None = None,
+        record_trajectory: bool = False,
         **kwargs: Any,
     ) -> None:
-        check_keywords(action_mode, render_mode, kwargs, extra=("num_envs", "autoreset_mode", "max_episode_steps"))
+        check_keywords(action_mode, render_mode, kwargs,
+                       extra=("num_envs", "autoreset_mode", "max_episode_steps", "record_trajectory"))
+        if not isinstance(record_trajectory, (bool, np.bool_)):
+            raise InvalidParameterError(f"record_trajectory must be True or False, got {record_trajectory!r}")
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
         ):
@@ -100,6 +108,7 @@ class ThrusterBipedVectorEnv(VectorEnv):
             raise InvalidParameterError(f"num_envs must be an integer in [1, {_core.MAX_NUM_ENVS}], got {num_envs!r}")
         self.num_envs = int(num_envs)
         self._sim = _core.VecSimulator(self.num_envs, action_mode=action_mode, **kwargs)
+        self._sim.set_recording(bool(record_trajectory))
         self._spec = self._sim.spec()
         self.single_observation_space, self.single_action_space = spaces_from_spec(self._spec)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -233,6 +242,19 @@ class ThrusterBipedVectorEnv(VectorEnv):
         if self._render_sim is not None and mask[0]:
             self._render_reset(seeds[0], obs[0])
         return obs
+
+    def trajectory(self, index: int = 0) -> dict[str, Any]:
+        """Sub-env ``index``'s episode so far (``record_trajectory=True``), in the layout of
+        :meth:`ThrusterBipedEnv.trajectory`. A sub-env's recording restarts at its reset: read an
+        episode that ended in a step before the next step (autoreset ``NEXT_STEP`` or
+        ``DISABLED``; ``SAME_STEP`` resets it in the step that ended it).
+        ``InvalidParameterError`` without recording or for an index outside ``[0, num_envs)``."""
+        if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.num_envs:
+            raise InvalidParameterError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
+        t = self._sim.trajectory(int(index))
+        if t is None:
+            raise InvalidParameterError("trajectory() needs ThrusterBipedVectorEnv(..., record_trajectory=True)")
+        return t
 
     def plants(self) -> list[dict[str, Any]]:
         """Every sub-env's plant (:meth:`ThrusterBipedEnv.plant`), drawn at its last reset."""

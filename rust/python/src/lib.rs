@@ -21,7 +21,7 @@ use thruster_biped_core::env::vec_env::MAX_NUM_ENVS;
 use thruster_biped_core::env::{ConfigKind, ConfigValue, InfoValue, OBS_NAMES};
 use thruster_biped_core::{
     ActionMode, Biped, BipedError, Env, EnvConfig, EnvSpec, EventKind, NmpcDecision, NmpcModel, NmpcVariant, Phase, SingleSupportThrust,
-    StepInfo, VecEnv,
+    StepInfo, Trajectory, VecEnv,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -326,7 +326,7 @@ fn num_envs_value(py: Python<'_>, num_envs: &Bound<'_, PyAny>) -> PyResult<usize
 // Shared read-only properties
 
 /// A system's physical parameters, the keys of `Simulator.plant` (SI units).
-fn plant_summary<'py>(py: Python<'py>, sys: &Biped) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn plant_summary<'py>(py: Python<'py>, sys: &Biped) -> PyResult<Bound<'py, PyDict>> {
     let m = sys.model();
     let d = PyDict::new(py);
     for (key, value) in [
@@ -343,6 +343,9 @@ fn plant_summary<'py>(py: Python<'py>, sys: &Biped) -> PyResult<Bound<'py, PyDic
         d.set_item(key, value)?;
     }
     d.set_item("max_thrust", m.thrusters.iter().map(|t| t.max_thrust).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("thruster_mount", m.thrusters.iter().map(|t| t.mount_axial).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("thruster_mount_normal", m.thrusters.iter().map(|t| t.mount_normal).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("thruster_direction", m.thrusters.iter().map(|t| t.direction).collect::<Vec<_>>().into_pyarray(py))?;
     Ok(d)
 }
 
@@ -563,18 +566,19 @@ impl Simulator {
     #[pyo3(signature = (start = 0))]
     fn trajectory<'py>(&self, py: Python<'py>, start: usize) -> PyResult<Option<Bound<'py, PyDict>>> {
         let Some(t) = self.core.trajectory() else { return Ok(None) };
-        let termination = t.events.iter().rev().find_map(|e| match e.kind {
-            EventKind::Termination(r) => Some(r.as_str()),
-            _ => None,
-        });
+        let termination = termination_of(t);
         let from = start.min(t.samples.len());
-        model_api::trajectory_dict(py, &t.samples[from..], &t.events, self.core.state().gait_steps as usize, termination).map(Some)
+        let completed = self.core.state().gait_steps as usize;
+        model_api::trajectory_dict(py, &t.samples[from..], &t.events, completed, termination, self.core.plant()).map(Some)
     }
 
     /// The episode's plant (the domain-randomised system drawn at the last reset, else the
     /// nominal one): `torso_mass`, `hip_mass`, `leg_mass` [kg], `leg_length`, `leg_com`,
-    /// `torso_com` [m], `friction` [-], `torque_limit`, `single_support_torque_limit` [N m] and
-    /// `max_thrust` [N], one per thruster.
+    /// `torso_com` [m], `friction` [-], `torque_limit`, `single_support_torque_limit` [N m],
+    /// and one entry per thruster of `max_thrust` [N], `thruster_mount` and
+    /// `thruster_mount_normal` [m] (its mount point along the torso from the hip and along the
+    /// torso's forward normal) and `thruster_direction` [rad] (of positive thrust, from the torso
+    /// axis, clockwise).
     fn plant<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         plant_summary(py, self.core.plant())
     }
@@ -597,6 +601,14 @@ impl Simulator {
         d.set_item("gait_steps", s.gait_steps)?;
         Ok(d)
     }
+}
+
+/// The termination reason of a recorded episode, if it ended in one.
+fn termination_of(t: &Trajectory) -> Option<&'static str> {
+    t.events.iter().rev().find_map(|e| match e.kind {
+        EventKind::Termination(r) => Some(r.as_str()),
+        _ => None,
+    })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -728,6 +740,26 @@ impl VecSimulator {
         PyList::new(py, plants)
     }
 
+    /// Records every integration step of every sub-environment from now on (each recording
+    /// restarting at its sub-environment's reset), or stops recording.
+    fn set_recording(&mut self, on: bool) {
+        self.envs.set_recording(on);
+    }
+
+    /// Sub-environment `index`'s episode recorded so far (`Simulator.trajectory`'s layout), or None
+    /// while recording is off. A sub-env's recording restarts when it is reset: the episode that
+    /// ended in a step is there until the next step (autoreset NEXT_STEP) or reset.
+    fn trajectory<'py>(&self, py: Python<'py>, index: &Bound<'py, PyAny>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let n = self.envs.num_envs();
+        let i = match index.extract::<usize>() {
+            Ok(i) if i < n && !index.is_instance_of::<PyBool>() => i,
+            _ => return Err(invalid(py, format!("index must be an integer in [0, {n}), got {index}"))),
+        };
+        let env = &self.envs.envs()[i];
+        let Some(t) = env.trajectory() else { return Ok(None) };
+        model_api::trajectory_dict(py, &t.samples, &t.events, env.state().gait_steps as usize, termination_of(t), env.plant()).map(Some)
+    }
+
     /// Every sub-environment's state (`Simulator.get_state`) and the pending autoresets.
     fn get_state<'py>(&self, py: Python<'py>) -> PyResult<VecState<'py>> {
         let (snapshots, pending) = self.envs.snapshot();
@@ -741,11 +773,12 @@ impl VecSimulator {
         detached(py, || envs.restore(&snapshots, &pending_reset))
     }
 
-    /// Pickling: the size, the keywords and the state.
+    /// Pickling: the size, the keywords, the state and the recording flag.
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
         let restore = py.import("thruster_biped._core")?.getattr("_restore_vec_simulator")?;
         let (snapshots, pending) = self.get_state(py)?;
-        let args = (self.envs.num_envs(), config_dict(py, &self.envs.spec().config)?, snapshots, pending);
+        let recording = self.envs.envs()[0].trajectory().is_some();
+        let args = (self.envs.num_envs(), config_dict(py, &self.envs.spec().config)?, snapshots, pending, recording);
         Ok((restore, args.into_pyobject(py)?))
     }
 
@@ -829,15 +862,18 @@ fn _restore_simulator(py: Python<'_>, kwargs: &Bound<'_, PyDict>, recording: boo
 
 /// Unpickles a `VecSimulator` (see `VecSimulator.__reduce__`).
 #[pyfunction]
+#[pyo3(signature = (num_envs, kwargs, snapshots, pending_reset, recording = false))]
 fn _restore_vec_simulator(
     py: Python<'_>,
     num_envs: usize,
     kwargs: &Bound<'_, PyDict>,
     snapshots: Vec<Vec<u8>>,
     pending_reset: Vec<bool>,
+    recording: bool,
 ) -> PyResult<VecSimulator> {
     let spec = make_spec(py, Some(kwargs))?;
     let mut sim = VecSimulator { envs: detached(py, || VecEnv::with_spec(spec, num_envs, 0))? };
+    sim.envs.set_recording(recording);
     sim.set_state(py, snapshots, pending_reset)?;
     Ok(sim)
 }

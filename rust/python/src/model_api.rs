@@ -284,7 +284,7 @@ pub fn simulate_walk<'py>(
         }
         let termination = termination.map(|r| r.as_str());
         let d = match &trajectory {
-            Some(t) => trajectory_dict(py, &t.samples, &t.events, completed, termination)?,
+            Some(t) => trajectory_dict(py, &t.samples, &t.events, completed, termination, &sys)?,
             None => {
                 let d = PyDict::new(py);
                 d.set_item("completed_steps", completed)?;
@@ -300,9 +300,12 @@ pub fn simulate_walk<'py>(
 }
 
 /// Recorded samples of a rollout as numpy arrays (`time`, `in_window`, `gait_step`, `qe`,
-/// `qde`, `torque`, `thrust_force` (net, all thrusters), `stance_force`, `rear_force` (NaN off
-/// contact), `stance_anchor`, `thrust` (the net thrust force's magnitude: a sample does not keep
-/// each thruster's thrust)), its `events` as `(time, gait_step, name)` and the given
+/// `qde`, `torque`, `thrust_force` (net, all thrusters), `thrusts` (each thruster's thrust, 0
+/// while the thrusters are off), `stance_force`, `rear_force` (NaN off contact), `stance_anchor`,
+/// `thrust` (the net thrust force's magnitude)), its `events` as `(time, gait_step, name)`,
+/// `pushes` (`(k, 3)`: time, horizontal and vertical impulse [N s]), `window_ends` (`(k, 2)`:
+/// time and the state's invariance error [rad], whose square is the env's
+/// `info["invariance_error"]`), the `plant` it ran on (`Simulator.plant`'s keys) and the given
 /// `completed_steps` and `termination_reason`.
 pub(crate) fn trajectory_dict<'py>(
     py: Python<'py>,
@@ -310,6 +313,7 @@ pub(crate) fn trajectory_dict<'py>(
     events: &[Event],
     completed: usize,
     termination: Option<&str>,
+    sys: &Biped,
 ) -> PyResult<Bound<'py, PyDict>> {
     let n = s.len();
     let d = PyDict::new(py);
@@ -328,13 +332,26 @@ pub(crate) fn trajectory_dict<'py>(
     d.set_item("rear_force", rows(&|i| nan2(s[i].forces.swing), 2))?;
     d.set_item("stance_anchor", s.iter().map(|x| x.stance_anchor).collect::<Vec<_>>().into_pyarray(py))?;
     d.set_item("thrust", s.iter().map(|x| x.thrust_force.norm()).collect::<Vec<_>>().into_pyarray(py))?;
+    let k = sys.model().thrusters.len();
+    d.set_item("thrusts", rows(&|i| (0..k).map(|j| s[i].thrusts.get(j).copied().unwrap_or(0.0)).collect(), k))?;
+    let (mut pushes, mut window_ends) = (Vec::new(), Vec::new());
+    for e in events {
+        match &e.kind {
+            EventKind::Push(impulse) => pushes.extend([e.time, impulse[0], impulse[1]]),
+            EventKind::WindowEnd(error) => window_ends.extend([e.time, error.total]),
+            _ => {}
+        }
+    }
+    d.set_item("pushes", Array2::from_shape_vec((pushes.len() / 3, 3), pushes).expect("rows of 3").into_pyarray(py))?;
+    d.set_item("window_ends", Array2::from_shape_vec((window_ends.len() / 2, 2), window_ends).expect("rows of 2").into_pyarray(py))?;
+    d.set_item("plant", crate::plant_summary(py, sys)?)?;
     let listed = PyList::empty(py);
     for e in events {
         let name = match &e.kind {
             EventKind::SwingTouchdown(_) => "swing_touchdown".to_string(),
             EventKind::RearLiftoff => "rear_liftoff".to_string(),
             EventKind::RearTouchdown(_) => "rear_touchdown".to_string(),
-            EventKind::WindowEnd => "window_end".to_string(),
+            EventKind::WindowEnd(_) => "window_end".to_string(),
             EventKind::Push(_) => "push".to_string(),
             EventKind::Termination(r) => format!("termination:{}", r.as_str()),
         };

@@ -71,6 +71,14 @@ impl VecEnv {
         &self.envs
     }
 
+    /// Turns the recording of every integration step on or off in every sub-environment
+    /// ([`Env::set_recording`]: each recording restarts at its sub-environment's reset).
+    pub fn set_recording(&mut self, on: bool) {
+        for env in &mut self.envs {
+            env.set_recording(on);
+        }
+    }
+
     /// Which sub-environments will be reset by the next [`VecEnv::step`].
     pub fn pending_reset(&self) -> &[bool] {
         &self.pending_reset

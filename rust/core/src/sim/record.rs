@@ -4,6 +4,7 @@
 use nalgebra::Vector2;
 
 use crate::control::erg::GovernorSample;
+use crate::control::invariance::InvarianceError;
 use crate::model::state::{BipedState, Vector5};
 use crate::physics::contact::ContactForces;
 use crate::physics::impact::ImpactOutcome;
@@ -63,6 +64,9 @@ pub struct Sample {
     pub torque: Vector2<f64>,
     /// Net thrust force [N].
     pub thrust_force: Vector2<f64>,
+    /// Each thruster's thrust [N], held over the integration step; empty while the thrusters are
+    /// off (single support of the window-only env).
+    pub thrusts: Vec<f64>,
     /// Ground forces [N].
     pub forces: ContactForces,
     /// x of the stance foot [m].
@@ -83,8 +87,9 @@ pub enum EventKind {
     RearTouchdown(ImpactOutcome),
     /// An external push on the hip in single support (impulse [N s]).
     Push(Vector2<f64>),
-    /// The DS window ended.
-    WindowEnd,
+    /// The DS window ended, at this invariance error of the state (`Biped::invariance_error`:
+    /// what the env's `info["invariance_error"]` squares).
+    WindowEnd(InvarianceError),
     /// The rollout ended.
     Termination(TerminationReason),
 }
@@ -117,6 +122,7 @@ impl Trajectory {
         phase: PhaseTag,
         torque: Vector2<f64>,
         thrust_force: Vector2<f64>,
+        thrusts: &[f64],
         forces: ContactForces,
         governor: Option<GovernorSample>,
     ) {
@@ -128,6 +134,7 @@ impl Trajectory {
             qde: state.qde,
             torque,
             thrust_force,
+            thrusts: thrusts.to_vec(),
             forces,
             stance_anchor: state.stance_anchor,
             governor,

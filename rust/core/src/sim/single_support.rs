@@ -629,6 +629,7 @@ impl SsRun {
                 PhaseTag::SingleSupport,
                 p.torque,
                 p.thrust_force,
+                &self.thrust,
                 ContactForces { stance: Some(p.force), swing: None },
                 governor,
             );

@@ -539,7 +539,7 @@ impl<'a> WindowRun<'a> {
     fn record_sample(&mut self) {
         if let Some(r) = self.recorder.as_deref_mut() {
             let thrust_force = thrust_load(self.sys.model(), &self.x.fixed_rows::<5>(0).into_owned(), &self.thrust).force;
-            r.push(&self.next, PhaseTag::Window, self.probe.torque, thrust_force, self.probe.forces, None);
+            r.push(&self.next, PhaseTag::Window, self.probe.torque, thrust_force, &self.thrust, self.probe.forces, None);
         }
     }
 
@@ -564,7 +564,7 @@ impl<'a> WindowRun<'a> {
             self.next.phase = Phase::SingleSupport;
             self.events.window_end = true;
             if let Some(r) = self.recorder {
-                r.event(&self.next, EventKind::WindowEnd);
+                r.event(&self.next, EventKind::WindowEnd(self.sys.invariance_error(&self.next)));
             }
         } else {
             self.next.phase = Phase::Window { interval };
