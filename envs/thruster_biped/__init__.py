@@ -12,6 +12,13 @@ Importing the package registers ``ThrusterBiped-v0``::
 ``predict`` signature; ``thruster_biped.ExportedPolicy.from_sb3(model, vecnormalize)`` is a
 trained policy's deployable form (its network evaluated natively, no torch).
 
+``thruster_biped.viewer.write_html(path, {"name": episode, ...})`` writes recorded episodes
+(``env.unwrapped.trajectory()`` with ``record_trajectory=True``, the vector env's
+``trajectory(i)``, ``thruster_biped.model.simulate_walk``) as one self-contained HTML page that
+animates them side by side with synchronised plots of the thrust, hip torques, friction use,
+normal force, window-end invariance error and step speed, and the impacts, windows, pushes and
+termination on the time axis (docs/viewer.md).
+
 Every error raised by the package derives from :class:`ThrusterBipedError`; bad parameters,
 actions and seeds raise :class:`InvalidParameterError`, which is also a ``ValueError``.
 """
