@@ -540,6 +540,9 @@ def main(argv: list[str] | None = None) -> list[Result]:
     p.add_argument("--scenario", nargs="+", default=["nominal"],
                    help=f"conditions to evaluate under (default: nominal; 'all' for every one): {', '.join(SCENARIOS)}")
     p.add_argument("--out", type=Path, default=Path("runs/benchmark"), help="output folder (default: runs/benchmark)")
+    p.add_argument("--viewer-pages", type=int, nargs="?", const=3, default=0, metavar="N",
+                   help="write an episode viewer page (train/viewer.py) for each of the first N failed episodes of each "
+                        "policy and scenario point, with the baselines on the same seed, into OUT/viewer/ (N: 3 if not given)")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     names = list(SCENARIOS) if "all" in args.scenario else args.scenario
@@ -562,6 +565,11 @@ def main(argv: list[str] | None = None) -> list[Result]:
                           for n in args.policies))
     write_results(results, args.out)
     plot_curves(results, args.out)
+    if args.viewer_pages > 0:
+        from viewer import failure_pages  # train/viewer.py
+
+        pages = failure_pages(results, args.out / "viewer", args.viewer_pages, args.gait_steps)
+        print(f"\n{len(pages)} viewer pages of failed episodes in {args.out / 'viewer'}")
     return results
 
 
