@@ -392,18 +392,19 @@ function drawBiped(v, t) {
   }
   // Text.
   g.fillStyle = e.color; g.font = "bold 14px sans-serif"; g.fillText(e.name, 8, 18);
+  // The sample's figures, in the ground band under the robot.
   g.fillStyle = "#222"; g.font = "12px ui-monospace,monospace";
   const phase = e.win[i] ? "DS window" : "single support";
   const steps = e.impacts.filter(x => x <= t).length;
-  g.fillText(`t ${e.t[i].toFixed(4)} s  step ${steps}  ${phase}`, 8, 36);
+  g.fillText(`t ${e.t[i].toFixed(4)} s  step ${steps}  ${phase}`, 8, GROUND + 15);
   const th = e.thrust.map(c => fmt(c[i], 1)).join(", ");
-  g.fillText(`thrust [${th}] N  hip torques ${fmt(e.u2[i], 2)}, ${fmt(e.u3[i], 2)} N m`, 8, 52);
-  g.fillText(`stance |T|/N ${fmt(e.ratio[i], 3)} (mu ${mu.toFixed(3)})  N ${fmt(e.sN[i], 1)} N`, 8, 68);
+  g.fillText(`thrust [${th}] N  hip torques ${fmt(e.u2[i], 2)}, ${fmt(e.u3[i], 2)} N m`, 8, GROUND + 30);
+  g.fillText(`stance |T|/N ${fmt(e.ratio[i], 3)} (mu ${mu.toFixed(3)})  N ${fmt(e.sN[i], 1)} N`, 8, GROUND + 45);
   if (e.termination && t >= e.termination.t) {
-    g.fillStyle = "rgba(200,0,0,0.85)"; g.font = "bold 16px sans-serif";
-    g.fillText(`terminated: ${e.termination.reason} at ${e.termination.t.toFixed(3)} s`, 8, SH - 12);
+    g.fillStyle = "rgba(200,0,0,0.9)"; g.font = "bold 15px sans-serif";
+    g.fillText(`terminated: ${e.termination.reason} at ${e.termination.t.toFixed(3)} s`, 8, 38);
   } else if (t > e.end) {
-    g.fillStyle = "#555"; g.font = "bold 14px sans-serif"; g.fillText(`episode ended at ${e.end.toFixed(3)} s`, 8, SH - 12);
+    g.fillStyle = "#555"; g.font = "bold 14px sans-serif"; g.fillText(`episode ended at ${e.end.toFixed(3)} s`, 8, 38);
   }
   state.geometry[e.name] = geo;
 }
