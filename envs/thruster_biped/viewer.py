@@ -588,3 +588,11 @@ window.__viewer = {
 };
 })();
 """
+
+
+if __name__ == "__main__":  # pragma: no cover - a pointer to the command
+    import sys
+
+    sys.exit("the command that runs policies and writes a viewer page is train/viewer.py in the repository "
+             "(it builds the policies with train/benchmark.py): python train/viewer.py --policies nmpc default "
+             "--seed 10000 --scenario nominal --out page.html; from Python: thruster_biped.viewer.write_html")

@@ -9,6 +9,7 @@ Without the browser the browser tests fail (they do not skip): CI installs it.""
 from __future__ import annotations
 
 import base64
+import copy
 import json
 import math
 import shutil
@@ -128,6 +129,12 @@ def test_the_vector_env_records_each_sub_envs_episode_as_the_single_env_does() -
         for key in ("time", "qe", "thrusts", "stance_force", "pushes", "window_ends"):
             np.testing.assert_array_equal(recorded[i][key], expected[key], err_msg=key)
         assert recorded[i]["events"] == expected["events"]
+    # A copy keeps recording (its recording restarts empty, as the single env's does).
+    copied = copy.deepcopy(envs)
+    assert copied.trajectory(1)["time"].size == 0
+    copied.step(actions)  # the autoreset of the ended episodes
+    copied.step(actions)
+    assert copied.trajectory(1)["time"].size > 0
     with pytest.raises(InvalidParameterError):
         envs.trajectory(2)
     with pytest.raises(InvalidParameterError):
