@@ -47,7 +47,7 @@ import math
 import time
 import zipfile
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -57,7 +57,7 @@ import thruster_biped
 from thruster_biped import DefaultLawPolicy, ExportedPolicy, InvalidParameterError, NmpcPolicy, ZeroThrustPolicy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scenarios import SCENARIOS, scenario  # noqa: E402
+from scenarios import SCENARIOS, Scenario, scenario  # noqa: E402
 from train import vecnormalize_path  # noqa: E402
 
 DT = 0.002  # one env step (DS control interval) [s]
@@ -531,6 +531,28 @@ def plot_curves(results: list[Result], out: Path) -> list[Path]:
     return paths
 
 
+def scenario_points(names: list[str]) -> list[Scenario]:
+    """The scenarios named, in order (``all``: every one), each ``NAME=VALUE`` as its scenario with
+    that point alone; the points of one sweep named one by one are merged into one scenario."""
+    if "all" in names:
+        return list(SCENARIOS.values())
+    out: dict[str, Scenario] = {}
+    for item in names:
+        name, eq, value = item.partition("=")
+        sc = scenario(name)
+        if not eq:
+            out[name] = sc
+            continue
+        try:
+            point = next(p for p in sc.points if math.isclose(p.value, float(value)))
+        except (ValueError, StopIteration):
+            raise SystemExit(f"no point {value!r} in scenario {name!r}; its points: "
+                             f"{', '.join(f'{p.value:g}' for p in sc.points)}") from None
+        kept = out[name].points if name in out and out[name] is not sc else ()
+        out[name] = replace(sc, points=(*kept, point))
+    return list(out.values())
+
+
 def main(argv: list[str] | None = None) -> list[Result]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", nargs="+", default=["nmpc", "default", "zero"], help="policies to compare (default: nmpc default zero)")
@@ -538,21 +560,21 @@ def main(argv: list[str] | None = None) -> list[Result]:
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps an episode must reach to count as a success (default: 20)")
     p.add_argument("--seed-base", type=int, default=10_000, help="first held-out seed (default: 10000)")
     p.add_argument("--scenario", nargs="+", default=["nominal"],
-                   help=f"conditions to evaluate under (default: nominal; 'all' for every one): {', '.join(SCENARIOS)}")
+                   help=f"conditions to evaluate under (default: nominal; 'all' for every one; NAME=VALUE for one "
+                        f"point of a sweep, e.g. strong-pushes=0.12): {', '.join(SCENARIOS)}")
     p.add_argument("--out", type=Path, default=Path("runs/benchmark"), help="output folder (default: runs/benchmark)")
     p.add_argument("--viewer-pages", type=int, nargs="?", const=3, default=0, metavar="N",
                    help="write an episode viewer page (train/viewer.py) for each of the first N failed episodes of each "
                         "policy and scenario point, with the baselines on the same seed, into OUT/viewer/ (N: 3 if not given)")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    names = list(SCENARIOS) if "all" in args.scenario else args.scenario
     results = []
-    for sc in (scenario(n) for n in names):
+    for sc in scenario_points(args.scenario):
         block = [evaluate(name, args.seeds, args.gait_steps, args.seed_base, env_kwargs=point.env_kwargs,
                           time_single_call=sc.name == "nominal", scenario=sc.name, value=point.value)
                  for point in sc.points for name in args.policies]
         print(f"\n== {sc.name}: {sc.description} ==")
-        if len(sc.points) > 1:
+        if sc.axis:
             for point in sc.points:
                 print(f"-- {sc.axis} = {point.value:g}")
                 print(table([r for r in block if r.value == point.value]))

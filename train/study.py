@@ -3,7 +3,7 @@
     python train/study.py --out runs/main           # scripts/main-job.sh runs this after installing
     python train/study.py --smoke --out runs/smoke  # the same blocks at toy sizes (the tests')
 
-Two lanes run side by side, one core's worth each:
+Two lanes run side by side on the machine's cores:
 
 A. **The paper's channels** (thrust and hip torques, the paper's robot): train/sweep.py trains
    PPO with train/train.py's defaults (residual actions around the built-in reference) for
@@ -69,8 +69,10 @@ class Settings:
     gait_steps: int = 20
     #: Training seed of the robust pair policy.
     pair_seed: int = 0
-    #: The scenarios of train/scenarios.py the robustness block runs.
-    robust_scenarios: tuple[str, ...] = ("nominal", "strong-pushes", "mismatch-scale")
+    #: The points of train/scenarios.py's scenarios the robustness block runs (train/benchmark.py's
+    #: ``--scenario``): the nominal gait, pushes of up to twice the training bound, and twice the
+    #: mismatch scenario's plant ranges. The complete study runs every point.
+    robust_scenarios: tuple[str, ...] = ("nominal", "strong-pushes=0.08", "strong-pushes=0.12", "mismatch-scale=2")
     #: Baselines of the paper's channels.
     paper_baselines: tuple[str, ...] = ("nmpc-full", "nmpc-full-impact", "default")
     #: Baselines of the robustness block: the same robot's full NMPC with its stance guard and the
@@ -85,7 +87,7 @@ class Settings:
 
 
 SMOKE = Settings(timesteps=512, paper_seeds=2, eval_seeds=2, robust_seeds=2, gait_steps=2,
-                 robust_scenarios=("nominal", "strong-pushes"), paper_baselines=("nmpc-full", "default"),
+                 robust_scenarios=("nominal", "strong-pushes=0.12"), paper_baselines=("nmpc-full", "default"),
                  num_envs=8, train_args=("--n-steps", "64", "--batch-size", "64", "--checkpoint-every", "512",
                              "--max-gait-steps", "3"),
                  bootstrap_reps=500)
@@ -94,7 +96,7 @@ SMOKE = Settings(timesteps=512, paper_seeds=2, eval_seeds=2, robust_seeds=2, gai
 #: What each lane does, as the job prints it when it starts.
 LANE_TEXT = {
     "A. paper's channels": "PPO (train/train.py's defaults) over the training seeds and the NMPCs of the paper's "
-                           "channels on the held-out seeds (train/sweep.py, one core)",
+                           "channels on the held-out seeds (train/sweep.py, two trials at a time)",
     "B. robustness": "the pair robot's policy trained under mismatch and pushes, then benchmarked beside its "
                      "reference alone and the same robot's full NMPC under pushes and mismatch",
 }
@@ -179,13 +181,22 @@ def python(script: str, *args: str) -> list[str]:
     return [sys.executable, str(TRAIN_DIR / script), *args]
 
 
+def shown(path: Path) -> str:
+    """A path as the commands and the bundle name it: relative to the checkout when inside it (the
+    bundle then names no machine's folders)."""
+    try:
+        return str(path.relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def lanes(out: Path, settings: Settings) -> list[Lane]:
     s = settings
     paper = Lane("A. paper's channels", out / "paper.log")
     paper.steps.append(("PPO seeds and the baselines on the held-out seeds", python(
         "sweep.py", "--algos", "ppo", "--channels", "full", "--seeds", str(s.paper_seeds), "--timesteps", str(s.timesteps),
         "--num-envs", str(s.num_envs), "--eval-seeds", str(s.eval_seeds), "--eval-gait-steps", str(s.gait_steps), "--eval-seed-base", str(s.seed_base),
-        "--baselines", *s.paper_baselines, "--num-cpus", "1", "--bootstrap-reps", str(s.bootstrap_reps),
+        "--baselines", *s.paper_baselines, "--num-cpus", str(os.cpu_count() or 1), "--bootstrap-reps", str(s.bootstrap_reps),
         "--train-args", " ".join([*s.train_args, "--progress-file", str(out / "progress" / "paper-seed{seed}.json")]),
         "--out", str(out / "paper")), {}))
     robust = Lane("B. robustness", out / "robust.log")
@@ -194,9 +205,9 @@ def lanes(out: Path, settings: Settings) -> list[Lane]:
         "train.py", "--algo", "ppo", *s.pair_recipe, *s.train_args, "--num-envs", str(s.num_envs), "--seed", str(s.pair_seed),
         "--timesteps", str(s.timesteps), "--out", str(out / "pair"), "--progress-file", str(out / "progress" / "pair.json"),
         "--no-progress-bar"), one_core))
-    # Two rayon threads: the benchmark takes the second core when lane A has finished.
+    # Two rayon threads: the benchmark takes both cores when lane A has finished.
     robust.steps.append(("benchmark under pushes and mismatch", python(
-        "benchmark.py", "--policies", str(out / "pair" / "final_model.zip"), *s.robust_baselines,
+        "benchmark.py", "--policies", shown(out / "pair" / "final_model.zip"), *s.robust_baselines,
         "--scenario", *s.robust_scenarios, "--seeds", str(s.robust_seeds), "--seed-base", str(s.seed_base),
         "--gait-steps", str(s.gait_steps), "--out", str(out / "robust")), {"RAYON_NUM_THREADS": "2"}))
     return [paper, robust]
@@ -218,7 +229,7 @@ def make_bundle(out: Path, settings: Settings, lanes_: list[Lane], seconds: dict
         paper_channels=dict(summary={k: sweep[k] for k in ("configs", "improvement", "bootstrap_reps",
                                                              "improvement_reps", "confidence")},
                             trials=trials),
-        robustness=dict(policy=str(out / "pair" / "final_model.zip"), train_seconds=pair_run.get("train_seconds"),
+        robustness=dict(policy=shown(out / "pair" / "final_model.zip"), train_seconds=pair_run.get("train_seconds"),
                         env_kwargs=pair_run.get("env_kwargs"), results=robust),
     )
 
@@ -245,6 +256,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     job_started = args.started if args.started is not None else time.time()
+    install_seconds = time.time() - job_started
     reference = bundle.read(args.reference) if args.reference.is_file() else None
     expected = None
     if reference and reference.get("settings") == json.loads(json.dumps(asdict(settings))):
@@ -258,7 +270,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     failed = [lane.error for lane in lanes_ if lane.error]
     if failed:
         raise SystemExit("the main job failed: " + "; ".join(failed))
-    seconds = dict(lanes=time.perf_counter() - t0)
+    seconds = dict(install=install_seconds, lanes=time.perf_counter() - t0)
     t1 = time.perf_counter()
     data = make_bundle(out, settings, lanes_, seconds)
     figures = report.figures(data, out / "figures")
