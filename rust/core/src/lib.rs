@@ -62,7 +62,7 @@ pub use env::{
 pub use error::BipedError;
 pub use model::{BipedModel, BipedState, ContactState, Gait, GaitDesign, Phase, Thruster, ThrusterPreset, Vector5};
 pub use physics::contact::{ContactForces, GroundForce};
-pub use physics::impact::{ImpactKind, ImpactOutcome};
+pub use physics::impact::{ContactMode, ImpactKind, ImpactOutcome};
 pub use policies::action::{decode_action, ActionMode, DecodedAction};
 pub use policies::baseline::{ConstantThrust, VelocityRecoveryThrust, ZeroThrust};
 pub use policies::mlp::{Activation, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};

@@ -17,8 +17,8 @@ use thruster_biped_core::physics::kinematics::{
 };
 use thruster_biped_core::sim::integrate::rk4_step;
 use thruster_biped_core::{
-    ds_interval, seeded_rng, single_support, window_forces, Biped, BipedError, BipedModel, ContactState, ControlParams, DsAction, Gait,
-    HipTorque, ImpactKind, Phase, SeededRng, SimSettings, Thruster, Trajectory, Vector5,
+    ds_interval, seeded_rng, single_support, window_forces, Biped, BipedError, BipedModel, ContactMode, ContactState, ControlParams,
+    DsAction, Gait, HipTorque, ImpactKind, Phase, SeededRng, SimSettings, Thruster, Trajectory, Vector5,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -604,20 +604,42 @@ fn stance_contact_kkt_equals_pinned_dynamics() {
 fn check_impact_laws(model: &BipedModel, qe: &Vector5, qde_pre: &Vector5, label: &str) -> thruster_biped_core::ImpactOutcome {
     let out = swing_foot_impact(model, qe, qde_pre).expect("impact");
     let post = out.qde_post;
-    let landing_v = foot_velocity(model, qe, &post, Foot::Swing);
-    assert!(landing_v.amax() < 1e-12, "{label}: landing foot velocity after impact {landing_v:?}");
     let p_land = foot_position(model, qe, Foot::Swing);
     let p_stance = foot_position(model, qe, Foot::Stance);
     let other = Vector2::new(out.other_impulse.tangential, out.other_impulse.normal);
     let landing = Vector2::new(out.landing_impulse.tangential, out.landing_impulse.normal);
     match out.kind {
         ImpactKind::TwoPoint => {
-            let v = foot_velocity(model, qe, &post, Foot::Stance);
-            assert!(v.amax() < 1e-12, "{label}: stance foot velocity after two-point impact {v:?}");
+            assert_eq!((out.other_mode, out.landing_mode), (ContactMode::Stick, ContactMode::Stick));
             assert!(out.rejected_pull.is_none());
         }
         ImpactKind::SingleContact => {
-            assert_eq!(other, Vector2::zeros(), "{label}: single-contact impact with a stance impulse");
+            assert_eq!((out.other_mode, out.landing_mode), (ContactMode::Separate, ContactMode::Stick));
+        }
+        ImpactKind::Sliding => {
+            assert!(out.consistent && (out.other_mode.slides() || out.landing_mode.slides()), "{label}: {out:?}");
+        }
+    }
+    // Each foot does what its mode says.
+    let mu = model.friction;
+    for (foot, mode, impulse) in [(Foot::Swing, out.landing_mode, landing), (Foot::Stance, out.other_mode, other)] {
+        let v = foot_velocity(model, qe, &post, foot);
+        let scale = impulse.amax().max(1.0);
+        match mode {
+            ContactMode::Stick => assert!(v.amax() < 1e-12, "{label}: sticking {foot:?} foot moves after the impact: {v:?}"),
+            ContactMode::SlideForward | ContactMode::SlideBackward => {
+                let s = if mode == ContactMode::SlideForward { 1.0 } else { -1.0 };
+                assert!(v[1].abs() < 1e-12, "{label}: sliding {foot:?} foot leaves the ground: {v:?}");
+                assert!(s * v[0] >= -1e-9, "{label}: {foot:?} foot slides against its mode {mode:?}: {v:?}");
+                assert!(impulse[1] >= -1e-12, "{label}: sliding {foot:?} foot pulled: {impulse:?}");
+                assert!(
+                    (impulse[0] + s * mu * impulse[1]).abs() < 1e-12 * scale,
+                    "{label}: {foot:?} impulse off the cone edge {impulse:?}"
+                );
+            }
+            ContactMode::Separate => {
+                assert_eq!(impulse, Vector2::zeros(), "{label}: separating {foot:?} foot with an impulse");
+            }
         }
     }
     let dp = linear_momentum(model, qe, &post) - linear_momentum(model, qe, qde_pre);
@@ -637,7 +659,12 @@ fn check_impact_laws(model: &BipedModel, qe: &Vector5, qde_pre: &Vector5, label:
     let dv = post - qde_pre;
     let carnot = 0.5 * dv.dot(&(d * dv));
     assert!(k_post <= k_pre + 1e-15, "{label}: the impact created energy: {k_pre} -> {k_post}");
-    assert!((k_pre - k_post - carnot).abs() < 1e-12, "{label}: energy loss {} vs Carnot {carnot}", k_pre - k_post);
+    if out.kind == ImpactKind::Sliding {
+        // Sliding dissipates the friction work on top: -sum T v_T+ >= 0 per sliding foot.
+        assert!(k_pre - k_post >= carnot - 1e-12, "{label}: energy loss {} below Carnot {carnot}", k_pre - k_post);
+    } else {
+        assert!((k_pre - k_post - carnot).abs() < 1e-12, "{label}: energy loss {} vs Carnot {carnot}", k_pre - k_post);
+    }
     out
 }
 
@@ -715,11 +742,13 @@ fn constructed_two_point_impacts_have_pushing_impulses_at_both_feet() {
     assert!(out.qde_post[2].abs() > 0.1, "the torso keeps rotating");
 
     // (c) Leaning far back (-0.85 rad, the gait's lean at theta = 0), the same drop pulls on the rear
-    // foot: the single-contact impact applies instead.
+    // foot, and without it the rear foot would go on into the ground: neither sticking law holds,
+    // and in the Coulomb problem's solution a foot slides.
     let q = Vector3::new(0.2, -0.4, -0.65);
     let (qe, _) = pinned_to_floating(&model, &q, &Vector3::zeros(), 0.0);
     let out = check_impact_laws(&model, &qe, &Vector5::new(0.0, 0.0, 0.0, 0.0, -1.0), "far lean drop");
-    assert_eq!(out.kind, ImpactKind::SingleContact);
+    assert_eq!(out.kind, ImpactKind::Sliding);
+    assert!(out.consistent && out.other_impulse.normal > 0.0 && out.landing_impulse.normal > 0.0, "{out:?}");
     assert!(out.rejected_pull.unwrap() < -0.05);
 }
 
@@ -764,15 +793,16 @@ fn walking_impacts_are_consistent_single_contact_impacts() {
     assert!(out.in_friction_cone && ratio < model.friction && ratio > 0.2, "nominal impact ratio {ratio}");
 }
 
-/// Every impact either meets the unilateral conditions of the law it applied, or says it does not
-/// (`consistent == false`: neither the two-point nor the single-contact law is admissible, which
-/// happens only far from a gait; the simulator then ends the rollout). Near the gait (see
-/// `walking_impacts_are_consistent_single_contact_impacts`) every impact is consistent.
+/// Every impact meets the unilateral conditions of the law it applied, and with the stance foot at
+/// rest every impact is resolved (`consistent`): where neither sticking law is admissible, which
+/// happens only far from a gait, the Coulomb complementarity problem is, with a foot sliding. Near
+/// the gait (see `walking_impacts_are_consistent_single_contact_impacts`) the single-contact law
+/// applies.
 #[test]
 fn impact_outcomes_satisfy_the_unilateral_conditions_for_any_descending_swing_foot() {
     let model = BipedModel::default();
     let mut rng = Rng::new(0x5EED_0072);
-    let (mut n, mut pulling_landing, mut penetrating_rear, mut flagged) = (0, 0, 0, 0);
+    let (mut n, mut pulling_landing, mut penetrating_rear, mut flagged, mut sliding) = (0, 0, 0, 0, 0);
     let mut first_failure = None;
     for _ in 0..5000 {
         let q1 = rng.uniform(0.05, 0.4);
@@ -783,7 +813,7 @@ fn impact_outcomes_satisfy_the_unilateral_conditions_for_any_descending_swing_fo
             continue;
         }
         n += 1;
-        let out = swing_foot_impact(&model, &qe, &qde).unwrap();
+        let out = check_impact_laws(&model, &qe, &qde, "descending swing foot");
         if !out.consistent {
             flagged += 1;
             continue;
@@ -799,6 +829,10 @@ fn impact_outcomes_satisfy_the_unilateral_conditions_for_any_descending_swing_fo
                 penetrating_rear += usize::from(b);
                 b
             }
+            ImpactKind::Sliding => {
+                sliding += 1;
+                out.landing_impulse.normal < 0.0 || out.other_impulse.normal < 0.0
+            }
         };
         if bad && first_failure.is_none() {
             first_failure = Some((q, qd, out));
@@ -809,8 +843,10 @@ fn impact_outcomes_satisfy_the_unilateral_conditions_for_any_descending_swing_fo
         "{n} states: {pulling_landing} two-point impacts with a pulling landing foot, {penetrating_rear} single-contact \
          impacts with the rear foot moving down; first: {first_failure:?}"
     );
-    // The scan reaches wild states on purpose: some are flagged, most are not.
-    assert!(flagged > 0 && flagged < n / 2, "{flagged} of {n} flagged inconsistent");
+    // The scan reaches wild states on purpose: there the sticking laws fail and a foot slides, but
+    // no impact is left unresolved.
+    assert_eq!(flagged, 0, "{flagged} of {n} impacts unresolved");
+    assert!(sliding > 0 && sliding < n / 2, "{sliding} of {n} impacts sliding");
 }
 
 #[test]

@@ -132,8 +132,9 @@ pub fn ground_forces<'py>(
     Ok(d)
 }
 
-/// The swing-foot impact and relabelling at `(q_e, q_e'-)`: kind (`"two_point"` or
-/// `"single_contact"`), post-impact velocities (pre-impact labels), impulses [N s], flags, and the
+/// The swing-foot impact and relabelling at `(q_e, q_e'-)`: kind (`"two_point"`,
+/// `"single_contact"` or `"sliding"`), each foot's mode (`"stick"`, `"slide_forward"`,
+/// `"slide_backward"`, `"separate"`), post-impact velocities (pre-impact labels), impulses [N s], flags, and the
 /// relabelled post-impact `qe`, `qde`.
 #[pyfunction]
 pub fn impact_map<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, qde: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyDict>> {
@@ -141,7 +142,14 @@ pub fn impact_map<'py>(py: Python<'py>, qe: PyReadonlyArray1<'py, f64>, qde: PyR
     let model = BipedModel::default();
     let out = detached(py, || swing_foot_impact(&model, &qe, &qde))?;
     let d = PyDict::new(py);
-    d.set_item("kind", if out.kind == ImpactKind::TwoPoint { "two_point" } else { "single_contact" })?;
+    let kind = match out.kind {
+        ImpactKind::TwoPoint => "two_point",
+        ImpactKind::SingleContact => "single_contact",
+        ImpactKind::Sliding => "sliding",
+    };
+    d.set_item("kind", kind)?;
+    d.set_item("landing_mode", out.landing_mode.as_str())?;
+    d.set_item("other_mode", out.other_mode.as_str())?;
     d.set_item("qde_post", out.qde_post.as_slice().to_vec().into_pyarray(py))?;
     d.set_item("landing_impulse", vec![out.landing_impulse.tangential, out.landing_impulse.normal].into_pyarray(py))?;
     d.set_item("other_impulse", vec![out.other_impulse.tangential, out.other_impulse.normal].into_pyarray(py))?;

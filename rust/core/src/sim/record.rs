@@ -13,14 +13,17 @@ use crate::physics::impact::ImpactOutcome;
 pub enum TerminationReason {
     /// The hip dropped below `min_hip_height`.
     Fall,
-    /// The stance foot's normal force reached zero.
+    /// The stance foot's normal force reached zero, or the stance foot separates through the
+    /// impact of the rear foot coming down in the window.
     StanceLiftoff,
-    /// A foot in contact left the friction cone.
+    /// A foot in contact left the friction cone, or a foot slides through an impact (the model has
+    /// no sliding contact to continue with; docs/MODEL.md §5).
     Slip,
     /// The phase stopped advancing (`q1' <= 0`) or the step took too long.
     Stalled,
-    /// The state left the model's domain: singular dynamics, non-finite numbers, or an impact that
-    /// no admissible impact law resolves.
+    /// The state left the model's domain: singular dynamics or non-finite numbers (an impact with
+    /// no admissible contact mode would also end here; with the stance foot at rest the impact
+    /// problem always has one, docs/MODEL.md §5).
     Numerical,
 }
 

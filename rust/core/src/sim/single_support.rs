@@ -11,7 +11,7 @@ use crate::model::params::{BipedModel, Thruster};
 use crate::model::state::{BipedState, Phase, Vector5};
 use crate::physics::contact::{ContactForces, GroundForce};
 use crate::physics::dynamics::{pinned_dynamics_at, thrust_load_at};
-use crate::physics::impact::{apply_swing_impact, ImpactOutcome};
+use crate::physics::impact::{apply_swing_impact, ImpactKind, ImpactOutcome};
 use crate::physics::kinematics::{
     com_acceleration_at, foot_jacobian_at, foot_position_at, pinned_accel_to_floating_at, pinned_to_floating, pinned_to_floating_at,
     restrict_to_pinned_at, Angles, Foot,
@@ -740,12 +740,15 @@ impl SsRun {
             Some((SsEvent::Touchdown, _)) => {
                 let (post, impact) = match apply_swing_impact(model, &self.current) {
                     // No admissible impact law: outside the model's domain.
-                    Ok((_, impact)) if !impact.consistent => {
+                    // No admissible contact mode (outside the model's domain), or a foot slides
+                    // through the impact: the model has no sliding contact to continue with.
+                    Ok((_, impact)) if !impact.consistent || impact.kind == ImpactKind::Sliding => {
                         if let Some(r) = recorder.as_deref_mut() {
                             r.event(&self.current, EventKind::SwingTouchdown(impact));
                         }
                         self.outcome.impact = Some(impact);
-                        return self.terminate(TerminationReason::Numerical, recorder);
+                        let reason = if impact.consistent { TerminationReason::Slip } else { TerminationReason::Numerical };
+                        return self.terminate(reason, recorder);
                     }
                     Ok(r) => r,
                     Err(BipedError::Singular { .. }) => return self.terminate(TerminationReason::Numerical, recorder),

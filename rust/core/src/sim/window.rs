@@ -11,7 +11,7 @@ use crate::error::BipedError;
 use crate::model::state::{BipedState, ContactState, Phase, Vector5};
 use crate::physics::contact::{constrained_dynamics_at, Anchors, ContactForces};
 use crate::physics::dynamics::{actuation_floating, pinned_dynamics_at, thrust_load, thrust_load_at, PinnedDynamics};
-use crate::physics::impact::{swing_foot_impact, ImpactKind, ImpactOutcome};
+use crate::physics::impact::{swing_foot_impact, ContactMode, ImpactKind, ImpactOutcome};
 use crate::physics::kinematics::{foot_position, foot_velocity, restrict_to_pinned_at, Angles, Foot};
 use crate::sim::hip_power;
 use crate::sim::integrate::{locate_event, rk4_step_with_slope};
@@ -502,8 +502,8 @@ impl<'a> WindowRun<'a> {
     }
 
     /// The rear foot comes down: the impact law, then both feet held from there on. `Break` when
-    /// landing on the rear foot would pull the stance foot off the ground (`StanceLiftoff`) or no
-    /// impact law is admissible (`Numerical`).
+    /// the stance foot separates through the impact (`StanceLiftoff`), a foot slides through it
+    /// (`Slip`; docs/MODEL.md §5) or no contact mode is admissible (`Numerical`).
     fn land_rear_foot(&mut self) -> Result<ControlFlow<Stop>, BipedError> {
         let model = self.sys.model();
         let qe: Vector5 = self.x.fixed_rows::<5>(0).into_owned();
@@ -518,8 +518,16 @@ impl<'a> WindowRun<'a> {
         if let Some(r) = self.recorder.as_deref_mut() {
             r.event(&self.next, EventKind::RearTouchdown(impact));
         }
-        if impact.kind == ImpactKind::SingleContact || !impact.consistent {
-            let reason = if impact.consistent { TerminationReason::StanceLiftoff } else { TerminationReason::Numerical };
+        let ending = match impact.kind {
+            _ if !impact.consistent => Some(TerminationReason::Numerical),
+            ImpactKind::TwoPoint => None,
+            // The stance foot separates through the impact.
+            ImpactKind::SingleContact => Some(TerminationReason::StanceLiftoff),
+            ImpactKind::Sliding if impact.other_mode == ContactMode::Separate => Some(TerminationReason::StanceLiftoff),
+            // A foot slides: the model has no sliding contact to continue with.
+            ImpactKind::Sliding => Some(TerminationReason::Slip),
+        };
+        if let Some(reason) = ending {
             return Ok(ControlFlow::Break(Stop { reason, forces: self.probe.forces, torque: self.probe.torque, extremes: false }));
         }
         self.x.fixed_rows_mut::<5>(5).copy_from(&impact.qde_post);
