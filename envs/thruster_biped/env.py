@@ -287,10 +287,11 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Episode End
 
     - *Termination* (``terminated=True``, ``info["termination_reason"]``): ``"fall"`` (hip below
-      0.4 m), ``"stance_liftoff"`` (stance normal force reached zero), ``"slip"`` (a foot in
-      contact left the friction cone), ``"stalled"`` (phase stopped advancing, or a step took over
-      3 s), ``"numerical"`` (singular dynamics, a non-finite state or hip work, or an impact no admissible
-      impact law resolves).
+      0.4 m), ``"stance_liftoff"`` (stance normal force reached zero, or the stance foot separates
+      through the impact of the rear foot coming down in the window), ``"slip"`` (a foot in
+      contact left the friction cone, or a foot slides through an impact: docs/MODEL.md §5),
+      ``"stalled"`` (phase stopped advancing, or a step took over 3 s), ``"numerical"`` (singular
+      dynamics, or a non-finite state or hip work).
     - *Truncation* (``truncated=True``): after ``max_gait_steps`` completed gait steps.
 
     ``step()`` after the episode ended raises ``SimulationStateError``: call ``reset()``.

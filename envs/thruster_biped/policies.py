@@ -69,10 +69,20 @@ class NmpcPolicy:
     ``predict(obs, state=None, episode_start=None, deterministic=True)`` has SB3's signature and
     returns ``(actions, None)``, so it drops in wherever a learned policy does. The NMPC needs the
     full simulator state, not the observation, so the policy is bound to the env it controls
-    (a :class:`ThrusterBipedEnv`, possibly wrapped, or the native :class:`ThrusterBipedVectorEnv`);
-    ``obs`` is used only to check that it belongs to that env's current step. For a vector env
-    every sub-env's action is computed inside Rust in one parallel call. The solver report of the
-    last call (fallbacks, status, solve times) is in :attr:`last_info`.
+    (a :class:`ThrusterBipedEnv`, possibly wrapped by wrappers that leave the observation as it
+    is, or the native :class:`ThrusterBipedVectorEnv`); ``obs`` must be that env's current
+    observation (a batch of every sub-env's, for a vector env), else
+    :class:`InvalidParameterError` (a stale or foreign observation). For a vector env every
+    sub-env's action is computed inside Rust in one parallel call. The solver report of the last
+    call (fallbacks, status, solve times) is in :attr:`last_info`.
+
+    ``predict`` is the running NMPC, a real-time iteration: one QP step per env step, warm-started
+    from its plan, with a window-end speed offset adapted step to step. It decides once per env
+    step: calling it again before the env steps returns the same action (the plan advances only
+    when the env steps). Its decision depends on that history, which the observation does not
+    carry; :meth:`label` is the history-independent decision of a state (the NMPC's problem posed
+    at that state alone and iterated to convergence from a cold start), the label to imitate.
+    ``scripts/nmpc_label_gap.py`` measures how far the two are apart (docs/MODEL.md §12).
 
     ``horizon`` chooses what the NMPC's cost sees (docs/MODEL.md §12):
 
@@ -138,6 +148,35 @@ class NmpcPolicy:
         #: Solver report of the last :meth:`predict`.
         self.last_info: dict[str, Any] = {}
 
+    def _choices(self) -> tuple[Any, ...]:
+        return (self.horizon, self.model, self.single_support, self.design_push, self.friction_backoff)
+
+    def _check_observation(self, observation: Any) -> bool:
+        """Raises :class:`InvalidParameterError` unless ``observation`` is the bound env's current
+        observation (a batch of every sub-env's for a vector env; a batch of one for a single env
+        is allowed). Returns whether a single env's observation came as a batch."""
+        try:
+            obs = np.asarray(observation)
+            if obs.dtype.kind not in "biuf":
+                raise TypeError(f"dtype {obs.dtype}")
+            obs = obs.astype(np.float32, copy=False)
+        except (TypeError, ValueError, OverflowError) as e:
+            raise InvalidParameterError(f"NmpcPolicy.predict needs the env's observation, an array of real numbers: {e}") from e
+        current = self.env._sim.observations() if self.vectorized else self.env._sim.observation()
+        batched = not self.vectorized and obs.ndim == 2 and obs.shape[0] == 1
+        seen = obs[0] if batched else obs
+        if seen.shape != current.shape:
+            raise InvalidParameterError(
+                f"NmpcPolicy.predict: observation of shape {obs.shape} does not belong to the bound env "
+                f"(its current observation has shape {current.shape})"
+            )
+        if not np.array_equal(seen, current):
+            raise InvalidParameterError(
+                "NmpcPolicy.predict: the observation is not the bound env's current one (stale, from another env, "
+                "or transformed by a wrapper): the NMPC decides for the env's current state only"
+            )
+        return batched
+
     def predict(
         self,
         observation: np.ndarray,
@@ -145,19 +184,43 @@ class NmpcPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:
-        obs = np.asarray(observation)
+        batched = self._check_observation(observation)
         if self.vectorized:
-            actions, info = self.env.nmpc_actions(self.horizon, self.model, self.single_support, self.design_push,
-                                                 self.friction_backoff)
-            if obs.shape[0] != actions.shape[0]:
-                raise InvalidParameterError(
-                    f"observation batch of {obs.shape[0]} does not match the env's {actions.shape[0]} sub-envs"
-                )
+            actions, info = self.env.nmpc_actions(*self._choices())
             self.last_info = info
             return actions, None
-        action, info = self.env.nmpc_action(self.horizon, self.model, self.single_support, self.design_push, self.friction_backoff)
+        action, info = self.env.nmpc_action(*self._choices())
         self.last_info = info
-        return (action[None, :] if obs.ndim == 2 else action), None
+        return (action[None, :] if batched else action), None
+
+    def label(self, observation: np.ndarray, tolerance: float = 1e-6, max_iterations: int = 50) -> tuple[np.ndarray, dict[str, Any]]:
+        """The NMPC's history-independent decision for the bound env's current state (``observation``
+        checked as in :meth:`predict`): ``(actions, info)``, float32 actions shaped as
+        :meth:`predict`'s.
+
+        The NMPC problem of this NMPC's options is posed at the current state alone (a fresh NMPC:
+        the window's reference anchored at this state, no adapted speed offset, the increment cost
+        about the env's last applied action, which the observation carries), and its QP step is
+        repeated at this state from a cold start, each step about the plan the previous one left,
+        until no planned entry moves by more than ``tolerance`` (normalised action units) or after
+        ``max_iterations`` steps. ``info`` has ``nmpc_label_converged`` (the tolerance was met),
+        ``nmpc_label_iterations`` and ``nmpc_label_last_change`` (the last step's largest change),
+        per sub-env arrays for a vector env. In single support (``thrust_phases="gait"``) the label
+        is :meth:`predict`'s stance-guard thrust, a function of the state already. The running
+        NMPC (:meth:`predict`'s plan) is not touched; the same state gives the same label whatever
+        came before it, on a copy of the env too.
+        """
+        if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) or not 0 < tolerance < math.inf:
+            raise InvalidParameterError(f"NmpcPolicy.label tolerance must be a finite number > 0, got {tolerance!r}")
+        if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or not 1 <= max_iterations <= 10_000:
+            raise InvalidParameterError(f"NmpcPolicy.label max_iterations must be an integer in [1, 10000], got {max_iterations!r}")
+        batched = self._check_observation(observation)
+        if self.vectorized:
+            actions, info = self.env._sim.nmpc_labels(self._choices(), float(tolerance), int(max_iterations))
+            return actions.astype(np.float32), info
+        action, info = self.env._sim.nmpc_label(self._choices(), float(tolerance), int(max_iterations))
+        action = action.astype(np.float32)
+        return (action[None, :] if batched else action), info
 
 
 def _real(value: Any, ndim: int, what: str) -> np.ndarray:

@@ -66,7 +66,7 @@ pub use physics::impact::{ContactMode, ImpactKind, ImpactOutcome};
 pub use policies::action::{decode_action, ActionMode, DecodedAction};
 pub use policies::baseline::{ConstantThrust, VelocityRecoveryThrust, ZeroThrust};
 pub use policies::mlp::{Activation, DenseLayer, MlpPolicy, ObservationNormalizer, OutputMap};
-pub use policies::nmpc::{Nmpc, NmpcDecision, NmpcParams, NmpcThrustLaw, NmpcVariant, StepToStepModel};
+pub use policies::nmpc::{LabelConvergence, Nmpc, NmpcDecision, NmpcLabel, NmpcParams, NmpcThrustLaw, NmpcVariant, StepToStepModel};
 pub use policies::stance_guard::{stance_guard_thrust, StanceGuardDecision, StanceGuardParams};
 pub use sim::hybrid::{gait_step, simulate, SimulationResult, StepRecord, ThrustLaw, WindowSummary};
 pub use sim::push::Push;

@@ -20,8 +20,8 @@ use pyo3::types::{PyBool, PyBytes, PyDict, PyList, PyString, PyTuple, PyType};
 use thruster_biped_core::env::vec_env::MAX_NUM_ENVS;
 use thruster_biped_core::env::{ConfigKind, ConfigValue, InfoValue, OBS_NAMES};
 use thruster_biped_core::{
-    ActionMode, Biped, BipedError, Env, EnvConfig, EnvSpec, EventKind, NmpcDecision, NmpcModel, NmpcVariant, Phase, SingleSupportThrust,
-    StepInfo, VecEnv,
+    ActionMode, Biped, BipedError, Env, EnvConfig, EnvSpec, EventKind, LabelConvergence, NmpcDecision, NmpcLabel, NmpcModel, NmpcVariant,
+    Phase, SingleSupportThrust, StepInfo, VecEnv,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -153,6 +153,22 @@ fn nmpc_choices(
     let single_support = SingleSupportThrust::named(&name("single_support", single_support, "guard")?, design_push, friction_backoff)
         .map_err(|e| to_pyerr(py, e.into()))?;
     Ok((variant, model, single_support))
+}
+
+/// The NMPC's choices as one tuple `(variant, model, single_support, design_push,
+/// friction_backoff)`, each `None` for its default (see [`nmpc_choices`]).
+type NmpcChoiceArgs<'py> =
+    (Option<Bound<'py, PyAny>>, Option<Bound<'py, PyAny>>, Option<Bound<'py, PyAny>>, Option<Bound<'py, PyAny>>, Option<Bound<'py, PyAny>>);
+
+trait ParseNmpcChoices {
+    /// The parsed choices, as [`nmpc_choices`].
+    fn parse(&self, py: Python<'_>) -> PyResult<(NmpcVariant, NmpcModel, SingleSupportThrust)>;
+}
+
+impl ParseNmpcChoices for NmpcChoiceArgs<'_> {
+    fn parse(&self, py: Python<'_>) -> PyResult<(NmpcVariant, NmpcModel, SingleSupportThrust)> {
+        nmpc_choices(py, self.0.as_ref(), self.1.as_ref(), self.2.as_ref(), self.3.as_ref(), self.4.as_ref())
+    }
 }
 
 pub(crate) fn invalid(py: Python<'_>, message: String) -> PyErr {
@@ -533,6 +549,37 @@ impl Simulator {
         Ok((d.action.into_pyarray(py), info))
     }
 
+    /// The NMPC's history-independent label of the current state (`Env::nmpc_label`: the NMPC's
+    /// problem posed at this state alone, solved from a cold start to `tolerance`, at most
+    /// `max_iterations` QP steps), `(action, info)`: `info` has `nmpc_label_converged`,
+    /// `nmpc_label_iterations` and `nmpc_label_last_change`. `choices`: the tuple `(variant, model,
+    /// single_support, design_push, friction_backoff)` of `nmpc_action`'s arguments. The running
+    /// NMPC is not touched.
+    fn nmpc_label<'py>(
+        &self,
+        py: Python<'py>,
+        choices: NmpcChoiceArgs<'py>,
+        tolerance: f64,
+        max_iterations: u32,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
+        let (variant, model, single_support) = choices.parse(py)?;
+        let convergence = LabelConvergence { tolerance, max_iterations };
+        let core = &self.core;
+        let label = detached(py, || core.nmpc_label(variant, model, &single_support, &convergence))?;
+        let info = PyDict::new(py);
+        info.set_item("nmpc_label_converged", label.converged)?;
+        info.set_item("nmpc_label_iterations", label.iterations)?;
+        info.set_item("nmpc_label_last_change", label.last_change)?;
+        Ok((label.action.into_pyarray(py), info))
+    }
+
+    /// The current observation (as the last `reset` or `step` returned it).
+    fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        let mut obs = vec![0.0f32; self.core.spec().obs_dim()];
+        self.core.observe(&mut obs);
+        obs.into_pyarray(py)
+    }
+
     /// Records every integration step from now on (restarting at each reset), or stops recording.
     fn set_recording(&mut self, on: bool) {
         self.core.set_recording(on);
@@ -800,6 +847,47 @@ impl VecSimulator {
         info.set_item("nmpc_solve_time", times.into_pyarray(py))?;
         info.set_item("nmpc_status", PyList::new(py, status)?)?;
         Ok((rows(py, n, act, actions), info))
+    }
+
+    /// Every sub-environment's history-independent NMPC label (`Simulator.nmpc_label`), computed
+    /// in parallel with the GIL released: `(actions (num_envs, act_dim), info)` with per-env arrays
+    /// `nmpc_label_converged`, `nmpc_label_iterations` and `nmpc_label_last_change`; a sub-env
+    /// waiting for its autoreset gets zeros (converged, no iteration).
+    fn nmpc_labels<'py>(
+        &self,
+        py: Python<'py>,
+        choices: NmpcChoiceArgs<'py>,
+        tolerance: f64,
+        max_iterations: u32,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+        let (variant, model, single_support) = choices.parse(py)?;
+        let convergence = LabelConvergence { tolerance, max_iterations };
+        let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
+        let envs = &self.envs;
+        let labels = detached(py, || envs.nmpc_labels(variant, model, &single_support, &convergence))?;
+        let mut actions = Vec::with_capacity(n * act);
+        let (mut converged, mut iterations, mut changes) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        for label in labels {
+            let label = label.unwrap_or(NmpcLabel { action: vec![0.0; act], iterations: 0, converged: true, last_change: 0.0 });
+            actions.extend_from_slice(&label.action);
+            converged.push(label.converged);
+            iterations.push(label.iterations);
+            changes.push(label.last_change);
+        }
+        let info = PyDict::new(py);
+        info.set_item("nmpc_label_converged", converged.into_pyarray(py))?;
+        info.set_item("nmpc_label_iterations", iterations.into_pyarray(py))?;
+        info.set_item("nmpc_label_last_change", changes.into_pyarray(py))?;
+        Ok((rows(py, n, act, actions), info))
+    }
+
+    /// Every sub-environment's current observation, `(num_envs, obs_dim)` (as the last step or
+    /// reset returned them).
+    fn observations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        let (n, dim) = (self.envs.num_envs(), self.envs.spec().obs_dim());
+        let mut obs = vec![0.0f32; n * dim];
+        self.envs.observe(&mut obs);
+        rows(py, n, dim, obs)
     }
 }
 

@@ -31,7 +31,7 @@ use crate::model::{BipedState, Phase};
 use crate::physics::kinematics::{foot_position, pinned_to_floating, Foot};
 use crate::policies::action::{decode_action, normalise_thrust, ActionMode};
 use crate::policies::baseline::VelocityRecoveryThrust;
-use crate::policies::nmpc::{interval_margin, Nmpc, NmpcDecision, NmpcParams, NmpcVariant};
+use crate::policies::nmpc::{interval_margin, LabelConvergence, Nmpc, NmpcDecision, NmpcLabel, NmpcParams, NmpcVariant};
 use crate::policies::stance_guard::{self, stance_guard_thrust, StanceGuardParams};
 use crate::sim::hybrid::ThrustLaw;
 use crate::sim::push::{Push, PUSH_PHASE_SPAN, PUSH_PHASE_START};
@@ -112,6 +112,10 @@ pub struct Env {
     /// The NMPC baseline bound to this env and the model it plans on (built on first use, its plan
     /// reset with the episode).
     nmpc: Option<(Box<Nmpc>, NmpcModel)>,
+    /// The NMPC decision of the current env step and what it was asked with: asking again before
+    /// the env steps returns it (the plan advances once per env step; cleared by every step,
+    /// reset and restore).
+    nmpc_memo: Option<NmpcMemo>,
     /// The default thrust law bound to this env (its level is chosen once per window).
     default_law: VelocityRecoveryThrust,
     last_action: Vec<f64>,
@@ -130,6 +134,13 @@ pub struct Env {
     /// The single support in progress (`thrust_phases="gait"` only; between the window's end and
     /// the next impact).
     ss_run: Option<SsRun>,
+}
+
+/// What an NMPC decision was asked with, and the decision.
+#[derive(Clone, Debug)]
+struct NmpcMemo {
+    request: (NmpcVariant, NmpcModel, SingleSupportThrust),
+    decision: NmpcDecision,
 }
 
 /// Error of [`Env::step`] when called before `reset` or after the episode ended.
@@ -157,6 +168,7 @@ impl Env {
             state,
             rng: seeded_rng(seed),
             nmpc: None,
+            nmpc_memo: None,
             default_law: VelocityRecoveryThrust::default(),
             last_action,
             done: true,
@@ -219,6 +231,7 @@ impl Env {
         if let Some((n, _)) = self.nmpc.as_mut() {
             n.reset();
         }
+        self.nmpc_memo = None;
         self.last_action.fill(0.0);
         self.ss_run = None;
         self.done = false;
@@ -244,6 +257,8 @@ impl Env {
         if self.done {
             return Err(needs_reset_error());
         }
+        // The env steps: the next NMPC decision is a new one.
+        self.nmpc_memo = None;
         let clipped: Vec<f64> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
         let delayed = if cfg.action_delay > 0 { self.delayed_action.replace(self.commanded(&clipped)) } else { None };
         let applied = delayed.as_deref().unwrap_or(&clipped);
@@ -550,7 +565,9 @@ impl Env {
         Ok(thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(self.sys.model(), i, f)).collect())
     }
 
-    /// The NMPC baseline's decision for the current state (its plan persists over the episode), by
+    /// The NMPC baseline's decision for the current state (its plan persists over the episode and
+    /// advances once per env step: asking again before the env steps, with the same arguments,
+    /// returns the same decision), by
     /// the NMPC `variant`: [`NmpcVariant::WindowOnly`] with the system's parameters
     /// ([`NmpcParams::for_system`]), or [`NmpcVariant::AcrossImpact`] with
     /// [`NmpcParams::across_impact`] (keeping the system's speed adaptation). Asking for the other
@@ -571,18 +588,18 @@ impl Env {
         model: NmpcModel,
         single_support: &SingleSupportThrust,
     ) -> Result<NmpcDecision, BipedError> {
-        if let SingleSupportThrust::Guard(params) = single_support {
-            params.validate()?;
+        self.check_nmpc_request(single_support)?;
+        let request = (variant, model, *single_support);
+        if let Some(memo) = self.nmpc_memo.as_ref().filter(|m| m.request == request) {
+            return Ok(memo.decision.clone());
         }
-        if self.done {
-            return Err(needs_reset_error());
-        }
-        if self.spec.config.residual_actions {
-            return Err(BipedError::InvalidParameter {
-                name: "residual_actions",
-                reason: "the NMPC decides absolute inputs: bind it to an env with residual_actions=False".into(),
-            });
-        }
+        let decision = self.nmpc_decision_at_step(variant, model, single_support)?;
+        self.nmpc_memo = Some(NmpcMemo { request, decision: decision.clone() });
+        Ok(decision)
+    }
+
+    /// The NMPC parameters [`Env::nmpc_decision_with`] plans with, on the system `model` names.
+    fn nmpc_params(&self, variant: NmpcVariant, model: NmpcModel, single_support: &SingleSupportThrust) -> NmpcParams {
         let planned: &Biped = match model {
             NmpcModel::Nominal => &self.spec.sys,
             NmpcModel::True => &self.sys,
@@ -596,6 +613,56 @@ impl Env {
             }
         };
         params.friction_backoff = single_support.window_friction_backoff(params.friction_backoff);
+        params
+    }
+
+    /// The checks shared by the NMPC's decision and its label.
+    fn check_nmpc_request(&self, single_support: &SingleSupportThrust) -> Result<(), BipedError> {
+        if let SingleSupportThrust::Guard(params) = single_support {
+            params.validate()?;
+        }
+        if self.done {
+            return Err(needs_reset_error());
+        }
+        if self.spec.config.residual_actions {
+            return Err(BipedError::InvalidParameter {
+                name: "residual_actions",
+                reason: "the NMPC decides absolute inputs: bind it to an env with residual_actions=False".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The single-support decision of the NMPC baseline (`thrust_phases="gait"`), a function of
+    /// the state: the stance guard's thrust or none.
+    fn nmpc_single_support_decision(
+        &self,
+        planned: &Biped,
+        seen: &BipedState,
+        single_support: &SingleSupportThrust,
+    ) -> Result<NmpcDecision, BipedError> {
+        // The torque entries are the single-support controller's anyway.
+        let started = std::time::Instant::now();
+        let (thrust, status) = single_support_thrust(planned, seen, single_support)?;
+        let mut action: Vec<f64> = thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(self.sys.model(), i, f)).collect();
+        action.resize(self.spec.act_dim(), 0.0);
+        let mut decision = NmpcDecision::idle(action, &status);
+        decision.solve_time = started.elapsed().as_secs_f64();
+        Ok(decision)
+    }
+
+    /// A new decision of the running NMPC for the current env step (one real-time iteration).
+    fn nmpc_decision_at_step(
+        &mut self,
+        variant: NmpcVariant,
+        model: NmpcModel,
+        single_support: &SingleSupportThrust,
+    ) -> Result<NmpcDecision, BipedError> {
+        let planned: &Biped = match model {
+            NmpcModel::Nominal => &self.spec.sys,
+            NmpcModel::True => &self.sys,
+        };
+        let params = self.nmpc_params(variant, model, single_support);
         let bound = self.nmpc.as_ref().map(|(n, m)| (n.params.variant, n.params.friction_backoff, *m));
         if bound != Some((variant, params.friction_backoff, model)) {
             self.nmpc = Some((Box::new(Nmpc::new(planned, params)?), model));
@@ -605,17 +672,49 @@ impl Env {
             NmpcModel::True => Cow::Borrowed(&self.state),
         };
         if self.state.phase == Phase::SingleSupport {
-            // `thrust_phases="gait"`: the torque entries are the single-support controller's anyway.
-            let started = std::time::Instant::now();
-            let (thrust, status) = single_support_thrust(planned, &seen, single_support)?;
-            let mut action: Vec<f64> = thrust.iter().enumerate().map(|(i, &f)| normalise_thrust(self.sys.model(), i, f)).collect();
-            action.resize(self.spec.act_dim(), 0.0);
-            let mut decision = NmpcDecision::idle(action, &status);
-            decision.solve_time = started.elapsed().as_secs_f64();
-            return Ok(decision);
+            return self.nmpc_single_support_decision(planned, &seen, single_support);
         }
         let (nmpc, _) = self.nmpc.as_mut().expect("built above");
         nmpc.decide(planned, &seen)
+    }
+
+    /// The NMPC's history-independent label of the current state: the NMPC problem posed at this
+    /// state alone (a fresh NMPC: its reference anchored at this state, no adapted speed offset,
+    /// the increment cost about the env's last applied action, which the observation carries),
+    /// solved from a cold start by repeating its QP step at this state until the plan moves by at
+    /// most `tolerance` (normalised units, largest entry) or `max_iterations` steps were taken
+    /// (see [`NmpcLabel::converged`]). In single support, the same stance-guard thrust as
+    /// [`Env::nmpc_decision_with`]. The running NMPC is not touched.
+    pub fn nmpc_label(
+        &self,
+        variant: NmpcVariant,
+        model: NmpcModel,
+        single_support: &SingleSupportThrust,
+        convergence: &LabelConvergence,
+    ) -> Result<NmpcLabel, BipedError> {
+        self.check_nmpc_request(single_support)?;
+        convergence.validate()?;
+        let planned: &Biped = match model {
+            NmpcModel::Nominal => &self.spec.sys,
+            NmpcModel::True => &self.sys,
+        };
+        let seen = match model {
+            NmpcModel::Nominal => nominal_view(&self.spec, &self.state),
+            NmpcModel::True => Cow::Borrowed(&self.state),
+        };
+        if self.state.phase == Phase::SingleSupport {
+            let decision = self.nmpc_single_support_decision(planned, &seen, single_support)?;
+            return Ok(NmpcLabel { action: decision.action, iterations: 0, converged: true, last_change: 0.0 });
+        }
+        let params = self.nmpc_params(variant, model, single_support);
+        // A cold NMPC of the running one's parameters: its across-impact model is built the same
+        // way (deterministically), so a bound NMPC of the same parameters is cloned and reset.
+        let mut cold = match self.nmpc.as_ref() {
+            Some((n, m)) if *m == model && n.params == params => n.as_ref().clone(),
+            _ => Nmpc::new(planned, params)?,
+        };
+        cold.reset();
+        cold.converged_label(planned, &seen, &self.last_action, convergence)
     }
 
     /// Computes the observation of the current state (drawing its sensor noise, if any).

@@ -245,6 +245,7 @@ impl Env {
         self.default_law.set_chosen_level(has_chosen.then_some(chosen));
         self.ss_run = ss_run;
         self.nmpc = None;
+        self.nmpc_memo = None;
         if let Some(t) = self.recording.as_mut() {
             t.samples.clear();
             t.events.clear();

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use crate::env::{Env, EnvConfig, EnvSpec, NmpcModel, SingleSupportThrust, StepInfo};
 use crate::error::BipedError;
 use crate::policies::action::validate_action;
-use crate::policies::nmpc::{NmpcDecision, NmpcVariant};
+use crate::policies::nmpc::{LabelConvergence, NmpcDecision, NmpcLabel, NmpcVariant};
 use crate::sim::system::Biped;
 
 /// Most sub-environments of one vector env (a few kB of state each): a larger `num_envs` is an
@@ -215,6 +215,30 @@ impl VecEnv {
             .zip(self.pending_reset.par_iter())
             .map(|(env, &reset)| if reset { Ok(None) } else { env.nmpc_decision_with(variant, model, single_support).map(Some) })
             .collect()
+    }
+
+    /// The NMPC's history-independent labels ([`Env::nmpc_label`]); None for a sub-environment
+    /// waiting for its autoreset.
+    pub fn nmpc_labels(
+        &self,
+        variant: NmpcVariant,
+        model: NmpcModel,
+        single_support: &SingleSupportThrust,
+        convergence: &LabelConvergence,
+    ) -> Result<Vec<Option<NmpcLabel>>, BipedError> {
+        self.envs
+            .par_iter()
+            .zip(self.pending_reset.par_iter())
+            .map(|(env, &reset)| if reset { Ok(None) } else { env.nmpc_label(variant, model, single_support, convergence).map(Some) })
+            .collect()
+    }
+
+    /// Every sub-environment's current observation, row by row, into `obs` (`num_envs * obs_dim`).
+    pub fn observe(&self, obs: &mut [f32]) {
+        let dim = self.spec().obs_dim();
+        for (env, row) in self.envs.iter().zip(obs.chunks_mut(dim)) {
+            env.observe(row);
+        }
     }
 }
 

@@ -325,6 +325,54 @@ impl NmpcDecision {
     }
 }
 
+/// When [`Nmpc::converged_label`] stops iterating.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LabelConvergence {
+    /// Largest change of a planned entry (normalised units) at which the iteration has converged.
+    pub tolerance: f64,
+    /// QP steps at most.
+    pub max_iterations: u32,
+}
+
+impl Default for LabelConvergence {
+    /// Tolerance `1e-6`, at most 50 QP steps.
+    fn default() -> Self {
+        Self { tolerance: 1e-6, max_iterations: 50 }
+    }
+}
+
+impl LabelConvergence {
+    /// A positive finite tolerance and at least one iteration.
+    pub fn validate(&self) -> Result<(), BipedError> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(BipedError::InvalidParameter {
+                name: "tolerance",
+                reason: format!("must be finite and > 0, got {}", self.tolerance),
+            });
+        }
+        if self.max_iterations == 0 {
+            return Err(BipedError::InvalidParameter { name: "max_iterations", reason: "must be >= 1".into() });
+        }
+        Ok(())
+    }
+}
+
+/// The NMPC's history-independent label of a state ([`Nmpc::converged_label`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NmpcLabel {
+    /// The normalised action (the converged plan's head).
+    pub action: Vec<f64>,
+    /// QP steps taken.
+    pub iterations: u32,
+    /// The last step moved the plan by at most the tolerance. `false`: the iteration stopped at
+    /// its cap, or a QP failed or the plan's first interval terminated (the plan's head as it
+    /// stood is the action).
+    pub converged: bool,
+    /// Largest change of a planned entry in the last step (normalised units; infinite when no
+    /// step was solved).
+    pub last_change: f64,
+}
+
 /// Values of one DS interval along the nominal rollout.
 #[derive(Clone, Debug)]
 struct IntervalValues {
@@ -895,6 +943,57 @@ impl Nmpc {
             qp_constraints: qp.g_rows.len(),
             iterations: solution.iterations,
         })
+    }
+
+    /// The label of `state` (inside the window) independent of any history: this NMPC's problem
+    /// posed at `state` alone and solved to convergence. Call on a fresh or [`Nmpc::reset`] NMPC:
+    /// the window starts at `state` (the reference anchored there, no speed offset adapted), the
+    /// plan cold-starts from the initial guess, the increment cost is taken about
+    /// `previous_action` (the env's last applied action), and the QP step is repeated at `state`,
+    /// each about the plan the previous one left, with fresh Jacobians, until the plan moves by at
+    /// most `convergence.tolerance`.
+    pub fn converged_label(
+        &mut self,
+        sys: &Biped,
+        state: &BipedState,
+        previous_action: &[f64],
+        convergence: &LabelConvergence,
+    ) -> Result<NmpcLabel, BipedError> {
+        let Phase::Window { interval } = state.phase else {
+            return Err(BipedError::WrongPhase("the NMPC acts inside the DS window".into()));
+        };
+        let m = self.params.mode.dim(sys.model());
+        if previous_action.len() != m {
+            return Err(BipedError::WrongLength { what: "previous action", expected: m, got: previous_action.len() });
+        }
+        let k = interval as usize;
+        let horizon = self.prepare_plan(sys, state, k)?;
+        let total = sys.settings().window_intervals as usize;
+        let mut label = NmpcLabel { action: self.plan[0].clone(), iterations: 0, converged: false, last_change: f64::INFINITY };
+        while label.iterations < convergence.max_iterations {
+            self.last_action = previous_action.to_vec();
+            self.jacobian_cache = vec![None; total];
+            let (values, jacobians) = self.roll_out_plan(sys, state, k, horizon)?;
+            if values.is_empty() {
+                break;
+            }
+            let qp = self.build_qp(sys, k, &values, &jacobians)?;
+            let Ok((solver, _)) = self.solve_qp(&qp)? else { break };
+            let solution = &solver.solution;
+            if !matches!(solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) || solution.x.iter().any(|v| !v.is_finite()) {
+                break;
+            }
+            let before = self.plan.clone();
+            label.action = self.step_plan(&solution.x, values.len(), m, k);
+            label.iterations += 1;
+            label.last_change =
+                self.plan.iter().zip(&before).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0, f64::max);
+            if label.last_change <= convergence.tolerance {
+                label.converged = true;
+                break;
+            }
+        }
+        Ok(label)
     }
 
     /// Makes the plan cover the horizon from interval `k` of the window `state` is in: a new
