@@ -739,7 +739,6 @@ impl SsRun {
             }
             Some((SsEvent::Touchdown, _)) => {
                 let (post, impact) = match apply_swing_impact(model, &self.current) {
-                    // No admissible impact law: outside the model's domain.
                     // No admissible contact mode (outside the model's domain), or a foot slides
                     // through the impact: the model has no sliding contact to continue with.
                     Ok((_, impact)) if !impact.consistent || impact.kind == ImpactKind::Sliding => {
