@@ -7,6 +7,8 @@ by hand and the env's documentation has one source:
 - docs/results.md, whole, from ``results/main-job.json`` (every table of the main job, its
   machine and its command), with its figures ``docs/figures/main_*.png``;
 - docs/benchmarks.md's generated blocks, from ``results/env-speed.json``;
+- docs/MODEL.md's measured tables, from ``results/numerical_ends.json`` and
+  ``results/nmpc_label_gap.json``;
 - docs/environment.md, whole, from the docstring of ``thruster_biped.env.ThrusterBipedEnv``
   (from ``## Description`` on), as Gymnasium generates its environment pages.
 
@@ -141,6 +143,28 @@ def benchmark_blocks(speed: dict) -> dict[str, str]:
         f"{speed['repeats']} timed runs.", "", *lines])}
 
 
+def model_blocks(ends: dict, gap: dict) -> dict[str, str]:
+    """docs/MODEL.md's measured tables: the episode ends under random actions, and the running
+    NMPC's distance from its history-independent label."""
+    rows = ["| action mode | envs | seed | env steps | episode ends | `numerical` | terminations |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in ends["runs"]:
+        reasons = ", ".join(f"{k} {v:,}" for k, v in sorted(r["terminations"].items()))
+        rows.append(f"| {r['action_mode']} | {r['num_envs']} | {r['seed']} | {r['env_steps']:,} | {r['episode_ends']:,} | "
+                    f"{r['numerical']} | {reasons} |")
+    gap_rows = ["| horizon | action mode | episodes | window steps | gap mean | median | p95 | max | labels converged | "
+                "iterations (mean) |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in gap["runs"]:
+        gap_rows.append(f"| {r['horizon']} | {r['action_mode']} | {r['episodes']} | {r['window_steps']:,} | "
+                        f"{r['gap_mean']:.4f} | {r['gap_median']:.4f} | {r['gap_p95']:.4f} | {r['gap_max']:.4f} | "
+                        f"{100 * r['label_converged_share']:.0f} % | {r['label_iterations_mean']:.1f} |")
+    at = lambda b: f"at commit {b['commit'][:7]}"  # noqa: E731
+    return {
+        "numerical_ends": f"`{ends['script']}` {at(ends)}:\n\n" + "\n".join(rows),
+        "nmpc_label_gap": f"`{gap['script']}` {at(gap)} (tolerance {gap['tolerance']:g}):\n\n" + "\n".join(gap_rows),
+    }
+
+
 def environment_page() -> str:
     source = (ROOT / "envs" / "thruster_biped" / "env.py").read_text()
     doc = source[source.index("    ## Description"):source.index('    """\n\n    metadata')]
@@ -176,7 +200,9 @@ def outputs() -> dict[Path, Callable[[str], str]]:
     """Each generated file and how its new text follows from its current text."""
     main = bundle.read(RESULTS / "main-job.json")
     speed = bundle.read(RESULTS / "env-speed.json")
+    ends, gap = bundle.read(RESULTS / "numerical_ends.json"), bundle.read(RESULTS / "nmpc_label_gap.json")
     return {
+        ROOT / "docs" / "MODEL.md": lambda text: fill(text, model_blocks(ends, gap), ROOT / "docs" / "MODEL.md"),
         ROOT / "README.md": lambda text: fill(text, readme_blocks(main), ROOT / "README.md"),
         ROOT / "docs" / "results.md": lambda text: results_page(main),
         ROOT / "docs" / "benchmarks.md": lambda text: fill(text, benchmark_blocks(speed), ROOT / "docs" / "benchmarks.md"),
