@@ -45,8 +45,10 @@ def user_text(text: str) -> str:
 
 
 def fmt(value: Any) -> str:
-    if isinstance(value, float) and value.is_integer() and abs(value) < 1e15:
-        return f"{value:.1f}"
+    """A keyword's value as Python reads it, floats to 10 significant digits (0.3 * 1.5 is 0.45)."""
+    if isinstance(value, float):
+        text = f"{value:.10g}"
+        return text if any(c in text for c in ".einf") else text + ".0"
     if isinstance(value, str):
         return f'"{value}"'
     return repr(value)
@@ -64,7 +66,7 @@ def inline(text: str) -> list[nodes.Node]:
 def table(header: list[str], rows: list[list[str]], widths: list[int] | None = None) -> nodes.table:
     """A docutils table; each cell a string whose `backticked` parts are literals."""
     widths = widths or [1] * len(header)
-    tab = nodes.table(classes=["generated-table"])
+    tab = nodes.table(classes=["generated-table", "colwidths-given"])
     group = nodes.tgroup(cols=len(header))
     tab += group
     for w in widths:
@@ -114,7 +116,7 @@ class ScenariosTable(SphinxDirective):
             values = ", ".join(f"{p.value:g}" for p in s.points) if s.axis else "one condition"
             rows.append([f"`{s.name}`", user_text(s.description), s.axis or "-", values,
                          keywords([dict(p.env_kwargs) for p in s.points])])
-        return [table(["scenario", "condition", "swept quantity", "points", "env keywords"], rows, [14, 40, 16, 12, 30])]
+        return [table(["scenario", "condition", "swept quantity", "points", "env keywords"], rows, [12, 36, 14, 12, 26])]
 
 
 class TrainingScenariosTable(SphinxDirective):
