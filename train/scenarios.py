@@ -61,8 +61,8 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("noise", "Gaussian sensor noise, 0.005 rad on the angles and 0.05 rad/s on the velocities", "",
                  (Point(0.0, {"observation_noise_scale": 0.005}),)),
         Scenario("delay", "each action applied one control interval (2 ms) late", "", (Point(0.0, {"action_delay": 1}),)),
-        _sweep("strong-pushes", "as pushes, beyond the window-only controllers' reach (thrust through the whole gait, "
-               "issue 15)", "push impulse [N s]", [0.06, 0.08, 0.10, 0.12],
+        _sweep("strong-pushes", "as pushes, beyond the window-only controllers' reach (for thrust through the whole "
+               "gait)", "push impulse [N s]", [0.06, 0.08, 0.10, 0.12],
                lambda v: {"push_probability": 1.0, "push_impulse": v}),
     ]
 }
