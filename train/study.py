@@ -96,7 +96,7 @@ SMOKE = Settings(timesteps=512, paper_seeds=2, eval_seeds=2, robust_seeds=2, gai
 #: What each lane does, as the job prints it when it starts.
 LANE_TEXT = {
     "A. paper's channels": "PPO (train/train.py's defaults) over the training seeds and the NMPCs of the paper's "
-                           "channels on the held-out seeds (train/sweep.py, two trials at a time)",
+                           "channels on the held-out seeds (train/sweep.py, every seed at once)",
     "B. robustness": "the pair robot's policy trained under mismatch and pushes, then benchmarked beside its "
                      "reference alone and the same robot's full NMPC under pushes and mismatch",
 }
@@ -196,7 +196,10 @@ def lanes(out: Path, settings: Settings) -> list[Lane]:
     paper.steps.append(("PPO seeds and the baselines on the held-out seeds", python(
         "sweep.py", "--algos", "ppo", "--channels", "full", "--seeds", str(s.paper_seeds), "--timesteps", str(s.timesteps),
         "--num-envs", str(s.num_envs), "--eval-seeds", str(s.eval_seeds), "--eval-gait-steps", str(s.gait_steps), "--eval-seed-base", str(s.seed_base),
-        "--baselines", *s.paper_baselines, "--num-cpus", str(os.cpu_count() or 1), "--bootstrap-reps", str(s.bootstrap_reps),
+        # Every training seed at once, beside lane B's training: the cores are oversubscribed rather
+        # than one left idle while the last seed trains alone.
+        "--baselines", *s.paper_baselines, "--num-cpus", str(max(os.cpu_count() or 1, s.paper_seeds)),
+        "--bootstrap-reps", str(s.bootstrap_reps),
         "--train-args", " ".join([*s.train_args, "--progress-file", str(out / "progress" / "paper-seed{seed}.json")]),
         "--out", str(out / "paper")), {}))
     robust = Lane("B. robustness", out / "robust.log")
