@@ -185,10 +185,11 @@ def _minutes(seconds: float) -> str:
 
 
 def machine(b: dict[str, Any]) -> str:
+    """Where and when a bundle's run was made, as the pages say it."""
     p = b["provenance"]
     m, pk = p["machine"], p["packages"]
-    sha = (p["commit"]["sha"] or "?")[:7] + (" (with uncommitted changes)" if p["commit"]["dirty"] else "")
-    return (f"commit {sha}, {p['date'][:10]}, {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, Python "
+    # The commit is in the bundle; the pages name the date and the machine.
+    return (f"{p['date'][:10]}, {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, Python "
             f"{m['python']}, torch {pk.get('torch')}, stable-baselines3 {pk.get('stable-baselines3')}, "
             f"ray {pk.get('ray')}")
 

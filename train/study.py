@@ -55,8 +55,11 @@ PAIR_ROBOT = "thrusters=pair,thrust_phases=gait"
 class Settings:
     """What the main job runs (recorded in the bundle)."""
 
-    #: Env steps per training (every policy of the job).
-    timesteps: int = 600_000
+    #: Env steps per training seed of the paper's channels (the complete study trains 600,000:
+    #: the main job's 15 minutes on 2 cores allow fewer).
+    timesteps: int = 400_000
+    #: Env steps of the pair robot's training (its recipe's, as in the complete study).
+    pair_timesteps: int = 600_000
     #: Training seeds of the paper's channels (0, 1, ...).
     paper_seeds: int = 3
     #: Held-out seeds of the paper's channels' benchmark (one episode each, from ``seed_base``).
@@ -86,7 +89,7 @@ class Settings:
     bootstrap_reps: int = 50_000
 
 
-SMOKE = Settings(timesteps=512, paper_seeds=2, eval_seeds=2, robust_seeds=2, gait_steps=2,
+SMOKE = Settings(timesteps=512, pair_timesteps=512, paper_seeds=2, eval_seeds=2, robust_seeds=2, gait_steps=2,
                  robust_scenarios=("nominal", "strong-pushes=0.12"), paper_baselines=("nmpc-full", "default"),
                  num_envs=8, train_args=("--n-steps", "64", "--batch-size", "64", "--checkpoint-every", "512",
                              "--max-gait-steps", "3"),
@@ -138,7 +141,7 @@ def training_progress(out: Path, settings: Settings) -> tuple[int, int]:
             done += json.loads(f.read_text())["timesteps"]
         except (OSError, ValueError, KeyError):
             pass
-    return done, settings.timesteps * (settings.paper_seeds + 1)
+    return done, settings.timesteps * settings.paper_seeds + settings.pair_timesteps
 
 
 def _minutes(seconds: float) -> str:
@@ -206,7 +209,7 @@ def lanes(out: Path, settings: Settings) -> list[Lane]:
     one_core = {"RAYON_NUM_THREADS": "1"}
     robust.steps.append(("training the pair robot's policy", python(
         "train.py", "--algo", "ppo", *s.pair_recipe, *s.train_args, "--num-envs", str(s.num_envs), "--seed", str(s.pair_seed),
-        "--timesteps", str(s.timesteps), "--out", str(out / "pair"), "--progress-file", str(out / "progress" / "pair.json"),
+        "--timesteps", str(s.pair_timesteps), "--out", str(out / "pair"), "--progress-file", str(out / "progress" / "pair.json"),
         "--no-progress-bar"), one_core))
     # Two rayon threads: the benchmark takes both cores when lane A has finished.
     robust.steps.append(("benchmark under pushes and mismatch", python(
