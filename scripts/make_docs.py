@@ -102,7 +102,8 @@ def results_page(main: dict) -> str:
         f"training seeds of {s['timesteps']:,} env steps each, against the NMPCs of the same channels and the default "
         f"thrust law, on {s['eval_seeds']} held-out seeds (from {s['seed_base']}) of {s['gait_steps']} gait steps. "
         "The learned row is the interquartile mean over training seeds with its 95 % stratified-bootstrap interval "
-        "(rliable); a baseline is deterministic, one value. The window-end error is the invariance error of "
+        "(rliable); a baseline is deterministic, one value. The training time is each seed's wall time in the job, "
+        "where every training shares the two cores. The window-end error is the invariance error of "
         "docs/MODEL.md §9 at each window's end; the cost of transport counts the hip motors' work and the "
         "thrusters' energy (docs/MODEL.md §15).",
         report.paper_table(main),
@@ -112,7 +113,7 @@ def results_page(main: dict) -> str:
         "![The paper's channels](figures/main_paper_channels.png)",
         "## Robustness",
         f"The robot with two thrusters acting through the whole gait. One PPO policy (training seed "
-        f"{s['pair_seed']}) trained under model mismatch and pushes: residual actions around the NMPC baseline's "
+        f"{s['pair_seed']}, {s['pair_timesteps']:,} env steps) trained under model mismatch and pushes: residual actions around the NMPC baseline's "
         "stance guard, applied only where they keep the guard's margins (the shield). Beside it, its reference "
         "alone (what the policy adds to it) and the same robot's full NMPC with its stance guard. "
         f"Success on {s['robust_seeds']} held-out seeds per condition, with 95 % Wilson intervals; the shield's "

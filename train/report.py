@@ -96,7 +96,7 @@ def paper_table(b: dict[str, Any]) -> str:
         rows.append([name, success, _ci(m.get("invariance"), 4), _ci(m.get("speed"), 3), _ci(m.get("cot"), 2),
                      _num(margin, 2), _num(latency, 4), _num(train, 0) if train else "–"])
     head = ["policy", "success", "window-end error [rad]", "speed [m/s]", "cost of transport", "min friction margin [N]",
-            "latency [ms/call]", "training [s]"]
+            "latency [ms/call]", "training (in the job) [s]"]
     return _table(head, rows)
 
 
@@ -249,6 +249,8 @@ def figures(b: dict[str, Any], out: Path, prefix: str = "") -> list[Path]:
         ax.set_xlim(-1, 1)
         if log:
             ax.set_yscale("log")
+        if key == "success":
+            ax.set_ylim(-0.03, 1.05)
         ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3, axis="y")
     handles, labels_ = axes[1].get_legend_handles_labels()
