@@ -69,6 +69,40 @@ def _bundle(name: str) -> dict | None:
     return bundle.read(path) if path.is_file() else None
 
 
+def _iqm(main: dict, config: str, metric: str) -> float:
+    c = next(c for c in main["paper_channels"]["summary"]["configs"] if c["config"] == config)
+    return c["metrics"][metric]["iqm"]
+
+
+def paper_sentence(main: dict) -> str:
+    """What the paper-channel table says, in numbers read from it."""
+    learned = next(c["config"] for c in main["paper_channels"]["summary"]["configs"] if c["kind"] == "learned")
+    error = _iqm(main, learned, "invariance")
+    window, impact = _iqm(main, "nmpc-full", "invariance"), _iqm(main, "nmpc-full-impact", "invariance")
+    trials = main["paper_channels"]["trials"]
+    latency = {t["config"]: t["metrics"]["latency_single_ms"] for t in trials if t["kind"] == "baseline"}
+    learned_latency = report._median([t["metrics"]["latency_single_ms"] for t in trials if t["kind"] == "learned"])
+    return (f"The learned policy ends its windows {window / error:.1f}x closer to the zero-dynamics manifold than the "
+            f"paper's window-only NMPC, and {error / impact:.0f}x farther than the NMPC that plans across the impact, "
+            f"whose decision takes {latency['nmpc-full-impact'] / learned_latency:.0f}x as long.")
+
+
+def robustness_sentence(main: dict) -> str:
+    """What the robustness table says at its strongest push, in numbers read from it."""
+    rows = [r for r in main["robustness"]["results"] if r["scenario"] != "nominal"]
+    top = max(r["value"] for r in rows if "pushes" in r["scenario"])
+    at = {r["policy"]: r for r in rows if "pushes" in r["scenario"] and r["value"] == top}
+    learned = next(r for p, r in at.items() if p.endswith(".zip"))
+    nmpc = next(r for p, r in at.items() if p.startswith("nmpc"))
+    alone = next(r for p, r in at.items() if p.startswith("default"))
+    n = learned["episodes"]
+    walked = lambda r: round(r["success_rate"] * n)  # noqa: E731
+    return (f"At pushes of up to {top:g} N s the learned policy walks {walked(learned)} of {n} seeds, the NMPC "
+            f"{walked(nmpc)} and the policy's reference alone {walked(alone)}: the corrections, not the reference, "
+            f"make the difference, although the shield applies the reference's input in "
+            f"{100 * learned['shielded_fraction']:.0f} % of the learned policy's steps.")
+
+
 def readme_blocks(main: dict) -> dict[str, str]:
     s = main["settings"]
     pushes = report.survived(main)
@@ -79,12 +113,12 @@ def readme_blocks(main: dict) -> dict[str, str]:
         "paper-table": "\n\n".join([
             f"The paper's robot and channels: {s['paper_seeds']} training seeds of {s['timesteps']:,} env steps, "
             f"{s['eval_seeds']} held-out seeds of {s['gait_steps']} gait steps each.",
-            report.paper_table(main)]),
+            report.paper_table(main), paper_sentence(main)]),
         "robustness-table": "\n\n".join([
             f"Two thrusters through the whole gait: success on {s['robust_seeds']} held-out seeds per condition "
             f"[95 % Wilson interval]. The largest push walked on 90 % of seeds: {pushes[learned]:g} N s for the "
             f"learned policy, {pushes[nmpc]:g} N s for the NMPC.",
-            report.robustness_table(main)]),
+            report.robustness_table(main), robustness_sentence(main)]),
         "machine": f"Measured by `bash scripts/main-job.sh` on {report.machine(main)}; every table of that run is "
                    f"in [docs/results.md](docs/results.md).",
     }

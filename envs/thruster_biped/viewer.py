@@ -1,4 +1,4 @@
-"""An interactive episode viewer in one self-contained HTML file.
+"""An interactive episode viewer in one self-contained HTML file::
 
     import gymnasium as gym
     import thruster_biped

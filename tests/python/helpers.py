@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import importlib.util
+import shutil
 import sys
 from pathlib import Path
 from types import ModuleType
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 #: The training and benchmark scripts' folder.
 TRAIN = Path(__file__).resolve().parents[2] / "train"
@@ -69,3 +71,28 @@ def nmpc_rollout(env: gym.Env, policy, seed: int, steps: int) -> tuple[list[floa
             break
     return errors, reports
 
+
+
+def headless_chromium():
+    """A selenium driver of Debian's headless Chromium (scripts/install-system-deps.sh), with the
+    browser's console log kept; a generator for a pytest fixture (the driver quits after it).
+    Without the browser the test fails, never skips: the test command installs it."""
+    chromium = next(filter(None, map(shutil.which, ("chromium", "chromium-browser"))), None)
+    driver_path = shutil.which("chromedriver")
+    if chromium is None or driver_path is None:
+        pytest.fail("headless Chromium and its driver are needed: run scripts/install-system-deps.sh "
+                    "(Debian's chromium and chromium-driver)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.options import Options
+    from selenium.webdriver.chrome.service import Service
+
+    options = Options()
+    options.binary_location = chromium
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                "--window-size=1280,1800", "--force-device-scale-factor=1"):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(driver_path), options=options)
+    driver.set_page_load_timeout(60)
+    yield driver
+    driver.quit()

@@ -12,7 +12,6 @@ import base64
 import copy
 import json
 import math
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,7 @@ import pytest
 import thruster_biped
 from thruster_biped import InvalidParameterError, model, viewer
 
-from helpers import load_train_script
+from helpers import headless_chromium, load_train_script
 
 GAIT_STEPS = 20
 MAX_PAGE_BYTES = 3_000_000
@@ -195,30 +194,11 @@ def test_bad_input_raises_the_packages_errors(tmp_path: Path, episodes) -> None:
 # ---------------------------------------------------------------------------------------------
 # The page in headless Chromium
 
-CHROMIUM_NAMES = ("chromium", "chromium-browser")
 
 
 @pytest.fixture(scope="module")
 def browser():
-    chromium = next(filter(None, map(shutil.which, CHROMIUM_NAMES)), None)
-    driver_path = shutil.which("chromedriver")
-    if chromium is None or driver_path is None:
-        pytest.fail("headless Chromium and its driver are needed: run scripts/install-system-deps.sh "
-                    "(Debian's chromium and chromium-driver)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.options import Options
-    from selenium.webdriver.chrome.service import Service
-
-    options = Options()
-    options.binary_location = chromium
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--window-size=1280,1800", "--force-device-scale-factor=1"):
-        options.add_argument(arg)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(driver_path), options=options)
-    driver.set_page_load_timeout(60)
-    yield driver
-    driver.quit()
+    yield from headless_chromium()
 
 
 def canvas_png(driver, script: str) -> bytes:
