@@ -424,7 +424,12 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       longer applies them. Then the keyword ``residual_window`` (``"default"`` by default, the
       earlier behaviour) and, with ``"nmpc"``, the shield in the window; ``push_impulse`` above
       10 N s is refused. Then the keywords ``residual_shield_friction_backoff`` and
-      ``friction_reward_backoff`` (0 by default, the earlier behaviour).
+      ``friction_reward_backoff`` (0 by default, the earlier behaviour). Then an impact that
+      neither sticking law resolves is solved as the contacts' Coulomb complementarity problem
+      (docs/MODEL.md §5): the episodes that ended there as ``"numerical"`` end as ``"slip"`` (a
+      foot sliding through the impact) or ``"stance_liftoff"``, and every episode the two laws
+      resolved is bit for bit the same (tests/python/test_behaviour_hash.py); ``trajectory()``
+      gained ``thrusts``, ``pushes``, ``window_ends`` and ``plant``.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}
