@@ -6,7 +6,8 @@ by hand and the env's documentation has one source:
   ``results/``;
 - docs/results.md, whole, from ``results/main-job.json`` (every table of the main job, its
   machine and its command), with its figures ``docs/figures/main_*.png``;
-- docs/benchmarks.md's generated blocks, from ``results/env-speed.json``;
+- docs/benchmarks.md's generated blocks, from ``results/env-speed.json`` and
+  ``results/training-profile.json``;
 - docs/MODEL.md's measured tables, from ``results/numerical_ends.json`` and
   ``results/nmpc_label_gap.json``;
 - docs/environment.md, whole, from the docstring of ``thruster_biped.env.ThrusterBipedEnv``
@@ -161,7 +162,17 @@ def results_page(main: dict) -> str:
     ]) + "\n"
 
 
-def benchmark_blocks(speed: dict) -> dict[str, str]:
+def profile_block(profile: dict) -> str:
+    m = profile["provenance"]["machine"]
+    rows = ["| part | what | seconds | share of `learn` |", "| --- | --- | --- | --- |"]
+    rows += [f"| {r['part']} | {r['what']} | {r['seconds']:.1f} | {100 * r['share']:.1f} % |" for r in profile["rows"]]
+    return "\n".join([
+        f"`{profile['command']}` on {profile['provenance']['date'][:10]}: {m['cpu']}, {m['cores']} cores; "
+        f"{profile['env_steps_per_second']:,.0f} env steps a second under the profiler. The parts nest: the "
+        "rollouts hold the env step (the simulator and the wrappers) and the policy's forward pass.", "", *rows])
+
+
+def benchmark_blocks(speed: dict, profile: dict) -> dict[str, str]:
     p = speed["provenance"]
     m = p["machine"]
     rows = speed["rows"]
@@ -171,7 +182,7 @@ def benchmark_blocks(speed: dict) -> dict[str, str]:
     for r in rows:
         lines.append(f"| {r['env']} | {r['walking']:,.0f} | {r['walking'] / hopper:.1f}x | {r['random']:,.0f} | "
                      f"{r['random'] / hopper:.1f}x |")
-    return {"env-speed": "\n".join([
+    return {"training-profile": profile_block(profile), "env-speed": "\n".join([
         f"`{speed['command']}` on {p['date'][:10]}: {m['cpu']}, {m['cores']} cores, Python "
         f"{m['python']}, gymnasium {p['packages'].get('gymnasium')}. Each figure is the median of "
         f"{speed['repeats']} timed runs.", "", *lines])}
@@ -234,12 +245,13 @@ def outputs() -> dict[Path, Callable[[str], str]]:
     """Each generated file and how its new text follows from its current text."""
     main = bundle.read(RESULTS / "main-job.json")
     speed = bundle.read(RESULTS / "env-speed.json")
+    profile = bundle.read(RESULTS / "training-profile.json")
     ends, gap = bundle.read(RESULTS / "numerical_ends.json"), bundle.read(RESULTS / "nmpc_label_gap.json")
     return {
         ROOT / "docs" / "MODEL.md": lambda text: fill(text, model_blocks(ends, gap), ROOT / "docs" / "MODEL.md"),
         ROOT / "README.md": lambda text: fill(text, readme_blocks(main), ROOT / "README.md"),
         ROOT / "docs" / "results.md": lambda text: results_page(main),
-        ROOT / "docs" / "benchmarks.md": lambda text: fill(text, benchmark_blocks(speed), ROOT / "docs" / "benchmarks.md"),
+        ROOT / "docs" / "benchmarks.md": lambda text: fill(text, benchmark_blocks(speed, profile), ROOT / "docs" / "benchmarks.md"),
         ROOT / "docs" / "environment.md": lambda text: environment_page(),
     }
 
