@@ -61,6 +61,8 @@ from scenarios import SCENARIOS, Scenario, scenario  # noqa: E402
 from train import vecnormalize_path  # noqa: E402
 
 DT = 0.002  # one env step (DS control interval) [s]
+#: Relative noise on the initial joint velocities of every benchmark episode.
+RESET_NOISE = 0.05
 
 
 @dataclass
@@ -266,7 +268,7 @@ def single_call_latency(name: str, seed: int, calls: int = 100,
                         policy_factory: Callable[[Any], Any] | None = None, env_kwargs: dict[str, Any] | None = None) -> float:
     """Median time [s] of one ``predict`` for one observation of a single env (the episode's
     first ``calls`` decisions; episodes that end are reset)."""
-    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, **(env_kwargs or {}), **policy_env_kwargs(name))
+    env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=RESET_NOISE, **(env_kwargs or {}), **policy_env_kwargs(name))
     policy = policy_factory(env) if policy_factory else make_policy(name, env)
     obs, _ = env.reset(seed=seed)
     times = []
@@ -287,7 +289,7 @@ def evaluate(name: str, seeds: int, gait_steps: int, seed_base: int = 10_000,
     env made with ``env_kwargs`` (a scenario's conditions) and the policy's own channels.
     ``time_single_call=False`` skips the single-call timing (NaN)."""
     envs = thruster_biped.ThrusterBipedVectorEnv(
-        num_envs=seeds, max_gait_steps=gait_steps, reset_noise_scale=0.05, **(env_kwargs or {}), **policy_env_kwargs(name)
+        num_envs=seeds, max_gait_steps=gait_steps, reset_noise_scale=RESET_NOISE, **(env_kwargs or {}), **policy_env_kwargs(name)
     )
     weight, nominal_speed = envs.robot_weight, envs.nominal_speed
     policy = policy_factory(envs) if policy_factory else make_policy(name, envs)

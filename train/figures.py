@@ -40,19 +40,14 @@ import thruster_biped  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark import make_policy, policy_env_kwargs  # noqa: E402
+from report import short_label  # noqa: E402
 
 PRESETS = (("generous", 5.0), ("moderate", 0.85), ("conservative", 0.75))
 
 
-#: Legend names of the baselines, short enough for a panel's title.
-SHORT_LABELS = {"nmpc-full": "NMPC (window)", "nmpc-full-impact": "NMPC (across impact)", "nmpc": "NMPC, thrust (window)",
-                "nmpc-impact": "NMPC, thrust (across impact)", "default": "default law", "zero": "zero thrust"}
-
-
 def label_of(policy: str) -> str:
-    """A legend label a reader understands: the baseline's name in words, or "learned (PPO)" for a
-    checkpoint."""
-    return "learned (PPO)" if policy.endswith(".zip") else SHORT_LABELS.get(policy, policy)
+    """A legend label a reader understands, short enough for a panel's title (train/report.py's)."""
+    return short_label(policy)
 
 
 def record_walk(

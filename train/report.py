@@ -34,6 +34,15 @@ def label(policy: str) -> str:
     return LABELS.get(policy, LEARNED_PAIR if policy.endswith(".zip") else policy)
 
 
+#: The baselines' names short enough for a panel's title (train/figures.py's legends).
+SHORT_LABELS = {"nmpc-full": "NMPC (window)", "nmpc-full-impact": "NMPC (across impact)", "nmpc": "NMPC, thrust (window)",
+                "nmpc-impact": "NMPC, thrust (across impact)", "default": "default law", "zero": "zero thrust"}
+
+
+def short_label(policy: str) -> str:
+    return "learned (PPO)" if policy.endswith(".zip") else SHORT_LABELS.get(policy, policy)
+
+
 def _num(v: float | None, digits: int) -> str:
     return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}f}"
 
@@ -253,13 +262,7 @@ def figures(b: dict[str, Any], out: Path, prefix: str = "") -> list[Path]:
             ax.set_ylim(-0.03, 1.05)
         ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3, axis="y")
-    handles, labels_ = axes[1].get_legend_handles_labels()
-    fig.legend(handles, labels_, loc="lower center", ncol=3, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.12, 1, 1))
-    path = out / f"{prefix}paper_channels.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(_finish(fig, axes[1], 0.12, out / f"{prefix}paper_channels.png"))
 
     policies, points = _robust_rows(b)
     axes_of = [("push impulse [N s]", ("nominal", "pushes", "strong-pushes")), ("mismatch scale", ("nominal", "mismatch-scale"))]
@@ -280,11 +283,18 @@ def figures(b: dict[str, Any], out: Path, prefix: str = "") -> list[Path]:
         ax.set_ylabel("success rate")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
-    handles, labels_ = axes[0].get_legend_handles_labels()
+    paths.append(_finish(fig, axes[0], 0.1, out / f"{prefix}robustness.png"))
+    return paths
+
+
+def _finish(fig: Any, legend_of: Any, legend_height: float, path: Path) -> Path:
+    """The figure's legend (``legend_of``'s lines) in a band of ``legend_height`` under its panels,
+    saved to ``path``."""
+    import matplotlib.pyplot as plt
+
+    handles, labels_ = legend_of.get_legend_handles_labels()
     fig.legend(handles, labels_, loc="lower center", ncol=3, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    path = out / f"{prefix}robustness.png"
+    fig.tight_layout(rect=(0, legend_height, 1, 1))
     fig.savefig(path, dpi=100)
     plt.close(fig)
-    paths.append(path)
-    return paths
+    return path

@@ -32,9 +32,6 @@ from thruster_biped.viewer import write_html
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-#: The benchmark's evaluation conditions besides the scenario (``benchmark.evaluate``'s).
-RESET_NOISE = 0.05
-
 
 def _benchmark() -> Any:
     import benchmark  # train/benchmark.py, imported when needed (it brings SB3 for checkpoints)
@@ -73,7 +70,7 @@ def run_episode(policy: str, seed: int, env_kwargs: dict[str, Any] | None = None
     except SystemExit as e:  # the benchmark's message for a bad name
         raise InvalidParameterError(str(e)) from None
     envs = thruster_biped.ThrusterBipedVectorEnv(
-        num_envs=1, max_gait_steps=gait_steps, reset_noise_scale=RESET_NOISE, record_trajectory=True,
+        num_envs=1, max_gait_steps=gait_steps, reset_noise_scale=_benchmark().RESET_NOISE, record_trajectory=True,
         **(env_kwargs or {}), **channels,
     )
     agent = bm.make_policy(policy, envs)

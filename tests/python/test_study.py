@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from helpers import load_train_script
 
 study = load_train_script("study")
@@ -41,7 +42,5 @@ def test_the_main_job_writes_its_bundle_table_and_figures(tmp_path: Path, capsys
     assert (out / "figures" / "robustness.png").stat().st_size > 0
     assert data["study"] == "main-job"
     # A second run into the same folder is refused rather than mixed with the first.
-    import pytest
-
     with pytest.raises(SystemExit, match="not empty"):
         study.main(["--smoke", "--out", str(out)])
