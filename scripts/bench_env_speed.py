@@ -28,7 +28,6 @@ the timed loop (the vector env autoresets). Needs `gymnasium[mujoco]` for Hopper
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import statistics
 import time
 from pathlib import Path
@@ -186,7 +185,8 @@ def main() -> None:
                 timed(vector_env_random(n, **GAIT_KWARGS), args.seconds, args.repeats),
             ))
 
-    bundle = _bundle_module()
+    from thruster_biped.train import bundle
+
     data = dict(study="env-speed", command="python scripts/bench_env_speed.py --seconds "
                 f"{args.seconds:g} --repeats {args.repeats}" + (" --gait" if args.gait else ""),
                 provenance=bundle.provenance(), seconds=args.seconds, repeats=args.repeats,
@@ -198,15 +198,6 @@ def main() -> None:
     print("\n".join(lines))
     if args.json:
         bundle.write(args.json, data)
-
-
-def _bundle_module():
-    """train/bundle.py, loaded by its path (scripts/ and train/ are not installed packages)."""
-    path = Path(__file__).resolve().parent.parent / "train" / "bundle.py"
-    spec = importlib.util.spec_from_file_location("bundle", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 if __name__ == "__main__":

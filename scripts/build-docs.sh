@@ -3,7 +3,7 @@
 # warnings as errors, then checks its internal links and anchors on the built HTML
 # (scripts/check_links.py: no network, external URLs are not fetched).
 #   bash scripts/build-docs.sh              # the site
-#   bash scripts/build-docs.sh --rustdoc    # and the Rust core's rustdoc, copied to docs/_build/html/rustdoc/
+#   bash scripts/build-docs.sh --rustdoc    # and the Rust core's rustdoc (warnings as errors), copied to docs/_build/html/rustdoc/
 # Needs the installed package (the API pages import it: scripts/install.sh) and the docs'
 # packages (sphinx, furo, myst-parser). PYTHON=... chooses the interpreter (default python3).
 set -euo pipefail
@@ -24,7 +24,8 @@ for page in docs/environment.md docs/results.md; do
     fi
 done
 if (( rustdoc )); then
-    cargo doc -p thruster-biped-core --no-deps
+    # Warnings as errors here too: a broken intra-doc link fails the build.
+    RUSTDOCFLAGS="${RUSTDOCFLAGS:-} -D warnings" cargo doc -p thruster-biped-core --no-deps
     export THRUSTER_RUSTDOC_DIR="${CARGO_TARGET_DIR:-$PWD/target}/doc"
 fi
 # From scratch, so that every page is read again (each warning, every time) and no page of an

@@ -18,16 +18,14 @@ and the stance foot's ``|T| / N`` at that interval's end.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
 import thruster_biped
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "train"))
-from benchmark import LearnedPolicy  # noqa: E402
-from scenarios import SCENARIOS  # noqa: E402
+from thruster_biped.train.benchmark import LearnedPolicy
+from thruster_biped.train.scenarios import SCENARIOS
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -47,8 +45,8 @@ def main(argv: list[str] | None = None) -> None:
     if point is None:
         raise SystemExit(f"{args.scenario} has no point {args.value}; valid: {', '.join(f'{pt.value:g}' for pt in points)}")
     policy = LearnedPolicy(args.policy)
-    if not policy.env_kwargs.get("residual_actions"):
-        raise SystemExit(f"{args.policy}: not a residual policy (its run.json has no residual_actions)")
+    if policy.env_kwargs.get("residual") is None:
+        raise SystemExit(f"{args.policy}: not a residual policy (its run.json has no residual option)")
     env = thruster_biped.ThrusterBipedVectorEnv(num_envs=1, max_gait_steps=20, reset_noise_scale=0.05,
                                                 **point.env_kwargs, **policy.env_kwargs)
     obs, _ = env.reset(seed=args.seed)

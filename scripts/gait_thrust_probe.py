@@ -24,7 +24,7 @@ import numpy as np
 
 import thruster_biped
 
-KWARGS = dict(thrust_phases="gait", thrusters="pair", residual_actions=True, push_probability=1.0, push_impulse=0.04)
+KWARGS = dict(thrust_phases="gait", thrusters="pair", residual=thruster_biped.Residual(), push_probability=1.0, push_impulse=0.04)
 
 
 def push_response(seed: int = 100) -> None:
@@ -46,7 +46,7 @@ def push_response(seed: int = 100) -> None:
 def constant_thrust(levels: tuple[float, float], seeds: int) -> tuple[float, float, dict[str, int]]:
     """Success, speed over nominal and failures with `levels` [N] on the two thrusters in single support."""
     env = thruster_biped.ThrusterBipedEnv(**KWARGS)
-    scale = env.config["residual_thrust_scale"]
+    scale = env.config["residual"]["thrust_scale"]
     ss_action = np.array(levels, np.float32) / scale
     ok, speeds, failures = 0, [], {}
     for seed in range(100, 100 + seeds):
@@ -68,11 +68,7 @@ def constant_thrust(levels: tuple[float, float], seeds: int) -> tuple[float, flo
 
 
 def policy_behaviour(path: str, seed: int = 10003, impulse: float = 0.06) -> None:
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "train"))
-    from benchmark import make_policy, policy_env_kwargs
+    from thruster_biped.train.benchmark import make_policy, policy_env_kwargs
 
     env = thruster_biped.ThrusterBipedEnv(reset_noise_scale=0.05, push_probability=1.0, push_impulse=impulse, **policy_env_kwargs(path))
     policy = make_policy(path, env)

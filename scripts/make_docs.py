@@ -22,29 +22,17 @@ on the installed matplotlib).
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import sys
 import textwrap
 from pathlib import Path
-from types import ModuleType
 from typing import Callable
+
+from thruster_biped.train import bundle, report
+from thruster_biped.train.sweep.report import plot_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
-
-
-def _load(name: str) -> ModuleType:
-    """A module of train/ by its path (train/ is not an installed package)."""
-    spec = importlib.util.spec_from_file_location(name, ROOT / "train" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-bundle = _load("bundle")
-report = _load("report")
 
 
 def _minutes(seconds: float) -> str:
@@ -273,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     main_bundle = bundle.read(RESULTS / "main-job.json")
     report.figures(main_bundle, ROOT / "docs" / "figures", prefix="main_")
+    # The sweep's own summary figure, of the main job's sweep (its first lane).
+    plot_summary(main_bundle["paper_channels"]["summary"], ROOT / "docs" / "figures" / "main_sweep_summary.png")
     print(f"wrote {', '.join(map(str, stale)) or 'nothing new'}; figures docs/figures/main_*.png")
     return 0
 

@@ -14,25 +14,11 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import importlib.util
 import pstats
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _train_module(name: str):
-    """A module of train/ by its path (train/ is not an installed package; its scripts import each other)."""
-    if str(ROOT / "train") not in sys.path:
-        sys.path.insert(0, str(ROOT / "train"))
-    spec = importlib.util.spec_from_file_location(name, ROOT / "train" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 #: The parts measured: (name, what, (file suffix, function name) of the function whose cumulative time it is).
@@ -62,8 +48,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--timesteps", type=int, default=100_000, help="env steps to train (default: 100000)")
     p.add_argument("--json", type=Path, default=None, help="also write the results bundle to this file")
     args = p.parse_args(argv)
-    train = _train_module("train")
-    bundle = _train_module("bundle")
+    from thruster_biped.train import bundle
+    from thruster_biped.train import training as train
     with tempfile.TemporaryDirectory() as out:
         run = train.parse_args(["--timesteps", str(args.timesteps), "--out", out, "--no-progress-bar"])
         profiler = cProfile.Profile()

@@ -20,8 +20,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _bundle_module():
-    """train/bundle.py, loaded by its path (scripts/ and train/ are not installed packages)."""
-    spec = importlib.util.spec_from_file_location("bundle", ROOT / "train" / "bundle.py")
+    """thruster_biped.train.bundle, loaded from the checkout by its path: this Python need not have
+    the package installed (the timed command, .ci/run, installs it into a virtual environment of its
+    own), and the module needs nothing but the standard library."""
+    spec = importlib.util.spec_from_file_location("bundle", ROOT / "envs" / "thruster_biped" / "train" / "bundle.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

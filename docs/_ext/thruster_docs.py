@@ -1,11 +1,12 @@
 """Tables of the documentation generated at build time from the repository's own sources, so that
 no scenario, keyword value or extra is typed by hand on a page:
 
-- ``{scenarios-table}``: the evaluation scenarios, ``SCENARIOS`` of train/scenarios.py;
+- ``{scenarios-table}``: the evaluation scenarios, ``SCENARIOS`` of thruster_biped.train.scenarios;
 - ``{training-scenarios-table}``: the training conditions, ``TRAINING`` and ``TRAINING_GROUPS``;
 - ``{extras-table}``: the package's extras, ``[project.optional-dependencies]`` of pyproject.toml.
 
-train/ is not an installed package: train/scenarios.py is imported by its path.
+The scenarios' module is imported by its path in the source tree (the pages show the checkout's,
+and the module needs nothing else of the package).
 """
 
 from __future__ import annotations
@@ -26,11 +27,12 @@ except ImportError:  # Python 3.10
     import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS_PATH = ROOT / "envs" / "thruster_biped" / "train" / "scenarios.py"
 
 
 def load_scenarios() -> ModuleType:
-    """train/scenarios.py as a module, by its path."""
-    path = ROOT / "train" / "scenarios.py"
+    """envs/thruster_biped/train/scenarios.py as a module, by its path."""
+    path = SCENARIOS_PATH
     spec = importlib.util.spec_from_file_location("_docs_train_scenarios", path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # dataclasses look their module up while the class is built
@@ -106,10 +108,10 @@ def keywords(points: list[dict[str, Any]]) -> str:
 
 
 class ScenariosTable(SphinxDirective):
-    """The evaluation scenarios of train/scenarios.py: one row per scenario."""
+    """The evaluation scenarios (``SCENARIOS``): one row per scenario."""
 
     def run(self) -> list[nodes.Node]:
-        self.env.note_dependency(str(ROOT / "train" / "scenarios.py"))
+        self.env.note_dependency(str(SCENARIOS_PATH))
         scenarios = load_scenarios().SCENARIOS
         rows = []
         for s in scenarios.values():
@@ -120,10 +122,10 @@ class ScenariosTable(SphinxDirective):
 
 
 class TrainingScenariosTable(SphinxDirective):
-    """The training conditions of train/scenarios.py (``train.py --scenario``)."""
+    """The training conditions (``TRAINING``, ``train/train.py --scenario``)."""
 
     def run(self) -> list[nodes.Node]:
-        self.env.note_dependency(str(ROOT / "train" / "scenarios.py"))
+        self.env.note_dependency(str(SCENARIOS_PATH))
         module = load_scenarios()
         groups = getattr(module, "TRAINING_GROUPS", {})
         rows = []

@@ -9,7 +9,10 @@ Importing the package registers ``ThrusterBiped-v0``::
     envs = gym.make_vec("ThrusterBiped-v0", num_envs=8)  # native Rust vector env
 
 ``thruster_biped.NmpcPolicy(env)`` is the reference NMPC baseline with Stable-Baselines3's
-``predict`` signature; ``thruster_biped.ExportedPolicy.from_sb3(model, vecnormalize)`` is a
+``predict`` signature (its options ``thruster_biped.NmpcOptions``); ``thruster_biped.Residual``
+and ``thruster_biped.Shield`` are the env's ``residual`` option (``thruster_biped.upgrade_env_kwargs``
+turns the flat ``residual_*`` keywords of old run files into it);
+``thruster_biped.ExportedPolicy.from_sb3(model, vecnormalize)`` is a
 trained policy's deployable form (its network evaluated natively, no torch).
 
 ``thruster_biped.viewer.write_html(path, {"name": episode, ...})`` writes recorded episodes
@@ -37,6 +40,7 @@ from thruster_biped._core import (
 )
 from thruster_biped._core import __version__ as __version__
 from thruster_biped.env import ACTION_MODES, ThrusterBipedEnv
+from thruster_biped.options import NmpcOptions, Residual, Shield, upgrade_env_kwargs
 from thruster_biped.policies import DefaultLawPolicy, ExportedPolicy, NmpcPolicy, ZeroThrustPolicy
 from thruster_biped.vector_env import ThrusterBipedVectorEnv
 
@@ -49,14 +53,18 @@ __all__ = [
     "ExportedPolicy",
     "InternalError",
     "InvalidParameterError",
+    "NmpcOptions",
     "NmpcPolicy",
     "NumericalError",
+    "Residual",
+    "Shield",
     "SimulationStateError",
     "ThrusterBipedEnv",
     "ThrusterBipedError",
     "ThrusterBipedVectorEnv",
     "ZeroThrustPolicy",
     "default_config",
+    "upgrade_env_kwargs",
 ]
 
 if ENV_ID not in gym.registry:

@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from thruster_biped import _core
 from thruster_biped._core import InvalidParameterError
+from thruster_biped.options import NmpcOptions, legacy_keyword_error, residual_keyword
 
 #: Valid values of the ``action_mode`` keyword (the Rust core's list).
 ACTION_MODES: tuple[str, ...] = tuple(_core.ACTION_MODES)
@@ -27,8 +28,12 @@ def check_keywords(action_mode: str, render_mode: str | None, kwargs: dict[str, 
     ``extra`` names the caller's own keywords for the message.
 
     Value ranges of the numeric keywords are checked by the Rust core
-    (``InvalidParameterError``, a ``ValueError``).
+    (``InvalidParameterError``, a ``ValueError``). The old flat ``residual_*`` keywords raise a
+    ``TypeError`` that names the ``residual`` option (see :func:`thruster_biped.upgrade_env_kwargs`).
     """
+    legacy = legacy_keyword_error(kwargs)
+    if legacy is not None:
+        raise legacy
     unknown = sorted(set(kwargs) - set(_core.default_config()))
     if unknown:
         raise TypeError(
@@ -43,6 +48,14 @@ def check_keywords(action_mode: str, render_mode: str | None, kwargs: dict[str, 
         raise InvalidParameterError(
             f"render_mode={render_mode!r} is not supported yet; valid values: {list(RENDER_MODES)}"
         )
+
+
+def core_keywords(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` as the Rust core takes them: a :class:`thruster_biped.Residual` (or a dict of its
+    fields) as the dict of every field."""
+    if "residual" not in kwargs:
+        return kwargs
+    return {**kwargs, "residual": residual_keyword(kwargs["residual"])}
 
 
 def spaces_from_spec(spec: dict[str, Any]) -> tuple[spaces.Box, spaces.Box]:
@@ -156,37 +169,52 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     a wrong shape raise ``InvalidParameterError`` (a ``ValueError``). The decoding is the core's
     ``decode_action``, the same the NMPC baseline uses.
 
-    **Residual actions** (``residual_actions=True``): each entry is a bounded correction around
-    the built-in reference instead of an absolute input. Thruster entry ``i`` adds ``a_i *
-    residual_thrust_scale`` newtons to the default thrust law's thrust for the window (the level
-    that returns the nominal stance velocity at the window's end, docs/MODEL.md §10), within the
-    thruster's range; in ``"full"`` mode the torque entries add ``a * residual_torque_scale`` to the
-    built-in virtual-constraint controller's hip torques (evaluated continuously, with the thrust),
-    saturated together at ``torque_limit``. A zero action is exactly the default law with the
-    built-in controller (:class:`thruster_biped.DefaultLawPolicy` on the absolute thrust env, bit
-    for bit). In single support (``thrust_phases="gait"``) the reference is by default the
-    thrusters off, so thruster entry ``i`` gives ``max(0, a_i) * residual_thrust_scale`` newtons
-    for a one-way thruster; with ``residual_single_support="guard"`` it is the NMPC baseline's
-    single-support thrust, its stance guard with the default parameters on the nominal model
-    (docs/MODEL.md §18), so that the policy learns corrections of the baseline there. With
-    ``residual_window="nmpc"`` the window's reference is the NMPC baseline's inputs (window-only,
-    on the nominal model, thrust and in ``"full"`` mode hip torques, the torque entries adding
-    ``a * residual_torque_scale`` to the NMPC's held torques): with the guard in single support a
-    zero action is the guarded NMPC baseline (bit for bit in the core; to the float32 rounding of
-    its actions against :class:`thruster_biped.NmpcPolicy`), and its decisions run inside the
-    env's step. With ``residual_shield=True`` a correction applies only where the corrected input
-    keeps the reference's margins, the reference's input otherwise: in single support the guard's
-    (its worst margin over the guard's cases at least 0, or at least the guard's own where that is
-    negative), in the window the NMPC's force constraints at the interval's start and end (on the
-    nominal model): the policy acts inside the baseline's constraints. With
-    ``residual_shield_friction_backoff=b`` the shield takes those friction margins on the cone
-    ``(1 - b) mu`` (a ground up to a fraction ``b`` less grippy than the model's keeps them too) and
-    checks the default window law's corrections as well (their NMPC force margins of one interval
-    at least 0, or at least the law's own input's where that is negative; an overridden step
-    applies the law's thrust and the built-in torques). Like the
-    baselines, the reference reads the simulator's state, not the (possibly noisy) observation.
-    The NMPC decides absolute inputs and refuses a residual env; a restored state's (``set_state``,
-    pickling) window reference plans afresh, as after a reset. docs/MODEL.md §15.
+    **Residual actions** (``residual=thruster_biped.Residual(...)``, or a dict of its fields; ``None``,
+    the default, is absolute actions): each entry is a bounded correction around a reference input
+    instead of an absolute input. ``Residual(window="default" | "nmpc", single_support="off" |
+    "guard", thrust_scale=20.0, torque_scale=1.0, shield=None | thruster_biped.Shield(
+    friction_backoff=0.0, check_default_law=False))``; every combination of its fields is valid
+    with every other keyword, and where a part has no effect it is said below. Thruster entry ``i``
+    adds ``a_i * thrust_scale`` newtons to the reference's thrust, within the thruster's range; in
+    ``"full"`` mode the torque entries add ``a * torque_scale`` to the reference's hip torques
+    (saturated at ``torque_limit``; no effect in ``"thrust"`` mode).
+
+    - ``window="default"``: in the window the reference is the default thrust law (the level that
+      returns the nominal stance velocity at the window's end, docs/MODEL.md §10) with the built-in
+      virtual-constraint controller's torques (evaluated continuously, with the thrust). A zero
+      action is exactly that law with the built-in controller (:class:`thruster_biped.DefaultLawPolicy`
+      on the absolute thrust env, bit for bit).
+    - ``window="nmpc"``: the NMPC baseline's inputs (window-only, on the nominal model, thrust and
+      in ``"full"`` mode hip torques, the torque entries adding to the NMPC's held torques); its
+      decisions run inside the env's step.
+    - ``single_support="off"``: in single support (``thrust_phases="gait"``) the thrusters off, so
+      thruster entry ``i`` gives ``max(0, a_i) * thrust_scale`` newtons for a one-way thruster;
+      ``"guard"``: the NMPC baseline's stance guard with its default parameters on the nominal
+      model (docs/MODEL.md §18), so that the policy learns corrections of the baseline there. With
+      ``window="nmpc"`` and ``single_support="guard"`` a zero action is the guarded NMPC baseline
+      (bit for bit in the core; to the float32 rounding of its actions against
+      :class:`thruster_biped.NmpcPolicy`). With ``thrust_phases="window"`` no env step falls in single
+      support (its thrusters are off): ``single_support`` has no effect there.
+    - ``shield``: a correction applies only where the corrected input keeps the margins of the
+      phase's reference, the reference's input otherwise (``info["shielded"]``), so that the policy
+      acts inside the baseline's constraints: around the guard its worst margin over the guard's
+      cases (at least 0, or at least the guard's own where that is negative), around the NMPC its
+      force constraints at the interval's start and end, both on the nominal model. The default
+      window law and the thrusters off keep no margins: around them the shield has no effect,
+      except that ``check_default_law=True`` checks the default law's corrections too (their NMPC
+      force margins of one interval at least 0, or at least the law's own input's where that is
+      negative; an overridden step applies the law's thrust and the built-in torques).
+      ``friction_backoff=b`` in [0, 1) is the shield's friction reserve: it takes those friction
+      margins on the cone ``(1 - b) mu`` of the nominal model (combined with the reference's own
+      reserve, the larger backoff), so that a ground up to a fraction ``b`` less grippy than the
+      model's keeps them too.
+
+    Like the baselines, the reference reads the simulator's state, not the (possibly noisy)
+    observation. The NMPC decides absolute inputs and refuses a residual env; a restored state's
+    (``set_state``, pickling) window reference plans afresh, as after a reset. docs/MODEL.md §15.
+    The flat keywords of earlier versions (``residual_actions``, ``residual_thrust_scale``, ...)
+    raise a ``TypeError`` that names this option; ``thruster_biped.upgrade_env_kwargs`` converts
+    them (old ``run.json`` files).
 
     **Thrusters** (``thrusters``): ``"paper"`` is one one-way thruster at the torso mass pushing
     along the torso towards the hip; ``"pair"`` two one-way thrusters at the torso mass, their
@@ -200,7 +228,8 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     normal [m]), ``direction`` (of positive thrust, from the torso axis, clockwise [rad]; pi
     points at the hip), ``max_thrust`` [N], ``bidirectional`` (range ``[-max, max]`` instead of
     ``[0, max]``), ``disk_area`` [m^2] and ``figure_of_merit`` (the fan's energy model); a missing
-    key takes the paper thruster's value; at most 8 thrusters.
+    ``max_thrust`` takes the env's ``max_thrust``, any other missing key the paper thruster's
+    value; at most 8 thrusters.
 
     ## Observation Space
 
@@ -309,7 +338,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     ``hip_advance`` (forward hip displacement in the step [m]), ``hip_work`` (hip motors'
     mechanical work ``integral |u2 q2'| + |u3 q3'| dt`` in the step [J]), ``thrust_energy`` (the
     thrusters' energy in the step by the fan model ``|F|^1.5 / (FM sqrt(2 rho A))``, docs/MODEL.md
-    §4 [J]), ``time`` [s], ``thrust`` (applied [N]), ``shielded`` (``residual_shield``: the reference's
+    §4 [J]), ``time`` [s], ``thrust`` (applied [N]), ``shielded`` (``residual.shield``: the reference's
     input, the guard's thrust or the NMPC's inputs, replaced the corrected one in this step) and, when terminated, ``termination_reason``.
     The keys are the Rust core's list, ``env.info_keys`` (``termination_reason`` besides).
 
@@ -325,22 +354,16 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``invariance_weight``       | 100.0     | weight of the invariance penalty, [0, 1e6]              |
     | ``friction_weight``         | 0.1       | weight of the friction penalty, [0, 1e6]                |
     | ``friction_margin_threshold`` | 0.1     | ``c``: margin / weight under which the penalty starts    |
-    | ``friction_reward_backoff`` | 0.0       | ``b``: the friction penalty also charges the margin on the cone ``(1 - b) mu`` of the nominal model at each step's end; 0 off; in [0, 1) |
+    | ``friction_reward_backoff`` | 0.0       | ``b``, the friction penalty's friction reserve: it also charges the margin on the cone ``(1 - b) mu`` of the nominal model at each step's end; 0 off; in [0, 1) |
     | ``thrust_weight``           | 0.05      | weight of the thrust effort, [0, 1e6]                   |
     | ``step_bonus``              | 1.0       | reward per completed gait step, [0, 1e6]                |
     | ``speed_weight``            | 50.0      | weight of the speed-tracking penalty per gait step, [0, 1e6] |
     | ``termination_penalty``     | 10.0      | penalty in the step that terminates the episode, [0, 1e6] |
-    | ``residual_actions``        | False     | actions are corrections around the built-in reference (default law thrust; in ``"full"`` mode also the built-in torques) |
-    | ``residual_thrust_scale``   | 20.0      | thrust correction of ``+1`` with residual actions [N], > 0 |
-    | ``residual_torque_scale``   | 1.0       | hip-torque correction of ``+1`` with residual actions [N m], > 0 |
-    | ``residual_single_support`` | "off"     | reference of residual actions in single support (``thrust_phases="gait"``): ``"off"``, the thrusters off, or ``"guard"``, the NMPC baseline's stance guard |
-    | ``residual_window``         | "default" | reference of residual actions in the DS window: ``"default"``, the default thrust law and the built-in torques, or ``"nmpc"``, the NMPC baseline's inputs (window-only, nominal model) |
-    | ``residual_shield``         | False     | with ``residual_single_support="guard"`` or ``residual_window="nmpc"``: a correction applies only where it keeps that reference's margins (on the nominal model), the reference's input otherwise (``info["shielded"]``) |
-    | ``residual_shield_friction_backoff`` | 0.0 | with ``residual_shield``: the shield's friction margins on the cone ``(1 - b) mu`` of the nominal model, and with ``b > 0`` the default window law's corrections checked too; in [0, 1) |
+    | ``residual``                | None      | residual actions: ``None`` (absolute actions) or ``thruster_biped.Residual(window, single_support, thrust_scale, torque_scale, shield)`` or a dict of its fields (see Action Space) |
     | ``observation_noise_scale`` | 0.0       | Gaussian sensor noise: std on the observed joint angles [rad], ten times it on the joint velocities [rad/s]; outputs, phase-velocity error and foot height follow from the noisy values; in [0, 0.1] |
     | ``action_delay``            | 0         | control intervals between an action and its application, 0 or 1 (with 1 the first step after a reset applies its own action; an action held back from single support holds its ignored torque entries at 0) |
     | ``friction``                | 0.3       | ground friction coefficient ``mu``                       |
-    | ``max_thrust``              | 60.0      | thrust limit of each preset thruster [N] (``+1`` of the action), [0, 1000]; leave it with a list of ``thrusters`` |
+    | ``max_thrust``              | 60.0      | thrust limit of each preset thruster, and of each listed one without its own [N] (``+1`` of the action), [0, 1000] |
     | ``thrusters``               | "paper"   | ``"paper"``, ``"pair"``, ``"trio"`` or a list of thruster dicts (see Action Space) |
     | ``thrust_phases``           | "window"  | ``"window"``: thrust in the DS window only, one step per window interval; ``"gait"``: thrust in single support too, one step per 2 ms control interval everywhere |
     | ``torque_limit``            | 5.0       | actuator hip-torque limit, both phases [N m] (``+1`` in ``"full"`` mode) |
@@ -429,7 +452,22 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       (docs/MODEL.md §5): the episodes that ended there as ``"numerical"`` end as ``"slip"`` (a
       foot sliding through the impact) or ``"stance_liftoff"``, and every episode the two laws
       resolved is bit for bit the same (tests/python/test_behaviour_hash.py); ``trajectory()``
-      gained ``thrusts``, ``pushes``, ``window_ends`` and ``plant``.
+      gained ``thrusts``, ``pushes``, ``window_ends`` and ``plant``. Then the seven flat residual
+      keywords (``residual_actions``, ``residual_thrust_scale``, ``residual_torque_scale``,
+      ``residual_single_support``, ``residual_window``, ``residual_shield``,
+      ``residual_shield_friction_backoff``) became the one option ``residual`` (``None`` or
+      :class:`thruster_biped.Residual` with a :class:`thruster_biped.Shield`, or their dicts), whose
+      every combination is valid: ``single_support="guard"`` with ``thrust_phases="window"`` and a
+      shield around references without margins, refused before, are accepted and change nothing,
+      and the check of the default law's corrections, switched on before by a shield backoff above
+      0, is ``Shield(check_default_law=True)``. Every configuration valid before behaves bit for bit
+      as it did (tests/python/test_behaviour_hash.py). The old keywords raise a ``TypeError`` naming
+      the option; ``thruster_biped.upgrade_env_kwargs`` converts them, and the benchmark loads old
+      ``run.json`` files through it. ``env.config["residual"]`` is the option's dict (or None).
+      ``NmpcPolicy`` takes ``options=thruster_biped.NmpcOptions(...)`` (its keywords stay, as a
+      shorthand). ``max_thrust`` with a list of ``thrusters``, refused before, is the range of each
+      listed thruster that gives no ``max_thrust`` of its own (a list that gives them all is
+      unchanged).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}
@@ -444,7 +482,7 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
         check_keywords(action_mode, render_mode, kwargs, extra=("record_trajectory",))
         if not isinstance(record_trajectory, (bool, np.bool_)):
             raise InvalidParameterError(f"record_trajectory must be True or False, got {record_trajectory!r}")
-        self._sim = _core.Simulator(action_mode=action_mode, **kwargs)
+        self._sim = _core.Simulator(action_mode=action_mode, **core_keywords(kwargs))
         # Human rendering plays the recorded integration steps back in real time; the rgb_array
         # modes sample them at render_fps (the frames of a step, for videos).
         self._sim.set_recording(bool(record_trajectory) or render_mode is not None)
@@ -619,13 +657,17 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def nmpc_action(self, horizon: str = "window", model: str = "nominal",
                     single_support: str = "guard", design_push: float | None = None,
-                    friction_backoff: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+                    friction_backoff: float | None = None, *,
+                    options: NmpcOptions | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's action for the current state and its solver report.
 
         The NMPC (Rust, Clarabel) reads the full simulator state, not the observation; its plan
-        persists across the episode's steps. ``horizon``, ``model``, ``single_support``,
-        ``design_push`` and ``friction_backoff`` as in :class:`thruster_biped.NmpcPolicy`, which
-        gives the Stable-Baselines3 ``predict`` interface.
+        persists across the episode's steps. ``options`` (:class:`thruster_biped.NmpcOptions`), or
+        its fields ``horizon``, ``model``, ``single_support``, ``design_push`` and
+        ``friction_backoff`` as keywords, as in :class:`thruster_biped.NmpcPolicy`, which gives the
+        Stable-Baselines3 ``predict`` interface.
         """
-        action, info = self._sim.nmpc_action(horizon, model, single_support, design_push, friction_backoff)
+        options = NmpcOptions.resolve(options, horizon=horizon, model=model, single_support=single_support,
+                                      design_push=design_push, friction_backoff=friction_backoff)
+        action, info = self._sim.nmpc_action(options.as_dict())
         return action.astype(np.float32), info

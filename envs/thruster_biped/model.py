@@ -24,6 +24,9 @@ gait steps, or ``MAX_WALK_STEPS`` (1,000,000) with ``record=False``, which retur
 
 from __future__ import annotations
 
+from typing import Any
+
+from thruster_biped import _core
 from thruster_biped._core import (
     MAX_RECORDED_WALK_STEPS,
     MAX_WALK_STEPS,
@@ -35,7 +38,6 @@ from thruster_biped._core import (
     impact_map,
     mass_matrix,
     pinned_model,
-    simulate_walk,
 )
 
 __all__ = [
@@ -51,3 +53,31 @@ __all__ = [
     "pinned_model",
     "simulate_walk",
 ]
+
+
+def simulate_walk(
+    steps: int,
+    thrust_law: str | float | None = None,
+    seed: int | None = None,
+    noise: float = 0.0,
+    torque_limit: float | None = None,
+    single_support_torque_limit: float | None = None,
+    record: bool = True,
+    thrusters: Any = None,
+) -> dict[str, Any]:
+    """Runs the hybrid simulator for ``steps`` gait steps from the nominal start (perturbed by
+    ``noise`` with ``seed``) under a DS thrust law: ``"recovery"`` (default), ``"nmpc"`` (the
+    reference NMPC, thrust channels), ``"zero"`` or a constant thrust [N]. ``torque_limit`` [N m]
+    replaces the actuator's hip-torque limit, which holds both phases (default 5.0);
+    ``single_support_torque_limit`` [N m] limits the single-support controller and its ERG only
+    (default: none beyond the actuator's), the way the paper's Fig. 9 presets do (5.0, 0.85,
+    0.75). Returns every integration step as numpy arrays plus the events and the termination
+    reason; with ``record=False`` only ``completed_steps``, ``termination_reason`` and the final
+    ``final_time``, ``final_qe``, ``final_qde`` (those three are in the recorded result too).
+    ``steps`` is at most ``MAX_RECORDED_WALK_STEPS`` recorded, ``MAX_WALK_STEPS`` without; Ctrl-C
+    interrupts the walk between gait steps. ``thrusters`` takes the env's keyword of that name (a
+    preset or a list of thruster dicts; default the paper's one); a constant thrust then applies
+    to each thruster."""
+    robot = {"torque_limit": torque_limit, "single_support_torque_limit": single_support_torque_limit,
+             "thrusters": thrusters}
+    return _core.simulate_walk(steps, thrust_law, seed, noise, record, robot)

@@ -11,6 +11,7 @@ import numpy as np
 
 from thruster_biped._core import InvalidParameterError
 from thruster_biped.env import ThrusterBipedEnv
+from thruster_biped.options import NmpcOptions
 from thruster_biped.vector_env import ThrusterBipedVectorEnv
 
 
@@ -26,8 +27,8 @@ def _bind(env: Any, name: str) -> tuple[Any, bool]:
 class DefaultLawPolicy:
     """The default DS thrust law (the constant thrust per window that returns the nominal stance
     velocity at the window's end, docs/MODEL.md §10) with SB3's ``predict``; bound to its env like
-    :class:`NmpcPolicy`. With absolute actions it needs ``action_mode="thrust"``; with
-    ``residual_actions=True`` (either mode) its action is zero, the residual's reference. The
+    :class:`NmpcPolicy`. With absolute actions it needs ``action_mode="thrust"``; with a
+    ``residual`` option (either mode) its action is zero, the residual's reference. The
     actions are float64, so that the env decodes exactly the law's thrust."""
 
     def __init__(self, env: Any) -> None:
@@ -44,7 +45,7 @@ class DefaultLawPolicy:
 class ZeroThrustPolicy:
     """Thrusters off: every thruster channel at the entry of zero thrust (``-1`` for a one-way
     thruster, ``0`` for a bidirectional one), the torque channels of ``"full"`` mode at zero; the
-    gait must fail within a few steps. Meant for absolute actions (``residual_actions=False``)."""
+    gait must fail within a few steps. Meant for absolute actions (``residual=None``)."""
 
     def __init__(self, env: Any) -> None:
         self.env, self.vectorized = _bind(env, "ZeroThrustPolicy")
@@ -84,6 +85,10 @@ class NmpcPolicy:
     at that state alone and iterated to convergence from a cold start), the label to imitate.
     ``scripts/nmpc_label_gap.py`` measures how far the two are apart (docs/MODEL.md §12).
 
+    ``options`` (:class:`thruster_biped.NmpcOptions`) chooses the NMPC; its fields may be given as
+    keywords instead, a shorthand (``NmpcPolicy(env, horizon="impact")`` is ``NmpcPolicy(env,
+    options=NmpcOptions(horizon="impact"))``; not both at once):
+
     ``horizon`` chooses what the NMPC's cost sees (docs/MODEL.md §12):
 
     - ``"window"`` (default): the paper's baseline, the DS window only, tracking the interpolated
@@ -106,50 +111,50 @@ class NmpcPolicy:
     right after a design push either way, planned on the same model as the NMPC; ``"off"`` the
     thrusters off, the paper's window controller. ``design_push`` is the guard's design impulse
     [N s] (``None``: its default, 0.04 N s, the bound the gait-thrust policies train under); more
-    guards against larger pushes at more thrust. ``friction_backoff`` ``b`` in [0, 1) keeps a
-    reserve for a ground more slippery than the model's: the guard takes its friction margins on
-    the cone ``(1 - b) mu`` of the model it plans on, and the window NMPC plans on at least that
-    backoff (``None``: the guard's 0 and the NMPC's own 0.05; docs/MODEL.md §18).
+    guards against larger pushes at more thrust. ``friction_backoff`` ``b`` in [0, 1) is the
+    guard's friction reserve for a ground more slippery than the model's: the guard takes its
+    friction margins on the cone ``(1 - b) mu`` of the model it plans on, and the window NMPC
+    plans on the reserve combined with its own, the larger backoff (``None``: the guard's 0 and the
+    NMPC's own 0.05; docs/MODEL.md §18).
 
-    Any other name raises :class:`InvalidParameterError`.
+    Any other name or value raises :class:`InvalidParameterError`; :attr:`options` holds the
+    options.
     """
 
     def __init__(self, env: Any, horizon: str = "window", model: str = "nominal", single_support: str = "guard",
-                 design_push: float | None = None, friction_backoff: float | None = None) -> None:
+                 design_push: float | None = None, friction_backoff: float | None = None, *,
+                 options: NmpcOptions | None = None) -> None:
         self.env, self.vectorized = _bind(env, "NmpcPolicy")
-        if horizon not in ("window", "impact"):
-            raise InvalidParameterError(f'NmpcPolicy horizon must be "window" or "impact", got {horizon!r}')
-        if model not in ("nominal", "true"):
-            raise InvalidParameterError(f'NmpcPolicy model must be "nominal" or "true", got {model!r}')
-        #: What the NMPC's cost sees: ``"window"`` or ``"impact"``.
-        self.horizon = horizon
-        #: The system it plans on: ``"nominal"`` or ``"true"``.
-        self.model = model
-        if single_support not in ("guard", "off"):
-            raise InvalidParameterError(f'NmpcPolicy single_support must be "guard" or "off", got {single_support!r}')
-        #: Its thrust in single support: ``"guard"`` or ``"off"``.
-        self.single_support = single_support
-        if design_push is not None:
-            if single_support != "guard":
-                raise InvalidParameterError('NmpcPolicy design_push is the stance guard\'s: it needs single_support="guard"')
-            if isinstance(design_push, bool) or not isinstance(design_push, (int, float)) or not 0 <= design_push < math.inf:
-                raise InvalidParameterError(f"NmpcPolicy design_push must be a finite number >= 0 [N s], got {design_push!r}")
-            design_push = float(design_push)
-        #: The stance guard's design impulse [N s] (``None``: its default).
-        self.design_push = design_push
-        if friction_backoff is not None:
-            if single_support != "guard":
-                raise InvalidParameterError('NmpcPolicy friction_backoff is the stance guard\'s: it needs single_support="guard"')
-            if isinstance(friction_backoff, bool) or not isinstance(friction_backoff, (int, float)) or not 0 <= friction_backoff < 1:
-                raise InvalidParameterError(f"NmpcPolicy friction_backoff must be a number in [0, 1), got {friction_backoff!r}")
-            friction_backoff = float(friction_backoff)
-        #: The stance guard's friction backoff, at least the window NMPC's too (``None``: the defaults).
-        self.friction_backoff = friction_backoff
+        #: The NMPC's options.
+        self.options = NmpcOptions.resolve(options, horizon=horizon, model=model, single_support=single_support,
+                                           design_push=design_push, friction_backoff=friction_backoff)
         #: Solver report of the last :meth:`predict`.
         self.last_info: dict[str, Any] = {}
 
-    def _choices(self) -> tuple[Any, ...]:
-        return (self.horizon, self.model, self.single_support, self.design_push, self.friction_backoff)
+    @property
+    def horizon(self) -> str:
+        """What the NMPC's cost sees: ``"window"`` or ``"impact"`` (``options.horizon``)."""
+        return self.options.horizon
+
+    @property
+    def model(self) -> str:
+        """The system it plans on: ``"nominal"`` or ``"true"`` (``options.model``)."""
+        return self.options.model
+
+    @property
+    def single_support(self) -> str:
+        """Its thrust in single support: ``"guard"`` or ``"off"`` (``options.single_support``)."""
+        return self.options.single_support
+
+    @property
+    def design_push(self) -> float | None:
+        """The stance guard's design impulse [N s] (``None``: its default)."""
+        return self.options.design_push
+
+    @property
+    def friction_backoff(self) -> float | None:
+        """The stance guard's friction reserve, the window NMPC's too (``None``: the defaults)."""
+        return self.options.friction_backoff
 
     def _check_observation(self, observation: Any) -> bool:
         """Raises :class:`InvalidParameterError` unless ``observation`` is the bound env's current
@@ -186,10 +191,10 @@ class NmpcPolicy:
     ) -> tuple[np.ndarray, None]:
         batched = self._check_observation(observation)
         if self.vectorized:
-            actions, info = self.env.nmpc_actions(*self._choices())
+            actions, info = self.env.nmpc_actions(options=self.options)
             self.last_info = info
             return actions, None
-        action, info = self.env.nmpc_action(*self._choices())
+        action, info = self.env.nmpc_action(options=self.options)
         self.last_info = info
         return (action[None, :] if batched else action), None
 
@@ -216,9 +221,9 @@ class NmpcPolicy:
             raise InvalidParameterError(f"NmpcPolicy.label max_iterations must be an integer in [1, 10000], got {max_iterations!r}")
         batched = self._check_observation(observation)
         if self.vectorized:
-            actions, info = self.env._sim.nmpc_labels(self._choices(), float(tolerance), int(max_iterations))
+            actions, info = self.env._sim.nmpc_labels(self.options.as_dict(), float(tolerance), int(max_iterations))
             return actions.astype(np.float32), info
-        action, info = self.env._sim.nmpc_label(self._choices(), float(tolerance), int(max_iterations))
+        action, info = self.env._sim.nmpc_label(self.options.as_dict(), float(tolerance), int(max_iterations))
         action = action.astype(np.float32)
         return (action[None, :] if batched else action), info
 
@@ -288,12 +293,11 @@ class ExportedPolicy:
         self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, np.float64)
         self.obs_var = None if obs_var is None else np.asarray(obs_var, np.float64)
         self.obs_epsilon, self.obs_clip = float(obs_epsilon), float(obs_clip)
-        self._net = MlpPolicy(
-            self.layers, output, self.low.tolist(), self.high.tolist(),
-            None if self.obs_mean is None else self.obs_mean.tolist(),
-            None if self.obs_var is None else self.obs_var.tolist(),
-            self.obs_epsilon, self.obs_clip,
-        )
+        if (self.obs_mean is None) != (self.obs_var is None):
+            raise InvalidParameterError("obs_mean and obs_var go together")
+        normalizer = (None if self.obs_mean is None else
+                      (self.obs_mean.tolist(), self.obs_var.tolist(), self.obs_epsilon, self.obs_clip))
+        self._net = MlpPolicy(self.layers, output, self.low.tolist(), self.high.tolist(), normalizer)
         # The Rust method itself serves predict: no Python frame in the microsecond-long call.
         self.predict = self._net.predict  # type: ignore[method-assign]
 

@@ -83,9 +83,10 @@ class ThrusterBipedVecEnv(VecEnv):
 
     def nmpc_actions(self, horizon: str = "window", model: str = "nominal",
                      single_support: str = "guard", design_push: float | None = None,
-                     friction_backoff: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+                     friction_backoff: float | None = None, *,
+                     options: Any = None) -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's actions for the current states (see ``ThrusterBipedVectorEnv``)."""
-        return self.venv.nmpc_actions(horizon, model, single_support, design_push, friction_backoff)
+        return self.venv.nmpc_actions(horizon, model, single_support, design_push, friction_backoff, options=options)
 
     def close(self) -> None:
         self.venv.close()

@@ -11,7 +11,8 @@ from gymnasium.vector.utils import batch_space
 
 from thruster_biped import _core
 from thruster_biped._core import InvalidParameterError, SimulationStateError
-from thruster_biped.env import as_real_array, check_keywords, check_reset_options, check_seed, spaces_from_spec
+from thruster_biped.env import as_real_array, check_keywords, check_reset_options, check_seed, core_keywords, spaces_from_spec
+from thruster_biped.options import NmpcOptions
 
 try:  # gymnasium >= 1.1
     from gymnasium.vector import AutoresetMode
@@ -107,6 +108,7 @@ class ThrusterBipedVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= _core.MAX_NUM_ENVS:
             raise InvalidParameterError(f"num_envs must be an integer in [1, {_core.MAX_NUM_ENVS}], got {num_envs!r}")
         self.num_envs = int(num_envs)
+        kwargs = core_keywords(kwargs)
         self._sim = _core.VecSimulator(self.num_envs, action_mode=action_mode, **kwargs)
         self._sim.set_recording(bool(record_trajectory))
         self._spec = self._sim.spec()
@@ -262,15 +264,18 @@ class ThrusterBipedVectorEnv(VectorEnv):
 
     def nmpc_actions(self, horizon: str = "window", model: str = "nominal",
                      single_support: str = "guard", design_push: float | None = None,
-                     friction_backoff: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+                     friction_backoff: float | None = None, *,
+                     options: NmpcOptions | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """The reference NMPC's actions for every sub-env, computed in Rust in parallel.
 
         Returns ``(actions, info)``, ``actions`` of shape ``(num_envs, act_dim)``; ``info`` has the
         arrays ``nmpc_fallback``, ``nmpc_solve_time`` [s] and ``nmpc_status``. Sub-envs waiting for
-        their autoreset get zeros (the next step ignores their action). ``horizon``, ``model``,
-        ``single_support``, ``design_push`` and ``friction_backoff`` as in :class:`thruster_biped.NmpcPolicy`.
+        their autoreset get zeros (the next step ignores their action). ``options``, or its fields
+        as keywords, as in :class:`thruster_biped.NmpcPolicy`.
         """
-        actions, info = self._sim.nmpc_actions(horizon, model, single_support, design_push, friction_backoff)
+        options = NmpcOptions.resolve(options, horizon=horizon, model=model, single_support=single_support,
+                                      design_push=design_push, friction_backoff=friction_backoff)
+        actions, info = self._sim.nmpc_actions(options.as_dict())
         info["nmpc_status"] = np.array(info["nmpc_status"], dtype=object)
         return actions.astype(np.float32), info
 

@@ -2,29 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-#: The training and benchmark scripts' folder.
+#: train/: the commands (thin entry points into thruster_biped.train) and RL Zoo's hyperparameters.
 TRAIN = Path(__file__).resolve().parents[2] / "train"
-
-
-def load_train_script(name: str) -> ModuleType:
-    """``train/<name>.py`` as a module (the scripts import each other, so their folder goes on the path)."""
-    if str(TRAIN) not in sys.path:
-        sys.path.insert(0, str(TRAIN))
-    spec = importlib.util.spec_from_file_location(name, TRAIN / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
 
 
 def run_episodes(env: gym.Env, seed: int, steps: int, action_seed: int = 0) -> tuple[list[np.ndarray], list[float]]:

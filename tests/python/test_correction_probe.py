@@ -6,8 +6,8 @@ import importlib.util
 from pathlib import Path
 
 import pytest
+from thruster_biped.train import training as train
 
-from helpers import load_train_script as load
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "correction_probe.py"
 
@@ -20,7 +20,6 @@ def probe_module():
 
 
 def test_the_probe_replays_the_last_intervals_three_ways(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    train = load("train")
     args = train.parse_args(["--thrusters", "pair", "--thrust-phases", "gait", "--residual-single-support", "guard",
                              "--residual-shield", "--timesteps", "256", "--n-steps", "64", "--batch-size", "64",
                              "--num-envs", "4", "--out", str(tmp_path / "run"), "--no-progress-bar"])

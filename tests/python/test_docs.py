@@ -77,3 +77,20 @@ def test_the_readme_is_short_and_its_links_resolve() -> None:
         if not target.startswith("http"):
             assert (ROOT / target).exists(), target
     assert (ROOT / "LICENSE").is_file() and (ROOT / "CITATION.cff").is_file()
+
+
+def test_user_pages_name_no_commit_hashes_or_issue_numbers() -> None:
+    """How a result was reached (commits, issues) belongs to the lab notebook, not to the pages a
+    user reads; a commit of this repository named on them is caught by resolving it with git."""
+    pages = [ROOT / "README.md", *sorted(p for p in (ROOT / "docs").glob("*.md") if p.name != "notebook.md")]
+    assert len(pages) > 10
+    found = []
+    for page in pages:
+        text = page.read_text()
+        for token in set(re.findall(r"\b[0-9a-f]{7,40}\b", text)):
+            if re.search(r"[a-f]", token) and re.search(r"[0-9]", token):
+                r = subprocess.run(["git", "cat-file", "-e", f"{token}^{{commit}}"], cwd=ROOT, capture_output=True)
+                if r.returncode == 0:
+                    found.append(f"{page.name}: commit {token}")
+        found += [f"{page.name}: {m}" for m in re.findall(r"\b[Ii]ssues? #?\d+\b", text)]
+    assert found == []

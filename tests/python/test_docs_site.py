@@ -1,8 +1,9 @@
-"""The documentation site: scripts/build-docs.sh builds docs/ with Sphinx (warnings as errors) and
-checks its internal links; then the built front page and environment page are opened in headless
-Chromium (Debian's chromium and chromium-driver, scripts/install-system-deps.sh; driven by
-selenium with that driver, no browser download), which must show every image, resolve every
-relative link to a built file and anchor, and log no script error.
+"""The documentation site: scripts/build-docs.sh --rustdoc builds docs/ with Sphinx and the Rust
+core's rustdoc (warnings as errors in both) and checks its internal links; then the built front
+page, the environment page and the Rust core's page are opened in headless Chromium (Debian's
+chromium and chromium-driver, scripts/install-system-deps.sh; driven by selenium with that driver,
+no browser download), which must show every image, resolve every relative link to a built file and
+anchor, and log no script error.
 
 Without the browser or the docs' packages the tests fail (they do not skip): CI installs them."""
 
@@ -20,7 +21,8 @@ from urllib.request import url2pathname
 
 import pytest
 
-from helpers import headless_chromium, load_train_script
+from helpers import headless_chromium
+from thruster_biped.train import scenarios
 
 ROOT = Path(__file__).resolve().parents[2]
 SITE = ROOT / "docs" / "_build" / "html"
@@ -36,7 +38,7 @@ def check_links() -> ModuleType:
 @pytest.fixture(scope="module")
 def site() -> Path:
     """The site, built once by the build script with this interpreter."""
-    r = subprocess.run(["bash", str(ROOT / "scripts" / "build-docs.sh")], cwd=ROOT, capture_output=True, text=True,
+    r = subprocess.run(["bash", str(ROOT / "scripts" / "build-docs.sh"), "--rustdoc"], cwd=ROOT, capture_output=True, text=True,
                        env={**os.environ, "PYTHON": sys.executable})
     assert r.returncode == 0, f"scripts/build-docs.sh failed:\n{r.stdout[-4000:]}\n{r.stderr[-8000:]}"
     assert (SITE / "index.html").is_file() and (SITE / "environment.html").is_file()
@@ -96,7 +98,7 @@ def severe_logs(driver) -> list[dict[str, Any]]:
     return [entry for entry in driver.get_log("browser") if entry["level"] == "SEVERE"]
 
 
-@pytest.mark.parametrize("name", ["index.html", "environment.html"])
+@pytest.mark.parametrize("name", ["index.html", "environment.html", "rust.html"])
 def test_the_built_page_in_chromium_shows_its_images_resolves_its_links_and_logs_no_error(site, browser,
                                                                                           name: str) -> None:
     from selenium.webdriver.common.by import By
@@ -104,7 +106,7 @@ def test_the_built_page_in_chromium_shows_its_images_resolves_its_links_and_logs
     page = site / name
     open_page(browser, page)
     title = browser.find_element(By.TAG_NAME, "h1").text
-    assert ("ThrusterBiped-v0" if name == "environment.html" else "ThrusterBiped") in title
+    assert {"environment.html": "ThrusterBiped-v0", "rust.html": "Rust core"}.get(name, "ThrusterBiped") in title
     images = browser.execute_script("return document.images.length")
     if name == "index.html":
         assert images >= 1  # the animated walk
@@ -113,6 +115,10 @@ def test_the_built_page_in_chromium_shows_its_images_resolves_its_links_and_logs
     assert browser.execute_script("return document.querySelectorAll('a[href]').length") > 20
     assert broken_relative_links(browser, page, links) == []
     assert severe_logs(browser) == []
+    if name == "rust.html":  # the rustdoc built with the site, linked and present
+        hrefs = browser.execute_script("return Array.from(document.querySelectorAll('a[href]')).map(a => a.getAttribute('href'));")
+        assert "rustdoc/thruster_biped_core/index.html" in hrefs
+        assert (site / "rustdoc" / "thruster_biped_core" / "index.html").is_file()
 
 
 def test_the_environment_page_is_the_envs_docstring_with_its_sections(site, browser) -> None:
@@ -143,7 +149,6 @@ def test_the_notebook_is_built_outside_the_navigation_and_linked_once_from_the_f
 
 
 def test_the_scenario_tables_are_generated_from_train_scenarios(site) -> None:
-    scenarios = load_train_script("scenarios")
     text = " ".join(check_links().parse(site / "scenarios.html").text)
     for name in (*scenarios.SCENARIOS, *scenarios.TRAINING):
         assert name in text, name

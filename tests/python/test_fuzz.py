@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-SEED = 16
+# The draws depend on the list of keywords (the residual option replaced seven): seed 16 then
+# reached the NMPC's decisions past their checks too rarely.
+SEED = 17
 
 #: Values every numeric keyword and argument is tried with, besides random ones.
 SPECIAL: list[Any] = [
@@ -111,6 +113,9 @@ class Fuzzer:
                 kwargs[key] = self.pick([1, 2, 0, -1, 2.5, True, 2**40])
             elif key == "thrust_phases":
                 kwargs[key] = self.pick(["window", "gait", "gait", "always", None, 1])
+            elif key == "residual":
+                kwargs[key] = self.pick([None, {}, self.tb.Residual(), {"window": "nmpc", "shield": {}}, {"thrust_scale": self.number()},
+                                         {"shield": {"friction_backoff": self.number()}}, {"shield": 1}, {"bogus": 1}, True, 0.5])
             elif key == "thrusters":
                 kwargs[key] = self.pick([
                     "paper", "pair", "pair", "trio", 3, None, [], [{}], [{"max_thrust": self.number(-10, 100)}],
@@ -207,21 +212,30 @@ class Fuzzer:
         return env if ok else None
 
     def residual(self) -> None:
-        """Residual actions around the NMPC baseline (its guard in single support, the NMPC in the
-        window) and their shields, on fuzzed robots, grounds, pushes and delays, under fuzzed
+        """Residual actions (the ``residual`` option, as a ``Residual`` or a dict, its fields and its
+        shield fuzzed; the dataclass must refuse what the env refuses) around the NMPC baseline and
+        the default law and their shields, on fuzzed robots, grounds, pushes and delays, under fuzzed
         actions."""
+        shield = {
+            "friction_backoff": self.maybe([0.0, 0.2, float(self.rng.uniform(0, 0.9))], [1.0, -0.1, math.nan, "0.2"]),
+            "check_default_law": self.maybe([True, False], ["yes", 1.5]),
+        }
+        residual = {
+            "window": self.maybe(["nmpc", "nmpc", "default"], ["mpc", 1, None]),
+            "single_support": self.maybe(["guard", "off"], ["on", 0]),
+            "thrust_scale": self.maybe([5.0, 20.0, float(self.rng.uniform(0.1, 60))], [0.0, -1.0, math.nan]),
+            "torque_scale": self.maybe([1.0, float(self.rng.uniform(0.05, 5))], [0.0, math.inf], 0.95),
+            "shield": self.maybe([shield, shield, None, self.tb.Shield()], ["on", 1.5, {"backoff": 0.1}]),
+        }
+        valid, option = self.call(f"Residual({residual})", lambda: self.tb.Residual(**residual))
+        given = option if valid and self.rng.random() < 0.5 else residual
         kwargs = {
             "max_gait_steps": 2,
-            "residual_actions": self.maybe([True], [False], 0.95),
+            "residual": self.maybe([given], [True, "residual", {**residual, "scale": 1.0}], 0.95),
             "thrust_phases": self.maybe(["gait", "gait", "window"], ["bogus"], 0.95),
             "thrusters": self.maybe(["pair", "paper", "trio"], [[{"direction": math.nan}]], 0.95),
             "action_mode": self.maybe(["full", "thrust"], ["bogus"], 0.95),
-            "residual_window": self.maybe(["nmpc", "nmpc", "default"], ["mpc", 1, None]),
-            "residual_single_support": self.maybe(["guard", "off"], ["on", 0]),
-            "residual_shield": self.maybe([True, False], ["yes", 1.5]),
-            "residual_shield_friction_backoff": self.maybe([0.0, 0.2, float(self.rng.uniform(0, 0.9))], [1.0, -0.1, math.nan]),
             "friction_reward_backoff": self.maybe([0.0, 0.2, float(self.rng.uniform(0, 0.9))], [1.0, -0.5, math.inf]),
-            "residual_thrust_scale": self.maybe([5.0, 20.0, float(self.rng.uniform(0.1, 60))], [0.0, -1.0, math.nan]),
             "action_delay": self.maybe([0, 1], [2, -1], 0.95),
             "push_probability": 1.0,
             "push_impulse": self.maybe([0.0, 0.04, 0.12, float(self.rng.uniform(0, 0.3))], [-1.0, math.nan], 0.95),
@@ -229,6 +243,8 @@ class Fuzzer:
             "randomize_masses": self.maybe([0.0, 0.2], [0.7], 0.95),
         }
         env = self.started_env(kwargs)
+        if env is not None and not valid:
+            self.violations.append(f"the env took a residual option that Residual refused: {kwargs}"[:400])
         if env is None:
             return
         self.steps(env, f"residual step {kwargs}", 60)

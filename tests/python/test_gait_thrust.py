@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import thruster_biped
-from thruster_biped import DefaultLawPolicy, InvalidParameterError, NmpcPolicy
+from thruster_biped import DefaultLawPolicy, InvalidParameterError, NmpcPolicy, Residual, Shield
 
 GAIT = {"thrust_phases": "gait", "thrusters": "pair"}
 
@@ -21,7 +21,7 @@ def _in_single_support(obs: np.ndarray) -> bool:
 
 
 def test_one_step_per_control_interval_and_thrust_in_single_support() -> None:
-    env = thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True)
+    env = thruster_biped.ThrusterBipedEnv(**GAIT, residual=Residual())
     obs, _ = env.reset(seed=3)
     steps_in_ss, window_steps, ss_energy, times = 0, 0, 0.0, []
     while True:
@@ -182,13 +182,13 @@ def test_the_guards_friction_backoff_presses_the_foot_harder() -> None:
 
 
 def test_state_restored_inside_single_support_continues_exactly() -> None:
-    env = thruster_biped.ThrusterBipedEnv(**GAIT, push_probability=1.0, push_impulse=0.02, residual_actions=True)
+    env = thruster_biped.ThrusterBipedEnv(**GAIT, push_probability=1.0, push_impulse=0.02, residual=Residual())
     obs, _ = env.reset(seed=5)
     for _ in range(60):
         obs, *_ = env.step(np.array([0.05, 0.1], np.float32))
     assert _in_single_support(obs)
     saved = env.get_state()
-    copy = thruster_biped.ThrusterBipedEnv(**GAIT, push_probability=1.0, push_impulse=0.02, residual_actions=True)
+    copy = thruster_biped.ThrusterBipedEnv(**GAIT, push_probability=1.0, push_impulse=0.02, residual=Residual())
     copy.set_state(saved)
     rng = np.random.default_rng(0)
     for _ in range(400):
@@ -232,12 +232,12 @@ def test_bad_thrust_phases_are_refused(value: object) -> None:
 
 
 def test_zero_residual_around_the_guard_is_the_default_law_and_the_guard() -> None:
-    """With ``residual_single_support="guard"`` a zero residual action is the default law in the
+    """With ``residual=Residual(single_support="guard")`` a zero residual action is the default law in the
     window and the NMPC baseline's stance guard in single support: the absolute thrust env driven by
     DefaultLawPolicy in the window and the guarded NMPC in single support, under pushes (to the
     float32 rounding of the NMPC's actions)."""
     kwargs = dict(GAIT, push_probability=1.0, push_impulse=0.05, reset_noise_scale=0.05, max_gait_steps=3)
-    residual = thruster_biped.ThrusterBipedEnv(**kwargs, residual_actions=True, residual_single_support="guard")
+    residual = thruster_biped.ThrusterBipedEnv(**kwargs, residual=Residual(single_support="guard"))
     absolute = thruster_biped.ThrusterBipedEnv(**kwargs)
     law, guard = DefaultLawPolicy(absolute), NmpcPolicy(absolute)
     for seed in (0, 5):
@@ -257,23 +257,42 @@ def test_zero_residual_around_the_guard_is_the_default_law_and_the_guard() -> No
             if term_r or trunc_r:
                 break
         assert guarded > 0, "the guard must thrust in single support for this test"
-    # Off by default, and refused where it has no effect.
-    assert thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True).config["residual_single_support"] == "off"
-    for bad in (dict(GAIT, residual_single_support="guard"), dict(residual_actions=True, residual_single_support="guard"),
-                dict(GAIT, residual_actions=True, residual_single_support="always")):
-        with pytest.raises(InvalidParameterError, match="residual_single_support"):
-            thruster_biped.ThrusterBipedEnv(**bad)
+    # Off by default; a bad name is refused.
+    assert thruster_biped.ThrusterBipedEnv(**GAIT, residual=Residual()).config["residual"]["single_support"] == "off"
+    with pytest.raises(InvalidParameterError, match="single_support"):
+        thruster_biped.ThrusterBipedEnv(**GAIT, residual=dict(single_support="always"))
+
+
+def test_parts_without_effect_are_accepted_and_change_nothing() -> None:
+    """Every shape of the option is valid: a single-support reference with ``thrust_phases="window"``
+    (no env step falls in single support) and a shield around the default law and the thrusters off
+    (references without margins) walk bit for bit as without them, never shielded."""
+    kwargs = dict(thrusters="pair", action_mode="full", push_probability=1.0, push_impulse=0.05, max_gait_steps=3)
+    for base, extra in [(dict(kwargs), Residual(single_support="guard", thrust_scale=5.0)),
+                        (dict(kwargs, thrust_phases="gait"), Residual(shield=Shield(), thrust_scale=5.0))]:
+        plain = thruster_biped.ThrusterBipedEnv(**base, residual=Residual(thrust_scale=5.0))
+        other = thruster_biped.ThrusterBipedEnv(**base, residual=extra)
+        plain.reset(seed=4)
+        other.reset(seed=4)
+        rng = np.random.default_rng(4)
+        for _ in range(300):
+            action = rng.uniform(-1, 1, 4).astype(np.float32)
+            a, b = plain.step(action), other.step(action)
+            np.testing.assert_array_equal(a[0], b[0])
+            assert a[1] == b[1] and not b[4]["shielded"]
+            if a[2] or a[3]:
+                break
 
 
 def test_the_residual_shield_gives_the_guard_back_where_a_correction_breaks_its_margins() -> None:
-    """``residual_shield=True``: a zero action is never shielded and walks as the unshielded env;
+    """``Residual(shield=Shield())``: a zero action is never shielded and walks as the unshielded env;
     corrections that take the guard's thrust away under pushes are overridden in single support
     (``info["shielded"]``), never in the window, and an overridden step applies the guard's thrust
     (that of a zero action from the same state)."""
-    kwargs = dict(GAIT, push_probability=1.0, push_impulse=0.08, reset_noise_scale=0.05, max_gait_steps=3,
-                  residual_actions=True, residual_single_support="guard", residual_thrust_scale=5.0)
-    shielded = thruster_biped.ThrusterBipedEnv(**kwargs, residual_shield=True)
-    plain = thruster_biped.ThrusterBipedEnv(**kwargs)
+    kwargs = dict(GAIT, push_probability=1.0, push_impulse=0.08, reset_noise_scale=0.05, max_gait_steps=3)
+    around_the_guard = Residual(single_support="guard", thrust_scale=5.0)
+    shielded = thruster_biped.ThrusterBipedEnv(**kwargs, residual=dict(around_the_guard.as_dict(), shield=Shield()))
+    plain = thruster_biped.ThrusterBipedEnv(**kwargs, residual=around_the_guard)
     zero = np.zeros(shielded.action_space.shape, np.float32)
     for env in (shielded, plain):
         env.reset(seed=1)
@@ -300,22 +319,20 @@ def test_the_residual_shield_gives_the_guard_back_where_a_correction_breaks_its_
         if term or trunc:
             obs, _ = shielded.reset()
     assert overridden > 0
-    for bad in (dict(GAIT, residual_actions=True, residual_shield=True),
-                dict(GAIT, residual_actions=True, residual_single_support="off", residual_shield=True)):
-        with pytest.raises(InvalidParameterError, match="residual_shield"):
-            thruster_biped.ThrusterBipedEnv(**bad)
+    with pytest.raises(InvalidParameterError, match="shield"):
+        thruster_biped.ThrusterBipedEnv(**GAIT, residual=dict(shield=True))
 
 
 def test_zero_residual_around_the_nmpc_is_the_guarded_nmpc() -> None:
-    """With ``residual_window="nmpc"`` and ``residual_single_support="guard"`` a zero residual
+    """With ``Residual(window="nmpc", single_support="guard")`` a zero residual
     action is the NMPC baseline in both phases: the absolute full-mode env driven by the guarded
     NmpcPolicy, under pushes (to the float32 rounding of the NMPC's actions, which the residual env
     does not round). With the shield a zero action is never overridden; at low friction the shield
     overrides corrections in the window too, and an overridden window step applies the NMPC's
     inputs (the state a zero action reaches from the same state)."""
     kwargs = dict(GAIT, action_mode="full", push_probability=1.0, push_impulse=0.04, reset_noise_scale=0.05, max_gait_steps=2)
-    residual = thruster_biped.ThrusterBipedEnv(**kwargs, residual_actions=True, residual_single_support="guard",
-                                               residual_window="nmpc", residual_shield=True, residual_thrust_scale=5.0)
+    around_the_nmpc = Residual(window="nmpc", single_support="guard", shield=Shield(), thrust_scale=5.0)
+    residual = thruster_biped.ThrusterBipedEnv(**kwargs, residual=around_the_nmpc)
     absolute = thruster_biped.ThrusterBipedEnv(**kwargs)
     nmpc = NmpcPolicy(absolute)
     zero = np.zeros(residual.action_space.shape, np.float32)
@@ -333,14 +350,12 @@ def test_zero_residual_around_the_nmpc_is_the_guarded_nmpc() -> None:
         if term_r or trunc_r:
             break
     assert trunc_r and windows > 10
-    low = thruster_biped.ThrusterBipedEnv(**{**kwargs, "friction": 0.22}, residual_actions=True, residual_single_support="guard",
-                                          residual_window="nmpc", residual_shield=True, residual_thrust_scale=5.0)
+    low = thruster_biped.ThrusterBipedEnv(**{**kwargs, "friction": 0.22}, residual=around_the_nmpc)
     assert _window_overrides_reach_a_zero_actions_state(low, seed=6, steps=600) > 0
-    assert thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True).config["residual_window"] == "default"
-    for bad in (dict(GAIT, residual_window="nmpc"), dict(GAIT, residual_actions=True, residual_window="mpc")):
-        with pytest.raises(InvalidParameterError, match="residual_window"):
-            thruster_biped.ThrusterBipedEnv(**bad)
-    thruster_biped.ThrusterBipedEnv(**GAIT, residual_actions=True, residual_window="nmpc", residual_shield=True)  # a shield of its own
+    assert thruster_biped.ThrusterBipedEnv(**GAIT, residual=Residual()).config["residual"]["window"] == "default"
+    with pytest.raises(InvalidParameterError, match="window"):
+        Residual(window="mpc")
+    thruster_biped.ThrusterBipedEnv(**GAIT, residual=Residual(window="nmpc", shield=Shield()))  # a shield of its own
 
 
 def _window_overrides_reach_a_zero_actions_state(env: thruster_biped.ThrusterBipedEnv, seed: int, steps: int) -> int:
@@ -368,13 +383,15 @@ def _window_overrides_reach_a_zero_actions_state(env: thruster_biped.ThrusterBip
 
 
 def test_the_backed_off_shield_checks_the_window_and_keeps_a_zero_action() -> None:
-    """``residual_shield_friction_backoff``: a zero action is never overridden (it walks as the
-    unshielded env, bit for bit); a correction the shield overrides in the window reaches the state
-    of a zero action (the default law's thrust, the built-in torques); the keyword's checks."""
-    kwargs = dict(GAIT, action_mode="full", residual_actions=True, residual_single_support="guard", residual_shield=True,
-                  residual_thrust_scale=5.0, randomize_friction=0.2)
-    shielded = thruster_biped.ThrusterBipedEnv(**kwargs, residual_shield_friction_backoff=0.2)
-    plain = thruster_biped.ThrusterBipedEnv(**kwargs)
+    """``Shield(friction_backoff=0.2, check_default_law=True)``: a zero action is never overridden (it
+    walks as the unshielded env, bit for bit); a correction the shield overrides in the window
+    reaches the state of a zero action (the default law's thrust, the built-in torques); the
+    option's checks."""
+    kwargs = dict(GAIT, action_mode="full", randomize_friction=0.2)
+    around_the_guard = dict(single_support="guard", thrust_scale=5.0)
+    shielded = thruster_biped.ThrusterBipedEnv(
+        **kwargs, residual=Residual(**around_the_guard, shield=Shield(friction_backoff=0.2, check_default_law=True)))
+    plain = thruster_biped.ThrusterBipedEnv(**kwargs, residual=Residual(**around_the_guard, shield=Shield()))
     zero = np.zeros(4, np.float32)
     shielded.reset(seed=3)
     plain.reset(seed=3)
@@ -385,7 +402,8 @@ def test_the_backed_off_shield_checks_the_window_and_keeps_a_zero_action() -> No
         if a[2] or a[3]:
             break
     assert _window_overrides_reach_a_zero_actions_state(shielded, seed=3, steps=300) > 0
-    for bad in (dict(kwargs, residual_shield=False, residual_shield_friction_backoff=0.2),
-                dict(kwargs, residual_shield_friction_backoff=1.0), dict(kwargs, residual_shield_friction_backoff=-0.1)):
-        with pytest.raises(InvalidParameterError, match="residual_shield_friction_backoff"):
-            thruster_biped.ThrusterBipedEnv(**bad)
+    for bad in (1.0, -0.1, math.nan):
+        with pytest.raises(InvalidParameterError, match="friction_backoff"):
+            Shield(friction_backoff=bad)
+        with pytest.raises(InvalidParameterError, match="friction_backoff"):
+            thruster_biped.ThrusterBipedEnv(**kwargs, residual=dict(shield=dict(friction_backoff=bad)))

@@ -11,16 +11,15 @@ import numpy as np
 import pytest
 
 import thruster_biped
-from thruster_biped import DefaultLawPolicy, InvalidParameterError, NmpcPolicy, ThrusterBipedEnv
-
-from helpers import load_train_script as load
+from thruster_biped import DefaultLawPolicy, InvalidParameterError, NmpcPolicy, Residual, ThrusterBipedEnv
+from thruster_biped.train import benchmark
 
 
 @pytest.mark.parametrize("mode", ["thrust", "full"])
 def test_zero_residual_is_the_default_law_bit_for_bit(mode: str) -> None:
     """A zero residual action reproduces DefaultLawPolicy on the absolute thrust env (built-in
     torques) exactly: states, observations' physical entries and rewards, over whole episodes."""
-    residual = ThrusterBipedEnv(residual_actions=True, action_mode=mode, reset_noise_scale=0.05, max_gait_steps=6)
+    residual = ThrusterBipedEnv(residual=Residual(), action_mode=mode, reset_noise_scale=0.05, max_gait_steps=6)
     absolute = ThrusterBipedEnv(action_mode="thrust", reset_noise_scale=0.05, max_gait_steps=6)
     law = DefaultLawPolicy(absolute)
     for seed in (0, 7):
@@ -47,8 +46,7 @@ def test_zero_residual_is_the_default_law_bit_for_bit(mode: str) -> None:
 
 
 def test_residual_corrections_are_bounded_and_act() -> None:
-    env = ThrusterBipedEnv(residual_actions=True, action_mode="full", residual_thrust_scale=5.0,
-                           residual_torque_scale=0.2)
+    env = ThrusterBipedEnv(residual=Residual(thrust_scale=5.0, torque_scale=0.2), action_mode="full")
     law_env = ThrusterBipedEnv(action_mode="thrust")
     env.reset(seed=3)
     law_env.reset(seed=3)
@@ -59,7 +57,7 @@ def test_residual_corrections_are_bounded_and_act() -> None:
     _, _, _, _, info = env.step(np.array([-3.0, 0.0, 0.0]))  # clipped to -1
     assert info["thrust"][0] == pytest.approx(law_thrust - 5.0, abs=1e-9)
     # Torque corrections change the motion.
-    a, b = ThrusterBipedEnv(residual_actions=True, action_mode="full"), ThrusterBipedEnv(residual_actions=True, action_mode="full")
+    a, b = ThrusterBipedEnv(residual=Residual(), action_mode="full"), ThrusterBipedEnv(residual=Residual(), action_mode="full")
     a.reset(seed=1)
     b.reset(seed=1)
     a.step(np.array([0.0, 0.5, -0.5]))
@@ -67,18 +65,18 @@ def test_residual_corrections_are_bounded_and_act() -> None:
     assert np.abs(a.state()["qde"] - b.state()["qde"]).max() > 1e-3
 
 
-@pytest.mark.parametrize("kwargs", [dict(residual_thrust_scale=0.0), dict(residual_torque_scale=-1.0),
-                                    dict(residual_thrust_scale=float("nan")), dict(termination_penalty=-1.0),
+@pytest.mark.parametrize("kwargs", [dict(residual=dict(thrust_scale=0.0)), dict(residual=dict(torque_scale=-1.0)),
+                                    dict(residual=dict(thrust_scale=float("nan"))), dict(termination_penalty=-1.0),
                                     dict(speed_weight=float("inf"))])
 def test_new_keywords_are_validated(kwargs) -> None:
     with pytest.raises(InvalidParameterError):
         ThrusterBipedEnv(**kwargs)
-    with pytest.raises(InvalidParameterError, match="bool"):
-        ThrusterBipedEnv(residual_actions=1)
+    with pytest.raises(InvalidParameterError, match="residual"):
+        ThrusterBipedEnv(residual=1)
 
 
 def test_nmpc_refuses_a_residual_env() -> None:
-    env = ThrusterBipedEnv(residual_actions=True)
+    env = ThrusterBipedEnv(residual=Residual())
     obs, _ = env.reset(seed=0)
     with pytest.raises(InvalidParameterError, match="residual"):
         NmpcPolicy(env).predict(obs)
@@ -96,7 +94,7 @@ def test_falling_costs_the_termination_penalty_and_speed_is_tracked() -> None:
     assert terminated and info["reward_termination"] == -7.0
     assert reward == pytest.approx(sum(info[k] for k in info if k.startswith("reward_")), rel=1e-12)
     # Walking: the speed term is charged at each gait step on that step's mean hip speed.
-    walk = ThrusterBipedEnv(residual_actions=True, speed_weight=3.0, max_gait_steps=2)
+    walk = ThrusterBipedEnv(residual=Residual(), speed_weight=3.0, max_gait_steps=2)
     walk.reset(seed=0)
     x0, t0 = walk.state()["qe"][3], walk.state()["time"]
     advance = 0.0
@@ -147,7 +145,6 @@ class _FallsAtOnce:
 
 
 def test_benchmark_of_a_policy_that_fails_at_once_writes_everything(tmp_path: Path) -> None:
-    benchmark = load("benchmark")
     results = [benchmark.evaluate("nmpc-full", seeds=2, gait_steps=2, policy_factory=lambda env: _FallsAtOnce()),
                benchmark.evaluate("default", seeds=2, gait_steps=2)]
     fell, walked = results
@@ -167,7 +164,7 @@ def test_benchmark_of_a_policy_that_fails_at_once_writes_everything(tmp_path: Pa
 
 
 def test_vector_env_reports_the_new_info_keys() -> None:
-    envs = thruster_biped.ThrusterBipedVectorEnv(num_envs=2, residual_actions=True, action_mode="full")
+    envs = thruster_biped.ThrusterBipedVectorEnv(num_envs=2, residual=Residual(), action_mode="full")
     envs.reset(seed=0)
     for _ in range(10):
         _, rewards, _, _, info = envs.step(np.zeros((2, 3), np.float32))
@@ -182,8 +179,8 @@ def test_action_delay_applies_the_previous_action() -> None:
     undelayed env given the shifted sequence."""
     rng = np.random.default_rng(4)
     actions = rng.uniform(-0.3, 0.3, size=(25, 3))
-    delayed = ThrusterBipedEnv(action_mode="full", residual_actions=True, action_delay=1)
-    direct = ThrusterBipedEnv(action_mode="full", residual_actions=True)
+    delayed = ThrusterBipedEnv(action_mode="full", residual=Residual(), action_delay=1)
+    direct = ThrusterBipedEnv(action_mode="full", residual=Residual())
     delayed.reset(seed=2)
     direct.reset(seed=2)
     shifted = np.vstack([actions[:1], actions[:-1]])

@@ -13,17 +13,18 @@ import pytest
 
 import thruster_biped
 
-from helpers import TRAIN, load_train_script
+from helpers import TRAIN
 
 # Not imported here: importing rl_zoo3 patches gymnasium's TimeLimit (its info gains
 # "TimeLimit.truncated") for the rest of the test session.
 # The test extra declares it: a machine without it fails here, never skips.
 assert importlib.util.find_spec("rl_zoo3") is not None, "rl_zoo3 is missing: bash scripts/install.sh test"
 import stable_baselines3  # noqa: F401
+from thruster_biped.train import benchmark
 
 CONF = TRAIN / "hyperparams" / "ppo.yml"
 # The README's command; RL Zoo does not give the file's env_kwargs to its evaluation env.
-EVAL_ENV_KWARGS = ["action_mode:'full'", "residual_actions:True", "max_gait_steps:20", "reset_noise_scale:0.05"]
+EVAL_ENV_KWARGS = ["action_mode:'full'", "residual:dict()", "max_gait_steps:20", "reset_noise_scale:0.05"]
 
 
 def test_rl_zoo_trains_with_the_shipped_hyperparameters(tmp_path: Path) -> None:
@@ -44,11 +45,10 @@ def test_rl_zoo_trains_with_the_shipped_hyperparameters(tmp_path: Path) -> None:
 
     folder = tmp_path / "ppo" / f"{thruster_biped.ENV_ID}_1"
     model_path = folder / f"{thruster_biped.ENV_ID}.zip"
-    benchmark = load_train_script("benchmark")
     saved = benchmark.rl_zoo_config(folder / thruster_biped.ENV_ID / "config.yml")
     for key in ("n_envs", "n_steps", "batch_size", "learning_rate", "gamma", "normalize", "policy_kwargs", "env_kwargs"):
         assert saved[key] == shipped[key], key
-    assert shipped["env_kwargs"]["action_mode"] == "full" and shipped["env_kwargs"]["residual_actions"] is True
+    assert shipped["env_kwargs"]["action_mode"] == "full" and shipped["env_kwargs"]["residual"] == {}
 
     # What trained: PPO with the file's rollout and initial log std, on the file's env (full,
     # residual), normalised; train/benchmark.py rebuilds that env and deploys the policy.
@@ -56,7 +56,7 @@ def test_rl_zoo_trains_with_the_shipped_hyperparameters(tmp_path: Path) -> None:
     assert policy.model.n_steps == 256 and policy.model.n_envs == 16 and policy.model.batch_size == 256
     log_std = policy.model.policy.log_std.detach().numpy()
     assert log_std.shape == (3,) and np.allclose(log_std, -1.0, atol=0.1)  # SB3's default is 0
-    assert policy.env_kwargs == {"action_mode": "full", "residual_actions": True}
+    assert policy.env_kwargs == {"action_mode": "full", "residual": {}}
     assert policy.normalizer is not None and policy.normalizer.obs_rms.mean.shape == (18,)
     result = benchmark.evaluate(str(model_path), seeds=2, gait_steps=2, time_single_call=False)
     assert result.episodes == 2 and np.isfinite(result.latency_ms)

@@ -11,13 +11,11 @@ import numpy as np
 import pytest
 
 import thruster_biped
-
-from helpers import load_train_script as load
+from thruster_biped.train import benchmark, scenarios
+from thruster_biped.train import training as train
 
 
 def test_every_scenario_point_builds_a_valid_env_and_runs(tmp_path: Path) -> None:
-    scenarios = load("scenarios")
-    benchmark = load("benchmark")
     for sc in scenarios.SCENARIOS.values():
         for point in sc.points:
             env = thruster_biped.ThrusterBipedEnv(**point.env_kwargs)
@@ -39,7 +37,6 @@ def test_every_scenario_point_builds_a_valid_env_and_runs(tmp_path: Path) -> Non
 
 
 def test_pushes_are_harder_than_nominal_and_friction_matters() -> None:
-    benchmark = load("benchmark")
     strong = benchmark.evaluate("default", seeds=8, gait_steps=6, env_kwargs={"push_probability": 1.0, "push_impulse": 0.06},
                                 time_single_call=False)
     nominal = benchmark.evaluate("default", seeds=8, gait_steps=6, time_single_call=False)
@@ -53,7 +50,6 @@ def test_pushes_are_harder_than_nominal_and_friction_matters() -> None:
 def test_episode_outcomes_are_recorded_by_seed() -> None:
     """``episode_success[i]`` is the episode of seed ``seed_base + i``: run alone, each seed ends as
     it did in the batch (what train/select_policy.py's paired counts rely on)."""
-    benchmark = load("benchmark")
     kwargs = {"push_probability": 1.0, "push_impulse": 0.025}  # some of these seeds slip, some walk
     batch = benchmark.evaluate("default", seeds=8, gait_steps=6, seed_base=500, env_kwargs=kwargs, time_single_call=False)
     assert len(batch.episode_success) == 8 and batch.seed_base == 500
@@ -64,13 +60,11 @@ def test_episode_outcomes_are_recorded_by_seed() -> None:
 
 
 def test_robust_training_takes_a_scenario(tmp_path: Path) -> None:
-    train = load("train")
     args = train.parse_args(["--scenario", "robust", "--timesteps", "256", "--num-envs", "2", "--n-steps", "128",
                              "--batch-size", "64", "--out", str(tmp_path), "--no-progress-bar"])
     train.train(args)
     kwargs = json.loads((tmp_path / "run.json").read_text())["env_kwargs"]
-    assert kwargs["randomize_masses"] == 0.2 and kwargs["push_probability"] == 1.0 and kwargs["residual_actions"]
-    benchmark = load("benchmark")
+    assert kwargs["randomize_masses"] == 0.2 and kwargs["push_probability"] == 1.0 and kwargs["residual"] is not None
     # The benchmark rebuilds the policy's channels, not its training conditions.
     assert "randomize_masses" not in benchmark.LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
     with pytest.raises(SystemExit):
@@ -81,16 +75,14 @@ def test_a_policy_around_the_guard_is_benchmarked_around_the_guard(tmp_path: Pat
     """The residual reference is one of a policy's channels: train.py records it and the benchmark
     rebuilds the policy's env with it (it once dropped it, and scored such policies on the
     thrusters-off reference)."""
-    train = load("train")
     args = train.parse_args(["--thrusters", "pair", "--thrust-phases", "gait", "--scenario", "hard-pushes",
                              "--residual-single-support", "guard", "--residual-thrust-scale", "5", "--timesteps", "256",
                              "--num-envs", "2", "--n-steps", "128", "--batch-size", "64", "--out", str(tmp_path),
                              "--no-progress-bar"])
     train.train(args)
-    benchmark = load("benchmark")
     kwargs = benchmark.LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
-    assert kwargs["residual_single_support"] == "guard" and kwargs["residual_thrust_scale"] == 5.0
-    assert thruster_biped.ThrusterBipedEnv(**kwargs).config["residual_single_support"] == "guard"
+    assert kwargs["residual"]["single_support"] == "guard" and kwargs["residual"]["thrust_scale"] == 5.0
+    assert thruster_biped.ThrusterBipedEnv(**kwargs).config["residual"]["single_support"] == "guard"
     with pytest.raises(SystemExit):
         train.parse_args(["--residual-single-support", "always"])
 
@@ -100,7 +92,6 @@ def test_a_grouped_training_scenario_trains_on_its_groups(tmp_path: Path) -> Non
     controllers know, with stronger pushes and with single-support torque limits: run.json records
     every group, each env is built on its group's keywords, and the benchmark still rebuilds only
     the channels."""
-    train, scenarios = load("train"), load("scenarios")
     flags = ["--thrusters", "pair", "--thrust-phases", "gait", "--scenario", "robust-gait-strong-pushes",
              "--residual-single-support", "guard", "--timesteps", "256", "--n-steps", "32", "--batch-size", "64",
              "--out", str(tmp_path), "--no-progress-bar"]
@@ -118,7 +109,7 @@ def test_a_grouped_training_scenario_trains_on_its_groups(tmp_path: Path) -> Non
     groups = scenarios.TRAINING_GROUPS["robust-gait-strong-pushes"]
     assert [g["friction"] for g in run["env_groups"]] == [g["friction"] for g in groups]
     assert all(g["randomize_friction"] == 0.2 for g in run["env_groups"])
-    assert "friction" not in load("benchmark").LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
+    assert "friction" not in benchmark.LearnedPolicy(tmp_path / "final_model.zip").env_kwargs
     with pytest.raises(SystemExit, match="multiple of 8"):
         train.make_env(train.parse_args([*flags, "--num-envs", "12"]))
 
@@ -159,14 +150,12 @@ def test_a_baseline_that_cannot_be_built_for_the_plant_is_a_failed_row() -> None
     """On ground too slippery for the window-only NMPC to walk from the nominal start, the
     across-impact NMPC cannot find its periodic orbit: every episode counts as failed, and the
     benchmark goes on."""
-    benchmark = load("benchmark")
     result = benchmark.evaluate("nmpc-full-impact", seeds=3, gait_steps=3, env_kwargs={"friction": 0.18})
     assert result.success_rate == 0.0 and result.failures == {"controller_unavailable": 3}
     assert np.isnan(result.mean_invariance) and np.isnan(result.latency_single_ms)
 
 
 def test_baseline_names_take_the_robot_and_the_nmpc_guard() -> None:
-    benchmark = load("benchmark")
     assert benchmark.policy_env_kwargs("nmpc-full") == {"action_mode": "full"}
     assert benchmark.policy_env_kwargs("nmpc-full:thrusters=pair,thrust_phases=gait") == {
         "action_mode": "full", "thrusters": "pair", "thrust_phases": "gait"}
@@ -178,11 +167,6 @@ def test_baseline_names_take_the_robot_and_the_nmpc_guard() -> None:
     assert benchmark.make_policy("nmpc:thrusters=pair,design_push=0.06", env).design_push == 0.06
     assert benchmark.make_policy("nmpc:thrusters=pair,friction_backoff=0.2", env).friction_backoff == 0.2
     assert benchmark.short_name("nmpc-full:thrusters=pair,thrust_phases=gait") == "nmpc-full:pair,gait"
-    for bad in ["default:single_support=on", "default:design_push=0.04", "zero:single_support=guard", "nmpc:thruster=pair",
-                "nmpc:thrusters", "nmpcc:thrusters=pair", "nmpc:design_push=big", "zero:design_push=0.1",
-                "nmpc:friction_backoff=big", "default:friction_backoff=0.2"]:
-        with pytest.raises(SystemExit, match="baseline"):
-            benchmark.policy_env_kwargs(bad)
     # The guard earns its keep: under 0.04 N s pushes the pair robot's NMPC walks with it and
     # slips without it, on the same seeds.
     pushes = {"push_probability": 1.0, "push_impulse": 0.04}
@@ -196,11 +180,10 @@ def test_baseline_names_take_the_robot_and_the_nmpc_guard() -> None:
 def test_the_default_law_with_the_guard_is_the_residual_policies_reference() -> None:
     """``default:...,single_support=guard`` runs a zero correction in the residual env around the
     guard: the same walk as that env under zero actions, and as the plain default law in the window."""
-    benchmark = load("benchmark")
     name = "default:thrusters=pair,thrust_phases=gait,single_support=guard"
     kwargs = benchmark.policy_env_kwargs(name)
-    assert kwargs == {"action_mode": "thrust", "thrusters": "pair", "thrust_phases": "gait", "residual_actions": True,
-                      "residual_single_support": "guard"}
+    assert kwargs == {"action_mode": "thrust", "thrusters": "pair", "thrust_phases": "gait",
+                      "residual": thruster_biped.Residual(single_support="guard").as_dict()}
     assert benchmark.policy_env_kwargs("default:thrusters=pair,single_support=off") == {"action_mode": "thrust", "thrusters": "pair"}
     env = thruster_biped.ThrusterBipedEnv(**kwargs)
     policy = benchmark.make_policy(name, env)

@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 import pytest
-
-from helpers import load_train_script as load
+from thruster_biped.train import benchmark
+from thruster_biped.train import select_policy as select
 
 
 def rows(table: dict[str, list[float]], pts: list[tuple[str, float]]) -> list[dict]:
@@ -21,7 +21,6 @@ PTS = [("nominal", 0.0), ("pushes", 0.06), ("pushes", 0.12), ("friction", 0.24)]
 
 
 def test_the_rule_ranks_by_misses_then_margin_then_order() -> None:
-    select = load("select_policy")
     table = {
         "ref-a": [1.0, 0.9, 0.5, 1.0],
         "ref-b": [1.0, 0.8, 0.6, 0.9],  # the bar: 1.0, 0.9, 0.6, 1.0
@@ -43,7 +42,6 @@ def test_the_rule_ranks_by_misses_then_margin_then_order() -> None:
 
 
 def test_a_policy_without_every_point_is_refused() -> None:
-    select = load("select_policy")
     data = rows({"ref": [1.0, 1.0, 1.0, 1.0], "s0": [1.0, 1.0, 1.0, 1.0]}, PTS)
     with pytest.raises(SystemExit, match="nmpc: no results at any point"):
         select.compare(data, ["s0"], ["nmpc"])
@@ -53,7 +51,6 @@ def test_a_policy_without_every_point_is_refused() -> None:
 
 
 def test_the_selection_is_copied_with_its_statistics_and_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    select = load("select_policy")
     paths = []
     for seed in (0, 1):
         run = tmp_path / f"seed{seed}"
@@ -82,7 +79,6 @@ def test_the_selection_is_copied_with_its_statistics_and_run(tmp_path: Path, cap
 
 def test_it_reads_the_benchmarks_results(tmp_path: Path) -> None:
     """On a real benchmark file: the default law against the NMPC on two scenarios."""
-    benchmark, select = load("benchmark"), load("select_policy")
     benchmark.main(["--policies", "default", "zero", "nmpc", "--seeds", "2", "--gait-steps", "3",
                     "--scenario", "nominal", "friction", "--out", str(tmp_path)])
     ranked = select.main([str(tmp_path / "results.json"), "--candidates", "zero", "default", "--references", "nmpc"])["ranked"]
@@ -93,7 +89,6 @@ def test_it_reads_the_benchmarks_results(tmp_path: Path) -> None:
 
 def test_two_names_of_one_condition_count_once() -> None:
     """``strong-pushes 0.06`` is ``pushes 0.06`` and ``mismatch-scale 1`` is ``mismatch``."""
-    select = load("select_policy")
     pts = [("pushes", 0.06), ("mismatch", 0.0), ("strong-pushes", 0.06), ("mismatch-scale", 1.0), ("strong-pushes", 0.08)]
     data = rows({"ref": [1.0, 1.0, 1.0, 1.0, 0.5], "s0": [0.9, 1.0, 0.9, 1.0, 0.6]}, pts)
     assert select.points(data) == [("pushes", 0.06), ("mismatch", 0.0), ("strong-pushes", 0.08)]
@@ -103,7 +98,6 @@ def test_two_names_of_one_condition_count_once() -> None:
 
 
 def test_paired_counts_compare_the_same_seeds_with_an_exact_sign_test(capsys: pytest.CaptureFixture[str]) -> None:
-    select = load("select_policy")
     assert select.sign_test(0, 0) == 1.0 and select.sign_test(1, 0) == 1.0
     assert select.sign_test(5, 0) == pytest.approx(2 / 32) and select.sign_test(0, 6) == pytest.approx(2 / 64)
     assert select.sign_test(3, 3) == 1.0 and select.sign_test(7, 2) == pytest.approx(2 * (1 + 9 + 36) / 512)

@@ -89,7 +89,7 @@ def test_the_friction_penalty_on_a_backed_off_cone() -> None:
     """``friction_reward_backoff=b`` charges the smaller of the plant's friction margin and
     ``(1 - b) mu N - |T|`` of the feet in contact at the step's end (``mu`` the nominal model's),
     on a randomised plant too; the walk itself is unchanged, and 0 is the plain penalty."""
-    kwargs = dict(thrusters="pair", thrust_phases="gait", residual_actions=True, randomize_friction=0.2, reset_noise_scale=0.05)
+    kwargs = dict(thrusters="pair", thrust_phases="gait", residual=thruster_biped.Residual(), randomize_friction=0.2, reset_noise_scale=0.05)
     plain = thruster_biped.ThrusterBipedEnv(**kwargs)
     backed = thruster_biped.ThrusterBipedEnv(**kwargs, friction_reward_backoff=0.2)
     assert thruster_biped.ThrusterBipedEnv(**kwargs, friction_reward_backoff=0.0).config["friction_reward_backoff"] == 0.0

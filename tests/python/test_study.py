@@ -8,10 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers import load_train_script
-
-study = load_train_script("study")
-report = load_train_script("report")
+from thruster_biped.train import report, study
 
 
 def test_the_main_job_writes_its_bundle_table_and_figures(tmp_path: Path, capsys) -> None:

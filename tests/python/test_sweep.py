@@ -20,14 +20,13 @@ import stable_baselines3  # noqa: F401
 import ray.tune  # noqa: F401
 import rliable  # noqa: F401
 
-from helpers import TRAIN, load_train_script
-
-sweep = load_train_script("sweep")
+from helpers import TRAIN
+from thruster_biped.train.sweep import cli, grid, ray_runner, report, statistics
 
 
 def record(name: str, config: str, kind: str, seed, channels: str = "full", status: str = "finished",
            **figures) -> dict:
-    """A trial record as ``sweep.collect`` makes it."""
+    """A trial record as ``ray_runner.collect`` makes it."""
     metrics = dict(success_rate=1.0, mean_invariance=0.01, speed=1.06, speed_error=0.0, cost_of_transport=38.0,
                    node_id="node-a", hostname="h", started=0.0, finished=10.0)
     metrics.update(figures)
@@ -62,7 +61,7 @@ def test_summary_statistics_on_known_scores() -> None:
                           speed_error=[-0.05, 0.01, 0.02, -0.005, 0.0], cost_of_transport=[37, 38, 39, 40, 41]))
     trials.append(record("baseline_nmpc-full", "nmpc-full", "baseline", None, mean_invariance=0.025,
                          success_rate=1.0, speed_error=-0.012, cost_of_transport=38.0))
-    summary = sweep.summarize(trials, reps=2000, poi_reps=300)
+    summary = statistics.summarize(trials, reps=2000, poi_reps=300)
     s = stat(summary, "ppo-full-residual-nominal", "invariance")
     assert s["n"] == 5 and s["iqm"] == pytest.approx(scipy.stats.trim_mean(inv, 0.25))
     assert s["median"] == pytest.approx(0.03)
@@ -86,7 +85,7 @@ def test_summary_statistics_on_known_scores() -> None:
     assert base["n"] == 1 and base["iqm"] == base["median"] == base["iqm_ci"][0] == base["iqm_ci"][1] == 0.025
     # The summary is reproducible (seeded bootstrap) and leaves numpy's global generator as it was.
     state = np.random.get_state()[1].copy()
-    again = sweep.summarize(trials, reps=2000, poi_reps=300)
+    again = statistics.summarize(trials, reps=2000, poi_reps=300)
     assert stat(again, "ppo-full-residual-nominal", "invariance") == s
     np.testing.assert_array_equal(np.random.get_state()[1], state)
 
@@ -102,7 +101,7 @@ def test_summary_pairs_baselines_by_channels_and_handles_missing_figures() -> No
                record("baseline_nmpc-full", "nmpc-full", "baseline", None, "full", mean_invariance=0.02),
                record("baseline_nmpc", "nmpc", "baseline", None, "thrust", mean_invariance=0.1),
                record("baseline_default", "default", "baseline", None, "any", mean_invariance=0.1)])
-    summary = sweep.summarize(trials, reps=500, poi_reps=200)
+    summary = statistics.summarize(trials, reps=500, poi_reps=200)
     pairs = {(r["config"], r["baseline"]) for r in summary["improvement"]}
     assert pairs == {("ppo-full-residual-nominal", "nmpc-full"), ("ppo-full-residual-nominal", "default"),
                      ("ppo-thrust-residual-nominal", "nmpc"), ("ppo-thrust-residual-nominal", "default")}
@@ -115,8 +114,20 @@ def test_summary_pairs_baselines_by_channels_and_handles_missing_figures() -> No
     assert [f["name"] for f in summary["failed"]] == ["ppo-thrust-residual-nominal_seed3"]
     c = next(c for c in summary["configs"] if c["config"] == "ppo-thrust-residual-nominal")
     assert (c["trials"], c["finished"], c["failed"]) == (4, 3, 1)
-    text = sweep.summary_table(summary)
+    text = report.summary_table(summary)
     assert "failed trials (1)" in text and "ValueError: boom" in text
+
+
+def test_the_summary_figure_names_configurations_and_baselines_in_words(tmp_path: Path) -> None:
+    assert report.config_label("ppo-full-residual-nominal", "learned") == "PPO\nthrust + hip torques\nresidual actions"
+    assert report.config_label("sac-thrust-absolute-robust-gait-strong-pushes-friction=0.26", "learned") == (
+        "SAC\nthrust only\nabsolute actions\ntrained: robust-gait-strong-pushes\nfriction=0.26")
+    assert report.config_label("nmpc-full-impact", "baseline") == "NMPC (across impact)"
+    # Every plain baseline at once: one dashed line each per metric, one row each per facet.
+    trials = learned(dict(mean_invariance=[0.01, 0.02]), "ppo-full-residual-nominal", "full")
+    trials += [record(f"baseline_{b}", b, "baseline", None, channels) for b, channels in grid.BASELINES.items()]
+    report.plot_summary(statistics.summarize(trials, reps=100, poi_reps=50), tmp_path / "summary.png")
+    assert (tmp_path / "summary.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -131,7 +142,7 @@ def test_summary_pairs_baselines_by_channels_and_handles_missing_figures() -> No
 ])
 def test_bad_command_line_input_is_refused(argv: list[str], message: str, capsys) -> None:
     with pytest.raises(SystemExit) as e:
-        sweep.parse_args(argv)
+        cli.parse_args(argv)
     assert e.value.code == 2 and message in capsys.readouterr().err
 
 
@@ -142,16 +153,16 @@ def test_bad_command_line_input_is_refused(argv: list[str], message: str, capsys
     ("--torch-threads 2", "exceeds --cpus-per-trial 1"),
 ])
 def test_bad_train_args_are_refused_before_ray_starts(train_args: str, message: str, capsys) -> None:
-    args = sweep.parse_args(["--train-args", train_args, "--seeds", "1"])
+    args = cli.parse_args(["--train-args", train_args, "--seeds", "1"])
     with pytest.raises(SystemExit) as e:
-        sweep.trial_specs(args)
+        grid.trial_specs(args)
     assert message in str(e.value.code) + capsys.readouterr().err
 
 
 def test_grid_covers_every_combination_and_the_paper_nmpc_of_each_channel_set() -> None:
-    args = sweep.parse_args(["--algos", "ppo", "sac", "--channels", "full", "thrust", "--seeds", "3",
+    args = cli.parse_args(["--algos", "ppo", "sac", "--channels", "full", "thrust", "--seeds", "3",
                              "--timesteps", "1000", "sac=500"])
-    specs = sweep.trial_specs(args)
+    specs = grid.trial_specs(args)
     learned_specs = [s for s in specs if s["kind"] == "learned"]
     assert len(learned_specs) == 12 and len({s["name"] for s in specs}) == len(specs)
     assert {(s["algo"], s["channels"], s["seed"]) for s in learned_specs} == {
@@ -255,9 +266,9 @@ def test_sweep_on_a_two_node_cluster_places_trials_on_both_and_reports_a_failed_
         cluster.wait_for_nodes()
         node_ids = {n.node_id for n in cluster.list_all_nodes()}
         assert len(node_ids) == 2
-        args = sweep.parse_args(["--smoke", "--address", cluster.address, "--out", str(tmp_path / "cluster")])
-        configs = [sweep.Config(), sweep.Config(env=("max_thrust=-1",))]
-        result = sweep.run_sweep(args, configs)
+        args = cli.parse_args(["--smoke", "--address", cluster.address, "--out", str(tmp_path / "cluster")])
+        configs = [grid.Config(), grid.Config(env=("max_thrust=-1",))]
+        result = ray_runner.run_sweep(args, configs)
         assert not ray.is_initialized()
         status = {t["name"]: t["status"] for t in result["trials"]}
         assert status == {"ppo-full-residual-nominal_seed0": "finished", "ppo-full-residual-nominal_seed1": "finished",
@@ -278,7 +289,7 @@ def test_sweep_on_a_two_node_cluster_places_trials_on_both_and_reports_a_failed_
         bad = next(r for r in result["improvement"] if r["config"].endswith("max_thrust=-1"))
         assert bad["metrics"] == {}  # nothing to compare
         # A rerun keeps the finished trials and, without --retry-failed, the failures.
-        again = sweep.run_sweep(args, configs)
+        again = ray_runner.run_sweep(args, configs)
         assert {t["name"]: t["status"] for t in again["trials"]} == status
         assert ({t["name"]: t["metrics"].get("started") for t in again["trials"]}
                 == {t["name"]: t["metrics"].get("started") for t in result["trials"]})
@@ -291,7 +302,7 @@ def test_sweep_on_a_two_node_cluster_places_trials_on_both_and_reports_a_failed_
 def test_rayon_num_threads_bounds_the_native_vector_env_pool() -> None:
     """What a trial relies on: RAYON_NUM_THREADS set before the first parallel step fixes the
     number of threads the native vector env starts."""
-    code = f"import sys; sys.path.insert(0, {str(TRAIN)!r}); import sweep; print(sweep.rayon_threads_started())"
+    code = "from thruster_biped.train.sweep.trial import rayon_threads_started; print(rayon_threads_started())"
     counts = []
     for n in (1, 2, 3):
         env = dict(os.environ, RAYON_NUM_THREADS=str(n))
@@ -302,5 +313,5 @@ def test_rayon_num_threads_bounds_the_native_vector_env_pool() -> None:
 
 def test_no_interval_is_nan_for_a_metric_every_seed_produced() -> None:
     trials = learned(dict(mean_invariance=[0.01, 0.01, 0.01]))  # identical seeds: a zero-width interval
-    s = stat(sweep.summarize(trials, reps=200, poi_reps=100), "ppo-full-residual-nominal", "invariance")
+    s = stat(statistics.summarize(trials, reps=200, poi_reps=100), "ppo-full-residual-nominal", "invariance")
     assert s["iqm_ci"] == [0.01, 0.01] and not any(math.isnan(v) for v in s["median_ci"])

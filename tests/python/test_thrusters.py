@@ -81,7 +81,6 @@ def test_the_thrusters_read_back_from_the_config() -> None:
         {"thrusters": [0.3, math.pi]},  # not a list of dicts
         {"thrusters": "quartet"},  # not a preset
         {"thrusters": [{"bidirectional": "yes"}]},
-        {"thrusters": [{"max_thrust": 20.0}], "max_thrust": 30.0},  # the limit goes in the list
     ],
 )
 def test_bad_thruster_lists_are_refused(keywords) -> None:
@@ -190,3 +189,16 @@ def test_simulate_walk_takes_the_thrusters() -> None:
         model.simulate_walk(2, thrusters="quartet")
     with pytest.raises(InvalidParameterError):
         model.simulate_walk(2, thrusters=[{"max_thrust": -3.0}])
+
+
+def test_a_listed_thruster_without_its_own_range_takes_max_thrust() -> None:
+    """``max_thrust`` is valid with any ``thrusters``: a listed thruster's own range stands, one
+    without takes the keyword (no keyword needs another)."""
+    listed = [{"direction": math.pi, "max_thrust": 20.0}, {"direction": math.pi / 2}]
+    env = gym.make(thruster_biped.ENV_ID, thrusters=listed, max_thrust=30.0).unwrapped
+    read = env.config["thrusters"]
+    assert read[0]["max_thrust"] == 20.0 and "max_thrust" not in read[1]
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.ones(2, np.float32))  # full thrust on both
+    np.testing.assert_allclose(info["thrust"], [20.0, 30.0])
+    env.close()

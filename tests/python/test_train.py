@@ -10,12 +10,11 @@ import pytest
 
 import stable_baselines3  # noqa: F401
 import matplotlib  # noqa: F401
-
-from helpers import load_train_script as load
+from thruster_biped.train import animate, benchmark, figures
+from thruster_biped.train import training as train
 
 
 def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
-    train, benchmark = load("train"), load("benchmark")
     args = train.parse_args(["--timesteps", "2048", "--num-envs", "4", "--n-steps", "128", "--batch-size", "128",
                              "--out", str(tmp_path / "ppo"), "--no-progress-bar", "--checkpoint-every", "1024"])
     final = train.train(args)
@@ -40,7 +39,6 @@ def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
     np.testing.assert_allclose(learned.predict(probe)[0], learned.sb3_predict(probe)[0], atol=2e-5)
     assert all(np.isfinite(r.latency_single_ms) and r.latency_single_ms > 0 for r in results)  # speed: docs/benchmarks.md
     # The paper's figures for the learned policy beside the NMPC.
-    figures = load("figures")
     paths = figures.main(["--steps", "2", "--policies", "nmpc", str(final), "--out", str(tmp_path / "figures")])
     assert [p.stat().st_size > 10_000 for p in paths] == [True] * 4
 
@@ -50,7 +48,6 @@ def test_benchmark_numbers_match_a_direct_rollout() -> None:
     import thruster_biped
     from thruster_biped import NmpcPolicy
 
-    benchmark = load("benchmark")
     result = benchmark.evaluate("nmpc", seeds=1, gait_steps=3, seed_base=42)
     env = thruster_biped.ThrusterBipedEnv(max_gait_steps=3, reset_noise_scale=0.05)
     policy = NmpcPolicy(env)
@@ -71,7 +68,6 @@ def test_benchmark_numbers_match_a_direct_rollout() -> None:
 
 
 def test_figure_script_writes_non_empty_pngs(tmp_path: Path) -> None:
-    figures = load("figures")
     paths = figures.main(["--steps", "2", "--policies", "default", "--out", str(tmp_path)])
     assert len(paths) == 4
     for p in paths:
@@ -82,7 +78,6 @@ def test_figure_script_writes_non_empty_pngs(tmp_path: Path) -> None:
 def test_animation_writes_a_gif_covering_the_walk(tmp_path: Path) -> None:
     from PIL import Image
 
-    animate = load("animate")
     out = animate.main(["--steps", "1", "--policy", "default", "--out", str(tmp_path / "walk.gif")])
     with Image.open(out) as gif:
         assert gif.size == (480, 360)
@@ -129,13 +124,12 @@ def test_full_mode_training_with_the_defaults_beats_falling_at_once(tmp_path: Pa
     whose return is far above that of a policy that falls at once, and that completes gait steps."""
     import thruster_biped
 
-    train, benchmark = load("train"), load("benchmark")
     args = train.parse_args(["--timesteps", "8192", "--num-envs", "8", "--out", str(tmp_path / "full"),
                              "--no-progress-bar", "--max-gait-steps", "5"])
     assert args.action_mode == "full" and args.residual_actions
     final = train.train(args)
     learned = benchmark.LearnedPolicy(final)
-    assert learned.env_kwargs["residual_actions"] and learned.env_kwargs["action_mode"] == "full"
+    assert learned.env_kwargs["residual"] == thruster_biped.Residual().as_dict() and learned.env_kwargs["action_mode"] == "full"
 
     def episode_return(policy, env, seed: int) -> tuple[float, int]:
         obs, _ = env.reset(seed=seed)

@@ -173,7 +173,7 @@ def test_native_vector_env_renders_sub_env_0_as_the_single_env(autoreset_mode, k
     """Sub-env 0's frames are the single env's with the same seed and actions, autoresets and
     ``max_episode_steps`` truncations included; ``render()`` returns them in a one-element tuple."""
     episode_steps = kwargs.get("max_episode_steps")
-    env_kwargs = dict(action_mode="full", residual_actions=True, max_gait_steps=kwargs.get("max_gait_steps", 20))
+    env_kwargs = dict(action_mode="full", residual=thruster_biped.Residual(), max_gait_steps=kwargs.get("max_gait_steps", 20))
     envs = thruster_biped.ThrusterBipedVectorEnv(
         num_envs=3, render_mode="rgb_array_list", autoreset_mode=autoreset_mode, max_episode_steps=episode_steps, **env_kwargs
     )

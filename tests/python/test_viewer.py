@@ -22,7 +22,9 @@ import pytest
 import thruster_biped
 from thruster_biped import InvalidParameterError, model, viewer
 
-from helpers import headless_chromium, load_train_script
+from helpers import headless_chromium
+from thruster_biped.train import benchmark
+from thruster_biped.train import viewer as command
 
 GAIT_STEPS = 20
 MAX_PAGE_BYTES = 3_000_000
@@ -34,7 +36,7 @@ def guarded_default_law_episode(**kwargs: Any) -> dict[str, Any]:
     around them: the benchmark's ``default:single_support=guard``) on the two-thruster robot
     with its thrust through the whole gait."""
     env = thruster_biped.ThrusterBipedEnv(record_trajectory=True, max_gait_steps=GAIT_STEPS, thrusters="pair",
-                                          thrust_phases="gait", residual_actions=True, residual_single_support="guard",
+                                          thrust_phases="gait", residual=thruster_biped.Residual(single_support="guard"),
                                           **kwargs)
     env.reset(seed=3)
     while True:
@@ -195,7 +197,6 @@ def test_bad_input_raises_the_packages_errors(tmp_path: Path, episodes) -> None:
 # The page in headless Chromium
 
 
-
 @pytest.fixture(scope="module")
 def browser():
     yield from headless_chromium()
@@ -336,7 +337,6 @@ def test_a_terminated_episode_and_a_vector_env_episode_show_without_error(browse
 
 
 def test_the_command_runs_named_policies_on_one_seed_and_scenario(tmp_path: Path) -> None:
-    command = load_train_script("viewer")
     out = command.main(["--policies", "default", "zero", "--seed", "10002", "--scenario", "pushes", "--value", "0.02",
                         "--gait-steps", "4", "--out", str(tmp_path / "page.html")])
     data = json.loads(out.read_text().split('type="application/json">')[1].split("</script>")[0])
@@ -356,7 +356,6 @@ def test_the_command_runs_named_policies_on_one_seed_and_scenario(tmp_path: Path
 
 
 def test_the_benchmark_writes_pages_of_its_failed_episodes_with_the_baselines(tmp_path: Path) -> None:
-    benchmark = load_train_script("benchmark")
     results = benchmark.main(["--policies", "zero", "default", "--seeds", "3", "--gait-steps", "6", "--scenario", "friction",
                               "--out", str(tmp_path), "--viewer-pages", "1"])
     pages = sorted((tmp_path / "viewer").glob("*.html"))

@@ -3,7 +3,7 @@
 #
 #   python -m rl_zoo3.train --algo ppo --env ThrusterBiped-v0 --gym-packages thruster_biped \
 #       --conf-file train/hyperparams/ppo.yml --num-threads 1 --seed 0 \
-#       --eval-env-kwargs action_mode:"'full'" residual_actions:True max_gait_steps:20 reset_noise_scale:0.05
+#       --eval-env-kwargs action_mode:"'full'" residual:"dict()" max_gait_steps:20 reset_noise_scale:0.05
 #
 # PPO with SB3's defaults (n_epochs 10, gae_lambda 0.95, clip_range 0.2, net [64, 64]) except a
 # 256-step rollout per env and log_std_init -1 (the untrained corrections spread over a third of
@@ -29,6 +29,6 @@ ThrusterBiped-v0:
   policy_kwargs: "dict(log_std_init=-1)"
   env_kwargs:
     action_mode: full
-    residual_actions: true
+    residual: {}
     max_gait_steps: 20
     reset_noise_scale: 0.05

@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, DVector};
 use thruster_biped_core::env::OBS_NAMES;
-use thruster_biped_core::{Activation, BipedError, DenseLayer, Env, EnvConfig, MlpPolicy, OutputMap, VecEnv};
+use thruster_biped_core::{Activation, BipedError, DenseLayer, Env, EnvConfig, MlpPolicy, OutputMap, ResidualConfig, VecEnv};
 
 /// Runs one episode from `seed`; returns (return, completed gait steps, termination).
 fn episode(
@@ -39,7 +39,7 @@ fn main() -> Result<(), BipedError> {
     }
 
     // 2. An MlpPolicy on residual actions: a = clip(-k * e_phase), k [1 per rad/s].
-    let config = EnvConfig { residual_actions: true, ..EnvConfig::default() };
+    let config = EnvConfig { residual: Some(ResidualConfig::default()), ..EnvConfig::default() };
     let mut env = Env::new(config, 0)?;
     let dim = env.spec().obs_dim();
     let phase_error = OBS_NAMES.iter().position(|n| *n == "phase_velocity_error").expect("an observation entry");

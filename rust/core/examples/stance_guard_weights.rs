@@ -9,12 +9,13 @@
 
 use thruster_biped_core::policies::action::ActionMode;
 use thruster_biped_core::{
-    BipedError, Env, EnvConfig, NmpcModel, NmpcVariant, SingleSupportThrust, StanceGuardParams, ThrustPhases, ThrusterPreset, ThrusterSet,
+    BipedError, Env, EnvConfig, NmpcOptions, SingleSupportLaw, StanceGuardParams, ThrustPhases, ThrusterPreset, ThrusterSet,
 };
 
 fn main() -> Result<(), BipedError> {
     for weight in [1.0, 0.01, 0.0] {
-        let guard = SingleSupportThrust::Guard(StanceGuardParams { weight_zero_dynamics: weight, ..StanceGuardParams::default() });
+        let guard = SingleSupportLaw::Guard(StanceGuardParams { weight_zero_dynamics: weight, ..StanceGuardParams::default() });
+        let options = NmpcOptions { single_support: guard, ..NmpcOptions::default() };
         for push in [0.0, 0.06] {
             let config = EnvConfig {
                 thrusters: ThrusterSet::Preset(ThrusterPreset::Pair),
@@ -32,7 +33,7 @@ fn main() -> Result<(), BipedError> {
             for seed in 10_000..10_030 {
                 env.reset(Some(seed), &mut obs)?;
                 loop {
-                    let decision = env.nmpc_decision_with(NmpcVariant::WindowOnly, NmpcModel::Nominal, &guard)?;
+                    let decision = env.nmpc_decision(&options)?;
                     let info = env.step(&decision.action, &mut obs)?;
                     if info.step_completed {
                         speeds.push(info.gait_step_speed);

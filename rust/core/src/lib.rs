@@ -17,7 +17,7 @@
 //!    [`simulate`]), starting states and recording;
 //! 5. [`policies`]: the normalised action, the baseline thrust laws, the reference NMPC ([`Nmpc`])
 //!    and learned MLP policies ([`MlpPolicy`]);
-//! 6. [`env`]: the reinforcement-learning environment ([`Env`], [`VecEnv`]): configuration,
+//! 6. [`env`](mod@env): the reinforcement-learning environment ([`Env`], [`VecEnv`]): configuration,
 //!    observation, rewards, episode end, autoreset;
 //! 7. [`studies`]: the paper's Fig. 9 scenarios and the gait-design report.
 //!
@@ -57,7 +57,8 @@ pub use control::hzd::ControlParams;
 pub use control::invariance::{InvarianceError, INVARIANCE_TIME_SCALE};
 pub use control::zero_dynamics::NominalOrbit;
 pub use env::{
-    Env, EnvConfig, EnvSpec, NmpcModel, SingleSupportLaw, SingleSupportThrust, StepInfo, ThrustPhases, ThrusterSet, VecEnv, VecStep,
+    Env, EnvConfig, EnvSpec, NmpcModel, NmpcOptions, ResidualConfig, ShieldConfig, SingleSupportLaw, StepInfo, ThrustPhases, ThrusterSet,
+    VecEnv, VecStep, WindowLaw,
 };
 pub use error::BipedError;
 pub use model::{BipedModel, BipedState, ContactState, Gait, GaitDesign, Phase, Thruster, ThrusterPreset, Vector5};

@@ -20,8 +20,8 @@ use pyo3::types::{PyBool, PyBytes, PyDict, PyList, PyString, PyTuple, PyType};
 use thruster_biped_core::env::vec_env::MAX_NUM_ENVS;
 use thruster_biped_core::env::{ConfigKind, ConfigValue, InfoValue, OBS_NAMES};
 use thruster_biped_core::{
-    ActionMode, Biped, BipedError, Env, EnvConfig, EnvSpec, EventKind, LabelConvergence, NmpcDecision, NmpcLabel, NmpcModel, NmpcVariant,
-    Phase, SingleSupportThrust, StepInfo, Trajectory, VecEnv,
+    ActionMode, Biped, BipedError, Env, EnvConfig, EnvSpec, EventKind, LabelConvergence, NmpcDecision, NmpcLabel, NmpcOptions, Phase,
+    ResidualConfig, StepInfo, Trajectory, VecEnv,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -123,52 +123,18 @@ pub(crate) fn to_pyerr(py: Python<'_>, failure: Failure) -> PyErr {
     PyErr::from_type(ty.bind(py).clone(), message)
 }
 
-/// The NMPC's choices from a method's arguments (`None`: the defaults `"window"`, `"nominal"`,
-/// `"guard"` and the guard's own design push and friction backoff); a value of the wrong type is
-/// an `InvalidParameterError`, as a keyword's is.
-fn nmpc_choices(
-    py: Python<'_>,
-    variant: Option<&Bound<'_, PyAny>>,
-    model: Option<&Bound<'_, PyAny>>,
-    single_support: Option<&Bound<'_, PyAny>>,
-    design_push: Option<&Bound<'_, PyAny>>,
-    friction_backoff: Option<&Bound<'_, PyAny>>,
-) -> PyResult<(NmpcVariant, NmpcModel, SingleSupportThrust)> {
-    // Read as the env's keywords are (`config_value`), with their type errors.
-    let name = |key: &str, value: Option<&Bound<'_, PyAny>>, default: &str| -> PyResult<String> {
-        match value.map(|v| config_value(py, key, ConfigKind::Name, v)).transpose()? {
-            Some(ConfigValue::Name(name)) => Ok(name),
-            _ => Ok(default.to_string()),
-        }
+/// The NMPC's options from a method's argument: `None` for the defaults, or a dict of
+/// `NmpcOptions`' keys (the Python `NmpcOptions` as a dict; a key at `None` takes its default);
+/// a wrong key, type or value is an `InvalidParameterError`, as a keyword's is.
+fn nmpc_options(py: Python<'_>, options: Option<&Bound<'_, PyAny>>) -> PyResult<NmpcOptions> {
+    let entries = match options.filter(|o| !o.is_none()) {
+        None => Vec::new(),
+        Some(o) => match option_value(o) {
+            Some(ConfigValue::Map(entries)) => entries,
+            _ => return Err(invalid(py, format!("NMPC options must be a dict of option names to values, got {o}"))),
+        },
     };
-    let real = |key: &str, value: Option<&Bound<'_, PyAny>>| -> PyResult<Option<f64>> {
-        match value.map(|v| config_value(py, key, ConfigKind::RealOrNone, v)).transpose()? {
-            Some(ConfigValue::Real(v)) => Ok(Some(v)),
-            _ => Ok(None),
-        }
-    };
-    let (design_push, friction_backoff) = (real("design_push", design_push)?, real("friction_backoff", friction_backoff)?);
-    let variant = NmpcVariant::parse(&name("horizon", variant, "window")?).map_err(|e| to_pyerr(py, e.into()))?;
-    let model = NmpcModel::parse(&name("model", model, "nominal")?).map_err(|e| to_pyerr(py, e.into()))?;
-    let single_support = SingleSupportThrust::named(&name("single_support", single_support, "guard")?, design_push, friction_backoff)
-        .map_err(|e| to_pyerr(py, e.into()))?;
-    Ok((variant, model, single_support))
-}
-
-/// The NMPC's choices as one tuple `(variant, model, single_support, design_push,
-/// friction_backoff)`, each `None` for its default (see [`nmpc_choices`]).
-type NmpcChoiceArgs<'py> =
-    (Option<Bound<'py, PyAny>>, Option<Bound<'py, PyAny>>, Option<Bound<'py, PyAny>>, Option<Bound<'py, PyAny>>, Option<Bound<'py, PyAny>>);
-
-trait ParseNmpcChoices {
-    /// The parsed choices, as [`nmpc_choices`].
-    fn parse(&self, py: Python<'_>) -> PyResult<(NmpcVariant, NmpcModel, SingleSupportThrust)>;
-}
-
-impl ParseNmpcChoices for NmpcChoiceArgs<'_> {
-    fn parse(&self, py: Python<'_>) -> PyResult<(NmpcVariant, NmpcModel, SingleSupportThrust)> {
-        nmpc_choices(py, self.0.as_ref(), self.1.as_ref(), self.2.as_ref(), self.3.as_ref(), self.4.as_ref())
-    }
+    NmpcOptions::from_entries(entries).map_err(|e| to_pyerr(py, e.into()))
 }
 
 pub(crate) fn invalid(py: Python<'_>, message: String) -> PyErr {
@@ -213,34 +179,59 @@ pub(crate) fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, Bi
 // ---------------------------------------------------------------------------------------------
 // Configuration
 
+/// A configuration value as a Python object (a map as a dict, a list of thrusters as a list of
+/// dicts).
+fn py_value<'py>(py: Python<'py>, value: ConfigValue) -> PyResult<Bound<'py, PyAny>> {
+    let map = |entries: Vec<(String, ConfigValue)>| -> PyResult<Bound<'py, PyAny>> {
+        let d = PyDict::new(py);
+        for (k, v) in entries {
+            d.set_item(k, py_value(py, v)?)?;
+        }
+        Ok(d.into_any())
+    };
+    Ok(match value {
+        ConfigValue::Integer(v) => v.into_pyobject(py)?.into_any(),
+        ConfigValue::Real(v) => v.into_pyobject(py)?.into_any(),
+        ConfigValue::Flag(v) => PyBool::new(py, v).to_owned().into_any(),
+        ConfigValue::Name(v) => PyString::new(py, &v).into_any(),
+        ConfigValue::None => py.None().into_bound(py),
+        ConfigValue::Map(entries) => map(entries)?,
+        ConfigValue::Thrusters(list) => PyList::new(py, list.into_iter().map(map).collect::<PyResult<Vec<_>>>()?)?.into_any(),
+    })
+}
+
 /// The configuration as a dict, key by key in [`EnvConfig::KEYS`] order.
 fn config_dict<'py>(py: Python<'py>, c: &EnvConfig) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (key, _) in EnvConfig::KEYS {
-        match c.get(key).expect("a listed key") {
-            ConfigValue::Integer(v) => d.set_item(key, v)?,
-            ConfigValue::Real(v) => d.set_item(key, v)?,
-            ConfigValue::Flag(v) => d.set_item(key, v)?,
-            ConfigValue::Name(v) => d.set_item(key, v)?,
-            ConfigValue::None => d.set_item(key, py.None())?,
-            ConfigValue::Thrusters(list) => {
-                let thrusters = PyList::empty(py);
-                for entries in list {
-                    let t = PyDict::new(py);
-                    for (k, v) in entries {
-                        match v {
-                            ConfigValue::Flag(b) => t.set_item(k, b)?,
-                            ConfigValue::Real(x) => t.set_item(k, x)?,
-                            other => t.set_item(k, format!("{other:?}"))?,
-                        }
-                    }
-                    thrusters.append(t)?;
-                }
-                d.set_item(key, thrusters)?
-            }
-        }
+        d.set_item(key, py_value(py, c.get(key).expect("a listed key"))?)?;
     }
     Ok(d)
+}
+
+/// A nested option's value as a [`ConfigValue`]: a dict with string keys as a map (its values
+/// likewise), `None`, a bool, an integer, a real number or a string; None for anything else.
+fn option_value(value: &Bound<'_, PyAny>) -> Option<ConfigValue> {
+    if value.is_none() {
+        return Some(ConfigValue::None);
+    }
+    if value.is_instance_of::<PyBool>() {
+        return value.extract().ok().map(ConfigValue::Flag);
+    }
+    if value.is_instance_of::<PyString>() {
+        return value.extract().ok().map(ConfigValue::Name);
+    }
+    if let Ok(dict) = value.cast::<PyDict>() {
+        let mut entries = Vec::new();
+        for (k, v) in dict.iter() {
+            entries.push((k.extract::<String>().ok()?, option_value(&v)?));
+        }
+        return Some(ConfigValue::Map(entries));
+    }
+    if let Ok(v) = value.extract::<u64>() {
+        return Some(ConfigValue::Integer(v));
+    }
+    value.extract::<f64>().ok().map(ConfigValue::Real)
 }
 
 /// A list of thruster dicts as a [`ConfigValue::Thrusters`] (None when `value` is not a list of
@@ -278,6 +269,7 @@ pub(crate) fn config_value(py: Python<'_>, key: &str, kind: ConfigKind, value: &
         ConfigKind::Flag if is_bool => Some(ConfigValue::Flag(value.extract::<bool>()?)),
         ConfigKind::Name => value.extract::<String>().ok().map(ConfigValue::Name),
         ConfigKind::Thrusters => value.extract::<String>().ok().map(ConfigValue::Name).or_else(|| thruster_list(value)),
+        ConfigKind::Options => option_value(value).filter(|v| matches!(v, ConfigValue::None | ConfigValue::Map(_))),
         _ => None,
     };
     converted.ok_or_else(|| {
@@ -288,6 +280,7 @@ pub(crate) fn config_value(py: Python<'_>, key: &str, kind: ConfigKind, value: &
             ConfigKind::Flag => "a bool",
             ConfigKind::Name => "a string",
             ConfigKind::Thrusters => "a preset name or a list of dicts (thruster keys to numbers or bools)",
+            ConfigKind::Options => "None or a dict of option names to values",
         };
         invalid(py, format!("`{key}` must be {expected}, got {value}"))
     })
@@ -521,28 +514,18 @@ impl Simulator {
 
     /// The reference NMPC's action for the current state, `(action, info)`: `info` has
     /// `nmpc_fallback`, `nmpc_status`, `nmpc_solve_time` [s], `nmpc_qp_variables`, `nmpc_qp_constraints`.
-    /// `variant`: `"window"` (default, the paper's window-only NMPC) or `"impact"` (plans across the
-    /// impact: the step-to-step value as a terminal cost); another name raises `InvalidParameterError`.
-    /// `model`: `"nominal"` (default: the env's nominal model) or `"true"` (the episode's plant).
-    /// `single_support`: the thrust in single support with `thrust_phases="gait"`, `"guard"`
-    /// (default: the stance guard) or `"off"`; `design_push`: the stance guard's design impulse
-    /// [N s] (default: its own, 0.04); `friction_backoff`: the guard's margins taken on the cone
-    /// `(1 - b) mu` of the model, and the window's on at least that (default: 0, the NMPC's own
-    /// 0.05 in the window). `None` takes the default; a value of another type raises
-    /// `InvalidParameterError`.
-    #[pyo3(signature = (variant = None, model = None, single_support = None, design_push = None, friction_backoff = None))]
+    /// `options`: `None` (the defaults) or a dict of the NMPC's options (`NmpcOptions::from_entries`:
+    /// `horizon`, `model`, `single_support`, `design_push`, `friction_backoff`, the Python
+    /// `NmpcOptions`); a wrong key, type or value raises `InvalidParameterError`.
+    #[pyo3(signature = (options = None))]
     fn nmpc_action<'py>(
         &mut self,
         py: Python<'py>,
-        variant: Option<&Bound<'py, PyAny>>,
-        model: Option<&Bound<'py, PyAny>>,
-        single_support: Option<&Bound<'py, PyAny>>,
-        design_push: Option<&Bound<'py, PyAny>>,
-        friction_backoff: Option<&Bound<'py, PyAny>>,
+        options: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
-        let (variant, model, single_support) = nmpc_choices(py, variant, model, single_support, design_push, friction_backoff)?;
+        let options = nmpc_options(py, options)?;
         let core = &mut self.core;
-        let d = detached(py, || core.nmpc_decision_with(variant, model, &single_support))?;
+        let d = detached(py, || core.nmpc_decision(&options))?;
         let info = PyDict::new(py);
         info.set_item("nmpc_fallback", d.fallback)?;
         info.set_item("nmpc_status", d.status.clone())?;
@@ -555,20 +538,19 @@ impl Simulator {
     /// The NMPC's history-independent label of the current state (`Env::nmpc_label`: the NMPC's
     /// problem posed at this state alone, solved from a cold start to `tolerance`, at most
     /// `max_iterations` QP steps), `(action, info)`: `info` has `nmpc_label_converged`,
-    /// `nmpc_label_iterations` and `nmpc_label_last_change`. `choices`: the tuple `(variant, model,
-    /// single_support, design_push, friction_backoff)` of `nmpc_action`'s arguments. The running
-    /// NMPC is not touched.
+    /// `nmpc_label_iterations` and `nmpc_label_last_change`. `options` as in `nmpc_action`. The
+    /// running NMPC is not touched.
     fn nmpc_label<'py>(
         &self,
         py: Python<'py>,
-        choices: NmpcChoiceArgs<'py>,
+        options: Option<&Bound<'py, PyAny>>,
         tolerance: f64,
         max_iterations: u32,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
-        let (variant, model, single_support) = choices.parse(py)?;
+        let options = nmpc_options(py, options)?;
         let convergence = LabelConvergence { tolerance, max_iterations };
         let core = &self.core;
-        let label = detached(py, || core.nmpc_label(variant, model, &single_support, &convergence))?;
+        let label = detached(py, || core.nmpc_label(&options, &convergence))?;
         let info = PyDict::new(py);
         info.set_item("nmpc_label_converged", label.converged)?;
         info.set_item("nmpc_label_iterations", label.iterations)?;
@@ -841,22 +823,17 @@ impl VecSimulator {
     /// The reference NMPC's actions for every sub-environment, computed in parallel with the GIL
     /// released: `(actions (num_envs, act_dim), info)` with per-env arrays `nmpc_fallback`,
     /// `nmpc_solve_time` [s] and the list `nmpc_status`. A sub-environment waiting for its autoreset
-    /// gets zeros (its action is ignored by the next step). `variant`, `model`, `single_support`,
-    /// `design_push` and `friction_backoff` as in `Simulator.nmpc_action`.
-    #[pyo3(signature = (variant = None, model = None, single_support = None, design_push = None, friction_backoff = None))]
+    /// gets zeros (its action is ignored by the next step). `options` as in `Simulator.nmpc_action`.
+    #[pyo3(signature = (options = None))]
     fn nmpc_actions<'py>(
         &mut self,
         py: Python<'py>,
-        variant: Option<&Bound<'py, PyAny>>,
-        model: Option<&Bound<'py, PyAny>>,
-        single_support: Option<&Bound<'py, PyAny>>,
-        design_push: Option<&Bound<'py, PyAny>>,
-        friction_backoff: Option<&Bound<'py, PyAny>>,
+        options: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-        let (variant, model, single_support) = nmpc_choices(py, variant, model, single_support, design_push, friction_backoff)?;
+        let options = nmpc_options(py, options)?;
         let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
         let envs = &mut self.envs;
-        let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(variant, model, &single_support))?;
+        let decisions: Vec<Option<NmpcDecision>> = detached(py, || envs.nmpc_decisions(&options))?;
         let mut actions = Vec::with_capacity(n * act);
         let (mut fallback, mut times, mut status) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
         for d in decisions {
@@ -889,15 +866,15 @@ impl VecSimulator {
     fn nmpc_labels<'py>(
         &self,
         py: Python<'py>,
-        choices: NmpcChoiceArgs<'py>,
+        options: Option<&Bound<'py, PyAny>>,
         tolerance: f64,
         max_iterations: u32,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-        let (variant, model, single_support) = choices.parse(py)?;
+        let options = nmpc_options(py, options)?;
         let convergence = LabelConvergence { tolerance, max_iterations };
         let (n, act) = (self.envs.num_envs(), self.envs.spec().act_dim());
         let envs = &self.envs;
-        let labels = detached(py, || envs.nmpc_labels(variant, model, &single_support, &convergence))?;
+        let labels = detached(py, || envs.nmpc_labels(&options, &convergence))?;
         let mut actions = Vec::with_capacity(n * act);
         let (mut converged, mut iterations, mut changes) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
         for label in labels {
@@ -972,6 +949,27 @@ fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     config_dict(py, &EnvConfig::default())
 }
 
+/// The `residual` keyword's value checked and completed: `None`, or the dict of every key of the
+/// option (missing ones at their defaults, the shield's likewise); a wrong key, type or value
+/// raises `InvalidParameterError` (what the Python `Residual` checks itself with).
+#[pyfunction]
+fn residual_option<'py>(py: Python<'py>, value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let mut c = EnvConfig::default();
+    let v = config_value(py, "residual", ConfigKind::Options, value)?;
+    c.set("residual", v).map_err(|e| to_pyerr(py, e.into()))?;
+    c.residual.as_ref().map(ResidualConfig::validate).transpose().map_err(|e| to_pyerr(py, e.into()))?;
+    py_value(py, c.get("residual").expect("a key"))
+}
+
+/// The NMPC's options checked and completed as a dict (`Simulator.nmpc_action`'s `options`,
+/// every key given; the guard's parameters `None` with `single_support="off"`); what the Python
+/// `NmpcOptions` checks itself with.
+#[pyfunction]
+#[pyo3(name = "nmpc_options")]
+fn checked_nmpc_options<'py>(py: Python<'py>, options: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyAny>> {
+    py_value(py, ConfigValue::Map(nmpc_options(py, options)?.entries()))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -985,6 +983,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecSimulator>()?;
     m.add_class::<policy_api::PyMlpPolicy>()?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
+    m.add_function(wrap_pyfunction!(residual_option, m)?)?;
+    m.add_function(wrap_pyfunction!(checked_nmpc_options, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(_restore_simulator, m)?)?;
     m.add_function(wrap_pyfunction!(_restore_vec_simulator, m)?)?;

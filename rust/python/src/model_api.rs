@@ -192,32 +192,52 @@ pub fn gait<'py>(py: Python<'py>, theta: Option<PyReadonlyArray1<'py, f64>>) -> 
     Ok(d)
 }
 
-/// Runs the hybrid simulator for `steps` gait steps from the nominal start (perturbed by `noise`
-/// with `seed`) under a DS thrust law: `"recovery"` (default), `"nmpc"` (the reference NMPC,
-/// thrust channels), `"zero"` or a constant thrust [N]. `torque_limit` [N m] replaces the actuator's
-/// hip-torque limit, which holds both phases (default 5.0); `single_support_torque_limit` [N m]
-/// limits the single-support controller and its ERG only (default: none beyond the actuator's),
-/// the way the paper's Fig. 9 presets do (5.0, 0.85, 0.75). Returns every integration step as
-/// numpy arrays plus the events and the termination reason; with `record=False` only
-/// `completed_steps`, `termination_reason` and the final `final_time`, `final_qe`, `final_qde`
-/// (those three are in the recorded result too). `steps` is at most [`MAX_RECORDED_WALK_STEPS`]
-/// recorded, [`MAX_WALK_STEPS`] without; Ctrl-C interrupts the walk between gait steps.
-/// `thrusters` takes the env's keyword of that name (a preset or a list of thruster dicts; default
-/// the paper's one); a constant thrust then applies to each thruster.
+/// The keys of `simulate_walk`'s `robot` dict: the robot's overrides, each optional.
+const ROBOT_KEYS: [&str; 3] = ["torque_limit", "single_support_torque_limit", "thrusters"];
+
+/// The entry `key` of `robot` (`None` when absent or None).
+fn robot_entry<'py>(robot: Option<&Bound<'py, PyDict>>, key: &str) -> PyResult<Option<Bound<'py, PyAny>>> {
+    Ok(match robot {
+        Some(d) => d.get_item(key)?.filter(|v| !v.is_none()),
+        None => None,
+    })
+}
+
+/// The real number at `key` of `robot`, if any; a value of another type is a `TypeError` naming
+/// the key, as for an argument.
+fn robot_real(robot: Option<&Bound<'_, PyDict>>, key: &str) -> PyResult<Option<f64>> {
+    robot_entry(robot, key)?
+        .map(|v| v.extract::<f64>().map_err(|e| pyo3::exceptions::PyTypeError::new_err(format!("argument '{key}': {}", e.value(v.py())))))
+        .transpose()
+}
+
+/// `thruster_biped.model.simulate_walk` (its documentation is there) with the robot's overrides
+/// gathered in `robot`, a dict with the optional keys [`ROBOT_KEYS`]: `torque_limit` [N m],
+/// `single_support_torque_limit` [N m] and `thrusters` (the env's keyword). `steps` is at most
+/// [`MAX_RECORDED_WALK_STEPS`] recorded, [`MAX_WALK_STEPS`] without; Ctrl-C interrupts the walk
+/// between gait steps.
 #[pyfunction]
-#[pyo3(signature = (steps, thrust_law = None, seed = None, noise = 0.0, torque_limit = None, single_support_torque_limit = None, record = true, thrusters = None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (steps, thrust_law = None, seed = None, noise = 0.0, record = true, robot = None))]
 pub fn simulate_walk<'py>(
     py: Python<'py>,
     steps: &Bound<'py, PyAny>,
     thrust_law: Option<&Bound<'py, PyAny>>,
     seed: Option<&Bound<'py, PyAny>>,
     noise: f64,
-    torque_limit: Option<f64>,
-    single_support_torque_limit: Option<f64>,
     record: bool,
-    thrusters: Option<&Bound<'py, PyAny>>,
+    robot: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    if let Some(d) = robot {
+        for key in d.keys() {
+            let name: String = key.extract()?;
+            if !ROBOT_KEYS.contains(&name.as_str()) {
+                return Err(invalid(py, format!("unknown robot override {name:?}; valid: {ROBOT_KEYS:?}")));
+            }
+        }
+    }
+    let torque_limit = robot_real(robot, "torque_limit")?;
+    let single_support_torque_limit = robot_real(robot, "single_support_torque_limit")?;
+    let thrusters = robot_entry(robot, "thrusters")?;
     shielded(py, || {
         let limit = if record { MAX_RECORDED_WALK_STEPS } else { MAX_WALK_STEPS };
         let bad_steps = || {
@@ -233,7 +253,7 @@ pub fn simulate_walk<'py>(
         };
         let seed = seed.map(|s| crate::seed_value(py, s)).transpose()?.unwrap_or(0);
         let mut sys = Biped::default();
-        if let Some(t) = thrusters {
+        if let Some(t) = &thrusters {
             // The env's `thrusters` keyword, read and validated the same way.
             let mut config = EnvConfig::default();
             let value = crate::config_value(py, "thrusters", ConfigKind::Thrusters, t)?;

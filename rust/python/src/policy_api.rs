@@ -24,21 +24,17 @@ pub struct PyMlpPolicy {
 impl PyMlpPolicy {
     /// `layers`: `(weight (out, in), bias (out,), activation)` with activation `"identity"`,
     /// `"tanh"` or `"relu"`; `output`: `"clip"` (clip to `[low, high]`) or `"tanh"` (squash and
-    /// rescale to it); `obs_mean`/`obs_var` with `obs_epsilon` and `obs_clip`: the observation
-    /// normalisation (VecNormalize's), or None.
+    /// rescale to it); `normalizer`: the observation normalisation (VecNormalize's) as
+    /// `(mean, var, epsilon, clip)`, or None.
     #[new]
-    #[pyo3(signature = (layers, output, low, high, obs_mean = None, obs_var = None, obs_epsilon = 1e-8, obs_clip = 10.0))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (layers, output, low, high, normalizer = None))]
     fn new(
         py: Python<'_>,
         layers: Vec<(PyReadonlyArray2<'_, f64>, PyReadonlyArray1<'_, f64>, String)>,
         output: &str,
         low: Vec<f64>,
         high: Vec<f64>,
-        obs_mean: Option<Vec<f64>>,
-        obs_var: Option<Vec<f64>>,
-        obs_epsilon: f64,
-        obs_clip: f64,
+        normalizer: Option<(Vec<f64>, Vec<f64>, f64, f64)>,
     ) -> PyResult<Self> {
         shielded(py, || {
             let output = match output {
@@ -56,12 +52,11 @@ impl PyMlpPolicy {
                     activation: Activation::parse(activation).map_err(|e| to_pyerr(py, e.into()))?,
                 });
             }
-            let normalizer = match (obs_mean, obs_var) {
-                (Some(mean), Some(var)) => {
-                    Some(ObservationNormalizer::new(mean, var, obs_epsilon, obs_clip).map_err(|e| to_pyerr(py, e.into()))?)
+            let normalizer = match normalizer {
+                Some((mean, var, epsilon, clip)) => {
+                    Some(ObservationNormalizer::new(mean, var, epsilon, clip).map_err(|e| to_pyerr(py, e.into()))?)
                 }
-                (None, None) => None,
-                _ => return Err(invalid(py, "obs_mean and obs_var go together".into())),
+                None => None,
             };
             let policy = MlpPolicy::new(normalizer, dense, output, low, high).map_err(|e| to_pyerr(py, e.into()))?;
             Ok(Self { policy })

@@ -59,11 +59,11 @@ pub const CONSTRAINT_NAMES: [&str; N_CONSTRAINTS] = [
 /// conservative), scaled to this 0.7 kg robot: the paper's 30/15/10 N m would never bind here.
 ///
 /// The paper limits "the joint control actions during the SS phase" (the ERG is a single-support
-/// construct; the DS window's NMPC has its own input bound `eta_max`), so [`preset_system`] sets
+/// construct; the DS window's NMPC has its own input bound `eta_max`), so `studies::fig9::preset_system` sets
 /// the preset as the single-support limit `ControlParams::single_support_torque_limit` and leaves
 /// the actuator limit `BipedModel::torque_limit` (5 N m by default, the window's bound) alone: a
 /// continuous rating for the ~0.23 s stance and a peak rating for the 20 ms window.
-/// [`preset_system_both_phases`] limits the window too (the earlier reading, kept for comparison).
+/// `studies::fig9::preset_system_both_phases` limits the window too (the earlier reading, kept for comparison).
 ///
 /// Measured on the default gait (docs/MODEL.md §12 and §13): holding the nominal single-support
 /// orbit needs 0.804 N m at the end of the step (so the conservative preset forces the state off
@@ -128,7 +128,7 @@ pub struct GovernorParams {
     /// Smoothing width `eta` of the attraction `rho = (r - w) / max(|r - w|, eta)` [rad/s]
     /// (default: 0.3). Replaces the paper's `sign(r - w)`, which chatters.
     pub attraction_width: f64,
-    /// Joint-angle limit `|q2|, |q3| <= q_max` [rad] (default: 1.5).
+    /// Joint-angle limit `|q2|, |q3| <= q_max` \[rad\] (default: 1.5).
     pub q_max: f64,
     /// Joint-velocity limit `|q2'|, |q3'| <= qd_max` [rad/s] (default: 12).
     pub qd_max: f64,
@@ -409,7 +409,7 @@ pub struct GovernorEval {
     pub w_dot: Vector2<f64>,
     /// Designed reference `r = d h_d / dt` [rad/s].
     pub reference: Vector2<f64>,
-    /// Output error `y = q_a - h_d(theta)` [rad].
+    /// Output error `y = q_a - h_d(theta)` \[rad\].
     pub y: Vector2<f64>,
     /// Threshold `Gamma(w)` [rad^2/s^2].
     pub gamma: f64,
@@ -443,19 +443,30 @@ pub fn safety_margin(params: &GovernorParams, gamma: f64, lyapunov: f64) -> f64 
     }
 }
 
-/// Evaluates the governed controller at `(q, qd, w)` on the pinned dynamics `pinned` at `(q, qd)`.
-#[allow(clippy::too_many_arguments)]
+/// The governed single-support controller: everything [`evaluate`] needs besides the state.
+#[derive(Clone, Copy, Debug)]
+pub struct GovernedLaw<'a> {
+    /// The governor's parameters.
+    pub governor: &'a GovernorParams,
+    /// The HZD controller's gains.
+    pub gains: &'a ControlParams,
+    /// The gait whose virtual constraints the outputs are taken from.
+    pub gait: &'a Gait,
+    /// Hip-torque limit `u_max` the law keeps [N m].
+    pub torque_limit: f64,
+}
+
+/// Evaluates the governed controller `law` at `(q, qd, w)` [rad, rad/s, rad/s] on the pinned
+/// dynamics `pinned` at `(q, qd)`.
 pub fn evaluate(
-    params: &GovernorParams,
-    gains: &ControlParams,
-    gait: &Gait,
-    u_max: f64,
+    law: &GovernedLaw,
     pinned: &PinnedDynamics,
     q: &Vector3<f64>,
     qd: &Vector3<f64>,
     w: &Vector2<f64>,
 ) -> Result<GovernorEval, BipedError> {
-    let (mut eval, map) = evaluate_law(params, gains, gait, u_max, pinned, q, qd, w)?;
+    let (params, gains, u_max) = (law.governor, law.gains, law.torque_limit);
+    let (mut eval, map) = evaluate_law(law, pinned, q, qd, w)?;
     // The rows of `constraint_rows` at x_a, in closed form: the torque rows read `u_max -+ u_PD`
     // with `u_PD` the torque of the PD term alone (without the margin's pull); tested against the rows.
     let e = Vector2::new(qd[1] - w[0], qd[2] - w[1]);
@@ -472,18 +483,15 @@ pub fn evaluate(
 
 /// [`evaluate`] without the margins `c_i(x_a)` (left NaN), and the torque map the margins are
 /// computed from: the law alone is all the integrator's intermediate stages need.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn evaluate_law(
-    params: &GovernorParams,
-    gains: &ControlParams,
-    gait: &Gait,
-    u_max: f64,
+    law: &GovernedLaw,
     pinned: &PinnedDynamics,
     q: &Vector3<f64>,
     qd: &Vector3<f64>,
     w: &Vector2<f64>,
 ) -> Result<(GovernorEval, TorqueMap), BipedError> {
+    let (params, gains, gait, u_max) = (law.governor, law.gains, law.gait, law.torque_limit);
     let part = CollocatedDynamics::new(pinned)?;
     // One division for the phase, its rate and the coupling.
     let inv_span = 1.0 / gait.phase_span();
@@ -606,7 +614,14 @@ mod tests {
             let h = gait.constraints(gait.phase(q[0]));
             Vector2::new(h.d1[0], h.d1[1]) * qd[0] / gait.phase_span()
         };
-        let ev = evaluate(&GovernorParams::default(), &gains, &gait, 5.0, &pinned, &q, &qd, &r).unwrap();
+        let ev = evaluate(
+            &GovernedLaw { governor: &GovernorParams::default(), gains: &gains, gait: &gait, torque_limit: 5.0 },
+            &pinned,
+            &q,
+            &qd,
+            &r,
+        )
+        .unwrap();
         let plain = crate::control::hzd::hzd_target(&gait, &gains, &q, &qd);
         let u = feedback_linearizing_torque(&pinned, &Vector3::zeros(), &plain).unwrap();
         assert!((ev.torque - u).amax() < 1e-10, "{:?} vs {:?}", ev.torque, u);
@@ -716,8 +731,9 @@ mod tests {
         let (q, qd) = sample_state();
         let pinned = pinned_dynamics(&model, &q, &qd);
         for (w, u_max) in [(Vector2::new(0.5, -1.0), 5.0), (Vector2::new(4.0, -4.0), 0.3), (Vector2::new(-2.0, 1.0), 0.8)] {
-            let ev = evaluate(&params, &gains, &gait, u_max, &pinned, &q, &qd, &w).unwrap();
-            let (_, map) = evaluate_law(&params, &gains, &gait, u_max, &pinned, &q, &qd, &w).unwrap();
+            let law = GovernedLaw { governor: &params, gains: &gains, gait: &gait, torque_limit: u_max };
+            let ev = evaluate(&law, &pinned, &q, &qd, &w).unwrap();
+            let (_, map) = evaluate_law(&law, &pinned, &q, &qd, &w).unwrap();
             let h_d = Vector2::new(q[1] - ev.y[0], q[2] - ev.y[1]);
             let rows = constraint_rows(&params, &gains, u_max, &map, &h_d, &w);
             let x_a = Vector4::new(q[1], q[2], qd[1], qd[2]);
@@ -746,7 +762,7 @@ mod tests {
         let (q, qd) = gait.state_on_manifold(0.3, 1.7);
         let pinned = pinned_dynamics(&model, &q, &qd);
         let w = Vector2::new(qd[1], qd[2]);
-        let ev = evaluate(&params, &gains, &gait, 5.0, &pinned, &q, &qd, &w).unwrap();
+        let ev = evaluate(&GovernedLaw { governor: &params, gains: &gains, gait: &gait, torque_limit: 5.0 }, &pinned, &q, &qd, &w).unwrap();
         assert!(ev.lyapunov < 1e-20);
         // w' = r' = h_d'' theta'^2 + (h_d' / span) q1'': w stays on r.
         let qdd = pinned.mass.lu().solve(&(Vector3::new(0.0, ev.torque[0], ev.torque[1]) - pinned.bias)).unwrap();
@@ -781,7 +797,14 @@ mod tests {
         let (q, qd) = sample_state();
         let pinned = pinned_dynamics(&model, &q, &qd);
         let w = Vector2::new(4.0, -4.0); // far from r: a large PD torque
-        let ev = evaluate(&GovernorParams::default(), &gains, &gait, 0.3, &pinned, &q, &qd, &w).unwrap();
+        let ev = evaluate(
+            &GovernedLaw { governor: &GovernorParams::default(), gains: &gains, gait: &gait, torque_limit: 0.3 },
+            &pinned,
+            &q,
+            &qd,
+            &w,
+        )
+        .unwrap();
         assert!(ev.torque.amax() <= 0.3 + 1e-12);
         let qdd = pinned.mass.lu().solve(&(Vector3::new(0.0, ev.torque[0], ev.torque[1]) - pinned.bias)).unwrap();
         assert!((Vector2::new(qdd[1], qdd[2]) - ev.target.accel).amax() < 1e-9);

@@ -68,7 +68,7 @@ pub struct OutputError {
     pub theta: f64,
     /// Phase velocity `theta'` [1/s].
     pub theta_dot: f64,
-    /// `y = q_a - h_d(theta)` [rad].
+    /// `y = q_a - h_d(theta)` \[rad\].
     pub y: Vector2<f64>,
     /// `y' = q_a' - h_d'(theta) theta'` [rad/s].
     pub y_dot: Vector2<f64>,

@@ -6,20 +6,20 @@ use crate::control::zero_dynamics::NominalOrbit;
 use crate::model::state::BipedState;
 use crate::model::Gait;
 
-/// Time scale that puts velocity errors on the footing of angle errors [s] (0.1 s: a velocity error
+/// Time scale that puts velocity errors on the footing of angle errors \[s\] (0.1 s: a velocity error
 /// of 1 rad/s counts as much as 0.1 rad of position error).
 pub const INVARIANCE_TIME_SCALE: f64 = 0.1;
 
 /// Parts of the invariance error of one state.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct InvarianceError {
-    /// `|y|`, distance to the virtual constraints [rad].
+    /// `|y|`, distance to the virtual constraints \[rad\].
     pub output: f64,
     /// `|y'|` [rad/s].
     pub output_rate: f64,
     /// `q1' - q1'_nominal(theta)` [rad/s].
     pub phase_velocity: f64,
-    /// `sqrt(|y|^2 + (t_s |y'|)^2 + (t_s dq1')^2)` with `t_s` = [`INVARIANCE_TIME_SCALE`] [rad].
+    /// `sqrt(|y|^2 + (t_s |y'|)^2 + (t_s dq1')^2)` with `t_s` = [`INVARIANCE_TIME_SCALE`] \[rad\].
     pub total: f64,
 }
 

@@ -17,7 +17,7 @@ pub struct NominalOrbit {
     step: f64,
     /// `q1'` at each grid point [rad/s]; NaN where the zero dynamics would have stopped.
     stance_velocity: Vec<f64>,
-    /// Time from `theta = 0` to `theta = 1` along the orbit [s] (`inf` if it stalls).
+    /// Time from `theta = 0` to `theta = 1` along the orbit \[s\] (`inf` if it stalls).
     pub step_period: f64,
 }
 

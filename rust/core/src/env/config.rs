@@ -4,46 +4,16 @@
 //! spec's `config`), they do not list them.
 
 use crate::control::hzd::ControlParams;
+use crate::env::residual::ResidualConfig;
+#[cfg(doc)]
+use crate::env::residual::RESIDUAL_KEYS;
+pub use crate::env::value::{ConfigKind, ConfigValue};
 use crate::error::{parse_named, require_positive, BipedError};
 use crate::model::params::{Thruster, ThrusterPreset};
 use crate::model::BipedModel;
+use crate::physics::friction::check_backoff;
 use crate::policies::action::ActionMode;
 use crate::sim::system::Biped;
-
-/// What values a configuration key takes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ConfigKind {
-    /// A non-negative integer.
-    Integer,
-    /// A real number.
-    Real,
-    /// A real number, or none (read as `+inf`: no limit).
-    RealOrNone,
-    /// True or false.
-    Flag,
-    /// One of a set of names.
-    Name,
-    /// A thruster preset's name, or a list of thrusters, each a list of `(key, value)` pairs
-    /// (the keys of [`THRUSTER_KEYS`]).
-    Thrusters,
-}
-
-/// A configuration value, as read or written by key.
-#[derive(Clone, Debug, PartialEq)]
-pub enum ConfigValue {
-    /// An integer.
-    Integer(u64),
-    /// A real number.
-    Real(f64),
-    /// A flag.
-    Flag(bool),
-    /// A name.
-    Name(String),
-    /// A list of thrusters, each as `(key, value)` pairs (see [`ConfigKind::Thrusters`]).
-    Thrusters(Vec<Vec<(String, ConfigValue)>>),
-    /// No value (only for [`ConfigKind::RealOrNone`]).
-    None,
-}
 
 /// A field type of [`EnvConfig`]: how it reads from and writes to a [`ConfigValue`].
 trait ConfigField: Sized {
@@ -110,7 +80,7 @@ macro_rules! named_config_field {
     )*};
 }
 
-named_config_field!(ActionMode, ThrustPhases, SingleSupportLaw, WindowLaw);
+named_config_field!(ActionMode, ThrustPhases);
 
 /// When the thrusters act (the env's `thrust_phases` keyword).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -143,78 +113,40 @@ impl ThrustPhases {
     }
 }
 
-/// A single-support thrust law by name: the thrusters off or the NMPC baseline's stance guard
-/// (the env's `residual_single_support` keyword, and `NmpcPolicy(single_support=...)` through
-/// [`crate::env::SingleSupportThrust::parse`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum SingleSupportLaw {
-    /// The thrusters off.
-    #[default]
-    Off,
-    /// The stance guard with its default parameters, on the nominal model (docs/MODEL.md §18).
-    Guard,
-}
-
-impl SingleSupportLaw {
-    /// Every value.
-    pub const ALL: [SingleSupportLaw; 2] = [Self::Off, Self::Guard];
-
-    /// Name accepted by [`SingleSupportLaw::parse`].
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Self::Off => "off",
-            Self::Guard => "guard",
-        }
-    }
-
-    /// Parses `"off"` or `"guard"` as the value of `residual_single_support`.
-    pub fn parse(name: &str) -> Result<Self, BipedError> {
-        Self::parse_for("residual_single_support", name)
-    }
-
-    /// Parses `"off"` or `"guard"` as the value of the keyword `key` (named in the error).
-    pub fn parse_for(key: &'static str, name: &str) -> Result<Self, BipedError> {
-        parse_named(Self::ALL, Self::as_str, key, "single-support thrust", "", name)
-    }
-}
-
-/// The reference of residual actions in the DS window, by name (the env's `residual_window`
-/// keyword).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum WindowLaw {
-    /// The default thrust law and the built-in torques (docs/MODEL.md §10).
-    #[default]
-    Default,
-    /// The NMPC baseline (window-only, on the nominal model, its default parameters for the env's
-    /// action mode): thrust and, in `"full"` mode, hip torques (docs/MODEL.md §12).
-    Nmpc,
-}
-
-impl WindowLaw {
-    /// Every value.
-    pub const ALL: [WindowLaw; 2] = [Self::Default, Self::Nmpc];
-
-    /// Name accepted by [`WindowLaw::parse`].
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Self::Default => "default",
-            Self::Nmpc => "nmpc",
-        }
-    }
-
-    /// Parses `"default"` or `"nmpc"` as the value of `residual_window`.
-    pub fn parse(name: &str) -> Result<Self, BipedError> {
-        parse_named(Self::ALL, Self::as_str, "residual_window", "window reference", "", name)
-    }
-}
-
 /// The thrusters of the env (its `thrusters` keyword).
 #[derive(Clone, Debug, PartialEq)]
 pub enum ThrusterSet {
     /// A named set, each thruster with the limit `max_thrust`.
     Preset(ThrusterPreset),
-    /// Thrusters given one by one, each with its own range (`max_thrust` must stay at its default).
-    Custom(Vec<Thruster>),
+    /// Thrusters given one by one, each with its own range or, where it gives none, the env's
+    /// `max_thrust`.
+    Custom(Vec<ListedThruster>),
+}
+
+/// A thruster of a [`ThrusterSet::Custom`] list: its fields, and the largest thrust it gives of
+/// its own \[N\] (`None`: the env's `max_thrust`, so that the keyword acts on every thruster that
+/// does not set one).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ListedThruster {
+    /// The thruster; its `max_thrust` is used only where `max_thrust` below is given.
+    pub thruster: Thruster,
+    /// Its own largest thrust \[N\], in `[0, MAX_THRUST_LIMIT]` (default: none).
+    pub max_thrust: Option<f64>,
+}
+
+impl ListedThruster {
+    /// The thruster with its range resolved: its own, or `env_max_thrust` \[N\].
+    pub fn resolved(&self, env_max_thrust: f64) -> Thruster {
+        Thruster { max_thrust: self.max_thrust.unwrap_or(env_max_thrust), ..self.thruster.clone() }
+    }
+}
+
+impl From<Thruster> for ListedThruster {
+    /// A thruster with its own range.
+    fn from(thruster: Thruster) -> Self {
+        let max_thrust = Some(thruster.max_thrust);
+        Self { thruster, max_thrust }
+    }
 }
 
 impl Default for ThrusterSet {
@@ -227,22 +159,27 @@ impl Default for ThrusterSet {
 pub const MAX_THRUSTERS: usize = 8;
 
 /// Keys of one thruster of a [`ThrusterSet::Custom`] list, the fields of [`Thruster`]; a missing
-/// key takes [`Thruster::default`]'s value.
+/// key takes [`Thruster::default`]'s value, a missing `max_thrust` the env's `max_thrust`.
 pub const THRUSTER_KEYS: [&str; 7] =
     ["mount_axial", "mount_normal", "direction", "max_thrust", "bidirectional", "disk_area", "figure_of_merit"];
 
-fn thruster_entries(t: &Thruster) -> Vec<(String, ConfigValue)> {
-    let reals = [t.mount_axial, t.mount_normal, t.direction, t.max_thrust];
+fn thruster_entries(listed: &ListedThruster) -> Vec<(String, ConfigValue)> {
+    let t = &listed.thruster;
+    let reals = [t.mount_axial, t.mount_normal, t.direction];
     let mut v: Vec<(String, ConfigValue)> =
-        THRUSTER_KEYS[..4].iter().zip(reals).map(|(k, x)| (k.to_string(), ConfigValue::Real(x))).collect();
+        THRUSTER_KEYS[..3].iter().zip(reals).map(|(k, x)| (k.to_string(), ConfigValue::Real(x))).collect();
+    if let Some(max_thrust) = listed.max_thrust {
+        v.push(("max_thrust".into(), ConfigValue::Real(max_thrust)));
+    }
     v.push(("bidirectional".into(), ConfigValue::Flag(t.bidirectional)));
     v.push(("disk_area".into(), ConfigValue::Real(t.disk_area)));
     v.push(("figure_of_merit".into(), ConfigValue::Real(t.figure_of_merit)));
     v
 }
 
-fn thruster_from_entries(index: usize, entries: Vec<(String, ConfigValue)>) -> Result<Thruster, BipedError> {
+fn thruster_from_entries(index: usize, entries: Vec<(String, ConfigValue)>) -> Result<ListedThruster, BipedError> {
     let mut t = Thruster::default();
+    let mut own_max_thrust = None;
     let bad = |reason: String| BipedError::InvalidParameter { name: "thrusters", reason: format!("thruster {index}: {reason}") };
     for (key, value) in entries {
         let real = |v: &ConfigValue| match v {
@@ -254,7 +191,7 @@ fn thruster_from_entries(index: usize, entries: Vec<(String, ConfigValue)>) -> R
             "mount_axial" => t.mount_axial = real(&value)?,
             "mount_normal" => t.mount_normal = real(&value)?,
             "direction" => t.direction = real(&value)?,
-            "max_thrust" => t.max_thrust = real(&value)?,
+            "max_thrust" => own_max_thrust = Some(real(&value)?),
             "disk_area" => t.disk_area = real(&value)?,
             "figure_of_merit" => t.figure_of_merit = real(&value)?,
             "bidirectional" => match value {
@@ -265,10 +202,15 @@ fn thruster_from_entries(index: usize, entries: Vec<(String, ConfigValue)>) -> R
         }
     }
     let lengths_ok = t.mount_axial.abs() <= 10.0 && t.mount_normal.abs() <= 10.0;
-    if !lengths_ok || !(0.0..=MAX_THRUST_LIMIT).contains(&t.max_thrust) {
-        return Err(bad(format!("mounts must be within 10 m of the hip and max_thrust in [0, {MAX_THRUST_LIMIT}] N, got {t:?}")));
+    if !lengths_ok || !own_max_thrust.is_none_or(|f| (0.0..=MAX_THRUST_LIMIT).contains(&f)) {
+        return Err(bad(format!(
+            "mounts must be within 10 m of the hip and max_thrust in [0, {MAX_THRUST_LIMIT}] N, got {t:?} with max_thrust {own_max_thrust:?}"
+        )));
     }
-    Ok(t)
+    if let Some(f) = own_max_thrust {
+        t.max_thrust = f;
+    }
+    Ok(ListedThruster { thruster: t, max_thrust: own_max_thrust })
 }
 
 impl ConfigField for ThrusterSet {
@@ -291,6 +233,19 @@ impl ConfigField for ThrusterSet {
                 Ok(Self::Custom(list.into_iter().enumerate().map(|(i, e)| thruster_from_entries(i, e)).collect::<Result<_, _>>()?))
             }
             other => Err(wrong_type(key, "a preset name or a list of thrusters", &other)),
+        }
+    }
+}
+
+impl ConfigField for Option<ResidualConfig> {
+    fn to_value(&self) -> ConfigValue {
+        self.map_or(ConfigValue::None, |r| ConfigValue::Map(r.entries()))
+    }
+    fn from_value(key: &'static str, _: ConfigKind, value: ConfigValue) -> Result<Self, BipedError> {
+        match value {
+            ConfigValue::None => Ok(None),
+            ConfigValue::Map(entries) => Ok(Some(ResidualConfig::from_entries(entries)?)),
+            other => Err(wrong_type(key, "None or a map of residual keys", &other)),
         }
     }
 }
@@ -341,72 +296,44 @@ macro_rules! env_config {
 }
 
 env_config! {
-    /// Episode length in completed gait steps before truncation [1] (default: 20).
+    /// Episode length in completed gait steps before truncation \[1\] (default: 20).
     max_gait_steps: u32 = 20, Integer;
-    /// Relative amplitude of the uniform noise on the initial joint velocities [1] (default: 0.01).
+    /// Relative amplitude of the uniform noise on the initial joint velocities \[1\] (default: 0.01).
     reset_noise_scale: f64 = 0.01, Real;
     /// Channels of the action: `"thrust"` (the thrusters) or `"full"` (the thrusters and the two
     /// hip torques) (default: `"thrust"`).
     action_mode: ActionMode = ActionMode::Thrust, Name;
     /// Weight of the invariance penalty, applied at each window end [1/rad^2] (default: 100).
     invariance_weight: f64 = 100.0, Real;
-    /// Weight of the friction penalty, every step [1] (default: 0.1).
+    /// Weight of the friction penalty, every step \[1\] (default: 0.1).
     friction_weight: f64 = 0.1, Real;
     /// Friction and normal-force margin, as a fraction of the robot's weight, under which the
-    /// friction penalty starts [1] (default: 0.1).
+    /// friction penalty starts \[1\] (default: 0.1).
     friction_margin_threshold: f64 = 0.1, Real;
-    /// Relative backoff `b` of a friction cone the friction penalty also measures, `(1 - b) mu`
-    /// with `mu` the nominal model's, in `[0, 1)` [1]: the penalty's friction margin is the smaller
+    /// The friction penalty's friction reserve ([`crate::physics::friction`]), the relative backoff
+    /// `b` of a friction cone the penalty also measures, `(1 - b) mu` with `mu` the nominal
+    /// model's, in `[0, 1)` \[1\]: the penalty's friction margin is the smaller
     /// of the plant's over the step and `(1 - b) mu N - |T|` of the feet in contact at the step's
     /// end, so that a policy that cannot see the ground's friction is charged for the friction a
     /// ground `b` below the model's lacks, on every plant (docs/MODEL.md §15) (default: 0, off).
     friction_reward_backoff: f64 = 0.0, Real;
-    /// Weight of the thrust-effort penalty, every step [1] (default: 0.05).
+    /// Weight of the thrust-effort penalty, every step \[1\] (default: 0.05).
     thrust_weight: f64 = 0.05, Real;
-    /// Bonus per completed gait step [1] (default: 1).
+    /// Bonus per completed gait step \[1\] (default: 1).
     step_bonus: f64 = 1.0, Real;
     /// Penalty charged once, in the step that terminates the episode (a fall, slip, lift-off,
-    /// stall or numerical failure), so that ending an episode early never pays [1] (default: 10).
+    /// stall or numerical failure), so that ending an episode early never pays \[1\] (default: 10).
     termination_penalty: f64 = 10.0, Real;
     /// Weight of the speed-tracking penalty `((v - v_nominal) / v_nominal)^2`, charged at each
-    /// completed gait step with `v` that step's mean hip speed [1] (default: 50).
+    /// completed gait step with `v` that step's mean hip speed \[1\] (default: 50).
     speed_weight: f64 = 50.0, Real;
-    /// Actions are bounded corrections around the built-in reference (the default thrust law's
-    /// thrust; in `"full"` mode also the window's virtual-constraint controller's hip torques)
-    /// instead of absolute inputs (default: false).
-    residual_actions: bool = false, Flag;
-    /// Largest thrust correction of a residual action, `+1` of a thruster entry [N] (default: 20).
-    residual_thrust_scale: f64 = 20.0, Real;
-    /// Largest hip-torque correction of a residual action, `+1` of a torque entry [N m] (default: 1).
-    residual_torque_scale: f64 = 1.0, Real;
-    /// The reference of a residual action in single support (`thrust_phases="gait"`): `"off"`,
-    /// the thrusters off, or `"guard"`, the NMPC baseline's stance guard on the nominal model
-    /// (docs/MODEL.md §18), so that a zero action is the baseline's thrust (default: `"off"`).
-    residual_single_support: SingleSupportLaw = SingleSupportLaw::Off, Name;
-    /// The reference of a residual action in the DS window: `"default"`, the default thrust law
-    /// and the built-in torques, or `"nmpc"`, the NMPC baseline's inputs (window-only, on the
-    /// nominal model), so that a zero action is the baseline's (default: `"default"`).
-    residual_window: WindowLaw = WindowLaw::Default, Name;
-    /// A correction is applied only where it keeps the margins of a reference that has them, and
-    /// that reference's input otherwise (the info's `shielded` flags the steps it overrode), so
-    /// that the policy acts inside the baseline's constraints (docs/MODEL.md §18): in single
-    /// support with `residual_single_support="guard"` the stance guard's (the worst margin over its
-    /// cases, on the nominal model, at least 0, or at least the guard's own where that is
-    /// negative), in the window with `residual_window="nmpc"` the
-    /// NMPC's force margins at the interval's start and end on the nominal model. Needs one of the
-    /// two (default: false).
-    residual_shield: bool = false, Flag;
-    /// Relative backoff `b` of the friction coefficient the shield checks corrections on,
-    /// `(1 - b) mu` of the nominal model, in `[0, 1)` [-]: a correction stands only where it keeps
-    /// the reference's margins on that cone (at least 0, or at least the reference input's own
-    /// where that is negative), so that a plant whose friction is up to a fraction `b` below the
-    /// model's keeps them too (docs/MODEL.md §18). With `b > 0` the shield also checks the
-    /// corrections of the default window law (the NMPC's force margins of one interval, on the
-    /// backed-off cone); around the NMPC the larger of `b` and the NMPC's own backoff applies.
-    /// Needs `residual_shield` (default: 0, the reference's own cone and no check of the
-    /// default law's corrections).
-    residual_shield_friction_backoff: f64 = 0.0, Real;
-    /// Standard deviation of the Gaussian sensor noise on the observed joint angles [rad]; the
+    /// Residual actions: `None` (the default), absolute actions; or a [`ResidualConfig`], each
+    /// action entry a bounded correction around a reference input (in the window the default
+    /// thrust law and the built-in torques, or the NMPC baseline; in single support the thrusters
+    /// off or the stance guard), with an optional shield that keeps the reference's margins
+    /// (docs/MODEL.md §15, §18). Every value of the option is valid with every other keyword.
+    residual: Option<ResidualConfig> = None, Options;
+    /// Standard deviation of the Gaussian sensor noise on the observed joint angles \[rad\]; the
     /// observed joint velocities get ten times it [rad/s] (the invariance error's 0.1 s time
     /// scale), and the derived entries (outputs, phase-velocity error, foot height) are computed
     /// from the noisy values (default: 0, exact observations).
@@ -416,16 +343,16 @@ env_config! {
     /// its ignored hip-torque entries, held as 0), and the first step after a reset its own
     /// (default: 0).
     action_delay: u32 = 0, Integer;
-    /// Static friction coefficient of the ground, the model's `friction` [1] (default: 0.3).
+    /// Static friction coefficient of the ground, the model's `friction` \[1\] (default: 0.3).
     friction: f64 = 0.3, Real;
-    /// Largest thrust of each thruster of a preset, the model's `max_thrust` [N] (default: 60).
-    /// A custom list of `thrusters` gives each thruster's own and leaves this at its default.
+    /// Largest thrust of each thruster of a preset, and of each thruster of a custom list that
+    /// gives none of its own, the model's `max_thrust` \[N\] (default: 60).
     max_thrust: f64 = 60.0, Real;
     /// The thrusters on the torso: a preset, `"paper"` (one one-way thruster along the torso
     /// towards the hip), `"pair"` (two one-way thrusters at the torso mass, 30 degrees either side
     /// of the paper's direction) or `"trio"` (the paper's and the pair's), or a list of thrusters, each given by the keys of
-    /// [`THRUSTER_KEYS`] (mount point on the torso [m], direction in the torso frame [rad], range
-    /// [N], one-way or two-way) (default: `"paper"`). The action and the observation have one
+    /// [`THRUSTER_KEYS`] (mount point on the torso \[m\], direction in the torso frame \[rad\], range
+    /// \[N\], one-way or two-way) (default: `"paper"`). The action and the observation have one
     /// thrust entry per thruster.
     thrusters: ThrusterSet = ThrusterSet::default(), Thrusters;
     /// When the thrusters act: `"window"`, in the 20 ms DS window only, one env step per window
@@ -441,16 +368,16 @@ env_config! {
     /// window keeps `torque_limit`.
     single_support_torque_limit: f64 = f64::INFINITY, RealOrNone;
     /// Domain randomisation at each reset: every point mass scaled by `1 + r U(-1, 1)`, each drawn
-    /// independently [1] (default: 0, off).
+    /// independently \[1\] (default: 0, off).
     randomize_masses: f64 = 0.0, Real;
-    /// Leg length (with the leg's mass point) and torso length scaled by `1 + r U(-1, 1)` [1]
+    /// Leg length (with the leg's mass point) and torso length scaled by `1 + r U(-1, 1)` \[1\]
     /// (default: 0, off).
     randomize_lengths: f64 = 0.0, Real;
-    /// Friction coefficient scaled by `1 + r U(-1, 1)` [1] (default: 0, off).
+    /// Friction coefficient scaled by `1 + r U(-1, 1)` \[1\] (default: 0, off).
     randomize_friction: f64 = 0.0, Real;
-    /// Thrust limit scaled by `1 + r U(-1, 1)` [1] (default: 0, off).
+    /// Thrust limit scaled by `1 + r U(-1, 1)` \[1\] (default: 0, off).
     randomize_thrust_limit: f64 = 0.0, Real;
-    /// Probability of a push in each single support [1] (default: 0, off).
+    /// Probability of a push in each single support \[1\] (default: 0, off).
     push_probability: f64 = 0.0, Real;
     /// Largest horizontal impulse of a push on the hip; each push draws `U(-1, 1)` times it, at a
     /// phase drawn in [0.2, 0.8] [N s], in [0, `MAX_PUSH_IMPULSE`] (default: 0.01).
@@ -459,7 +386,7 @@ env_config! {
 
 /// Largest reward weight: every reward term stays finite (a friction cost is at most 8 per step).
 pub const MAX_REWARD_WEIGHT: f64 = 1e6;
-/// Largest thrust limit [N], 17 times the default 60 N: beyond it the dynamics overflow.
+/// Largest thrust limit \[N\], 17 times the default 60 N: beyond it the dynamics overflow.
 pub const MAX_THRUST_LIMIT: f64 = 1e3;
 /// Largest `push_impulse` [N s]: it changes the hip's speed by more than ten times the gait's.
 /// Far beyond it the integration overflows (a fuzzed 4e8 N s left the hip work NaN at a fall).
@@ -488,7 +415,13 @@ impl EnvConfig {
         model.torque_limit = self.torque_limit;
         model.thrusters = match &self.thrusters {
             ThrusterSet::Preset(preset) => preset.thrusters(self.max_thrust * thrust),
-            ThrusterSet::Custom(list) => list.iter().map(|t| Thruster { max_thrust: t.max_thrust * thrust, ..t.clone() }).collect(),
+            ThrusterSet::Custom(list) => list
+                .iter()
+                .map(|listed| {
+                    let t = listed.resolved(self.max_thrust);
+                    Thruster { max_thrust: t.max_thrust * thrust, ..t }
+                })
+                .collect(),
         };
         let leg = BipedModel::default();
         model.leg_length = leg.leg_length * length;
@@ -532,12 +465,6 @@ impl EnvConfig {
                 reason: format!("must be in [0, {MAX_THRUST_LIMIT}] N, got {}", self.max_thrust),
             });
         }
-        if matches!(self.thrusters, ThrusterSet::Custom(_)) && self.max_thrust != EnvConfig::default().max_thrust {
-            return Err(BipedError::InvalidParameter {
-                name: "max_thrust",
-                reason: "applies to a thruster preset; a list of thrusters gives each its own max_thrust".into(),
-            });
-        }
         for (name, v) in [
             ("randomize_masses", self.randomize_masses),
             ("randomize_lengths", self.randomize_lengths),
@@ -566,45 +493,9 @@ impl EnvConfig {
                 reason: format!("must be < 1 (relative noise), got {}", self.reset_noise_scale),
             });
         }
-        require_positive(&[("residual_thrust_scale", self.residual_thrust_scale), ("residual_torque_scale", self.residual_torque_scale)])?;
-        if self.residual_single_support != SingleSupportLaw::Off && !(self.residual_actions && self.thrust_phases == ThrustPhases::Gait) {
-            return Err(BipedError::InvalidParameter {
-                name: "residual_single_support",
-                reason: "sets the single-support reference of residual actions: it needs residual_actions=True and thrust_phases=\"gait\""
-                    .into(),
-            });
-        }
-        if self.residual_window != WindowLaw::Default && !self.residual_actions {
-            return Err(BipedError::InvalidParameter {
-                name: "residual_window",
-                reason: "sets the window reference of residual actions: it needs residual_actions=True".into(),
-            });
-        }
-        if self.residual_shield && self.residual_single_support != SingleSupportLaw::Guard && self.residual_window != WindowLaw::Nmpc {
-            return Err(BipedError::InvalidParameter {
-                name: "residual_shield",
-                reason: "shields corrections of a reference with margins: it needs residual_single_support=\"guard\" or residual_window=\"nmpc\""
-                    .into(),
-            });
-        }
-        if !(0.0..1.0).contains(&self.friction_reward_backoff) {
-            return Err(BipedError::InvalidParameter {
-                name: "friction_reward_backoff",
-                reason: format!("must be in [0, 1), got {}", self.friction_reward_backoff),
-            });
-        }
-        let backoff = self.residual_shield_friction_backoff;
-        if !(0.0..1.0).contains(&backoff) {
-            return Err(BipedError::InvalidParameter {
-                name: "residual_shield_friction_backoff",
-                reason: format!("must be in [0, 1), got {backoff}"),
-            });
-        }
-        if backoff > 0.0 && !self.residual_shield {
-            return Err(BipedError::InvalidParameter {
-                name: "residual_shield_friction_backoff",
-                reason: "sets the shield's friction cone: it needs residual_shield=True".into(),
-            });
+        check_backoff("friction_reward_backoff", self.friction_reward_backoff)?;
+        if let Some(residual) = &self.residual {
+            residual.validate()?;
         }
         let noise = self.observation_noise_scale;
         if !noise.is_finite() || !(0.0..=0.1).contains(&noise) {
@@ -636,6 +527,7 @@ mod tests {
             c.set(key, value.clone()).unwrap();
             assert_eq!(c.get(key).unwrap(), value, "{key}");
             let wrong = if *kind == ConfigKind::Flag { ConfigValue::Real(1.0) } else { ConfigValue::Flag(true) };
+            assert!(c.validate().is_ok(), "{key}");
             assert!(c.set(key, wrong).is_err(), "{key} takes a {kind:?}");
         }
         assert_eq!(c, EnvConfig::default());
@@ -644,7 +536,7 @@ mod tests {
         assert!(c.set("friction", ConfigValue::None).is_err());
         assert!(c.set("no_such_key", ConfigValue::Real(1.0)).is_err());
         assert!(c.get("no_such_key").is_none());
-        assert_eq!(EnvConfig::KEYS.len(), 32);
+        assert_eq!(EnvConfig::KEYS.len(), 26);
     }
 
     /// A list of thrusters reads back as written; presets and bad lists are checked.
@@ -652,12 +544,30 @@ mod tests {
     fn thruster_lists_and_presets() {
         let mut c = EnvConfig::default();
         let pair = ThrusterPreset::Pair.thrusters(40.0);
-        c.set("thrusters", ThrusterSet::Custom(pair.clone()).to_value()).unwrap();
-        assert_eq!(c.thrusters, ThrusterSet::Custom(pair.clone()));
+        let listed: Vec<ListedThruster> = pair.iter().cloned().map(ListedThruster::from).collect();
+        c.set("thrusters", ThrusterSet::Custom(listed.clone()).to_value()).unwrap();
+        assert_eq!(c.thrusters, ThrusterSet::Custom(listed));
         let sys = c.apply_model(&Biped::default(), 1.0, 1.0, [1.0; 4], 1.0, 1.0).unwrap();
         assert_eq!(sys.model().thrusters, pair);
+        // A listed thruster's own range stands whatever `max_thrust`; one without takes it.
         c.max_thrust = 30.0;
-        assert!(c.validate().is_err(), "max_thrust is a preset's, not a list's");
+        c.validate().unwrap();
+        assert_eq!(c.apply_model(&Biped::default(), 1.0, 1.0, [1.0; 4], 1.0, 1.0).unwrap().model().thrusters, pair);
+        let mut own_and_env = ThrusterSet::Custom(pair.iter().cloned().map(ListedThruster::from).collect()).to_value();
+        if let ConfigValue::Thrusters(list) = &mut own_and_env {
+            list[1].retain(|(key, _)| key != "max_thrust");
+        }
+        c.set("thrusters", own_and_env.clone()).unwrap();
+        assert_eq!(c.get("thrusters").unwrap(), own_and_env, "a list without a range reads back without one");
+        let limits: Vec<f64> = c
+            .apply_model(&Biped::default(), 1.0, 1.0, [1.0; 4], 1.0, 1.0)
+            .unwrap()
+            .model()
+            .thrusters
+            .iter()
+            .map(|t| t.max_thrust)
+            .collect();
+        assert_eq!(limits, vec![40.0, 30.0]);
         c.set("thrusters", ConfigValue::Name("pair".into())).unwrap();
         c.validate().unwrap();
         let sys = c.apply_model(&Biped::default(), 1.0, 1.0, [1.0; 4], 1.0, 1.0).unwrap();

@@ -8,7 +8,7 @@ use crate::physics::kinematics::{foot_position, Foot};
 use crate::sim::start::SeededRng;
 use crate::sim::system::Biped;
 
-/// Bound of the joint angles and of the outputs `y` in the observation [rad].
+/// Bound of the joint angles and of the outputs `y` in the observation \[rad\].
 pub const ANGLE_BOUND: f64 = std::f64::consts::PI;
 /// Bound of every angular velocity in the observation [rad/s].
 pub const VELOCITY_BOUND: f64 = 50.0;
@@ -99,7 +99,7 @@ pub fn physical_entries(sys: &Biped, low: &[f32], high: &[f32], state: &BipedSta
 }
 
 /// `state` as the sensors report it: Gaussian noise of standard deviation `noise` on the joint
-/// angles [rad] and ten times it on the joint velocities [rad/s] (six draws per call).
+/// angles \[rad\] and ten times it on the joint velocities [rad/s] (six draws per call).
 pub fn measured_state(state: &BipedState, noise: f64, rng: &mut SeededRng) -> BipedState {
     let mut measured = state.clone();
     for i in 0..3 {

@@ -4,6 +4,7 @@
 use crate::control::invariance::{InvarianceError, INVARIANCE_TIME_SCALE};
 use crate::env::config::EnvConfig;
 use crate::env::observation::bounded_phase_velocity_error;
+use crate::physics::friction::backed_off_friction;
 use crate::sim::record::TerminationReason;
 
 /// Cap of the squared invariance error in the reward [rad^2].
@@ -32,15 +33,15 @@ pub struct StepInfo {
     pub truncated: bool,
     /// Why the episode failed.
     pub termination: Option<TerminationReason>,
-    /// Ground force on the stance foot at the end of the DS interval `(tangential, normal)` [N].
+    /// Ground force on the stance foot at the end of the DS interval `(tangential, normal)` \[N\].
     pub stance_force: [f64; 2],
-    /// Ground force on the rear foot at the end of the DS interval [N] (zero when not in contact).
+    /// Ground force on the rear foot at the end of the DS interval \[N\] (zero when not in contact).
     pub rear_force: [f64; 2],
     /// The rear foot was on the ground at the end of the DS interval.
     pub rear_contact: bool,
-    /// Smallest friction margin `mu N - |T|` over the feet in contact during the step [N].
+    /// Smallest friction margin `mu N - |T|` over the feet in contact during the step \[N\].
     pub min_friction_margin: f64,
-    /// Smallest stance normal force during the DS interval [N].
+    /// Smallest stance normal force during the DS interval \[N\].
     pub min_stance_normal: f64,
     /// Horizontal impulse of the push in this step's single support [N s] (0: none).
     pub push: f64,
@@ -48,7 +49,7 @@ pub struct StepInfo {
     pub window_end: bool,
     /// Invariance error at the window end (0 when `window_end` is false).
     pub invariance_error: f64,
-    /// Output part of the invariance error at the window end, `sqrt(|y|^2 + (t_s |y'|)^2)` [rad]
+    /// Output part of the invariance error at the window end, `sqrt(|y|^2 + (t_s |y'|)^2)` \[rad\]
     /// (0 when `window_end` is false).
     pub invariance_output_error: f64,
     /// Phase-velocity part at the window end, `q1' - q1'_nominal(theta)` [rad/s] (0 when
@@ -56,21 +57,21 @@ pub struct StepInfo {
     pub phase_velocity_error: f64,
     /// Mean hip speed of the gait step completed in this env step [m/s] (0 when none was).
     pub gait_step_speed: f64,
-    /// Forward displacement of the hip in this env step [m].
+    /// Forward displacement of the hip in this env step \[m\].
     pub hip_advance: f64,
-    /// Mechanical work of the hip motors in this env step [J] (`|u q'|` integrated).
+    /// Mechanical work of the hip motors in this env step \[J\] (`|u q'|` integrated).
     pub hip_work: f64,
-    /// Energy the thrusters drew in this env step by their power model [J] (`Thruster::power`).
+    /// Energy the thrusters drew in this env step by their power model \[J\] (`Thruster::power`).
     pub thrust_energy: f64,
     /// Completed gait steps in the episode.
     pub gait_steps: u32,
     /// A gait step was completed in this env step.
     pub step_completed: bool,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub time: f64,
-    /// Applied thrust of each thruster [N].
+    /// Applied thrust of each thruster \[N\].
     pub thrust: Vec<f64>,
-    /// The residual shield (`residual_shield`) applied the reference's input (the stance guard's
+    /// The residual shield (`residual.shield`) applied the reference's input (the stance guard's
     /// thrust, the NMPC's inputs in the window) in place of the corrected one.
     pub shielded: bool,
 }
@@ -84,9 +85,9 @@ pub enum InfoValue<'a> {
     Flag(bool),
     /// A count.
     Count(u32),
-    /// A ground force `(tangential, normal)` [N].
+    /// A ground force `(tangential, normal)` \[N\].
     Force([f64; 2]),
-    /// One value per thruster [N].
+    /// One value per thruster \[N\].
     PerThruster(&'a [f64]),
 }
 
@@ -161,7 +162,7 @@ impl StepInfo {
         self.reward_invariance = -cfg.invariance_weight * self.invariance_error;
         let mut margin = self.min_friction_margin;
         if cfg.friction_reward_backoff > 0.0 {
-            let mu = (1.0 - cfg.friction_reward_backoff) * nominal_friction;
+            let mu = backed_off_friction(cfg.friction_reward_backoff, nominal_friction);
             let rear = if self.rear_contact { Some(self.rear_force) } else { None };
             for [tangential, normal] in std::iter::once(self.stance_force).chain(rear) {
                 margin = margin.min(mu * normal - tangential.abs());

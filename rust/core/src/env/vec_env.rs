@@ -10,10 +10,10 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::env::{Env, EnvConfig, EnvSpec, NmpcModel, SingleSupportThrust, StepInfo};
+use crate::env::{Env, EnvConfig, EnvSpec, NmpcOptions, StepInfo};
 use crate::error::BipedError;
 use crate::policies::action::validate_action;
-use crate::policies::nmpc::{LabelConvergence, NmpcDecision, NmpcLabel, NmpcVariant};
+use crate::policies::nmpc::{LabelConvergence, NmpcDecision, NmpcLabel};
 use crate::sim::system::Biped;
 
 /// Most sub-environments of one vector env (a few kB of state each): a larger `num_envs` is an
@@ -210,34 +210,23 @@ impl VecEnv {
         Ok(rows.concat())
     }
 
-    /// The reference NMPC's decisions ([`Env::nmpc_decision_with`]); None for a sub-environment waiting
-    /// for its autoreset (its action is ignored by the next step).
-    pub fn nmpc_decisions(
-        &mut self,
-        variant: NmpcVariant,
-        model: NmpcModel,
-        single_support: &SingleSupportThrust,
-    ) -> Result<Vec<Option<NmpcDecision>>, BipedError> {
+    /// The reference NMPC's decisions with `options` ([`Env::nmpc_decision`]); None for a
+    /// sub-environment waiting for its autoreset (its action is ignored by the next step).
+    pub fn nmpc_decisions(&mut self, options: &NmpcOptions) -> Result<Vec<Option<NmpcDecision>>, BipedError> {
         self.envs
             .par_iter_mut()
             .zip(self.pending_reset.par_iter())
-            .map(|(env, &reset)| if reset { Ok(None) } else { env.nmpc_decision_with(variant, model, single_support).map(Some) })
+            .map(|(env, &reset)| if reset { Ok(None) } else { env.nmpc_decision(options).map(Some) })
             .collect()
     }
 
     /// The NMPC's history-independent labels ([`Env::nmpc_label`]); None for a sub-environment
     /// waiting for its autoreset.
-    pub fn nmpc_labels(
-        &self,
-        variant: NmpcVariant,
-        model: NmpcModel,
-        single_support: &SingleSupportThrust,
-        convergence: &LabelConvergence,
-    ) -> Result<Vec<Option<NmpcLabel>>, BipedError> {
+    pub fn nmpc_labels(&self, options: &NmpcOptions, convergence: &LabelConvergence) -> Result<Vec<Option<NmpcLabel>>, BipedError> {
         self.envs
             .par_iter()
             .zip(self.pending_reset.par_iter())
-            .map(|(env, &reset)| if reset { Ok(None) } else { env.nmpc_label(variant, model, single_support, convergence).map(Some) })
+            .map(|(env, &reset)| if reset { Ok(None) } else { env.nmpc_label(options, convergence).map(Some) })
             .collect()
     }
 

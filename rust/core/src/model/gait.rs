@@ -10,22 +10,22 @@ use crate::error::BipedError;
 /// Value and first two derivatives in `theta` of the two virtual constraints (q2, q3).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ConstraintEval {
-    /// `h_d(theta)` [rad].
+    /// `h_d(theta)` \[rad\].
     pub value: [f64; 2],
-    /// `d h_d / d theta` [rad].
+    /// `d h_d / d theta` \[rad\].
     pub d1: [f64; 2],
-    /// `d^2 h_d / d theta^2` [rad].
+    /// `d^2 h_d / d theta^2` \[rad\].
     pub d2: [f64; 2],
 }
 
 /// Parameters of the gait design routine [`GaitDesign::design`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GaitDesign {
-    /// Half the inter-leg angle at impact: `q1` runs from `-alpha` to `alpha` [rad] (default: 0.2).
+    /// Half the inter-leg angle at impact: `q1` runs from `-alpha` to `alpha` \[rad\] (default: 0.2).
     pub step_half_angle: f64,
-    /// Absolute torso angle held all step, forward lean positive [rad] (default: -0.45, leaning back).
+    /// Absolute torso angle held all step, forward lean positive \[rad\] (default: -0.45, leaning back).
     pub torso_lean: f64,
-    /// Bezier control-point height of the swing-leg bump that lifts the foot [rad] (default: 0.08).
+    /// Bezier control-point height of the swing-leg bump that lifts the foot \[rad\] (default: 0.08).
     pub swing_clearance: f64,
     /// Bezier degree, 4 to [`MAX_BEZIER_DEGREE`] (default: 6).
     pub degree: usize,
@@ -96,9 +96,9 @@ impl GaitDesign {
 pub struct Gait {
     /// Name of the gait.
     pub name: String,
-    /// `q1` at the start of a step, `theta = 0` [rad].
+    /// `q1` at the start of a step, `theta = 0` \[rad\].
     pub q1_start: f64,
-    /// `q1` at the end of a step, `theta = 1` [rad].
+    /// `q1` at the end of a step, `theta = 1` \[rad\].
     pub q1_end: f64,
     /// Bezier coefficients of `h_d` for `q2` [rad] (read-only: the evaluator caches a form of them).
     q2_coefficients: Vec<f64>,
@@ -154,17 +154,17 @@ impl Gait {
         Ok(())
     }
 
-    /// Bezier coefficients of `h_d` for `q2` [rad].
+    /// Bezier coefficients of `h_d` for `q2` \[rad\].
     pub fn q2_coefficients(&self) -> &[f64] {
         &self.q2_coefficients
     }
 
-    /// Bezier coefficients of `h_d` for `q3` [rad].
+    /// Bezier coefficients of `h_d` for `q3` \[rad\].
     pub fn q3_coefficients(&self) -> &[f64] {
         &self.q3_coefficients
     }
 
-    /// `q1_end - q1_start` [rad].
+    /// `q1_end - q1_start` \[rad\].
     pub fn phase_span(&self) -> f64 {
         self.q1_end - self.q1_start
     }

@@ -12,15 +12,15 @@ use crate::error::{parse_named, require_positive, BipedError};
 /// One thruster fixed to the torso.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Thruster {
-    /// Distance of the mount point from the hip along the torso axis [m] (default: 0.30, at the torso mass).
+    /// Distance of the mount point from the hip along the torso axis \[m\] (default: 0.30, at the torso mass).
     pub mount_axial: f64,
-    /// Offset of the mount point from the torso axis, along the torso's forward normal [m] (default: 0.0).
+    /// Offset of the mount point from the torso axis, along the torso's forward normal \[m\] (default: 0.0).
     pub mount_normal: f64,
     /// Direction of positive thrust in the torso frame: angle from the torso axis (hip towards torso mass),
-    /// clockwise positive, i.e. towards the forward normal [rad] (default: pi, pushing along the torso
+    /// clockwise positive, i.e. towards the forward normal \[rad\] (default: pi, pushing along the torso
     /// towards the hip, the paper's "thrust along the torso link").
     pub direction: f64,
-    /// Largest thrust magnitude [N] (default: 60.0).
+    /// Largest thrust magnitude \[N\] (default: 60.0).
     pub max_thrust: f64,
     /// Whether the thrust may take both signs (`[-max, max]`) or only `[0, max]` (default: false).
     pub bidirectional: bool,
@@ -28,7 +28,7 @@ pub struct Thruster {
     /// fan).
     pub disk_area: f64,
     /// Figure of merit of the fan, ideal induced power over shaft power, for the energy model only
-    /// [1] (default: 0.7).
+    /// \[1\] (default: 0.7).
     pub figure_of_merit: f64,
 }
 
@@ -50,7 +50,7 @@ impl Default for Thruster {
 }
 
 impl Thruster {
-    /// Lowest admissible thrust [N]: `-max_thrust` when bidirectional, else 0.
+    /// Lowest admissible thrust \[N\]: `-max_thrust` when bidirectional, else 0.
     pub fn min_thrust(&self) -> f64 {
         if self.bidirectional {
             -self.max_thrust
@@ -59,7 +59,7 @@ impl Thruster {
         }
     }
 
-    /// Electrical-side power to hold a static thrust `|thrust|` [W], by momentum theory:
+    /// Electrical-side power to hold a static thrust `|thrust|` \[W\], by momentum theory:
     /// `|F|^(3/2) / (FM sqrt(2 rho A))` (docs/MODEL.md §4, energy). A model of what thrust costs,
     /// not part of the dynamics.
     pub fn power(&self, thrust: f64) -> f64 {
@@ -67,7 +67,7 @@ impl Thruster {
         f * f.sqrt() / (self.figure_of_merit * (2.0 * AIR_DENSITY * self.disk_area).sqrt())
     }
 
-    /// Thrust saturated to this thruster's range [N].
+    /// Thrust saturated to this thruster's range \[N\].
     pub fn saturate(&self, thrust: f64) -> f64 {
         thrust.clamp(self.min_thrust(), self.max_thrust)
     }
@@ -90,7 +90,7 @@ pub enum ThrusterPreset {
     Trio,
 }
 
-/// Angle of each thruster of [`ThrusterPreset::Pair`] from the paper's direction [rad] (30 degrees).
+/// Angle of each thruster of [`ThrusterPreset::Pair`] from the paper's direction \[rad\] (30 degrees).
 pub const PAIR_SPLAY: f64 = std::f64::consts::FRAC_PI_6;
 
 impl ThrusterPreset {
@@ -111,7 +111,7 @@ impl ThrusterPreset {
         parse_named(Self::ALL, Self::as_str, "thrusters", "thruster preset", ", or a list of thrusters", name)
     }
 
-    /// The preset's thrusters, each with the thrust limit `max_thrust` [N].
+    /// The preset's thrusters, each with the thrust limit `max_thrust` \[N\].
     pub fn thrusters(&self, max_thrust: f64) -> Vec<Thruster> {
         let paper = Thruster { max_thrust, ..Thruster::default() };
         match self {
@@ -127,17 +127,17 @@ impl ThrusterPreset {
 /// Physical parameters of the planar three-link biped with torso thrusters (paper, Table 1).
 #[derive(Clone, Debug, PartialEq)]
 pub struct BipedModel {
-    /// Torso point mass [kg] (default: 0.300).
+    /// Torso point mass \[kg\] (default: 0.300).
     pub torso_mass: f64,
-    /// Hip point mass [kg] (default: 0.200).
+    /// Hip point mass \[kg\] (default: 0.200).
     pub hip_mass: f64,
-    /// Point mass of each leg [kg] (default: 0.100).
+    /// Point mass of each leg \[kg\] (default: 0.100).
     pub leg_mass: f64,
-    /// Leg length, hip to point foot [m] (default: 0.6325).
+    /// Leg length, hip to point foot \[m\] (default: 0.6325).
     pub leg_length: f64,
-    /// Distance from the hip to each leg's point mass [m] (default: 0.31625, the leg midpoint).
+    /// Distance from the hip to each leg's point mass \[m\] (default: 0.31625, the leg midpoint).
     pub leg_com: f64,
-    /// Distance from the hip to the torso point mass [m] (default: 0.30).
+    /// Distance from the hip to the torso point mass \[m\] (default: 0.30).
     pub torso_com: f64,
     /// Gravitational acceleration [m/s^2] (default: 9.81).
     pub gravity: f64,
@@ -169,7 +169,7 @@ impl Default for BipedModel {
 }
 
 impl BipedModel {
-    /// Total mass [kg].
+    /// Total mass \[kg\].
     pub fn total_mass(&self) -> f64 {
         self.torso_mass + self.hip_mass + 2.0 * self.leg_mass
     }

@@ -45,13 +45,13 @@ pub struct BipedState {
     pub qe: Vector5,
     /// Floating velocities [rad/s, m/s].
     pub qde: Vector5,
-    /// x of the stance-foot contact point [m].
+    /// x of the stance-foot contact point \[m\].
     pub stance_anchor: f64,
-    /// x of the rear-foot contact point while that foot is on the ground in the window [m].
+    /// x of the rear-foot contact point while that foot is on the ground in the window \[m\].
     pub rear_anchor: Option<f64>,
     /// Gait phase.
     pub phase: Phase,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub time: f64,
     /// Completed gait steps (impacts of the swing foot).
     pub gait_steps: u32,
@@ -70,7 +70,7 @@ impl BipedState {
         Some((self.gait_steps, (window_start * 1e9).round() as u64))
     }
 
-    /// Joint angles `(q1, q2, q3)` [rad].
+    /// Joint angles `(q1, q2, q3)` \[rad\].
     pub fn q(&self) -> Vector3<f64> {
         Vector3::new(self.qe[0], self.qe[1], self.qe[2])
     }

@@ -166,7 +166,7 @@ pub fn actuation_pinned() -> SMatrix<f64, 3, 2> {
     SMatrix::<f64, 3, 2>::new(0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
 }
 
-/// Kinetic and potential energy of the floating model [J]; potential is zero at `y = 0`.
+/// Kinetic and potential energy of the floating model \[J\]; potential is zero at `y = 0`.
 pub fn floating_energy(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> (f64, f64) {
     let dynamics = floating_dynamics(model, qe, qde);
     let kinetic = 0.5 * qde.dot(&(dynamics.mass * qde));
@@ -174,7 +174,7 @@ pub fn floating_energy(model: &BipedModel, qe: &Vector5, qde: &Vector5) -> (f64,
     (kinetic, potential)
 }
 
-/// Kinetic and potential energy of the pinned model, stance foot at `y = 0` [J].
+/// Kinetic and potential energy of the pinned model, stance foot at `y = 0` \[J\].
 pub fn pinned_energy(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) -> (f64, f64) {
     let dynamics = pinned_dynamics(model, q, qd);
     let kinetic = 0.5 * qd.dot(&(dynamics.mass * qd));
@@ -187,13 +187,13 @@ pub fn pinned_energy(model: &BipedModel, q: &Vector3<f64>, qd: &Vector3<f64>) ->
 /// The net thrust acting on the robot: force and floating generalized force.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ThrustLoad {
-    /// Sum of the thruster forces in the world frame [N].
+    /// Sum of the thruster forces in the world frame \[N\].
     pub force: Vector2<f64>,
     /// `sum_i J_i^T F_i` over the thruster mount points.
     pub generalized: Vector5,
 }
 
-/// Thrust load of the given thruster magnitudes [N] (already saturated) at this configuration.
+/// Thrust load of the given thruster magnitudes \[N\] (already saturated) at this configuration.
 pub fn thrust_load(model: &BipedModel, qe: &Vector5, thrust: &[f64]) -> ThrustLoad {
     thrust_load_at(model, &Angles::of_floating(qe), thrust)
 }

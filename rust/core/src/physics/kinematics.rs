@@ -27,7 +27,7 @@ pub enum Foot {
     Swing,
 }
 
-/// Absolute angles `(phi_stance, phi_swing, phi_torso)` [rad].
+/// Absolute angles `(phi_stance, phi_swing, phi_torso)` \[rad\].
 pub fn absolute_angles(q: &Vector3<f64>) -> Vector3<f64> {
     T * q
 }
@@ -160,7 +160,7 @@ impl Angles {
     }
 }
 
-/// Position of a foot from the floating coordinates [m].
+/// Position of a foot from the floating coordinates \[m\].
 pub fn foot_position(model: &BipedModel, qe: &Vector5, foot: Foot) -> Vector2<f64> {
     foot_position_at(model, &Angles::of_floating(qe), qe, foot)
 }
@@ -221,7 +221,7 @@ pub fn foot_velocity(model: &BipedModel, qe: &Vector5, qde: &Vector5, foot: Foot
     foot_jacobian(model, qe, foot) * qde
 }
 
-/// Torso point mass position [m].
+/// Torso point mass position \[m\].
 pub fn torso_position(model: &BipedModel, qe: &Vector5) -> Vector2<f64> {
     let phi = qe[0] + qe[1] + qe[2];
     {
@@ -230,7 +230,7 @@ pub fn torso_position(model: &BipedModel, qe: &Vector5) -> Vector2<f64> {
     }
 }
 
-/// Centre-of-mass position [m].
+/// Centre-of-mass position \[m\].
 pub fn com_position(model: &BipedModel, qe: &Vector5) -> Vector2<f64> {
     let (_, ma) = floating_moments(model);
     let phi = absolute_angles(&qe.fixed_rows::<3>(0).into_owned());

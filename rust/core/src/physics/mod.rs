@@ -3,6 +3,7 @@
 
 pub mod contact;
 pub mod dynamics;
+pub mod friction;
 pub mod impact;
 pub mod kinematics;
 pub(crate) mod linalg;

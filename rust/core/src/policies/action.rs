@@ -43,7 +43,7 @@ impl ActionMode {
 /// Physical input of a DS interval decoded from a normalised action.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DecodedAction {
-    /// Thrust per thruster [N].
+    /// Thrust per thruster \[N\].
     pub thrust: Vec<f64>,
     /// Held hip torques in [`ActionMode::Full`], else the built-in controller.
     pub hip_torque: HipTorque,
@@ -87,7 +87,7 @@ pub fn validate_action(model: &BipedModel, mode: ActionMode, action: &[f64]) -> 
     Ok(())
 }
 
-/// Normalised action entry of a thrust [N] for thruster `index` (inverse of the affine map).
+/// Normalised action entry of a thrust \[N\] for thruster `index` (inverse of the affine map).
 pub fn normalise_thrust(model: &BipedModel, index: usize, thrust: f64) -> f64 {
     let t = &model.thrusters[index];
     let (lo, hi) = (t.min_thrust(), t.max_thrust);

@@ -19,6 +19,7 @@ use nalgebra::Vector2;
 
 use crate::error::{require_non_negative, require_positive, BipedError};
 use crate::model::state::BipedState;
+use crate::physics::friction::{backed_off_friction, check_backoff};
 use crate::sim::push::{PUSH_PHASE_SPAN, PUSH_PHASE_START};
 use crate::sim::single_support::{stance_response, StanceResponse};
 use crate::sim::system::Biped;
@@ -36,19 +37,20 @@ pub struct StanceGuardParams {
     /// model the learned policies train under, so both know where pushes come.
     pub design_push_phases: [f64; 2],
     /// How far before `design_push_phases[0]` the guard starts (a push may come within the
-    /// interval the thrust is held for) [phase]. Default 0.02 (a few 2 ms intervals of the nominal
+    /// interval the thrust is held for) \[phase\]. Default 0.02 (a few 2 ms intervals of the nominal
     /// gait).
     pub phase_lead: f64,
-    /// Friction reserve kept in every case, `mu N - |T| >= reserve` [N]. Default 0.5 N: the
+    /// Friction reserve kept in every case, `mu N - |T| >= reserve` \[N\]. Default 0.5 N: the
     /// force changes over the 2 ms interval the thrust is held for.
     pub friction_reserve: f64,
-    /// Relative backoff `b` of the friction coefficient the margins are taken on, `(1 - b) mu`
-    /// with `mu` the planning model's, in `[0, 1)` [-]. Default 0 (the model's cone). A ground
-    /// whose friction may be lower than the model's by up to a fraction `b` keeps every margin
-    /// the backed-off cone keeps: the shield of residual actions checks corrections on it
-    /// (`residual_shield_friction_backoff`, docs/MODEL.md §18).
+    /// The guard's friction reserve ([`crate::physics::friction`]): the relative backoff `b` of
+    /// the friction coefficient the margins are taken on, `(1 - b) mu` with `mu` the planning
+    /// model's, in `[0, 1)` \[1\]. Default 0 (the model's cone). A ground whose friction may be lower
+    /// than the model's by up to a fraction `b` keeps every margin the backed-off cone keeps; the
+    /// residual shield checks corrections on the reserve combined with its own
+    /// (`residual=Residual(shield=Shield(friction_backoff=...))`, docs/MODEL.md §18).
     pub friction_backoff: f64,
-    /// Smallest stance normal force kept in every case [N]. Default 1 N.
+    /// Smallest stance normal force kept in every case \[N\]. Default 1 N.
     pub min_normal: f64,
     /// Weight of each thrust squared [1/N^2]. Default 1e-3.
     pub weight_thrust: f64,
@@ -58,7 +60,7 @@ pub struct StanceGuardParams {
     /// Weight of the slack that makes the problem feasible when no thrust keeps every margin,
     /// linear [1/N]. Default 1e3.
     pub weight_slack: f64,
-    /// Finite-difference step of the linearisation [N]. Default 0.5 N.
+    /// Finite-difference step of the linearisation \[N\]. Default 0.5 N.
     pub fd_step: f64,
     /// Linearise-and-solve rounds (the last solution is the next round's linearisation point).
     /// Default 2.
@@ -95,12 +97,7 @@ impl StanceGuardParams {
             ("phase_lead", self.phase_lead),
         ])?;
         require_positive(&[("weight_slack", self.weight_slack), ("fd_step", self.fd_step)])?;
-        if !(0.0..1.0).contains(&self.friction_backoff) {
-            return Err(BipedError::InvalidParameter {
-                name: "friction_backoff",
-                reason: format!("must be in [0, 1), got {}", self.friction_backoff),
-            });
-        }
+        check_backoff("friction_backoff", self.friction_backoff)?;
         let [start, end] = self.design_push_phases;
         if !(start.is_finite() && end.is_finite() && start <= end) {
             return Err(BipedError::InvalidParameter {
@@ -118,9 +115,9 @@ impl StanceGuardParams {
 /// What [`stance_guard_thrust`] chose.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StanceGuardDecision {
-    /// Thrust of each thruster [N], within its range.
+    /// Thrust of each thruster \[N\], within its range.
     pub thrust: Vec<f64>,
-    /// Smallest margin over the cases, `min(mu N - |T| - friction_reserve, N - min_normal)` [N],
+    /// Smallest margin over the cases, `min(mu N - |T| - friction_reserve, N - min_normal)` \[N\],
     /// of the closed loop at the chosen thrust (not its linearisation): `>= 0` when every margin
     /// holds.
     pub worst_margin: f64,
@@ -147,7 +144,7 @@ fn cases(params: &StanceGuardParams, theta: f64) -> Vec<Option<Vector2<f64>>> {
 /// The constraint margins of one response [N]: friction either way and the normal force, each
 /// minus what the law keeps (`>= 0` holds).
 fn margins(sys: &Biped, params: &StanceGuardParams, r: &StanceResponse) -> [f64; 3] {
-    let mu = (1.0 - params.friction_backoff) * sys.model().friction;
+    let mu = backed_off_friction(params.friction_backoff, sys.model().friction);
     let (t, n) = (r.force.tangential, r.force.normal);
     [mu * n - t - params.friction_reserve, mu * n + t - params.friction_reserve, n - params.min_normal]
 }
@@ -186,7 +183,8 @@ pub fn stance_guard_thrust(sys: &Biped, state: &BipedState, params: &StanceGuard
                 cases.iter().map(|c| stance_response(sys, state, &probe, c.as_ref())).collect::<Result<_, _>>()?;
             slopes.push((step, moved));
         }
-        match solve_qp(sys, params, &point, &lo, &hi, &base, &slopes, q1_accel_off) {
+        let round = RoundProblem { point: &point, lo: &lo, hi: &hi, base: &base, slopes: &slopes, q1_accel_off };
+        match solve_qp(sys, params, &round) {
             Ok((next, s)) => {
                 point = next;
                 status = s;
@@ -208,10 +206,10 @@ pub fn stance_guard_thrust(sys: &Biped, state: &BipedState, params: &StanceGuard
 }
 
 /// The guard's worst margin at `thrust`, on the closed loop (not a linearisation): the smallest
-/// of `(1 - friction_backoff) mu N - |T| - friction_reserve` and `N - min_normal` [N] over the cases the guard holds at
+/// of `(1 - friction_backoff) mu N - |T| - friction_reserve` and `N - min_normal` \[N\] over the cases the guard holds at
 /// `state`'s phase (no push, and within the push phases the design push either way). `>= 0`
 /// where `thrust` keeps every margin the guard keeps. Residual actions around the guard use it
-/// as their shield (`residual_shield`, docs/MODEL.md §18).
+/// as their shield (`residual.shield`, docs/MODEL.md §18).
 pub fn worst_margin(sys: &Biped, state: &BipedState, params: &StanceGuardParams, thrust: &[f64]) -> Result<f64, BipedError> {
     let cases = cases(params, sys.gait().phase(state.qe[0]));
     let responses: Vec<StanceResponse> = cases.iter().map(|c| stance_response(sys, state, thrust, c.as_ref())).collect::<Result<_, _>>()?;
@@ -223,19 +221,26 @@ fn worst_of(sys: &Biped, params: &StanceGuardParams, responses: &[StanceResponse
     responses.iter().flat_map(|r| margins(sys, params, r)).fold(f64::INFINITY, f64::min)
 }
 
+/// What one round's QP is posed on: the closed loop linearised at a thrust, and the thrust box.
+struct RoundProblem<'a> {
+    /// The thrust linearised about [N], one entry per thruster.
+    point: &'a [f64],
+    /// Each thruster's smallest thrust [N].
+    lo: &'a [f64],
+    /// Each thruster's largest thrust [N].
+    hi: &'a [f64],
+    /// Each case's response at `point`.
+    base: &'a [StanceResponse],
+    /// Per thruster: the difference step [N] and each case's response at `point` moved by it.
+    slopes: &'a [(f64, Vec<StanceResponse>)],
+    /// `q1''` with the thrusters off and no push [rad/s^2].
+    q1_accel_off: f64,
+}
+
 /// One round's QP in `z = (F_1 … F_n, s)`: minimise `w_F |F|^2 + w_z (q1''(F) - q1''_off)^2 + w_s s`
 /// subject to every case's margins `m(F) >= -s` (linearised at `point`), `lo <= F <= hi`, `s >= 0`.
-#[allow(clippy::too_many_arguments)]
-fn solve_qp(
-    sys: &Biped,
-    params: &StanceGuardParams,
-    point: &[f64],
-    lo: &[f64],
-    hi: &[f64],
-    base: &[StanceResponse],
-    slopes: &[(f64, Vec<StanceResponse>)],
-    q1_accel_off: f64,
-) -> Result<(Vec<f64>, String), String> {
+fn solve_qp(sys: &Biped, params: &StanceGuardParams, round: &RoundProblem) -> Result<(Vec<f64>, String), String> {
+    let RoundProblem { point, lo, hi, base, slopes, q1_accel_off } = *round;
     let n = point.len();
     let nz = n + 1;
     // Cost: 1/2 z^T P z + c^T z.

@@ -8,7 +8,7 @@ use crate::sim::single_support::{single_support, SsOutcome};
 use crate::sim::system::Biped;
 use crate::sim::window::{ds_interval, DsAction, HipTorque};
 
-/// Chooses the thrust of each thruster [N] for the coming DS control interval.
+/// Chooses the thrust of each thruster \[N\] for the coming DS control interval.
 pub trait ThrustLaw {
     /// Writes one thrust per thruster into `out` (saturated later by the simulator).
     fn window_thrust(&mut self, sys: &Biped, state: &BipedState, out: &mut [f64]) -> Result<(), BipedError>;
@@ -20,15 +20,15 @@ pub trait ThrustLaw {
 /// Figures of one DS window.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct WindowSummary {
-    /// Smallest friction margin over the feet in contact [N].
+    /// Smallest friction margin over the feet in contact \[N\].
     pub min_friction_margin: f64,
     /// Largest `|lambda_T| / lambda_N` over the feet in contact.
     pub max_friction_ratio: f64,
-    /// Smallest stance normal force [N].
+    /// Smallest stance normal force \[N\].
     pub min_stance_normal: f64,
-    /// Largest stance normal force at an interval end [N].
+    /// Largest stance normal force at an interval end \[N\].
     pub max_stance_normal: f64,
-    /// Largest thrust magnitude of any thruster [N].
+    /// Largest thrust magnitude of any thruster \[N\].
     pub peak_thrust: f64,
     /// Integral of the summed thrust magnitudes over the window [N s].
     pub thrust_impulse: f64,
@@ -43,7 +43,7 @@ pub struct WindowSummary {
 pub struct StepRecord {
     /// Gait-step count at the start of the window.
     pub index: u32,
-    /// Time at the start of the window [s].
+    /// Time at the start of the window \[s\].
     pub start_time: f64,
     /// The window's figures.
     pub window: WindowSummary,

@@ -53,7 +53,7 @@ pub enum PhaseTag {
 /// One recorded instant.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sample {
-    /// Time [s].
+    /// Time \[s\].
     pub time: f64,
     /// Phase.
     pub phase: PhaseTag,
@@ -65,14 +65,14 @@ pub struct Sample {
     pub qde: Vector5,
     /// Applied hip torques [N m].
     pub torque: Vector2<f64>,
-    /// Net thrust force [N].
+    /// Net thrust force \[N\].
     pub thrust_force: Vector2<f64>,
-    /// Each thruster's thrust [N], held over the integration step; empty while the thrusters are
+    /// Each thruster's thrust \[N\], held over the integration step; empty while the thrusters are
     /// off (single support of the window-only env).
     pub thrusts: Vec<f64>,
-    /// Ground forces [N].
+    /// Ground forces \[N\].
     pub forces: ContactForces,
-    /// x of the stance foot [m].
+    /// x of the stance foot \[m\].
     pub stance_anchor: f64,
     /// Governor state and figures (`w`, `Gamma`, `V`, constraint margins); single-support samples
     /// with the governor on only.
@@ -100,7 +100,7 @@ pub enum EventKind {
 /// One recorded event.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Event {
-    /// Time [s].
+    /// Time \[s\].
     pub time: f64,
     /// Completed gait steps when it happened.
     pub gait_step: u32,
@@ -117,18 +117,25 @@ pub struct Trajectory {
     pub events: Vec<Event>,
 }
 
+/// What acts on the robot at one recorded sample (the [`Sample`] fields besides the state).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SampleLoads<'a> {
+    /// Applied hip torques [N m].
+    pub torque: Vector2<f64>,
+    /// Net thrust force [N].
+    pub thrust_force: Vector2<f64>,
+    /// Each thruster's thrust [N]; empty while the thrusters are off.
+    pub thrusts: &'a [f64],
+    /// Ground forces [N].
+    pub forces: ContactForces,
+    /// The governor's reference and figures (single support with the governor on only).
+    pub governor: Option<GovernorSample>,
+}
+
 impl Trajectory {
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn push(
-        &mut self,
-        state: &BipedState,
-        phase: PhaseTag,
-        torque: Vector2<f64>,
-        thrust_force: Vector2<f64>,
-        thrusts: &[f64],
-        forces: ContactForces,
-        governor: Option<GovernorSample>,
-    ) {
+    /// Records a sample of `state` in `phase` under `loads`.
+    pub(crate) fn push(&mut self, state: &BipedState, phase: PhaseTag, loads: &SampleLoads) {
+        let SampleLoads { torque, thrust_force, thrusts, forces, governor } = *loads;
         self.samples.push(Sample {
             time: state.time,
             phase,

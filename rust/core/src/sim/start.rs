@@ -24,7 +24,7 @@ pub fn seeded_rng(seed: u64) -> SeededRng {
 /// How [`perturb_start`] perturbs the joint velocities of the nominal start.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Perturbation {
-    /// Each joint velocity scaled by `1 + scale U(-1, 1)` [1] (the env's reset noise and the
+    /// Each joint velocity scaled by `1 + scale U(-1, 1)` \[1\] (the env's reset noise and the
     /// benchmarks' held-out seeds).
     Relative(f64),
     /// Uniform offsets [rad/s]: `q1'` in `[-0.15, 0.15] scale`, `q2'` and `q3'` in

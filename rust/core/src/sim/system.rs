@@ -15,25 +15,25 @@ use crate::physics::kinematics::pinned_to_floating;
 /// Numerical and timing settings of the hybrid simulator.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimSettings {
-    /// Runge-Kutta step in single support [s] (default: 2e-3; the step-size study in docs/MODEL.md §7
+    /// Runge-Kutta step in single support \[s\] (default: 2e-3; the step-size study in docs/MODEL.md §7
     /// puts its impact-time error at 1.1e-8 s with the ERG on).
     pub ss_step: f64,
-    /// Length of one DS control interval, the env's step [s] (default: 2e-3).
+    /// Length of one DS control interval, the env's step \[s\] (default: 2e-3).
     pub ds_interval: f64,
     /// Runge-Kutta substeps per DS control interval (default: 4, i.e. 0.5 ms).
     pub ds_substeps: u32,
     /// Control intervals per DS window; window length = `ds_interval * window_intervals` (default: 10, 20 ms).
     pub window_intervals: u32,
-    /// Baumgarte time constant holding the feet in contact [s] (default: 2e-3).
+    /// Baumgarte time constant holding the feet in contact \[s\] (default: 2e-3).
     pub contact_time_constant: f64,
-    /// Longest single-support phase before the step counts as stalled [s] (default: 3.0).
+    /// Longest single-support phase before the step counts as stalled \[s\] (default: 3.0).
     pub max_step_duration: f64,
-    /// Hip height below which the robot has fallen [m] (default: 0.4).
+    /// Hip height below which the robot has fallen \[m\] (default: 0.4).
     pub min_hip_height: f64,
-    /// Time tolerance of event location [s] (default: 1e-12).
+    /// Time tolerance of event location \[s\] (default: 1e-12).
     pub event_tolerance: f64,
     /// Height the swing foot must reach in the second half of the step before its touchdown guard
-    /// is armed [m] (default: 0.002). Rigid equal legs scuff the ground once near mid-stance; this
+    /// is armed \[m\] (default: 0.002). Rigid equal legs scuff the ground once near mid-stance; this
     /// keeps that scuff from counting as a step.
     pub touchdown_arm_height: f64,
 }
@@ -76,7 +76,7 @@ impl SimSettings {
         Ok(())
     }
 
-    /// Window length [s].
+    /// Window length \[s\].
     pub fn window_duration(&self) -> f64 {
         self.ds_interval * self.window_intervals as f64
     }

@@ -9,13 +9,13 @@ use crate::control::erg::CollocatedDynamics;
 use crate::control::hzd::{hzd_target, saturate};
 use crate::error::BipedError;
 use crate::model::state::{BipedState, ContactState, Phase, Vector5};
-use crate::physics::contact::{constrained_dynamics_at, Anchors, ContactForces};
+use crate::physics::contact::{constrained_dynamics_at, Anchors, ContactForces, ContactHold};
 use crate::physics::dynamics::{actuation_floating, pinned_dynamics_at, thrust_load, thrust_load_at, PinnedDynamics};
 use crate::physics::impact::{swing_foot_impact, ContactMode, ImpactKind, ImpactOutcome};
 use crate::physics::kinematics::{foot_position, foot_velocity, restrict_to_pinned_at, Angles, Foot};
 use crate::sim::hip_power;
 use crate::sim::integrate::{locate_event, rk4_step_with_slope};
-use crate::sim::record::{EventKind, PhaseTag, TerminationReason, Trajectory};
+use crate::sim::record::{EventKind, PhaseTag, SampleLoads, TerminationReason, Trajectory};
 use crate::sim::system::Biped;
 
 type Vector10 = SVector<f64, 10>;
@@ -42,7 +42,7 @@ impl From<Option<Vector2<f64>>> for HipTorque {
 /// Input of one DS control interval.
 #[derive(Clone, Copy, Debug)]
 pub struct DsAction<'a> {
-    /// Thrust of each thruster [N]; saturated to each thruster's range.
+    /// Thrust of each thruster \[N\]; saturated to each thruster's range.
     pub thrust: &'a [f64],
     /// Where the hip torques `(u2, u3)` come from.
     pub hip_torque: HipTorque,
@@ -63,17 +63,17 @@ pub struct IntervalEvents {
 pub struct IntervalOutcome {
     /// State at the end of the interval (or at the termination).
     pub state: BipedState,
-    /// Ground forces at the end of the interval [N].
+    /// Ground forces at the end of the interval \[N\].
     pub forces: ContactForces,
-    /// Smallest friction margin `mu N - |T|` over the feet in contact during the interval [N].
+    /// Smallest friction margin `mu N - |T|` over the feet in contact during the interval \[N\].
     pub min_friction_margin: f64,
-    /// Smallest stance normal force during the interval [N].
+    /// Smallest stance normal force during the interval \[N\].
     pub min_stance_normal: f64,
     /// Hip torques at the end of the interval, after saturation [N m].
     pub torque: Vector2<f64>,
-    /// Thrust actually applied, after saturation [N] (one per thruster).
+    /// Thrust actually applied, after saturation \[N\] (one per thruster).
     pub thrust: Vec<f64>,
-    /// Mechanical work of the hip motors over the interval, `integral |u2 q2'| + |u3 q3'| dt` [J]
+    /// Mechanical work of the hip motors over the interval, `integral |u2 q2'| + |u3 q3'| dt` \[J\]
     /// (trapezoidal over the integration steps).
     pub hip_work: f64,
     /// Discrete events.
@@ -120,7 +120,8 @@ fn window_rhs(
         }
     };
     let generalized = actuation_floating() * torque + load.generalized;
-    let motion = constrained_dynamics_at(model, &angles, &qe, &qde, &generalized, contacts, anchors, sys.settings().contact_time_constant)?;
+    let hold = ContactHold { contacts, anchors: *anchors, time_constant: sys.settings().contact_time_constant };
+    let motion = constrained_dynamics_at(model, &angles, &qe, &qde, &generalized, &hold)?;
     let mut dx = Vector10::zeros();
     dx.fixed_rows_mut::<5>(0).copy_from(&qde);
     dx.fixed_rows_mut::<5>(5).copy_from(&motion.qdd);
@@ -339,9 +340,15 @@ impl<'a> WindowRun<'a> {
         let probe = match window_probe(sys, &x, &thrust, action.hip_torque, contacts, &anchors) {
             Ok(p) => p,
             Err(BipedError::Singular { .. }) => {
-                let (forces, events) = (ContactForces::default(), IntervalEvents::default());
-                let out =
-                    terminated(state.clone(), forces, Vector2::zeros(), thrust, events, None, TerminationReason::Numerical, &mut recorder);
+                let end = EndedInterval {
+                    state: state.clone(),
+                    forces: ContactForces::default(),
+                    torque: Vector2::zeros(),
+                    thrust,
+                    events: IntervalEvents::default(),
+                    rear_impact: None,
+                };
+                let out = terminated(end, TerminationReason::Numerical, &mut recorder);
                 return Ok(ControlFlow::Break(out));
             }
             Err(e) => return Err(e),
@@ -547,15 +554,24 @@ impl<'a> WindowRun<'a> {
     fn record_sample(&mut self) {
         if let Some(r) = self.recorder.as_deref_mut() {
             let thrust_force = thrust_load(self.sys.model(), &self.x.fixed_rows::<5>(0).into_owned(), &self.thrust).force;
-            r.push(&self.next, PhaseTag::Window, self.probe.torque, thrust_force, &self.thrust, self.probe.forces, None);
+            let loads =
+                SampleLoads { torque: self.probe.torque, thrust_force, thrusts: &self.thrust, forces: self.probe.forces, governor: None };
+            r.push(&self.next, PhaseTag::Window, &loads);
         }
     }
 
     /// The outcome of an interval ended by `stop`.
     fn stop(mut self, stop: Stop) -> IntervalOutcome {
         self.finish();
-        let mut out =
-            terminated(self.next, stop.forces, stop.torque, self.thrust, self.events, self.rear_impact, stop.reason, &mut self.recorder);
+        let end = EndedInterval {
+            state: self.next,
+            forces: stop.forces,
+            torque: stop.torque,
+            thrust: self.thrust,
+            events: self.events,
+            rear_impact: self.rear_impact,
+        };
+        let mut out = terminated(end, stop.reason, &mut self.recorder);
         if stop.extremes {
             out.min_friction_margin = self.min_margin;
             out.min_stance_normal = self.min_normal;
@@ -592,17 +608,26 @@ impl<'a> WindowRun<'a> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn terminated(
+/// Where an interval that terminates ended: the fields of its [`IntervalOutcome`] besides the
+/// extremes and the reason.
+struct EndedInterval {
+    /// State at the termination.
     state: BipedState,
+    /// Ground forces there [N].
     forces: ContactForces,
+    /// Hip torques there, after saturation [N m].
     torque: Vector2<f64>,
+    /// Thrust applied, after saturation [N] (one per thruster).
     thrust: Vec<f64>,
+    /// Discrete events of the interval so far.
     events: IntervalEvents,
+    /// The rear-foot impact of the interval, if any.
     rear_impact: Option<ImpactOutcome>,
-    reason: TerminationReason,
-    recorder: &mut Option<&mut Trajectory>,
-) -> IntervalOutcome {
+}
+
+/// The outcome of an interval that `end`ed for `reason`, the termination recorded.
+fn terminated(end: EndedInterval, reason: TerminationReason, recorder: &mut Option<&mut Trajectory>) -> IntervalOutcome {
+    let EndedInterval { state, forces, torque, thrust, events, rear_impact } = end;
     if let Some(r) = recorder.as_deref_mut() {
         r.event(&state, EventKind::Termination(reason));
     }

@@ -21,23 +21,23 @@ pub struct DesignReport {
     pub termination: Option<&'static str>,
     /// Gait steps completed with the thrusters off.
     pub zero_thrust_steps: usize,
-    /// Mean step length [m].
+    /// Mean step length \[m\].
     pub step_length: f64,
-    /// Mean step period, window plus single support [s].
+    /// Mean step period, window plus single support \[s\].
     pub step_period: f64,
     /// Mean forward speed [m/s].
     pub speed: f64,
-    /// Largest thrust of any window [N].
+    /// Largest thrust of any window \[N\].
     pub peak_thrust: f64,
     /// Mean thrust impulse per window [N s].
     pub thrust_impulse: f64,
-    /// Largest stance normal force in a window [N].
+    /// Largest stance normal force in a window \[N\].
     pub peak_normal_force: f64,
-    /// Smallest stance normal force in a window [N].
+    /// Smallest stance normal force in a window \[N\].
     pub min_normal_force: f64,
     /// Largest `|lambda_T| / lambda_N` in a window.
     pub peak_friction_ratio: f64,
-    /// Smallest friction margin in single support [N].
+    /// Smallest friction margin in single support \[N\].
     pub min_ss_friction_margin: f64,
     /// Largest single-support hip torque [N m].
     pub peak_ss_torque: f64,

@@ -31,7 +31,7 @@ pub struct ScenarioFigures {
     pub peak_commanded_torque: f64,
     /// Largest applied single-support torque [N m].
     pub peak_torque: f64,
-    /// Largest single-support output error `max |q_a - h_d(theta)|` [rad].
+    /// Largest single-support output error `max |q_a - h_d(theta)|` \[rad\].
     pub peak_output_error: f64,
     /// Largest `V - Gamma` over the governed phases [rad^2/s^2] (`-inf` with the governor off).
     pub max_lyapunov_excess: f64,

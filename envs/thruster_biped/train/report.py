@@ -9,38 +9,25 @@ import math
 from pathlib import Path
 from typing import Any
 
+from thruster_biped.train.policy_spec import BASELINES
+
 #: The benchmark figures (train/benchmark.py's ``Result``) and training records a bundle keeps per trial.
 TRIAL_FIELDS = ("success_rate", "mean_invariance", "p95_invariance", "mean_output_error", "mean_phase_velocity_error",
                 "speed", "speed_error", "cost_of_transport", "cot_hip", "cot_thrust", "min_friction_margin",
                 "violation_fraction", "thrust_impulse_per_step", "latency_ms", "latency_single_ms", "failures",
                 "shielded_fraction", "episodes", "seed_base", "train_seconds", "total_timesteps", "benchmark_seconds")
 
-#: Readable names of the baselines (train/benchmark.py's names).
-LABELS = {
-    "nmpc-full": "NMPC, window only (the paper's baseline)",
-    "nmpc-full-impact": "NMPC planning across the impact",
-    "nmpc": "NMPC, thrust only, window only",
-    "nmpc-impact": "NMPC, thrust only, across the impact",
-    "default": "default thrust law",
-    "zero": "zero thrust",
-    "nmpc-full:thrusters=pair,thrust_phases=gait": "full NMPC with its stance guard",
-    "default:thrusters=pair,thrust_phases=gait,single_support=guard": "the policy's reference alone (default law + stance guard)",
-}
+#: The learned policies' names in the main job's tables: the paper's channels' and the pair robot's.
 LEARNED_PAPER = "PPO, residual actions"
 LEARNED_PAIR = "PPO around the stance guard, shielded"
 
 
 def label(policy: str) -> str:
-    return LABELS.get(policy, LEARNED_PAIR if policy.endswith(".zip") else policy)
-
-
-#: The baselines' names short enough for a panel's title (train/figures.py's legends).
-SHORT_LABELS = {"nmpc-full": "NMPC (window)", "nmpc-full-impact": "NMPC (across impact)", "nmpc": "NMPC, thrust (window)",
-                "nmpc-impact": "NMPC, thrust (across impact)", "default": "default law", "zero": "zero thrust"}
-
-
-def short_label(policy: str) -> str:
-    return "learned (PPO)" if policy.endswith(".zip") else SHORT_LABELS.get(policy, policy)
+    """A recorded policy's name in a table: a registered baseline's label (policy_spec.BASELINES),
+    the pair robot's learned policy for a checkpoint, the name itself otherwise."""
+    if policy.endswith(".zip"):
+        return LEARNED_PAIR
+    return BASELINES[policy].label if policy in BASELINES else policy
 
 
 def _num(v: float | None, digits: int) -> str:

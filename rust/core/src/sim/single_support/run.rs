@@ -1,384 +1,27 @@
-//! Single support: the pinned model under the HZD controller and its ERG, from the end of a DS
-//! window to the swing-foot impact (applied with the relabelling), with pushes and the
-//! termination events located in time.
+//! A single-support phase in progress ([`SsRun`]): RK4 on the closed loop, its events located
+//! and handled (pushes, touchdown with the impact, termination), advanced in pieces.
 
-use nalgebra::{SVector, Vector2, Vector3};
+use nalgebra::{Vector2, Vector3};
 
-use crate::control::erg::{self, GovernorEval, GovernorSample};
-use crate::control::hzd::{hzd_target, output_error, saturate, PinnedResponse};
+use crate::control::erg::{self, GovernorSample};
 use crate::error::BipedError;
-use crate::model::params::{BipedModel, Thruster};
-use crate::model::state::{BipedState, Phase, Vector5};
+use crate::model::params::Thruster;
+use crate::model::state::{BipedState, Phase};
 use crate::physics::contact::{ContactForces, GroundForce};
-use crate::physics::dynamics::{pinned_dynamics_at, thrust_load_at};
-use crate::physics::impact::{apply_swing_impact, ImpactKind, ImpactOutcome};
-use crate::physics::kinematics::{
-    com_acceleration_at, foot_jacobian_at, foot_position_at, pinned_accel_to_floating_at, pinned_to_floating, pinned_to_floating_at,
-    restrict_to_pinned_at, Angles, Foot,
-};
+use crate::physics::impact::{apply_swing_impact, ImpactKind};
+use crate::physics::kinematics::pinned_to_floating;
 use crate::sim::hip_power;
 use crate::sim::integrate::{locate_event, rk4_step_with_slope};
 use crate::sim::push::{push_velocity_change, Push};
-use crate::sim::record::{EventKind, PhaseTag, TerminationReason, Trajectory};
-use crate::sim::system::{Biped, SimSettings};
+use crate::sim::record::{EventKind, PhaseTag, SampleLoads, TerminationReason, Trajectory};
+use crate::sim::system::Biped;
 
-type Vector8 = SVector<f64, 8>;
-
-/// Result of [`single_support`].
-#[derive(Clone, Debug)]
-pub struct SsOutcome {
-    /// Post-impact, relabelled state at the start of the next window (or the state at termination).
-    pub state: BipedState,
-    /// The swing-foot impact that ended the phase.
-    pub impact: Option<ImpactOutcome>,
-    /// Set when the phase ended the rollout.
-    pub termination: Option<TerminationReason>,
-    /// Duration of the phase [s].
-    pub duration: f64,
-    /// Largest applied hip torque magnitude [N m].
-    pub peak_torque: f64,
-    /// Largest unsaturated (commanded) hip torque magnitude [N m].
-    pub peak_commanded_torque: f64,
-    /// Largest output error `max |q_a - h_d(theta)|` over the phase [rad].
-    pub peak_output_error: f64,
-    /// Governor figures of the phase (absent when the governor is off).
-    pub governor: Option<GovernorSummary>,
-    /// Smallest stance friction margin [N].
-    pub min_friction_margin: f64,
-    /// Step length, landing foot minus stance foot [m].
-    pub step_length: f64,
-    /// Mechanical work of the hip motors over the phase, `integral |u2 q2'| + |u3 q3'| dt` [J]
-    /// (trapezoidal over the integration steps).
-    pub hip_work: f64,
-}
-
-impl SsOutcome {
-    /// The figures of a phase starting at `state`, before its first step.
-    fn starting(sys: &Biped, state: BipedState) -> Self {
-        Self {
-            state,
-            impact: None,
-            termination: None,
-            duration: 0.0,
-            peak_torque: 0.0,
-            peak_commanded_torque: 0.0,
-            peak_output_error: 0.0,
-            governor: if sys.governor().enabled { Some(GovernorSummary::new()) } else { None },
-            min_friction_margin: f64::INFINITY,
-            step_length: 0.0,
-            hip_work: 0.0,
-        }
-    }
-}
-
-/// Governor figures of one single-support phase, over its integration steps.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GovernorSummary {
-    /// Largest `V - Gamma` [rad^2/s^2] (`<= 0` while the governor stays feasible).
-    pub max_lyapunov_excess: f64,
-    /// Smallest threshold `Gamma` [rad^2/s^2].
-    pub min_gamma: f64,
-    /// Largest `|w - d h_d / dt|` [rad/s].
-    pub max_reference_gap: f64,
-    /// Smallest value of each constraint row, in the order of [`erg::CONSTRAINT_NAMES`].
-    pub min_margins: [f64; erg::N_CONSTRAINTS],
-    /// `w` at the end of the phase [rad/s].
-    pub final_reference: Vector2<f64>,
-    /// Evaluated points (the start and every integration step's end).
-    pub samples: u64,
-    /// Of those, the points with `V <= Gamma`.
-    pub feasible_samples: u64,
-}
-
-impl GovernorSummary {
-    fn new() -> Self {
-        Self {
-            max_lyapunov_excess: f64::NEG_INFINITY,
-            min_gamma: f64::INFINITY,
-            max_reference_gap: 0.0,
-            min_margins: [f64::INFINITY; erg::N_CONSTRAINTS],
-            final_reference: Vector2::zeros(),
-            samples: 0,
-            feasible_samples: 0,
-        }
-    }
-    fn add(&mut self, w: &Vector2<f64>, ev: &GovernorEval) {
-        self.max_lyapunov_excess = self.max_lyapunov_excess.max(ev.lyapunov - ev.gamma);
-        self.min_gamma = self.min_gamma.min(ev.gamma);
-        self.max_reference_gap = self.max_reference_gap.max((w - ev.reference).amax());
-        for (m, v) in self.min_margins.iter_mut().zip(&ev.margins) {
-            *m = m.min(*v);
-        }
-        self.final_reference = *w;
-        self.samples += 1;
-        self.feasible_samples += u64::from(ev.lyapunov <= ev.gamma);
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// Single support
-
-/// `(x', q'', applied torque, commanded torque, governor figures, net thrust force)` of [`ss_rhs`].
-type SsRhs = (Vector8, Vector3<f64>, Vector2<f64>, Vector2<f64>, Option<GovernorEval>, Vector2<f64>);
-
-/// Closed-loop single-support right-hand side on `x = (q, q', w)` with the thrusters at `thrust`
-/// [N] (saturated; `None`: off): the derivative, `q''`, the applied and commanded torques, the
-/// governor's figures when it is on, and the thrusters' net force. With the governor off, the plain
-/// HZD law with saturation and `w' = 0` (the `(q, q')` part is then exactly the ungoverned
-/// simulator's).
-fn ss_rhs(sys: &Biped, x: &Vector8, thrust: Option<&[f64]>) -> Result<SsRhs, BipedError> {
-    ss_rhs_at(sys, x, &Angles::of(&Vector3::new(x[0], x[1], x[2])), false, thrust)
-}
-
-/// [`ss_rhs`] with the configuration's angles already evaluated; `margins`: also the governor's
-/// constraint margins at the state (the probes report them; the RK4 stages do not need them).
-///
-/// The thrust enters as the generalized force `Q = J^T F` restricted to the pinned coordinates,
-/// moved into the bias (`H - Q`): the feedback linearisation, the ERG's torque map and its
-/// threshold then see the dynamics with the thrust, as the window's controller does.
-#[inline(always)]
-fn ss_rhs_at(sys: &Biped, x: &Vector8, angles: &Angles, margins: bool, thrust: Option<&[f64]>) -> Result<SsRhs, BipedError> {
-    let q = Vector3::new(x[0], x[1], x[2]);
-    let qd = Vector3::new(x[3], x[4], x[5]);
-    let mut pinned = pinned_dynamics_at(sys.model(), angles, &qd);
-    let mut thrust_force = Vector2::zeros();
-    if let Some(thrust) = thrust {
-        let load = thrust_load_at(sys.model(), angles, thrust);
-        pinned.bias -= restrict_to_pinned_at(sys.model(), angles, &load.generalized);
-        thrust_force = load.force;
-    }
-    let (torque, commanded, qdd, eval) = if sys.governor().enabled {
-        let w = Vector2::new(x[6], x[7]);
-        let (params, gains, gait, u_max) = (&sys.governor(), &sys.control(), &sys.gait(), sys.single_support_torque_limit());
-        let ev = if margins {
-            erg::evaluate(params, gains, gait, u_max, &pinned, &q, &qd, &w)?
-        } else {
-            erg::evaluate_law(params, gains, gait, u_max, &pinned, &q, &qd, &w)?.0
-        };
-        // `ev.torque` is within the limit already and `ev.target.accel` is the `q_a''` it produces;
-        // the unactuated row `D1 q1'' + D2 q_a'' + H1 = 0` completes `q''` (no second solve).
-        let torque = ev.torque;
-        let qa_dd = ev.target.accel;
-        let (d, h) = (&pinned.mass, &pinned.bias);
-        let q1_dd = -(d[(0, 1)] * qa_dd[0] + d[(0, 2)] * qa_dd[1] + h[0]) / d[(0, 0)];
-        (torque, ev.torque, Vector3::new(q1_dd, qa_dd[0], qa_dd[1]), Some(ev))
-    } else {
-        let response = PinnedResponse::new(&pinned, &Vector3::zeros())?;
-        let commanded = response.torque_for(&hzd_target(sys.gait(), sys.control(), &q, &qd))?;
-        let torque = saturate(&commanded, sys.single_support_torque_limit());
-        (torque, commanded, response.accel(&torque), None)
-    };
-    let mut dx = Vector8::zeros();
-    dx.fixed_rows_mut::<3>(0).copy_from(&qd);
-    dx.fixed_rows_mut::<3>(3).copy_from(&qdd);
-    if let Some(ev) = &eval {
-        dx[6] = ev.w_dot[0];
-        dx[7] = ev.w_dot[1];
-    }
-    Ok((dx, qdd, torque, commanded, eval, thrust_force))
-}
-
-/// Stance-foot ground force of a pinned motion, from Newton's law on the centre of mass,
-/// `F_ground = M (a_com + g) - F_thrust` (exactly the KKT multiplier of the floating model
-/// restricted to the pinned manifold).
-fn pinned_ground_force(
-    model: &BipedModel,
-    angles: &Angles,
-    qde: &Vector5,
-    qd: &Vector3<f64>,
-    qdd: &Vector3<f64>,
-    thrust_force: &Vector2<f64>,
-) -> GroundForce {
-    let qdde = pinned_accel_to_floating_at(model, angles, qd, qdd);
-    let f = model.total_mass() * (com_acceleration_at(model, angles, qde, &qdde) + Vector2::new(0.0, model.gravity)) - thrust_force;
-    GroundForce { tangential: f[0], normal: f[1] }
-}
-
-#[derive(Clone, Copy, Debug)]
-struct SsProbe {
-    /// Right-hand side at the probed state (the next RK4 step's first slope).
-    derivative: Vector8,
-    force: GroundForce,
-    torque: Vector2<f64>,
-    commanded: Vector2<f64>,
-    swing_height: f64,
-    swing_ahead: f64,
-    swing_vertical_velocity: f64,
-    hip_height: f64,
-    theta: f64,
-    q1_dot: f64,
-    output_error: f64,
-    governor: Option<GovernorEval>,
-    /// Net force of the thrusters [N].
-    thrust_force: Vector2<f64>,
-}
-
-impl SsProbe {
-    /// A probe of no state (of a run that ended before its first step).
-    fn nan() -> Self {
-        let nan2 = Vector2::repeat(f64::NAN);
-        Self {
-            derivative: Vector8::repeat(f64::NAN),
-            force: GroundForce { tangential: f64::NAN, normal: f64::NAN },
-            torque: nan2,
-            commanded: nan2,
-            swing_height: f64::NAN,
-            swing_ahead: f64::NAN,
-            swing_vertical_velocity: f64::NAN,
-            hip_height: f64::NAN,
-            theta: f64::NAN,
-            q1_dot: f64::NAN,
-            output_error: f64::NAN,
-            governor: None,
-            thrust_force: nan2,
-        }
-    }
-}
-
-fn ss_probe(sys: &Biped, x: &Vector8, thrust: Option<&[f64]>) -> Result<SsProbe, BipedError> {
-    let q = Vector3::new(x[0], x[1], x[2]);
-    let qd = Vector3::new(x[3], x[4], x[5]);
-    let angles = Angles::of(&q);
-    let (derivative, qdd, torque, commanded, governor, thrust_force) = ss_rhs_at(sys, x, &angles, true, thrust)?;
-    let (qe, qde) = pinned_to_floating_at(sys.model(), &angles, &q, &qd, 0.0);
-    let swing = foot_position_at(sys.model(), &angles, &qe, Foot::Swing);
-    Ok(SsProbe {
-        derivative,
-        force: pinned_ground_force(sys.model(), &angles, &qde, &qd, &qdd, &thrust_force),
-        torque,
-        commanded,
-        swing_height: swing[1],
-        swing_ahead: swing[0],
-        swing_vertical_velocity: (foot_jacobian_at(sys.model(), &angles, Foot::Swing) * qde)[1],
-        hip_height: qe[4],
-        theta: sys.gait().phase(q[0]),
-        q1_dot: qd[0],
-        output_error: governor.map_or_else(|| output_error(sys.gait(), &q, &qd).y.amax(), |g| g.y.amax()),
-        governor,
-        thrust_force,
-    })
-}
-
-/// `(q, q', w)` of a state in single support: the pinned model's point with the ERG's reference.
-fn pinned_point(state: &BipedState) -> Vector8 {
-    let (qe, qde, w) = (&state.qe, &state.qde, &state.governor);
-    Vector8::from_column_slice(&[qe[0], qe[1], qe[2], qde[0], qde[1], qde[2], w[0], w[1]])
-}
-
-/// What the single-support closed loop does at one instant: the stance ground force and the zero
-/// dynamics' acceleration `q1''` [rad/s^2], for a thrust law that looks ahead (the NMPC's in
-/// single support, `policies::stance_guard`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StanceResponse {
-    /// Stance-foot ground force.
-    pub force: GroundForce,
-    /// Acceleration of the stance-leg angle `q1` [rad/s^2].
-    pub q1_accel: f64,
-}
-
-/// The closed loop's [`StanceResponse`] at `state` (in single support; its `governor` is the
-/// ERG's reference `w`) with the thrusters at `thrust` [N] (saturated to each thruster's range;
-/// one entry per thruster), right after a push of `impulse` [N s] on the hip when given: the
-/// velocity jump of [`push_velocity_change`] and the controller's answer to it at the same instant.
-pub fn stance_response(
-    sys: &Biped,
-    state: &BipedState,
-    thrust: &[f64],
-    impulse: Option<&Vector2<f64>>,
-) -> Result<StanceResponse, BipedError> {
-    let thrusters = &sys.model().thrusters;
-    if thrust.len() != thrusters.len() {
-        return Err(BipedError::WrongLength { what: "thrust", expected: thrusters.len(), got: thrust.len() });
-    }
-    if state.phase != Phase::SingleSupport {
-        return Err(BipedError::WrongPhase("the stance response is of a state in single support".into()));
-    }
-    let held: Vec<f64> = thrusters.iter().zip(thrust).map(|(t, &f)| t.saturate(f)).collect();
-    let mut x = pinned_point(state);
-    if let Some(impulse) = impulse {
-        let dq = push_velocity_change(sys.model(), &Vector3::new(x[0], x[1], x[2]), &Vector3::new(x[3], x[4], x[5]), impulse)?;
-        for i in 0..3 {
-            x[3 + i] += dq[i];
-        }
-    }
-    let probe = ss_probe(sys, &x, Some(&held))?;
-    Ok(StanceResponse { force: probe.force, q1_accel: probe.derivative[3] })
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum SsEvent {
-    Push,
-    Touchdown,
-    Liftoff,
-    Slip,
-    Stall,
-    Fall,
-}
-
-fn ss_guard(event: SsEvent, p: &SsProbe, sys: &Biped, push: Option<&Push>) -> f64 {
-    match event {
-        SsEvent::Push => push.map_or(f64::INFINITY, |push| push.theta - p.theta),
-        SsEvent::Touchdown => p.swing_height,
-        SsEvent::Liftoff => p.force.normal,
-        SsEvent::Slip => p.force.friction_margin(sys.model().friction),
-        SsEvent::Stall => p.q1_dot,
-        SsEvent::Fall => p.hip_height - sys.settings().min_hip_height,
-    }
-}
-
-/// The impact guard fires only for a swing foot coming down ahead of the stance foot, after it was
-/// armed by rising above `touchdown_arm_height` in the second half of the step.
-fn touchdown_fires(p: &SsProbe, armed: bool) -> bool {
-    armed && p.swing_ahead > 0.0 && p.swing_vertical_velocity < 0.0 && p.swing_height <= 0.0
-}
-
-fn arms_touchdown(p: &SsProbe, settings: &SimSettings) -> bool {
-    p.theta > 0.5 && p.swing_ahead > 0.0 && p.swing_height > settings.touchdown_arm_height
-}
-
-/// Single support from the end of a DS window (a state in [`Phase::SingleSupport`]) to the swing-foot
-/// impact, which is applied together with the relabelling: the returned state is the first of the
-/// next DS window. Integrates the pinned model with RK4 at `ss_step`, thrusters off; touchdown,
-/// stance lift-off, slip, stall and fall are located to `event_tolerance`.
-pub fn single_support(sys: &Biped, state: &BipedState, recorder: Option<&mut Trajectory>) -> Result<SsOutcome, BipedError> {
-    single_support_with_push(sys, state, None, recorder)
-}
-
-/// [`single_support`] with an optional push on the hip at the push's phase.
-pub fn single_support_with_push(
-    sys: &Biped,
-    state: &BipedState,
-    push: Option<Push>,
-    mut recorder: Option<&mut Trajectory>,
-) -> Result<SsOutcome, BipedError> {
-    let mut run = SsRun::begin(sys, state, push, recorder.as_deref_mut())?;
-    run.advance(sys, u64::MAX, recorder)?;
-    Ok(run.into_outcome())
-}
-
-/// The figures of one [`SsRun::advance`] call.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SsIntervalFigures {
-    /// Smallest stance friction margin `mu N - |T|` at the steps' ends [N] (`+inf` before any step).
-    pub min_friction_margin: f64,
-    /// Smallest stance normal force at the steps' ends [N] (`+inf` before any step).
-    pub min_stance_normal: f64,
-    /// Stance ground force at the last point reached.
-    pub stance_force: GroundForce,
-    /// Mechanical work of the hip motors [J].
-    pub hip_work: f64,
-    /// Simulated time advanced [s].
-    pub duration: f64,
-}
-
-impl SsIntervalFigures {
-    fn new(force: GroundForce) -> Self {
-        Self { min_friction_margin: f64::INFINITY, min_stance_normal: f64::INFINITY, stance_force: force, hip_work: 0.0, duration: 0.0 }
-    }
-}
+use super::closed_loop::{pinned_point, ss_probe, ss_rhs, SsProbe, Vector8};
+use super::events::{arms_touchdown, ss_guard, touchdown_fires, SsEvent};
+use super::outcome::{SsIntervalFigures, SsOutcome};
 
 /// A single-support phase in progress, advanced in pieces: the whole phase at once
-/// ([`single_support_with_push`]), or one control interval at a time with a thrust the caller
+/// ([`super::single_support_with_push`]), or one control interval at a time with a thrust the caller
 /// chooses before each piece (the env's `thrust_phases="gait"`). The RK4 grid, the event location
 /// and the termination rules are the same either way, so a run advanced in pieces with the thrusters
 /// off is the whole-phase run.
@@ -535,7 +178,7 @@ impl SsRun {
         self.finished
     }
 
-    /// The thrust in use, saturated [N] (empty: off).
+    /// The thrust in use, saturated \[N\] (empty: off).
     pub fn thrust(&self) -> &[f64] {
         &self.thrust
     }
@@ -555,7 +198,7 @@ impl SsRun {
         &self.interval
     }
 
-    /// Sets the thrust of the coming steps: each entry saturated to its thruster's range [N]. A
+    /// Sets the thrust of the coming steps: each entry saturated to its thruster's range \[N\]. A
     /// thrust that takes the stance foot out of its friction cone or off the ground at once ends the
     /// run there (slip or lift-off; the force jumps with the thrust, so there is no crossing to
     /// locate). Wrong length or non-finite entries are an error, and nothing changes.
@@ -624,15 +267,14 @@ impl SsRun {
         if let Some(r) = recorder.as_deref_mut() {
             let p = &self.probe;
             let governor = p.governor.map(|eval| GovernorSample { w: self.current.governor, eval });
-            r.push(
-                &self.current,
-                PhaseTag::SingleSupport,
-                p.torque,
-                p.thrust_force,
-                &self.thrust,
-                ContactForces { stance: Some(p.force), swing: None },
+            let loads = SampleLoads {
+                torque: p.torque,
+                thrust_force: p.thrust_force,
+                thrusts: &self.thrust,
+                forces: ContactForces { stance: Some(p.force), swing: None },
                 governor,
-            );
+            };
+            r.push(&self.current, PhaseTag::SingleSupport, &loads);
         }
     }
 

@@ -1,0 +1,236 @@
+"""Train a DS policy on ThrusterBiped-v0 with Stable-Baselines3.
+
+By default in the paper's channels (thrust and hip torques) with residual actions around the
+built-in reference (the default thrust law, the window's virtual-constraint torques); PPO with
+SB3's hyperparameters but a 256-step rollout per env and ``log_std_init`` -1. The native Rust
+vector env through the SB3 adapter, VecMonitor and VecNormalize; checkpoints with their
+normalisation statistics; TensorBoard logs (when tensorboard is installed); resumable (the env is
+rebuilt from this call's arguments, so pass the same channel flags as the run resumed).
+
+    python train/train.py --timesteps 600000 --out runs/full
+    python train/train.py --action-mode thrust --scenario robust --out runs/thrust_robust
+    python train/train.py --action-mode thrust --thrusters pair --thrust-phases gait --scenario hard-pushes --out runs/gait
+    python train/train.py --resume runs/full/final_model.zip --timesteps 100000 --out runs/full2
+
+Outputs in ``--out``: ``final_model.zip`` and ``final_model_vecnormalize.pkl``,
+``checkpoints/<algo>_<steps>_steps.zip`` with ``<algo>_vecnormalize_<steps>_steps.pkl``,
+``tb/`` (TensorBoard) and ``run.json`` (the arguments and the env keywords, written when training
+starts and completed at its end; train/benchmark.py rebuilds the policy's env from it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+import thruster_biped
+from thruster_biped.sb3 import GroupedVecEnv, ThrusterBipedVecEnv
+
+from thruster_biped.train.scenarios import TRAINING, TRAINING_GROUPS
+
+ALGORITHMS = {"ppo": PPO, "sac": SAC}
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", choices=sorted(ALGORITHMS), default="ppo", help="learning algorithm (default: ppo)")
+    p.add_argument("--timesteps", type=int, default=200_000, help="environment steps to train for (default: 200000)")
+    p.add_argument("--num-envs", type=int, default=16, help="sub-environments of the native vector env (default: 16)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the envs and the learner (default: 0)")
+    p.add_argument("--action-mode", choices=["thrust", "full"], default="full",
+                   help="env action channels: thrust and hip torques (full, the paper's) or thrust only (default: full)")
+    p.add_argument("--residual-actions", action=argparse.BooleanOptionalAction, default=True,
+                   help="actions are corrections around the built-in reference (default law thrust, virtual-constraint "
+                        "torques) rather than absolute inputs (default: on)")
+    p.add_argument("--residual-thrust-scale", type=float, default=None, help="largest thrust correction [N] (default: the env's)")
+    p.add_argument("--residual-torque-scale", type=float, default=None, help="largest hip-torque correction [N m] (default: the env's)")
+    p.add_argument("--residual-single-support", choices=["off", "guard"], default=None,
+                   help="reference of residual actions in single support with --thrust-phases gait: the thrusters off, or the "
+                        "NMPC baseline's stance guard, so that the policy corrects the baseline (default: the env's, off)")
+    p.add_argument("--residual-window", choices=["default", "nmpc"], default=None,
+                   help="reference of residual actions in the DS window: the default thrust law and the built-in torques, or "
+                        "the NMPC baseline's inputs, so that the policy corrects the baseline (default: the env's, default)")
+    p.add_argument("--residual-shield", action=argparse.BooleanOptionalAction, default=None,
+                   help="apply a correction only where it keeps the margins of a reference that has them (the guard of "
+                        "--residual-single-support guard, the NMPC of --residual-window nmpc), the reference's input "
+                        "otherwise (default: off)")
+    p.add_argument("--thrusters", default="paper",
+                   help='thruster set: "paper" (one, along the torso) or "pair" (two, 30 degrees either side) (default: paper)')
+    p.add_argument("--thrust-phases", choices=["window", "gait"], default="window",
+                   help="when the thrusters act: the DS window only (the paper) or the whole gait (default: window)")
+    p.add_argument("--scenario", choices=list(TRAINING), default="nominal",
+                   help="training conditions (train/scenarios.py's TRAINING): nominal; mismatch (plant masses, lengths, "
+                        "friction and thrust limit drawn per episode); pushes (a push of up to 0.03 N s each single "
+                        "support); robust (both); hard-pushes (pushes of up to 0.04 N s); robust-gait-strong-pushes (the "
+                        "pair robot's: mismatch, pushes of up to 0.06 N s and, in groups of envs, up to 0.12 N s, a "
+                        "ground of friction 0.26 and single-support torque limits) (default: nominal)")
+    p.add_argument("--env", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other env keyword, VALUE as JSON (e.g. --env invariance_weight=100 --env push_probability=1); repeatable")
+    p.add_argument("--log-std-init", type=float, default=None,
+                   help="initial log standard deviation of the Gaussian policy (default: -1 for PPO, so that the untrained "
+                        "policy's corrections spread over a third of their range; SB3's -3 for SAC)")
+    p.add_argument("--max-gait-steps", type=int, default=20, help="gait steps per episode before truncation (default: 20)")
+    p.add_argument("--reset-noise-scale", type=float, default=0.05, help="relative noise on the initial joint velocities (default: 0.05)")
+    p.add_argument("--learning-rate", type=float, default=3e-4, help="learning rate (default: 3e-4)")
+    p.add_argument("--n-steps", type=int, default=256, help="PPO: rollout length per env (default: 256)")
+    p.add_argument("--batch-size", type=int, default=256, help="minibatch size (default: 256)")
+    p.add_argument("--gamma", type=float, default=0.99, help="discount factor (default: 0.99)")
+    p.add_argument("--checkpoint-every", type=int, default=50_000, help="environment steps between checkpoints (default: 50000)")
+    p.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output folder (default: runs/ppo)")
+    p.add_argument("--resume", type=Path, default=None, help="continue from this model .zip (its VecNormalize statistics next to it)")
+    p.add_argument("--device", default="cpu", help="torch device (default: cpu)")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch's intra-op threads (default: 1: the network is small, and more threads contend with the "
+                        "vector env's for the cores)")
+    p.add_argument("--progress-file", default=None, metavar="PATH",
+                   help="where to write the training's progress (env steps done, the target, seconds) after every "
+                        "rollout; '{seed}' is replaced by the seed (default: progress.json in --out)")
+    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=None,
+                   help="show a progress bar (default: when standard error is a terminal)")
+    return p.parse_args(argv)
+
+
+class ProgressFile(BaseCallback):
+    """Writes ``progress.json`` (env steps done, the target, seconds since the start) into the run
+    folder after every rollout, so that a driver running trainings in other processes (the main
+    job) can show their progress."""
+
+    def __init__(self, path: Path, total: int) -> None:
+        super().__init__()
+        self.path, self.total, self.t0 = path, total, time.perf_counter()
+
+    def _write(self) -> None:
+        record = dict(timesteps=int(self.num_timesteps), total=self.total, seconds=time.perf_counter() - self.t0)
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(record))
+        tmp.replace(self.path)
+
+    def _on_rollout_end(self) -> None:
+        self._write()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self._write()
+
+
+def vecnormalize_path(model_path: Path) -> Path:
+    """The VecNormalize statistics saved with a model: ``x.zip -> x_vecnormalize.pkl`` for final
+    models, ``<algo>_<n>_steps.zip -> <algo>_vecnormalize_<n>_steps.pkl`` for checkpoints."""
+    stem = model_path.with_suffix("").name
+    if stem.endswith("_steps"):
+        prefix, n, _ = stem.rsplit("_", 2)
+        return model_path.with_name(f"{prefix}_vecnormalize_{n}_steps.pkl")
+    return model_path.with_name(f"{stem}_vecnormalize.pkl")
+
+
+def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The env keywords of a run (saved in run.json, so the benchmark rebuilds the same env)."""
+    kwargs: dict[str, Any] = dict(action_mode=args.action_mode, thrusters=args.thrusters, thrust_phases=args.thrust_phases,
+                                  max_gait_steps=args.max_gait_steps,
+                                  reset_noise_scale=args.reset_noise_scale, **TRAINING[args.scenario])
+    # The residual flags make the env's residual option (thruster_biped.Residual, as a dict in run.json).
+    residual = {key: value for key, value in [("thrust_scale", args.residual_thrust_scale), ("torque_scale", args.residual_torque_scale),
+                                              ("single_support", args.residual_single_support), ("window", args.residual_window)]
+                if value is not None}
+    if args.residual_shield:
+        residual["shield"] = {}
+    if not args.residual_actions and (residual or args.residual_shield):
+        raise SystemExit(f"--no-residual-actions takes no other --residual-* option, got {sorted(residual) or ['shield']}")
+    kwargs["residual"] = thruster_biped.Residual(**residual).as_dict() if args.residual_actions else None
+    for item in args.env_overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--env expects KEY=VALUE, got {item!r}")
+        try:
+            kwargs[key] = json.loads(value)
+        except json.JSONDecodeError:
+            kwargs[key] = value  # a bare string, e.g. --env action_mode=full
+    return kwargs
+
+
+def env_groups(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """The keywords of each group of training envs: one group, or the scenario's TRAINING_GROUPS."""
+    kwargs = env_kwargs(args)
+    return [{**kwargs, **group} for group in TRAINING_GROUPS.get(args.scenario, ({},))]
+
+
+def make_env(args: argparse.Namespace) -> ThrusterBipedVecEnv | GroupedVecEnv:
+    groups = env_groups(args)
+    if len(groups) == 1:
+        return ThrusterBipedVecEnv(num_envs=args.num_envs, seed=args.seed, **groups[0])
+    if args.num_envs % len(groups):
+        raise SystemExit(f"--scenario {args.scenario} splits the envs into {len(groups)} groups: "
+                         f"--num-envs must be a multiple of {len(groups)}, got {args.num_envs}")
+    size = args.num_envs // len(groups)
+    return GroupedVecEnv([ThrusterBipedVecEnv(num_envs=size, **kwargs) for kwargs in groups], seed=args.seed)
+
+
+def train(args: argparse.Namespace) -> Path:
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
+    args.out.mkdir(parents=True, exist_ok=True)
+    algo = ALGORITHMS[args.algo]
+    venv = VecMonitor(make_env(args))
+    tensorboard = str(args.out / "tb") if importlib.util.find_spec("tensorboard") else None
+    if args.resume:
+        env = VecNormalize.load(str(vecnormalize_path(args.resume)), venv)
+        model = algo.load(args.resume, env=env, device=args.device, tensorboard_log=tensorboard)
+    else:
+        env = VecNormalize(venv, gamma=args.gamma)
+        kwargs = dict(learning_rate=args.learning_rate, batch_size=args.batch_size, gamma=args.gamma, seed=args.seed,
+                      device=args.device, tensorboard_log=tensorboard, verbose=0)
+        if args.algo == "ppo":
+            kwargs["n_steps"] = args.n_steps
+        log_std_init = args.log_std_init if args.log_std_init is not None else (-1.0 if args.algo == "ppo" else None)
+        if log_std_init is not None:
+            kwargs["policy_kwargs"] = dict(log_std_init=log_std_init)
+        model = algo("MlpPolicy", env, **kwargs)
+    checkpoints = CheckpointCallback(
+        save_freq=max(args.checkpoint_every // args.num_envs, 1),
+        save_path=str(args.out / "checkpoints"),
+        name_prefix=args.algo,
+        save_vecnormalize=True,
+    )
+    record: dict[str, Any] = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    record["env_kwargs"] = env_kwargs(args)
+    if args.scenario in TRAINING_GROUPS:
+        record["env_groups"] = env_groups(args)
+    # Written before training too, so that checkpoints can be benchmarked while it runs.
+    (args.out / "run.json").write_text(json.dumps(record, indent=2))
+    wanted = args.progress_bar if args.progress_bar is not None else sys.stderr.isatty()
+    progress = wanted and all(importlib.util.find_spec(m) for m in ("tqdm", "rich"))
+    t0 = time.perf_counter()
+    progress_path = Path(args.progress_file.replace("{seed}", str(args.seed))) if args.progress_file else args.out / "progress.json"
+    progress_path.parent.mkdir(parents=True, exist_ok=True)
+    progress_file = ProgressFile(progress_path, args.timesteps)
+    model.learn(total_timesteps=args.timesteps, callback=[checkpoints, progress_file], progress_bar=progress,
+                reset_num_timesteps=args.resume is None)
+    elapsed = time.perf_counter() - t0
+    final = args.out / "final_model.zip"
+    model.save(final)
+    env.save(str(vecnormalize_path(final)))
+    record.update(train_seconds=elapsed, total_timesteps=int(model.num_timesteps))
+    (args.out / "run.json").write_text(json.dumps(record, indent=2))
+    print(f"trained {args.algo} for {model.num_timesteps} env steps in {elapsed:.0f} s -> {final}")
+    return final
+
+
+def main(argv: list[str] | None = None) -> Path:
+    """``python train/train.py``: trains with the command line's options."""
+    return train(parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
