@@ -6,8 +6,9 @@ by hand and the env's documentation has one source:
   ``results/``;
 - docs/results.md, whole, from ``results/main-job.json`` (every table of the main job, its
   machine and its command), with its figures ``docs/figures/main_*.png``;
-- docs/benchmarks.md's generated blocks, from ``results/env-speed.json`` and
-  ``results/training-profile.json``;
+- docs/benchmarks.md's generated blocks, from ``results/env-speed.json``,
+  ``results/training-profile.json`` and ``results/learning-curves.json`` (with its figure
+  ``docs/figures/learning_curves.png``);
 - docs/MODEL.md's measured tables, from ``results/numerical_ends.json`` and
   ``results/nmpc_label_gap.json``;
 - docs/environment.md, whole, from the docstring of ``thruster_biped.env.ThrusterBipedEnv``
@@ -29,6 +30,7 @@ from pathlib import Path
 from typing import Callable
 
 from thruster_biped.train import bundle, report
+from thruster_biped.train import curves as learning_curves
 from thruster_biped.train.sweep.report import plot_summary
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -155,12 +157,33 @@ def profile_block(profile: dict) -> str:
     rows = ["| part | what | seconds | share of `learn` |", "| --- | --- | --- | --- |"]
     rows += [f"| {r['part']} | {r['what']} | {r['seconds']:.1f} | {100 * r['share']:.1f} % |" for r in profile["rows"]]
     return "\n".join([
-        f"`{profile['command']}` on {profile['provenance']['date'][:10]}: {m['cpu']}, {m['cores']} cores; "
+        f"`{profile['command']}` on {profile['provenance']['date'][:10]}: {m['cpu']}, {m['cores']} cores; the recipe "
+        f"{profile['recipe']}; "
         f"{profile['env_steps_per_second']:,.0f} env steps a second under the profiler. The parts nest: the "
         "rollouts hold the env step (the simulator and the wrappers) and the policy's forward pass.", "", *rows])
 
 
-def benchmark_blocks(speed: dict, profile: dict) -> dict[str, str]:
+def curves_block(curves: dict) -> str:
+    """The recipes' learning curves, summarised: throughput, the final models on the held-out
+    seeds, and the time to the target on the validation seeds."""
+    s, m = curves["settings"], curves["provenance"]["machine"]
+    rows = ["| recipe | env steps / s | training [s] | held-out error (IQM) | held-out success (worst seed) | "
+            "speed [m/s] (IQM) | time to target [s] |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in curves["summary"]:
+        reached = (f"{r['time_to_target']:.0f} ({r['steps_to_target']:,} steps)" if r["time_to_target"] is not None
+                   else "not reached")
+        rows.append(f"| {r['recipe']}: {r['label']} | {r['env_steps_per_second']:,.0f} | {r['train_seconds']:.0f} | "
+                    f"{r['held_out_window_error']:.4f} | {r['held_out_success']:.2f} | {r['held_out_speed']:.3f} | {reached} |")
+    return "\n".join([
+        f"`{curves['command']}` on {curves['provenance']['date'][:10]}: {m['cpu']}, {m['cores']} cores. "
+        f"{s['seeds']} training seeds of {s['timesteps']:,} env steps per recipe; held out: {s['held_out_seeds']} "
+        f"seeds from {s['held_out_seed_base']}, {s['gait_steps']} gait steps; the time to target is the median "
+        f"wall time of the first checkpoint at which every seed walks its {s['eval_seeds']} validation seeds (from "
+        f"{s['validation_seed_base']}) and the seeds' IQM window-end error is at most {s['target']:g} rad.",
+        "", *rows])
+
+
+def benchmark_blocks(speed: dict, profile: dict, curves: dict) -> dict[str, str]:
     p = speed["provenance"]
     m = p["machine"]
     rows = speed["rows"]
@@ -170,7 +193,7 @@ def benchmark_blocks(speed: dict, profile: dict) -> dict[str, str]:
     for r in rows:
         lines.append(f"| {r['env']} | {r['walking']:,.0f} | {r['walking'] / hopper:.1f}x | {r['random']:,.0f} | "
                      f"{r['random'] / hopper:.1f}x |")
-    return {"training-profile": profile_block(profile), "env-speed": "\n".join([
+    return {"training-profile": profile_block(profile), "learning-curves": curves_block(curves), "env-speed": "\n".join([
         f"`{speed['command']}` on {p['date'][:10]}: {m['cpu']}, {m['cores']} cores, Python "
         f"{m['python']}, gymnasium {p['packages'].get('gymnasium')}. Each figure is the median of "
         f"{speed['repeats']} timed runs.", "", *lines])}
@@ -234,12 +257,13 @@ def outputs() -> dict[Path, Callable[[str], str]]:
     main = bundle.read(RESULTS / "main-job.json")
     speed = bundle.read(RESULTS / "env-speed.json")
     profile = bundle.read(RESULTS / "training-profile.json")
+    curves = bundle.read(RESULTS / "learning-curves.json")
     ends, gap = bundle.read(RESULTS / "numerical_ends.json"), bundle.read(RESULTS / "nmpc_label_gap.json")
     return {
         ROOT / "docs" / "MODEL.md": lambda text: fill(text, model_blocks(ends, gap), ROOT / "docs" / "MODEL.md"),
         ROOT / "README.md": lambda text: fill(text, readme_blocks(main), ROOT / "README.md"),
         ROOT / "docs" / "results.md": lambda text: results_page(main),
-        ROOT / "docs" / "benchmarks.md": lambda text: fill(text, benchmark_blocks(speed, profile), ROOT / "docs" / "benchmarks.md"),
+        ROOT / "docs" / "benchmarks.md": lambda text: fill(text, benchmark_blocks(speed, profile, curves), ROOT / "docs" / "benchmarks.md"),
         ROOT / "docs" / "environment.md": lambda text: environment_page(),
     }
 
@@ -263,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
     report.figures(main_bundle, ROOT / "docs" / "figures", prefix="main_")
     # The sweep's own summary figure, of the main job's sweep (its first lane).
     plot_summary(main_bundle["paper_channels"]["summary"], ROOT / "docs" / "figures" / "main_sweep_summary.png")
-    print(f"wrote {', '.join(map(str, stale)) or 'nothing new'}; figures docs/figures/main_*.png")
+    learning_curves.plot(bundle.read(RESULTS / "learning-curves.json"), ROOT / "docs" / "figures" / "learning_curves.png")
+    print(f"wrote {', '.join(map(str, stale)) or 'nothing new'}; figures docs/figures/main_*.png, learning_curves.png")
     return 0
 
 

@@ -65,8 +65,10 @@ def main(argv: list[str] | None = None) -> dict:
                         seconds=wrappers, share=wrappers / learn))
     for r in rows:
         print(f"{r['part']:>15}  {r['seconds']:7.2f} s  {100 * r['share']:5.1f} %  {r['what']}")
+    from thruster_biped.train.curves import recipe_label
+
     data = dict(study="training-profile", command=f"python scripts/profile_training.py --timesteps {args.timesteps}",
-                provenance=bundle.provenance(), timesteps=args.timesteps, wall_seconds=dict(total=wall),
+                provenance=bundle.provenance(), recipe=recipe_label(()), timesteps=args.timesteps, wall_seconds=dict(total=wall),
                 env_steps_per_second=args.timesteps / learn, rows=rows)
     if args.json:
         bundle.write(args.json, data)

@@ -20,6 +20,11 @@ def test_train_save_reload_and_benchmark(tmp_path: Path) -> None:
     final = train.train(args)
     assert final.exists() and train.vecnormalize_path(final).exists()
     assert sorted(p.name for p in (tmp_path / "ppo" / "checkpoints").iterdir())  # checkpoints with statistics
+    # Each checkpoint's training wall time (train/curves.py draws against it).
+    times = json.loads((tmp_path / "ppo" / "checkpoints" / "times.json").read_text())
+    assert [t["timesteps"] for t in times] == [1024, 2048]
+    assert 0 < times[0]["seconds"] < times[1]["seconds"]
+    assert all((tmp_path / "ppo" / "checkpoints" / f"ppo_{t['timesteps']}_steps.zip").is_file() for t in times)
     # Resume from a checkpoint with its statistics.
     checkpoint = next((tmp_path / "ppo" / "checkpoints").glob("ppo_*_steps.zip"))
     resumed = train.train(train.parse_args(["--resume", str(checkpoint), "--timesteps", "512", "--num-envs", "4",

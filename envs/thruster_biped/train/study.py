@@ -41,9 +41,12 @@ from thruster_biped.train import bundle, report
 from thruster_biped.train.policy_spec import PAIR_NMPC, PAIR_REFERENCE
 
 #: The pair robot's robust policy: train/train.py's options beside the algorithm, seed, steps and out.
+#: Its rollout is the one it was tuned with (16 envs x 256 steps, minibatches of 256), not
+#: train.py's faster default, which was measured in the paper's channels only.
 PAIR_RECIPE = ("--action-mode", "full", "--thrusters", "pair", "--thrust-phases", "gait",
                "--scenario", "robust-gait-strong-pushes", "--residual-single-support", "guard", "--residual-shield",
-               "--residual-thrust-scale", "5", "--env", "friction_reward_backoff=0.2")
+               "--residual-thrust-scale", "5", "--env", "friction_reward_backoff=0.2",
+               "--num-envs", "16", "--n-steps", "256", "--batch-size", "256")
 
 
 @dataclass(frozen=True)
@@ -76,8 +79,8 @@ class Settings:
     #: Baselines of the robustness block: the same robot's full NMPC with its stance guard and the
     #: learned policy's reference alone.
     robust_baselines: tuple[str, ...] = (PAIR_NMPC.name, PAIR_REFERENCE.name)
-    #: Sub-environments of each training's vector env (train/train.py's default).
-    num_envs: int = 16
+    #: Sub-environments of each training's vector env (None: train/train.py's default).
+    num_envs: int | None = None
     #: train.py options of the smoke run (tiny trainings); empty for the real job.
     train_args: tuple[str, ...] = ()
     pair_recipe: tuple[str, ...] = PAIR_RECIPE
@@ -191,10 +194,11 @@ def shown(path: Path) -> str:
 
 def lanes(out: Path, settings: Settings) -> list[Lane]:
     s = settings
+    num_envs = ["--num-envs", str(s.num_envs)] if s.num_envs is not None else []
     paper = Lane("A. paper's channels", out / "paper.log")
     paper.steps.append(("PPO seeds and the baselines on the held-out seeds", python(
         "sweep", "--algos", "ppo", "--channels", "full", "--seeds", str(s.paper_seeds), "--timesteps", str(s.timesteps),
-        "--num-envs", str(s.num_envs), "--eval-seeds", str(s.eval_seeds), "--eval-gait-steps", str(s.gait_steps), "--eval-seed-base", str(s.seed_base),
+        *num_envs, "--eval-seeds", str(s.eval_seeds), "--eval-gait-steps", str(s.gait_steps), "--eval-seed-base", str(s.seed_base),
         # Every training seed at once, beside lane B's training: the cores are oversubscribed rather
         # than one left idle while the last seed trains alone.
         "--baselines", *s.paper_baselines, "--num-cpus", str(max(os.cpu_count() or 1, s.paper_seeds)),
@@ -204,7 +208,7 @@ def lanes(out: Path, settings: Settings) -> list[Lane]:
     robust = Lane("B. robustness", out / "robust.log")
     one_core = {"RAYON_NUM_THREADS": "1"}
     robust.steps.append(("training the pair robot's policy", python(
-        "training", "--algo", "ppo", *s.pair_recipe, *s.train_args, "--num-envs", str(s.num_envs), "--seed", str(s.pair_seed),
+        "training", "--algo", "ppo", *s.pair_recipe, *s.train_args, *num_envs, "--seed", str(s.pair_seed),
         "--timesteps", str(s.pair_timesteps), "--out", str(out / "pair"), "--progress-file", str(out / "progress" / "pair.json"),
         "--no-progress-bar"), one_core))
     # Two rayon threads: the benchmark takes both cores when lane A has finished.

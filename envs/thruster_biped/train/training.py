@@ -2,7 +2,8 @@
 
 By default in the paper's channels (thrust and hip torques) with residual actions around the
 built-in reference (the default thrust law, the window's virtual-constraint torques); PPO with
-SB3's hyperparameters but a 256-step rollout per env and ``log_std_init`` -1. The native Rust
+SB3's hyperparameters but 64 envs of 64-step rollouts, 512-sample minibatches and ``log_std_init``
+-1 (the fast recipe: docs/benchmarks.md's "Time to a policy that walks"). The native Rust
 vector env through the SB3 adapter, VecMonitor and VecNormalize; checkpoints with their
 normalisation statistics; TensorBoard logs (when tensorboard is installed); resumable (the env is
 rebuilt from this call's arguments, so pass the same channel flags as the run resumed).
@@ -13,8 +14,8 @@ rebuilt from this call's arguments, so pass the same channel flags as the run re
     python train/train.py --resume runs/full/final_model.zip --timesteps 100000 --out runs/full2
 
 Outputs in ``--out``: ``final_model.zip`` and ``final_model_vecnormalize.pkl``,
-``checkpoints/<algo>_<steps>_steps.zip`` with ``<algo>_vecnormalize_<steps>_steps.pkl``,
-``tb/`` (TensorBoard) and ``run.json`` (the arguments and the env keywords, written when training
+``checkpoints/<algo>_<steps>_steps.zip`` with ``<algo>_vecnormalize_<steps>_steps.pkl`` and their
+training wall times (``checkpoints/times.json``), ``tb/`` (TensorBoard) and ``run.json`` (the arguments and the env keywords, written when training
 starts and completed at its end; train/benchmark.py rebuilds the policy's env from it).
 """
 
@@ -38,13 +39,17 @@ from thruster_biped.sb3 import GroupedVecEnv, ThrusterBipedVecEnv
 from thruster_biped.train.scenarios import TRAINING, TRAINING_GROUPS
 
 ALGORITHMS = {"ppo": PPO, "sac": SAC}
+#: The defaults that depend on the algorithm: PPO's fast recipe (docs/benchmarks.md, "Time to a
+#: policy that walks"); SAC's take one gradient step per vector step, so fewer envs.
+ALGORITHM_DEFAULTS = {"ppo": dict(num_envs=64, batch_size=512), "sac": dict(num_envs=16, batch_size=256)}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=sorted(ALGORITHMS), default="ppo", help="learning algorithm (default: ppo)")
     p.add_argument("--timesteps", type=int, default=200_000, help="environment steps to train for (default: 200000)")
-    p.add_argument("--num-envs", type=int, default=16, help="sub-environments of the native vector env (default: 16)")
+    p.add_argument("--num-envs", type=int, default=None,
+                   help="sub-environments of the native vector env (default: 64 for PPO, 16 for SAC)")
     p.add_argument("--seed", type=int, default=0, help="seed of the envs and the learner (default: 0)")
     p.add_argument("--action-mode", choices=["thrust", "full"], default="full",
                    help="env action channels: thrust and hip torques (full, the paper's) or thrust only (default: full)")
@@ -81,8 +86,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--max-gait-steps", type=int, default=20, help="gait steps per episode before truncation (default: 20)")
     p.add_argument("--reset-noise-scale", type=float, default=0.05, help="relative noise on the initial joint velocities (default: 0.05)")
     p.add_argument("--learning-rate", type=float, default=3e-4, help="learning rate (default: 3e-4)")
-    p.add_argument("--n-steps", type=int, default=256, help="PPO: rollout length per env (default: 256)")
-    p.add_argument("--batch-size", type=int, default=256, help="minibatch size (default: 256)")
+    p.add_argument("--n-steps", type=int, default=64, help="PPO: rollout length per env (default: 64)")
+    p.add_argument("--batch-size", type=int, default=None, help="minibatch size (default: 512 for PPO, 256 for SAC)")
+    p.add_argument("--n-epochs", type=int, default=10, help="PPO: passes over each rollout in the update (default: 10)")
     p.add_argument("--gamma", type=float, default=0.99, help="discount factor (default: 0.99)")
     p.add_argument("--checkpoint-every", type=int, default=50_000, help="environment steps between checkpoints (default: 50000)")
     p.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output folder (default: runs/ppo)")
@@ -96,7 +102,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "rollout; '{seed}' is replaced by the seed (default: progress.json in --out)")
     p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar (default: when standard error is a terminal)")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    for key, value in ALGORITHM_DEFAULTS[args.algo].items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
+    return args
 
 
 class ProgressFile(BaseCallback):
@@ -122,6 +132,25 @@ class ProgressFile(BaseCallback):
 
     def _on_training_end(self) -> None:
         self._write()
+
+
+class TimedCheckpoints(CheckpointCallback):
+    """SB3's checkpoints, each also recorded with the training's wall time when it was saved
+    (``checkpoints/times.json``: a list of ``{"timesteps", "seconds"}``), so that a learning curve
+    can be drawn against wall time (train/curves.py)."""
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        self.t0 = time.perf_counter()
+        self.times: list[dict[str, float]] = []
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            self.times.append(dict(timesteps=int(self.num_timesteps), seconds=time.perf_counter() - self.t0))
+        keep_going = super()._on_step()
+        if self.n_calls % self.save_freq == 0:
+            (Path(self.save_path) / "times.json").write_text(json.dumps(self.times, indent=1))
+        return keep_going
 
 
 def vecnormalize_path(model_path: Path) -> Path:
@@ -192,12 +221,12 @@ def train(args: argparse.Namespace) -> Path:
         kwargs = dict(learning_rate=args.learning_rate, batch_size=args.batch_size, gamma=args.gamma, seed=args.seed,
                       device=args.device, tensorboard_log=tensorboard, verbose=0)
         if args.algo == "ppo":
-            kwargs["n_steps"] = args.n_steps
+            kwargs.update(n_steps=args.n_steps, n_epochs=args.n_epochs)
         log_std_init = args.log_std_init if args.log_std_init is not None else (-1.0 if args.algo == "ppo" else None)
         if log_std_init is not None:
             kwargs["policy_kwargs"] = dict(log_std_init=log_std_init)
         model = algo("MlpPolicy", env, **kwargs)
-    checkpoints = CheckpointCallback(
+    checkpoints = TimedCheckpoints(
         save_freq=max(args.checkpoint_every // args.num_envs, 1),
         save_path=str(args.out / "checkpoints"),
         name_prefix=args.algo,

@@ -63,7 +63,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     g.add_argument("--timesteps", nargs="+", default=["600000"], metavar="N|ALGO=N",
                    help="env steps per training, for every algorithm or per algorithm (e.g. 600000 sac=300000; "
                         "default: 600000)")
-    g.add_argument("--num-envs", type=int, default=16, help="sub-environments of each training's vector env (default: 16)")
+    g.add_argument("--num-envs", type=int, default=None,
+                   help="sub-environments of each training's vector env (default: train/train.py's)")
     g.add_argument("--train-args", default="", metavar="'ARGS'",
                    help="more train/train.py options for every learned trial, as one string (e.g. '--n-steps 128')")
     g.add_argument("--baselines", nargs="*", choices=sorted(BASELINES), default=None,
@@ -106,10 +107,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         args.eval_seeds, args.eval_gait_steps = 4, 3
         args.bootstrap_reps, args.improvement_reps = 2_000, 500
     args.out = args.out or Path("runs/sweep-smoke" if args.smoke else "runs/sweep")
-    for name in ("seeds", "num_envs", "eval_seeds", "eval_gait_steps", "cpus_per_trial", "bootstrap_reps",
+    for name in ("seeds", "eval_seeds", "eval_gait_steps", "cpus_per_trial", "bootstrap_reps",
                  "improvement_reps", "object_store_mb"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
+    if args.num_envs is not None and args.num_envs < 1:
+        p.error(f"--num-envs must be at least 1, got {args.num_envs}")
     for name in ("first_seed", "eval_seed_base", "simulate_nodes"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')} must be non-negative, got {getattr(args, name)}")

@@ -81,7 +81,7 @@ def trial_specs(args: argparse.Namespace, configs: list[Config] | None = None) -
             argv = ["--algo", config.algo, "--action-mode", config.channels,
                     "--residual-actions" if config.reference == "residual" else "--no-residual-actions",
                     "--scenario", config.scenario, "--seed", str(seed), "--timesteps", str(timesteps[config.algo]),
-                    "--num-envs", str(args.num_envs), *[a for item in config.env for a in ("--env", item)], *extra]
+                    *(["--num-envs", str(args.num_envs)] if args.num_envs is not None else []), *[a for item in config.env for a in ("--env", item)], *extra]
             try:
                 parsed = train.parse_args([*argv, "--out", "unused"])
                 train.env_kwargs(parsed)
