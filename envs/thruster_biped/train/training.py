@@ -31,6 +31,10 @@ from typing import Any
 
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+try:  # SB3 >= 2.6; get_schedule_fn before (deprecated since)
+    from stable_baselines3.common.utils import FloatSchedule as schedule
+except ImportError:  # pragma: no cover
+    from stable_baselines3.common.utils import get_schedule_fn as schedule
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 import thruster_biped
@@ -85,7 +89,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "policy's corrections spread over a third of their range; SB3's -3 for SAC)")
     p.add_argument("--max-gait-steps", type=int, default=20, help="gait steps per episode before truncation (default: 20)")
     p.add_argument("--reset-noise-scale", type=float, default=0.05, help="relative noise on the initial joint velocities (default: 0.05)")
-    p.add_argument("--learning-rate", type=float, default=3e-4, help="learning rate (default: 3e-4)")
+    p.add_argument("--learning-rate", type=float, default=None,
+                   help="learning rate (default: 3e-4; with --resume, the resumed model's)")
     p.add_argument("--n-steps", type=int, default=64, help="PPO: rollout length per env (default: 64)")
     p.add_argument("--batch-size", type=int, default=None, help="minibatch size (default: 512 for PPO, 256 for SAC)")
     p.add_argument("--n-epochs", type=int, default=10, help="PPO: passes over each rollout in the update (default: 10)")
@@ -93,6 +98,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--checkpoint-every", type=int, default=50_000, help="environment steps between checkpoints (default: 50000)")
     p.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output folder (default: runs/ppo)")
     p.add_argument("--resume", type=Path, default=None, help="continue from this model .zip (its VecNormalize statistics next to it)")
+    p.add_argument("--freeze-normalization", action="store_true",
+                   help="keep the VecNormalize statistics of --resume as they are (the observations' and the "
+                        "returns'), as fine-tuning a distilled network needs: its inputs are defined by them")
     p.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch's intra-op threads (default: 1: the network is small, and more threads contend with the "
@@ -103,6 +111,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar (default: when standard error is a terminal)")
     args = p.parse_args(argv)
+    if args.freeze_normalization and args.resume is None:
+        p.error("--freeze-normalization keeps the statistics of --resume: give --resume")
+    if args.learning_rate is None and args.resume is None:
+        args.learning_rate = 3e-4
     for key, value in ALGORITHM_DEFAULTS[args.algo].items():
         if getattr(args, key) is None:
             setattr(args, key, value)
@@ -215,7 +227,12 @@ def train(args: argparse.Namespace) -> Path:
     tensorboard = str(args.out / "tb") if importlib.util.find_spec("tensorboard") else None
     if args.resume:
         env = VecNormalize.load(str(vecnormalize_path(args.resume)), venv)
-        model = algo.load(args.resume, env=env, device=args.device, tensorboard_log=tensorboard)
+        env.training = not args.freeze_normalization
+        # A learning rate given with --resume replaces the saved one (fine-tuning a distilled
+        # network wants a smaller one than training from scratch).
+        custom = ({} if args.learning_rate is None else
+                  dict(learning_rate=args.learning_rate, lr_schedule=schedule(args.learning_rate)))
+        model = algo.load(args.resume, env=env, device=args.device, tensorboard_log=tensorboard, custom_objects=custom)
     else:
         env = VecNormalize(venv, gamma=args.gamma)
         kwargs = dict(learning_rate=args.learning_rate, batch_size=args.batch_size, gamma=args.gamma, seed=args.seed,

@@ -1,0 +1,64 @@
+"""train/distill.py: behaviour cloning and DAgger from an NMPC into train.py's PPO network; the
+result is a checkpoint the benchmark deploys and train.py fine-tunes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from thruster_biped import NmpcPolicy, ThrusterBipedVectorEnv
+from thruster_biped.train import benchmark, distill, training
+
+
+def test_discounted_returns_stop_at_episode_ends_and_bootstrap_the_rest() -> None:
+    rewards = np.array([[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]], np.float32)
+    dones = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]], np.float32)
+    out = distill.discounted_returns(rewards, dones, last_values=np.array([10.0, 0.0]), gamma=0.5)
+    # Env 0 ends at step 1: steps 0-1 see 1 + 0.5, step 2 its own reward and the bootstrap.
+    np.testing.assert_allclose(out[:, 0], [1.5, 1.0, 1.0 + 0.5 * 10.0])
+    np.testing.assert_allclose(out[:, 1], [1.75, 1.5, 1.0])
+
+
+def test_the_expert_must_be_an_nmpc_and_the_student_drives_absolute_inputs(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match="must be an NMPC"):
+        distill.expert_train_args(distill.parse_args(["--expert", "default", "--out", str(tmp_path)]))
+    a = distill.expert_train_args(distill.parse_args(["--expert", "nmpc-full:thrusters=pair,thrust_phases=gait",
+                                                      "--out", str(tmp_path)]))
+    kwargs = training.env_kwargs(a)
+    assert (kwargs["action_mode"], kwargs["thrusters"], kwargs["thrust_phases"], kwargs["residual"]) == (
+        "full", "pair", "gait", None)
+
+
+def test_distillation_imitates_the_expert_and_writes_a_checkpoint_train_py_resumes(tmp_path: Path) -> None:
+    out = tmp_path / "distill"
+    final = distill.main(["--expert", "nmpc-full-impact", "--out", str(out), "--num-envs", "8", "--expert-steps", "2048",
+                          "--rounds", "1", "--round-steps", "1024", "--epochs", "20", "--max-gait-steps", "3"])
+    record = json.loads((out / "run.json").read_text())
+    rounds = record["distill"]["rounds"]
+    assert [r["driver"] for r in rounds] == ["expert", "learner"] and rounds[-1]["samples"] == 2048 + 1024
+    assert np.isfinite(rounds[-1]["value_mse"]) and np.isnan(rounds[0]["value_mse"])
+    assert rounds[-1]["action_mse"] < 0.05  # the labels lie in [-1, 1]: a mean predictor's MSE is far larger
+    # Deployed as any learned policy, in the expert's channels with absolute actions; its actions
+    # on fresh states are close to the expert's labels.
+    policy = benchmark.LearnedPolicy(final)
+    assert policy.env_kwargs["action_mode"] == "full" and policy.env_kwargs["residual"] is None
+    envs = ThrusterBipedVectorEnv(num_envs=8, action_mode="full", max_gait_steps=3, reset_noise_scale=0.05)
+    obs, _ = envs.reset(seed=123)
+    labels, _ = NmpcPolicy(envs, horizon="impact").label(obs)
+    actions, _ = policy.predict(obs)
+    assert np.mean((actions - labels) ** 2) < 0.05
+    assert np.allclose(policy.model.policy.log_std.detach().numpy(), -2.5)
+    # Fine-tuning: train.py resumes the distilled checkpoint with its statistics, frozen (they
+    # define the network's inputs), and a learning rate of its own.
+    tuned = training.train(training.parse_args(["--resume", str(final), "--no-residual-actions", "--timesteps", "512",
+                                                "--num-envs", "8", "--out", str(tmp_path / "tuned"), "--no-progress-bar",
+                                                "--max-gait-steps", "3", "--freeze-normalization", "--learning-rate", "1e-5"]))
+    fine = benchmark.LearnedPolicy(tuned)
+    np.testing.assert_array_equal(fine.normalizer.obs_rms.mean, policy.normalizer.obs_rms.mean)
+    np.testing.assert_array_equal(fine.normalizer.obs_rms.var, policy.normalizer.obs_rms.var)
+    assert fine.model.learning_rate == 1e-5 and fine.model.num_timesteps >= 512
+    with pytest.raises(SystemExit):
+        training.parse_args(["--freeze-normalization"])  # nothing to keep without --resume
