@@ -11,6 +11,7 @@ by hand and the env's documentation has one source:
   ``docs/figures/learning_curves.png``);
 - docs/MODEL.md's measured tables, from ``results/numerical_ends.json`` and
   ``results/nmpc_label_gap.json``;
+- docs/training.md's distillation table, from ``results/distillation.json``;
 - docs/environment.md, whole, from the docstring of ``thruster_biped.env.ThrusterBipedEnv``
   (from ``## Description`` on), as Gymnasium generates its environment pages.
 
@@ -183,6 +184,37 @@ def curves_block(curves: dict) -> str:
         "", *rows])
 
 
+def _interval(v: dict, digits: int) -> str:
+    return f"{v['iqm']:.{digits}f} [{v['low']:.{digits}f}, {v['high']:.{digits}f}]"
+
+
+def distillation_block(d: dict) -> str:
+    """The expert, the distilled and the fine-tuned policies: the IQM over training seeds with its
+    interval, then every seed."""
+    s, m = d["settings"], d["provenance"]["machine"]
+    rows = ["| policy | seeds | success (worst seed) | window-end error [rad] | speed [m/s] | cost of transport | "
+            "ms per decision | training [s] |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in d["summary"]:
+        seconds = f"{r['train_seconds']:.0f}" if r["train_seconds"] is not None else "-"
+        rows.append(f"| {r['role']} | {r['seeds']} | {r['worst_success']:.2f} | {_interval(r['mean_invariance'], 4)} | "
+                    f"{_interval(r['speed'], 3)} | {_interval(r['cost_of_transport'], 2)} | "
+                    f"{_interval(r['latency_single_ms'], 4)} | {seconds} |")
+    seeds = ["| policy | success | window-end error [rad] | speed [m/s] | cost of transport | smallest friction margin | "
+             "training [s] |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in d["rows"]:
+        seconds = f"{r['train_seconds']:.0f}" if r["train_seconds"] is not None else "-"
+        seeds.append(f"| {r['policy']} | {r['success_rate']:.2f} | {r['mean_invariance']:.4f} | {r['speed']:.3f} | "
+                     f"{r['cost_of_transport']:.2f} | {r['min_friction_margin']:.3f} | {seconds} |")
+    return "\n".join([
+        f"`{d['command']}` on {d['provenance']['date'][:10]}: {m['cpu']}, {m['cores']} cores. The expert "
+        f"`{s['expert']}`; {s['seeds']} training seeds, each distilled (train/distill.py's defaults) and then "
+        f"fine-tuned with PPO for {s['fine_tune_steps']:,} env steps at a learning rate of "
+        f"{s['fine_tune_learning_rate']:g}; {s['held_out_seeds']} held-out seeds from {s['held_out_seed_base']}, "
+        f"{s['gait_steps']} gait steps. The IQM over the training seeds with its 95 % stratified-bootstrap "
+        "interval; a decision is one call for one observation; the fine-tuned policies' training time includes "
+        "their distillation.", "", *rows, "", "Every seed:", "", *seeds])
+
+
 def benchmark_blocks(speed: dict, profile: dict, curves: dict) -> dict[str, str]:
     p = speed["provenance"]
     m = p["machine"]
@@ -258,6 +290,7 @@ def outputs() -> dict[Path, Callable[[str], str]]:
     speed = bundle.read(RESULTS / "env-speed.json")
     profile = bundle.read(RESULTS / "training-profile.json")
     curves = bundle.read(RESULTS / "learning-curves.json")
+    distillation = bundle.read(RESULTS / "distillation.json")
     ends, gap = bundle.read(RESULTS / "numerical_ends.json"), bundle.read(RESULTS / "nmpc_label_gap.json")
     return {
         ROOT / "docs" / "MODEL.md": lambda text: fill(text, model_blocks(ends, gap), ROOT / "docs" / "MODEL.md"),
@@ -265,6 +298,8 @@ def outputs() -> dict[Path, Callable[[str], str]]:
         ROOT / "docs" / "results.md": lambda text: results_page(main),
         ROOT / "docs" / "benchmarks.md": lambda text: fill(text, benchmark_blocks(speed, profile, curves), ROOT / "docs" / "benchmarks.md"),
         ROOT / "docs" / "environment.md": lambda text: environment_page(),
+        ROOT / "docs" / "training.md": lambda text: fill(text, {"distillation": distillation_block(distillation)},
+                                                         ROOT / "docs" / "training.md"),
     }
 
 

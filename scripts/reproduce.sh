@@ -13,6 +13,9 @@
 #  4. Thrust through the whole gait, two thrusters, PPO under pushes (--scenario hard-pushes),
 #     $GAIT_SEEDS seeds, on the nominal, pushes and strong-pushes scenarios beside the window-only
 #     policies and the pair robot's full NMPC with its stance guard.
+#  5. Distillation: the NMPC that plans across the impact distilled into PPO's network
+#     (train/distill.py), $SWEEP_SEEDS seeds, each then fine-tuned with PPO; the expert, the
+#     distilled and the fine-tuned policies on the held-out seeds (train/distill_study.py).
 # Writes runs/reproduce/ and its bundle runs/reproduce/results.json (train/bundle.py collect).
 #   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 PAIR_SEEDS=5 GAIT_SEEDS=5 bash scripts/reproduce.sh
 set -euo pipefail
@@ -33,7 +36,7 @@ block() {  # block NUMBER TEXT: what it does, the time so far and, from the last
     local so_far=$(( ($(date +%s) - ${started%.*}) / 60 ))
     local left=""
     if [[ -n "$expected" ]]; then left=", about $(( expected > so_far ? expected - so_far : 0 )) min left"; fi
-    echo "== block $1 of 4 ($so_far min so far$left): $2 =="
+    echo "== block $1 of 5 ($so_far min so far$left): $2 =="
 }
 echo "== installing: the package and its [sweep] extra =="
 PYTHON="$PYTHON" bash scripts/install.sh sweep
@@ -100,5 +103,8 @@ for seed in $(seq 0 $((GAIT_SEEDS - 1))); do
 done
 "$PYTHON" train/benchmark.py --scenario nominal pushes strong-pushes --seeds "$SEEDS" --gait-steps 20 --out "$OUT/gait/benchmark" \
     --policies "${gait_policies[@]}" "nmpc-full:$pair_gait" "$OUT/full/final_model.zip" nmpc-full nmpc default
+block 5 "distillation from the across-impact NMPC, $SWEEP_SEEDS training seeds, then PPO fine-tuning"
+mkdir -p "$OUT/distillation"
+"$PYTHON" train/distill_study.py --seeds "$SWEEP_SEEDS" --held-out-seeds "$SEEDS" --json "$OUT/distillation/results.json"
 "$PYTHON" train/bundle.py collect "$OUT" --study reproduce --command "bash scripts/reproduce.sh" --started "$started"
 echo "sweep summary: $OUT/sweep/summary.txt; plots and tables: $OUT/{full,thrust,robust,gait}/benchmark/; the bundle: $OUT/results.json"

@@ -62,3 +62,23 @@ def test_distillation_imitates_the_expert_and_writes_a_checkpoint_train_py_resum
     assert fine.model.learning_rate == 1e-5 and fine.model.num_timesteps >= 512
     with pytest.raises(SystemExit):
         training.parse_args(["--freeze-normalization"])  # nothing to keep without --resume
+
+
+def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_path: Path) -> None:
+    from thruster_biped.train import distill_study
+
+    data = distill_study.main(["--seeds", "2", "--fine-tune-steps", "512", "--held-out-seeds", "2", "--gait-steps", "2",
+                               "--bootstrap-reps", "200", "--json", str(tmp_path / "d.json"), "--distill-args",
+                               "--num-envs 8 --expert-steps 512 --rounds 1 --round-steps 512 --epochs 2 --max-gait-steps 3"])
+    assert [r["role"] for r in data["rows"]] == ["expert", "distilled", "fine-tuned", "distilled", "fine-tuned"]
+    assert [r["policy"] for r in data["rows"]][:3] == ["nmpc-full-impact", "distilled seed 0", "fine-tuned seed 0"]
+    summary = {s["role"]: s for s in data["summary"]}
+    assert summary["expert"]["seeds"] == 1 and summary["distilled"]["seeds"] == 2
+    for s in summary.values():
+        for key in distill_study.SUMMARISED:
+            v = s[key]
+            assert v["low"] <= v["iqm"] <= v["high"] and np.isfinite(v["iqm"])
+    # The fine-tuned policy's time includes its distillation.
+    rows = data["rows"]
+    assert rows[2]["train_seconds"] > rows[1]["train_seconds"] > 0 and rows[0]["train_seconds"] is None
+    assert json.loads((tmp_path / "d.json").read_text())["study"] == "distillation"

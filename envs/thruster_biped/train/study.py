@@ -53,9 +53,8 @@ PAIR_RECIPE = ("--action-mode", "full", "--thrusters", "pair", "--thrust-phases"
 class Settings:
     """What the main job runs (recorded in the bundle)."""
 
-    #: Env steps per training seed of the paper's channels (the complete study trains 600,000:
-    #: the main job's 15 minutes on 2 cores allow fewer).
-    timesteps: int = 400_000
+    #: Env steps per training seed of the paper's channels (the complete study's).
+    timesteps: int = 600_000
     #: Env steps of the pair robot's training (its recipe's, as in the complete study).
     pair_timesteps: int = 600_000
     #: Training seeds of the paper's channels (0, 1, ...).

@@ -1,0 +1,116 @@
+"""The expert, its distilled networks and their PPO fine-tunings side by side: each training seed
+distilled from the NMPC (train/distill.py), then fine-tuned with PPO from the distilled weights and
+frozen statistics (train/train.py ``--resume --freeze-normalization``), every policy benchmarked on
+the same held-out seeds, with the time each took to train.
+
+    python train/distill_study.py --seeds 3 --json results/distillation.json
+
+The table (the IQM over training seeds with 95 % stratified-bootstrap intervals, rliable's, and
+every seed) is generated into docs/training.md by scripts/make_docs.py from the committed bundle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from thruster_biped.train import benchmark, bundle, distill, training
+
+#: What each row records of train/benchmark.py's result.
+FIELDS = ("success_rate", "mean_invariance", "speed", "speed_error", "cost_of_transport", "min_friction_margin",
+          "latency_single_ms", "shielded_fraction")
+#: The summarised fields (IQM and interval over training seeds).
+SUMMARISED = ("mean_invariance", "speed", "cost_of_transport", "latency_single_ms")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--expert", default="nmpc-full-impact", help="the NMPC distilled (default: nmpc-full-impact)")
+    p.add_argument("--seeds", type=int, default=3, help="training seeds, from 0 (default: 3)")
+    p.add_argument("--fine-tune-steps", type=int, default=50_000, help="PPO env steps of each fine-tuning (default: 50000)")
+    p.add_argument("--fine-tune-learning-rate", type=float, default=3e-5,
+                   help="PPO's learning rate in the fine-tuning (default: 3e-5)")
+    p.add_argument("--held-out-seeds", type=int, default=50, help="held-out seeds from 10000 (default: 50)")
+    p.add_argument("--gait-steps", type=int, default=20, help="gait steps per episode (default: 20)")
+    p.add_argument("--bootstrap-reps", type=int, default=10_000, help="bootstrap resamples of the intervals (default: 10000)")
+    p.add_argument("--distill-args", default="", metavar="'ARGS'",
+                   help="more train/distill.py options, as one string (e.g. '--rounds 1 --expert-steps 2048')")
+    p.add_argument("--json", type=Path, default=None, help="also write the results bundle to this file")
+    args = p.parse_args(argv)
+    if args.seeds < 1 or args.held_out_seeds < 1 or args.fine_tune_steps < 1:
+        p.error("--seeds, --held-out-seeds and --fine-tune-steps must be at least 1")
+    return args
+
+
+def _row(policy: str, role: str, seed: int | None, seconds: float | None, args: argparse.Namespace) -> dict[str, Any]:
+    r = benchmark.evaluate(policy, args.held_out_seeds, args.gait_steps)
+    return dict(role=role, seed=seed, train_seconds=seconds, **{f: getattr(r, f) for f in FIELDS})
+
+
+def summarize(rows: list[dict[str, Any]], reps: int) -> list[dict[str, Any]]:
+    """Per role: the IQM of each summarised field over training seeds with its 95 % interval, the
+    worst seed's success and the median training time."""
+    from thruster_biped.train.sweep.statistics import _bootstrap
+
+    out = []
+    for role in dict.fromkeys(r["role"] for r in rows):
+        mine = [r for r in rows if r["role"] == role]
+        scores = np.array([[r[f] for f in SUMMARISED] for r in mine], float)
+        point, low, high = _bootstrap(scores, reps, seed=0)
+        n = len(SUMMARISED)  # _bootstrap returns the medians, then the IQMs
+        seconds = [r["train_seconds"] for r in mine if r["train_seconds"] is not None]
+        out.append(dict(role=role, seeds=len(mine), worst_success=min(r["success_rate"] for r in mine),
+                        train_seconds=float(np.median(seconds)) if seconds else None,
+                        **{f: dict(iqm=float(point[n + i]), low=float(low[n + i]), high=float(high[n + i]))
+                           for i, f in enumerate(SUMMARISED)}))
+    return out
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = parse_args(argv)
+    started = time.perf_counter()
+    rows = [_row(args.expert, "expert", None, None, args)]
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in range(args.seeds):
+            out = Path(tmp) / f"seed{seed}"
+            print(f"-- seed {seed}: distilling {args.expert}", flush=True)
+            distilled = distill.main(["--expert", args.expert, "--seed", str(seed), "--out", str(out / "distilled"),
+                                      *args.distill_args.split()])
+            record = bundle.read(out / "distilled" / "run.json")
+            rows.append(_row(str(distilled), "distilled", seed, record["distill"]["seconds"], args))
+            print(f"-- seed {seed}: fine-tuning with PPO, {args.fine_tune_steps} env steps", flush=True)
+            tuned = training.train(training.parse_args([
+                "--resume", str(distilled), "--no-residual-actions", "--freeze-normalization", "--seed", str(seed),
+                "--action-mode", record["action_mode"], "--thrusters", record["thrusters"],
+                "--thrust-phases", record["thrust_phases"], *[a for item in record["env_overrides"] for a in ("--env", item)],
+                "--learning-rate", str(args.fine_tune_learning_rate), "--timesteps", str(args.fine_tune_steps),
+                "--max-gait-steps", str(record["max_gait_steps"]), "--reset-noise-scale", str(record["reset_noise_scale"]),
+                "--out", str(out / "fine-tuned"), "--no-progress-bar"]))
+            seconds = record["distill"]["seconds"] + bundle.read(out / "fine-tuned" / "run.json")["train_seconds"]
+            rows.append(_row(str(tuned), "fine-tuned", seed, seconds, args))
+            for r in rows[-2:]:
+                print(f"   {r['role']}: success {r['success_rate']:.2f}, error {r['mean_invariance']:.4f}, speed "
+                      f"{r['speed']:.3f} m/s, CoT {r['cost_of_transport']:.2f}, {r['train_seconds']:.0f} s", flush=True)
+    for r in rows:  # the temporary checkpoints' paths mean nothing once they are gone
+        r["policy"] = args.expert if r["role"] == "expert" else f"{r['role']} seed {r['seed']}"
+    command = "python train/distill_study.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    data = dict(study="distillation", command=command.strip(), provenance=bundle.provenance(),
+                settings=dict(expert=args.expert, seeds=args.seeds, fine_tune_steps=args.fine_tune_steps,
+                              fine_tune_learning_rate=args.fine_tune_learning_rate, held_out_seeds=args.held_out_seeds,
+                              held_out_seed_base=10_000, gait_steps=args.gait_steps, distill_args=args.distill_args,
+                              bootstrap_reps=args.bootstrap_reps),
+                wall_seconds=dict(total=time.perf_counter() - started), rows=rows,
+                summary=summarize(rows, args.bootstrap_reps))
+    if args.json:
+        bundle.write(args.json, data)
+    return data
+
+
+if __name__ == "__main__":
+    main()
