@@ -95,7 +95,22 @@ def robustness_sentence(main: dict) -> str:
             f"{100 * learned['shielded_fraction']:.0f} % of the learned policy's steps.")
 
 
-def readme_blocks(main: dict) -> dict[str, str]:
+def distillation_sentence(d: dict) -> str:
+    """The README's line on distillation, from results/distillation.json."""
+    by_role = {r["role"]: r for r in d["summary"]}
+    expert, student, tuned = by_role["expert"], by_role["distilled"], by_role["fine-tuned"]
+    err = student["mean_invariance"]
+    return (f"Distilled from the NMPC that plans across the impact (`train/distill.py`, behaviour cloning then "
+            f"DAgger; {student['seeds']} seeds in {student['train_seconds'] / 60:.0f} min each), a network ends its "
+            f"windows at {err['iqm']:.4f} [{err['low']:.4f}, {err['high']:.4f}] rad against the expert's "
+            f"{expert['mean_invariance']['iqm']:.4f}; the worst seed walks {student['worst_success']:.0%} of the held-out "
+            f"seeds, and it decides {expert['latency_single_ms']['iqm'] / student['latency_single_ms']['iqm']:.0f}x faster "
+            f"than the expert; "
+            f"PPO fine-tuning from it ends at {tuned['mean_invariance']['iqm']:.4f} "
+            f"([docs/training.md](docs/training.md), `{d['command']}`).")
+
+
+def readme_blocks(main: dict, distillation: dict) -> dict[str, str]:
     s = main["settings"]
     pushes = report.survived(main)
     learned = next(p for p in pushes if p.endswith(".zip"))
@@ -106,6 +121,7 @@ def readme_blocks(main: dict) -> dict[str, str]:
             f"The paper's robot and channels: {s['paper_seeds']} training seeds of {s['timesteps']:,} env steps, "
             f"{s['eval_seeds']} held-out seeds of {s['gait_steps']} gait steps each.",
             report.paper_table(main), paper_sentence(main)]),
+        "distillation": distillation_sentence(distillation),
         "robustness-table": "\n\n".join([
             f"Two thrusters through the whole gait: success on {s['robust_seeds']} held-out seeds per condition "
             f"[95 % Wilson interval]. The largest push walked on 90 % of seeds: {pushes[learned]:g} N s for the "
@@ -294,7 +310,7 @@ def outputs() -> dict[Path, Callable[[str], str]]:
     ends, gap = bundle.read(RESULTS / "numerical_ends.json"), bundle.read(RESULTS / "nmpc_label_gap.json")
     return {
         ROOT / "docs" / "MODEL.md": lambda text: fill(text, model_blocks(ends, gap), ROOT / "docs" / "MODEL.md"),
-        ROOT / "README.md": lambda text: fill(text, readme_blocks(main), ROOT / "README.md"),
+        ROOT / "README.md": lambda text: fill(text, readme_blocks(main, distillation), ROOT / "README.md"),
         ROOT / "docs" / "results.md": lambda text: results_page(main),
         ROOT / "docs" / "benchmarks.md": lambda text: fill(text, benchmark_blocks(speed, profile, curves), ROOT / "docs" / "benchmarks.md"),
         ROOT / "docs" / "environment.md": lambda text: environment_page(),

@@ -50,6 +50,8 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     from thruster_biped.train import bundle
     from thruster_biped.train import training as train
+    from thruster_biped.train.curves import recipe_label
+
     with tempfile.TemporaryDirectory() as out:
         run = train.parse_args(["--timesteps", str(args.timesteps), "--out", out, "--no-progress-bar"])
         profiler = cProfile.Profile()
@@ -65,8 +67,6 @@ def main(argv: list[str] | None = None) -> dict:
                         seconds=wrappers, share=wrappers / learn))
     for r in rows:
         print(f"{r['part']:>15}  {r['seconds']:7.2f} s  {100 * r['share']:5.1f} %  {r['what']}")
-    from thruster_biped.train.curves import recipe_label
-
     data = dict(study="training-profile", command=f"python scripts/profile_training.py --timesteps {args.timesteps}",
                 provenance=bundle.provenance(), recipe=recipe_label(()), timesteps=args.timesteps, wall_seconds=dict(total=wall),
                 env_steps_per_second=args.timesteps / learn, rows=rows)

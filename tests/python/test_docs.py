@@ -38,7 +38,8 @@ def test_an_edited_table_is_caught(tmp_path: Path) -> None:
     assert edited != readme and make(edited) == readme
     with pytest.raises(SystemExit, match="no generator for block 'bogus'"):
         docs.fill(readme + "\n<!-- generated:bogus -->\nx\n<!-- /generated:bogus -->\n", docs.readme_blocks(
-            docs.bundle.read(ROOT / "results" / "main-job.json")), Path("README.md"))
+            docs.bundle.read(ROOT / "results" / "main-job.json"), docs.bundle.read(ROOT / "results" / "distillation.json")),
+            Path("README.md"))
     with pytest.raises(SystemExit, match="missing generated blocks"):
         docs.fill("no blocks here", {"paper-table": "x"}, Path("README.md"))
 

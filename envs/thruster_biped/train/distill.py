@@ -17,8 +17,8 @@ rewards, its hyperparameters), so the result is an SB3 checkpoint with its stati
 ``run.json`` as any training writes: train/benchmark.py evaluates it and exports it as an
 :class:`thruster_biped.ExportedPolicy`, train.py ``--resume`` fine-tunes it. Each round fits the
 Gaussian's mean to the labels (mean squared error on the observations normalised by the
-statistics of every state seen so far), and, from the learner-driven rounds on, the value network
-to the discounted normalised returns of those rounds, so that PPO's first updates start from a
+statistics of every state seen so far), and, in each learner-driven round, the value network to
+that round's discounted normalised returns, so that PPO's first updates start from a
 critic that knows the distilled policy's returns. The Gaussian's log standard deviation is set to
 ``--log-std`` at the end: a small initial action noise, so that fine-tuning starts near the
 expert.
@@ -91,8 +91,8 @@ def expert_train_args(args: argparse.Namespace) -> argparse.Namespace:
 
 
 class Dataset:
-    """The aggregated states (raw observations), the expert's labels, and per learner-driven round
-    the normalised rewards and episode ends, in the order they were visited."""
+    """The aggregated data: every state visited (raw observations) with the expert's label, in the
+    order they were visited."""
 
     def __init__(self) -> None:
         self.obs: list[np.ndarray] = []
