@@ -60,6 +60,8 @@ from thruster_biped.train.scenarios import SCENARIOS, Scenario, scenario
 DT = 0.002  # one env step (DS control interval) [s]
 #: Relative noise on the initial joint velocities of every benchmark episode.
 RESET_NOISE = 0.05
+#: The first of the benchmark's held-out seeds (episode ``i`` starts on seed ``HELD_OUT_SEED_BASE + i``).
+HELD_OUT_SEED_BASE = 10_000
 
 
 @dataclass
@@ -232,7 +234,7 @@ def single_call_latency(name: str | PolicySpec, seed: int, calls: int = 100,
     return float(np.median(times))
 
 
-def evaluate(name: str | PolicySpec, seeds: int, gait_steps: int, seed_base: int = 10_000,
+def evaluate(name: str | PolicySpec, seeds: int, gait_steps: int, seed_base: int = HELD_OUT_SEED_BASE,
              policy_factory: Callable[[Any], Any] | None = None, env_kwargs: dict[str, Any] | None = None,
              time_single_call: bool = True, scenario: str = "nominal", value: float = 0.0) -> Result:
     """One episode per seed of the policy ``name`` (a name or a spec; or built by
@@ -502,7 +504,8 @@ def main(argv: list[str] | None = None) -> list[Result]:
                         "--policies; repeatable")
     p.add_argument("--seeds", type=int, default=50, help="held-out seeds, one episode each (default: 50)")
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps an episode must reach to count as a success (default: 20)")
-    p.add_argument("--seed-base", type=int, default=10_000, help="first held-out seed (default: 10000)")
+    p.add_argument("--seed-base", type=int, default=HELD_OUT_SEED_BASE,
+                   help=f"first held-out seed (default: {HELD_OUT_SEED_BASE})")
     p.add_argument("--scenario", nargs="+", default=["nominal"],
                    help=f"conditions to evaluate under (default: nominal; 'all' for every one; NAME=VALUE for one "
                         f"point of a sweep, e.g. strong-pushes=0.12): {', '.join(SCENARIOS)}")

@@ -26,6 +26,7 @@ import numpy as np
 
 from thruster_biped.train import bundle
 from thruster_biped.train import training
+from thruster_biped.train.benchmark import HELD_OUT_SEED_BASE
 
 #: The recipes compared: train.py's flags of each (the shipped one is train.py's defaults).
 RECIPES: dict[str, tuple[str, ...]] = {
@@ -34,8 +35,6 @@ RECIPES: dict[str, tuple[str, ...]] = {
 }
 #: Validation seeds of the curves (the selection's, train/select_policy.py), apart from the benchmark's.
 VALIDATION_SEED_BASE = 20_000
-#: The benchmark's held-out seeds (train/benchmark.py's default).
-HELD_OUT_SEED_BASE = 10_000
 
 
 def recipe_label(flags: tuple[str, ...]) -> str:

@@ -60,10 +60,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--log-std", type=float, default=-2.5,
                    help="the Gaussian's log standard deviation of the result, the fine-tuning's initial action noise "
                         "(default: -2.5)")
-    p.add_argument("--max-gait-steps", type=int, default=20, help="gait steps per episode before truncation (default: 20)")
-    p.add_argument("--reset-noise-scale", type=float, default=0.05, help="relative noise on the initial joint velocities (default: 0.05)")
+    p.add_argument("--max-gait-steps", type=int, default=None, help="gait steps per episode before truncation "
+                   "(default: train/train.py's)")
+    p.add_argument("--reset-noise-scale", type=float, default=None, help="relative noise on the initial joint velocities "
+                   "(default: train/train.py's)")
     p.add_argument("--label-tolerance", type=float, default=1e-6, help="NmpcPolicy.label's tolerance (default: 1e-6)")
-    p.add_argument("--torch-threads", type=int, default=1, help="torch's intra-op threads (default: 1)")
+    p.add_argument("--torch-threads", type=int, default=None, help="torch's intra-op threads (default: train/train.py's)")
     args = p.parse_args(argv)
     for name in ("num_envs", "expert_steps", "round_steps", "epochs", "batch_size"):
         if getattr(args, name) < 1:
@@ -83,8 +85,11 @@ def expert_train_args(args: argparse.Namespace) -> argparse.Namespace:
     env = dict(spec.env_kwargs)
     flags = ["--algo", "ppo", "--action-mode", env.pop("action_mode", "thrust"), "--no-residual-actions",
              "--thrusters", str(env.pop("thrusters", "paper")), "--thrust-phases", env.pop("thrust_phases", "window"),
-             "--seed", str(args.seed), "--num-envs", str(args.num_envs), "--max-gait-steps", str(args.max_gait_steps),
-             "--reset-noise-scale", str(args.reset_noise_scale), "--out", str(args.out)]
+             "--seed", str(args.seed), "--num-envs", str(args.num_envs), "--out", str(args.out)]
+    for flag, value in (("--max-gait-steps", args.max_gait_steps), ("--reset-noise-scale", args.reset_noise_scale),
+                        ("--torch-threads", args.torch_threads)):
+        if value is not None:
+            flags += [flag, str(value)]
     for key, value in env.items():
         flags += ["--env", f"{key}={json.dumps(value)}"]
     return training.parse_args(flags)
@@ -117,6 +122,28 @@ def _value(policy: Any, obs: Any) -> Any:
     return policy.value_net(latent_vf).squeeze(-1)
 
 
+def _regress(predict: Any, params: list[Any], x: Any, y: Any, args: argparse.Namespace,
+             rng: np.random.Generator) -> float:
+    """``args.epochs`` passes of Adam over shuffled minibatches of the squared error between
+    ``predict(x)`` and ``y``, on ``params`` only; the last pass's mean loss."""
+    import torch
+
+    optimizer = torch.optim.Adam(params, lr=args.learning_rate)
+    loss_of_pass = float("nan")
+    for _ in range(args.epochs):
+        order = torch.as_tensor(rng.permutation(len(x)))
+        losses = []
+        for start in range(0, len(x), args.batch_size):
+            idx = order[start:start + args.batch_size]
+            loss = torch.mean((predict(x[idx]) - y[idx]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.item())
+        loss_of_pass = float(np.mean(losses))
+    return loss_of_pass
+
+
 def fit(model: Any, normalize: Any, data: Dataset, returns: tuple[np.ndarray, np.ndarray] | None,
         args: argparse.Namespace, rng: np.random.Generator) -> dict[str, float]:
     """One round's fit: the policy's mean to the labels of every state so far and, given the
@@ -126,38 +153,15 @@ def fit(model: Any, normalize: Any, data: Dataset, returns: tuple[np.ndarray, np
 
     policy = model.policy
     obs, labels = data.arrays()
-    x = torch.as_tensor(normalize(obs))
-    y = torch.as_tensor(labels)
-    params = [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()]
-    optimizer = torch.optim.Adam(params, lr=args.learning_rate)
-    action_loss = value_loss = float("nan")
-    for _ in range(args.epochs):
-        order = torch.as_tensor(rng.permutation(len(x)))
-        losses = []
-        for start in range(0, len(x), args.batch_size):
-            idx = order[start:start + args.batch_size]
-            loss = torch.mean((_mean_action(policy, x[idx]) - y[idx]) ** 2)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-        action_loss = float(np.mean(losses))
+    action_mse = _regress(lambda x: _mean_action(policy, x),
+                          [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()],
+                          torch.as_tensor(normalize(obs)), torch.as_tensor(labels), args, rng)
+    value_mse = float("nan")
     if returns is not None:
-        vx, vy = torch.as_tensor(normalize(returns[0])), torch.as_tensor(returns[1])
-        value_params = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
-        value_optimizer = torch.optim.Adam(value_params, lr=args.learning_rate)
-        for _ in range(args.epochs):
-            order = torch.as_tensor(rng.permutation(len(vx)))
-            losses = []
-            for start in range(0, len(vx), args.batch_size):
-                idx = order[start:start + args.batch_size]
-                loss = torch.mean((_value(policy, vx[idx]) - vy[idx]) ** 2)
-                value_optimizer.zero_grad()
-                loss.backward()
-                value_optimizer.step()
-                losses.append(loss.item())
-            value_loss = float(np.mean(losses))
-    return dict(action_mse=action_loss, value_mse=value_loss)
+        value_mse = _regress(lambda x: _value(policy, x),
+                             [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()],
+                             torch.as_tensor(normalize(returns[0])), torch.as_tensor(returns[1]), args, rng)
+    return dict(action_mse=action_mse, value_mse=value_mse)
 
 
 def discounted_returns(rewards: np.ndarray, dones: np.ndarray, last_values: np.ndarray, gamma: float) -> np.ndarray:
@@ -176,10 +180,10 @@ def distill(args: argparse.Namespace) -> Path:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    torch.set_num_threads(args.torch_threads)
+    targs = expert_train_args(args)
+    torch.set_num_threads(targs.torch_threads)
     torch.manual_seed(args.seed)
     started = time.perf_counter()
-    targs = expert_train_args(args)
     args.out.mkdir(parents=True, exist_ok=True)
     raw = training.make_env(targs)
     env = VecNormalize(VecMonitor(raw), gamma=targs.gamma)
@@ -245,8 +249,8 @@ def distill(args: argparse.Namespace) -> Path:
     final = args.out / "final_model.zip"
     model.save(final)
     env.save(str(training.vecnormalize_path(final)))
-    record: dict[str, Any] = {k: str(v) if isinstance(v, Path) else v for k, v in vars(targs).items()}
-    record.update(env_kwargs=training.env_kwargs(targs), train_seconds=elapsed, total_timesteps=0,
+    record = training.run_record(targs)
+    record.update(train_seconds=elapsed, total_timesteps=0,
                   distill=dict(expert=args.expert, rounds=rounds, label_seconds=label_seconds, seconds=elapsed,
                                arguments={k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}))
     (args.out / "run.json").write_text(json.dumps(record, indent=2))

@@ -36,7 +36,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--fine-tune-steps", type=int, default=50_000, help="PPO env steps of each fine-tuning (default: 50000)")
     p.add_argument("--fine-tune-learning-rate", type=float, default=3e-5,
                    help="PPO's learning rate in the fine-tuning (default: 3e-5)")
-    p.add_argument("--held-out-seeds", type=int, default=50, help="held-out seeds from 10000 (default: 50)")
+    p.add_argument("--held-out-seeds", type=int, default=50,
+                   help=f"held-out seeds from {benchmark.HELD_OUT_SEED_BASE} (default: 50)")
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps per episode (default: 20)")
     p.add_argument("--bootstrap-reps", type=int, default=10_000, help="bootstrap resamples of the intervals (default: 10000)")
     p.add_argument("--distill-args", default="", metavar="'ARGS'",
@@ -103,7 +104,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     data = dict(study="distillation", command=command.strip(), provenance=bundle.provenance(),
                 settings=dict(expert=args.expert, seeds=args.seeds, fine_tune_steps=args.fine_tune_steps,
                               fine_tune_learning_rate=args.fine_tune_learning_rate, held_out_seeds=args.held_out_seeds,
-                              held_out_seed_base=10_000, gait_steps=args.gait_steps, distill_args=args.distill_args,
+                              held_out_seed_base=benchmark.HELD_OUT_SEED_BASE, gait_steps=args.gait_steps, distill_args=args.distill_args,
                               bootstrap_reps=args.bootstrap_reps),
                 wall_seconds=dict(total=time.perf_counter() - started), rows=rows,
                 summary=summarize(rows, args.bootstrap_reps))

@@ -206,6 +206,16 @@ def env_groups(args: argparse.Namespace) -> list[dict[str, Any]]:
     return [{**kwargs, **group} for group in TRAINING_GROUPS.get(args.scenario, ({},))]
 
 
+def run_record(args: argparse.Namespace) -> dict[str, Any]:
+    """``run.json``'s record of a run: its arguments and env keywords (and groups), from which
+    train/benchmark.py rebuilds the policy's env."""
+    record: dict[str, Any] = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    record["env_kwargs"] = env_kwargs(args)
+    if args.scenario in TRAINING_GROUPS:
+        record["env_groups"] = env_groups(args)
+    return record
+
+
 def make_env(args: argparse.Namespace) -> ThrusterBipedVecEnv | GroupedVecEnv:
     groups = env_groups(args)
     if len(groups) == 1:
@@ -249,10 +259,7 @@ def train(args: argparse.Namespace) -> Path:
         name_prefix=args.algo,
         save_vecnormalize=True,
     )
-    record: dict[str, Any] = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
-    record["env_kwargs"] = env_kwargs(args)
-    if args.scenario in TRAINING_GROUPS:
-        record["env_groups"] = env_groups(args)
+    record = run_record(args)
     # Written before training too, so that checkpoints can be benchmarked while it runs.
     (args.out / "run.json").write_text(json.dumps(record, indent=2))
     wanted = args.progress_bar if args.progress_bar is not None else sys.stderr.isatty()

@@ -148,9 +148,10 @@ def failure_pages(results: list[Any], out_dir: str | Path, max_pages: int = 3, g
 
 
 def main(argv: list[str] | None = None) -> Path:
+    first = _benchmark().HELD_OUT_SEED_BASE
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", nargs="+", required=True, help="benchmark policy names or SB3 .zip checkpoints")
-    p.add_argument("--seed", type=int, default=10_000, help="the episodes' seed (default: 10000, the benchmark's first)")
+    p.add_argument("--seed", type=int, default=first, help=f"the episodes' seed (default: {first}, the benchmark's first)")
     p.add_argument("--scenario", default="nominal", help="train/scenarios.py condition (default: nominal)")
     p.add_argument("--value", type=float, default=None, help="a sweep scenario's point (default: its last)")
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps of an episode at most (default: 20)")
