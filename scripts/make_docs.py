@@ -12,6 +12,8 @@ by hand and the env's documentation has one source:
 - docs/MODEL.md's measured tables, from ``results/numerical_ends.json`` and
   ``results/nmpc_label_gap.json``;
 - docs/training.md's distillation table, from ``results/distillation.json``;
+- docs/study.md, whole, from ``results/reproduce.json`` (every block of the complete study), once
+  that bundle is committed;
 - docs/environment.md, whole, from the docstring of ``thruster_biped.env.ThrusterBipedEnv``
   (from ``## Description`` on), as Gymnasium generates its environment pages.
 
@@ -30,8 +32,9 @@ import textwrap
 from pathlib import Path
 from typing import Callable
 
-from thruster_biped.train import bundle, report
+from thruster_biped.train import bundle, report, select_policy
 from thruster_biped.train import curves as learning_curves
+from thruster_biped.train.policy_spec import BASELINES, short_name
 from thruster_biped.train.sweep.report import plot_summary
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -166,6 +169,115 @@ def results_page(main: dict) -> str:
         "![Robustness](figures/main_robustness.png)",
         "## Wall time",
         report.wall_table(main),
+    ]) + "\n"
+
+
+def _study_label(policy: str) -> str:
+    """A policy's name in the complete study's tables: a baseline's short label; a checkpoint by
+    its role in scripts/reproduce.sh's folders."""
+    if not policy.endswith(".zip"):
+        return BASELINES[policy].short_label if policy in BASELINES else policy
+    folder, _, run = short_name(policy).rpartition("/")
+    roles = {"full": "PPO, paper's channels (seed 0)", "thrust": "PPO, thrust only (seed 0)",
+             "robust": "PPO under mismatch + pushes"}
+    if run in roles:
+        return roles[run]
+    seed = run.removeprefix("seed")
+    return {"robust-gait": f"PPO around the guard, shielded, seed {seed}", "gait": f"PPO, all thrust, seed {seed}",
+            "selected": "PPO around the guard, shielded (selected)"}.get(folder, short_name(policy))
+
+
+def _walked(r: dict) -> str:
+    return f"{round(r['success_rate'] * r['episodes'])}/{r['episodes']}"
+
+
+def _points_table(rows: list[dict], policies: list[str]) -> str:
+    """Success (seeds walked of seeds run) at every scenario point of ``rows``, one column per policy;
+    a condition that two scenarios share (a push of 0.06 N s) once."""
+    by = {(r["scenario"], r["value"], r["policy"]): r for r in rows}
+    body = [[report.point_name(sc, v), *[_walked(r) if (r := by.get((sc, v, p))) else "–" for p in policies]]
+            for sc, v in select_policy.points(rows)]
+    return report._table(["condition", *map(_study_label, policies)], body)
+
+
+def _nominal_table(rows: list[dict]) -> str:
+    """What each policy of a benchmark does on the nominal gait."""
+    body = [[_study_label(r["policy"]), _walked(r), report._num(r["mean_invariance"], 4), report._num(r["speed"], 3),
+             report._num(100 * r["speed_error"], 1), report._num(r["cost_of_transport"], 2),
+             report._num(r["min_friction_margin"], 2), report._num(r["shielded_fraction"], 2),
+             report._num(r["latency_single_ms"], 4)]
+            for r in rows if r["scenario"] == "nominal"]
+    return report._table(["policy (nominal gait)", "success", "window-end error [rad]", "speed [m/s]",
+                          "speed error [%]", "cost of transport", "min friction margin [N]", "shielded steps",
+                          "latency [ms/call]"], body)
+
+
+def _sweep_table(summary: dict) -> str:
+    """Each configuration of a sweep: the IQM over its training seeds [95 % interval], the worst seed's success."""
+    body = []
+    for c in summary["configs"]:
+        m = c.get("metrics", {})
+        worst = min(m["success"]["per_seed"]) if "success" in m else None
+        name = c["config"] + ("" if c["kind"] == "learned" else " (baseline)")
+        body.append([name, f"{m['success']['n'] if 'success' in m else 0}/{c['trials']}", report._num(worst, 2),
+                     report._ci(m.get("invariance"), 4), report._ci(m.get("speed"), 3), report._ci(m.get("cot"), 2)])
+    return report._table(["configuration", "seeds", "success (worst seed)", "window-end error [rad] (IQM)",
+                          "speed [m/s] (IQM)", "cost of transport (IQM)"], body)
+
+
+def _selection(sel: dict) -> str:
+    ranked = [f"{_study_label(c['policy'])}: {len(c['misses'])} points missed, margin {c['margin']:+.2f}"
+              for c in sel["ranked"]]
+    return (f"Selected on the validation seeds by train/select_policy.py's rule ({sel['rule']}): "
+            f"**{_study_label(sel['ranked'][0]['policy'])}**. The ranking: " + "; ".join(ranked) + ".")
+
+
+def study_page(rep: dict) -> str:
+    """docs/study.md: every block of the complete study, from results/reproduce.json."""
+    s, res = rep["settings"], rep["results"]
+    full, thrust = res["full/benchmark/results.json"], res["thrust/benchmark/results.json"]
+    robust, gait = res["robust/benchmark/results.json"], res["gait/benchmark/results.json"]
+    pushes = report.survived({"robustness": {"results": robust}})
+    policies = lambda rows: list(dict.fromkeys(r["policy"] for r in rows))  # noqa: E731
+    pair = [p for p in policies(robust) if "thrusters=pair" in p or "/robust-gait/" in p]
+    paper = [p for p in policies(robust) if p not in pair]
+    gait_pushes = report.survived({"robustness": {"results": gait}})
+    return "\n\n".join([
+        "# The complete study",
+        "<!-- Generated by scripts/make_docs.py from results/reproduce.json: edit those, not this page. -->",
+        f"From `{rep['command']}` on {report.machine(rep)}: {s['sweep_seeds']} training seeds per configuration of "
+        f"{s['timesteps']:,} env steps each; {s['held_out_seeds']} held-out seeds (from {full[0]['seed_base']}) for the "
+        f"nominal benchmarks, {s['robust_seeds']} per scenario point for the robustness block, an episode a seed. The "
+        "bundle, `results/reproduce.json`, holds every number below with the commit and the package versions; the "
+        "[main job](results.md) runs a subset of it.",
+        "## Wall time",
+        report.wall_table(rep),
+        "## 1. The sweep",
+        "PPO with train/train.py's defaults in the paper's channels (`full`) and in the thrust-only channel, against "
+        "the NMPCs of each channel set, on the held-out seeds (train/sweep.py; IQM over training seeds with 95 % "
+        "stratified-bootstrap intervals, a baseline is deterministic: one value).",
+        _sweep_table(res["sweep/summary.json"]),
+        "## 2. Seed 0 against every baseline",
+        "The paper's channels:", _nominal_table(full), "Thrust only:", _nominal_table(thrust),
+        "## 3. Robustness: every scenario, both robots",
+        f"Seeds walked of {s['robust_seeds']} at each point of every scenario of [scenarios.md](scenarios.md). "
+        "The paper's robot (one thruster, window only):",
+        _points_table(robust, paper),
+        "The pair robot (two thrusters through the whole gait), with every training seed of its learned policy:",
+        _points_table(robust, pair),
+        _selection(res["robust-gait/selected/selection.json"]),
+        "The largest push walked on 90 % of seeds (every smaller push too): "
+        + ", ".join(f"{_study_label(p)} {v:g} N s" for p, v in pushes.items()) + ".",
+        "On the nominal gait:", _nominal_table(robust),
+        "## 4. Thrust through the whole gait, decided by the network",
+        "PPO deciding every thrust of the two thrusters (no reference, no guard, no shield), trained under pushes, "
+        f"beside the pair robot's guarded NMPC and the window-only policies, {s['held_out_seeds']} seeds per point:",
+        _points_table(gait, policies(gait)),
+        "The largest push walked on 90 % of seeds: "
+        + ", ".join(f"{_study_label(p)} {v:g} N s" for p, v in gait_pushes.items()) + ".",
+        "On the nominal gait:", _nominal_table(gait),
+        "## 5. Distillation",
+        distillation_block(res["distillation/results.json"]),
     ]) + "\n"
 
 
@@ -316,6 +428,8 @@ def outputs() -> dict[Path, Callable[[str], str]]:
         ROOT / "docs" / "environment.md": lambda text: environment_page(),
         ROOT / "docs" / "training.md": lambda text: fill(text, {"distillation": distillation_block(distillation)},
                                                          ROOT / "docs" / "training.md"),
+        **({ROOT / "docs" / "study.md": lambda text: study_page(reproduce)} if (reproduce := _bundle("reproduce.json"))
+           else {}),
     }
 
 

@@ -29,6 +29,11 @@ GAIT_SEEDS="${GAIT_SEEDS:-5}"
 PAIR_SEEDS="${PAIR_SEEDS:-5}"
 OUT="${OUT:-runs/reproduce}"
 started="$(date +%s.%N)"
+if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
+    echo "reproduce.sh: $OUT is not empty (move it, or OUT=another/folder)" >&2
+    exit 1
+fi
+mkdir -p "$OUT"
 # The last committed run's wall time, for the time left (none before the first).
 expected="$("$PYTHON" -c 'import json,sys; print(round(json.load(open(sys.argv[1]))["wall_seconds"]["total"] / 60))' \
     results/reproduce.json 2>/dev/null || true)"
@@ -37,6 +42,7 @@ block() {  # block NUMBER TEXT: what it does, the time so far and, from the last
     local left=""
     if [[ -n "$expected" ]]; then left=", about $(( expected > so_far ? expected - so_far : 0 )) min left"; fi
     echo "== block $1 of 5 ($so_far min so far$left): $2 =="
+    printf '%s\t%s\t%s\n' "$1" "$(date +%s.%N)" "$2" >> "$OUT/blocks.tsv"  # the bundle's time per block
 }
 echo "== installing: the package and its [sweep] extra =="
 PYTHON="$PYTHON" bash scripts/install.sh sweep
@@ -106,5 +112,7 @@ done
 block 5 "distillation from the across-impact NMPC, $SWEEP_SEEDS training seeds, then PPO fine-tuning"
 mkdir -p "$OUT/distillation"
 "$PYTHON" train/distill_study.py --seeds "$SWEEP_SEEDS" --held-out-seeds "$SEEDS" --json "$OUT/distillation/results.json"
-"$PYTHON" train/bundle.py collect "$OUT" --study reproduce --command "bash scripts/reproduce.sh" --started "$started"
+"$PYTHON" train/bundle.py collect "$OUT" --study reproduce --command "bash scripts/reproduce.sh" --started "$started" \
+    --blocks "$OUT/blocks.tsv" --settings "timesteps=$TIMESTEPS" "held_out_seeds=$SEEDS" "robust_seeds=$ROBUST_SEEDS" \
+    "sweep_seeds=$SWEEP_SEEDS" "pair_seeds=$PAIR_SEEDS" "gait_seeds=$GAIT_SEEDS"
 echo "sweep summary: $OUT/sweep/summary.txt; plots and tables: $OUT/{full,thrust,robust,gait}/benchmark/; the bundle: $OUT/results.json"

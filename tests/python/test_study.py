@@ -41,3 +41,23 @@ def test_the_main_job_writes_its_bundle_table_and_figures(tmp_path: Path, capsys
     # A second run into the same folder is refused rather than mixed with the first.
     with pytest.raises(SystemExit, match="not empty"):
         study.main(["--smoke", "--out", str(out)])
+
+
+def test_the_complete_studys_bundle_times_each_block_and_collects_its_results(tmp_path: Path) -> None:
+    """``train/bundle.py collect`` as scripts/reproduce.sh calls it: one wall time per block (from
+    the block starts the script writes), the install before the first, and every result file."""
+    from thruster_biped.train import bundle
+
+    out = tmp_path / "reproduce"
+    (out / "full" / "benchmark").mkdir(parents=True)
+    (out / "full" / "benchmark" / "results.json").write_text(json.dumps([{"policy": "nmpc", "success_rate": 1.0}]))
+    (out / "blocks.tsv").write_text("1\t110.5\tthe sweep\n2\t150.0\tseed 0 against every baseline\n")
+    bundle.main(["collect", str(out), "--study", "reproduce", "--command", "bash scripts/reproduce.sh",
+                 "--started", "100", "--blocks", str(out / "blocks.tsv"), "--settings", "timesteps=600000",
+                 "held_out_seeds=50"])
+    data = json.loads((out / "results.json").read_text())
+    wall = data["wall_seconds"]
+    assert wall["install"] == pytest.approx(10.5) and wall["1. the sweep"] == pytest.approx(39.5)
+    assert wall["total"] == pytest.approx(wall["install"] + wall["1. the sweep"] + wall["2. seed 0 against every baseline"])
+    assert data["settings"] == {"timesteps": 600000, "held_out_seeds": 50}
+    assert data["results"] == {"full/benchmark/results.json": [{"policy": "nmpc", "success_rate": 1.0}]}

@@ -114,10 +114,11 @@ def read(path: Path) -> dict[str, Any]:
 
 def collect(folder: Path) -> dict[str, Any]:
     """Every result file of a study's output folder, by its path under ``folder``: the sweeps'
-    ``summary.json`` (without the per-trial records, kept in ``trials.csv``) and the benchmarks'
-    ``results.json``."""
+    ``summary.json`` (without the per-trial records, kept in ``trials.csv``), the benchmarks'
+    ``results.json`` and the policy selections' ``selection.json``."""
     found: dict[str, Any] = {}
-    for path in sorted(folder.rglob("summary.json")) + sorted(folder.rglob("results.json")):
+    for path in sorted(folder.rglob("summary.json")) + sorted(folder.rglob("results.json")) + sorted(
+            folder.rglob("selection.json")):
         rel = str(path.relative_to(folder))
         if rel == "results.json" or "/trials/" in rel:
             continue
@@ -126,6 +127,18 @@ def collect(folder: Path) -> dict[str, Any]:
             data.pop("trials", None)
         found[rel] = data
     return found
+
+
+def block_seconds(blocks: Path, started: float, ended: float) -> dict[str, float]:
+    """Each block's wall time from the lines ``NUMBER<TAB>UNIX_TIME<TAB>TITLE`` that a study writes
+    as each block starts: ``install`` (from ``started`` to the first block), then ``"N. TITLE"``
+    (to the next block's start, the last to ``ended``)."""
+    rows = [line.split("\t", 2) for line in blocks.read_text().splitlines() if line.strip()]
+    starts = [float(t) for _, t, _ in rows]
+    out = {"install": starts[0] - started} if rows else {}
+    for (number, _, title), start, end in zip(rows, starts, [*starts[1:], ended]):
+        out[f"{number}. {title}"] = end - start
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -139,9 +152,21 @@ def main(argv: list[str] | None = None) -> None:
     c.add_argument("--study", required=True, help="the study's name (reproduce)")
     c.add_argument("--command", required=True, help="the command that ran it")
     c.add_argument("--started", type=float, required=True, help="Unix time the study started")
+    c.add_argument("--blocks", type=Path, default=None,
+                   help="the study's block starts, one 'NUMBER<TAB>UNIX_TIME<TAB>TITLE' line each: a wall time per block")
+    c.add_argument("--settings", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="the study's settings (seeds, env steps), recorded in the bundle; integer values as numbers")
     args = p.parse_args(argv)
-    data = dict(study=args.study, command=args.command, provenance=provenance(),
-                wall_seconds=dict(total=time.time() - args.started), results=collect(args.folder))
+    settings = {}
+    for item in args.settings:
+        key, eq, value = item.partition("=")
+        if not eq:
+            p.error(f"--settings takes KEY=VALUE, got {item!r}")
+        settings[key] = int(value) if value.lstrip("-").isdigit() else value
+    ended = time.time()
+    wall = block_seconds(args.blocks, args.started, ended) if args.blocks else {}
+    data = dict(study=args.study, command=args.command, provenance=provenance(), settings=settings,
+                wall_seconds=dict(**wall, total=ended - args.started), results=collect(args.folder))
     write(args.folder / "results.json", data)
     print(f"the bundle: {args.folder / 'results.json'} ({len(data['results'])} result files)")
 

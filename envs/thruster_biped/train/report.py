@@ -119,7 +119,14 @@ def _robust_rows(b: dict[str, Any]) -> tuple[list[str], dict[tuple[str, float], 
 
 
 POINT_NAMES = {"nominal": "nominal", "strong-pushes": "push of {v:g} N s", "pushes": "push of {v:g} N s",
-               "mismatch-scale": "mismatch ×{v:g}", "mismatch": "mismatch"}
+               "mismatch-scale": "mismatch ×{v:g}", "mismatch": "mismatch", "masses": "masses ±{v:.0%}",
+               "friction": "friction {v:g}", "fig9": "single-support torque ≤ {v:g} N m", "noise": "sensor noise",
+               "delay": "action delay, one interval"}
+
+
+def point_name(scenario: str, value: float) -> str:
+    """A scenario point's name in a table."""
+    return POINT_NAMES.get(scenario, scenario).format(v=value)
 
 
 def _success(r: dict[str, Any]) -> str:
@@ -136,7 +143,7 @@ def robustness_table(b: dict[str, Any]) -> str:
     rows = []
     for (sc, v), by in points.items():
         learned = next((by[p] for p in policies if p.endswith(".zip") and p in by), None)
-        rows.append([POINT_NAMES.get(sc, sc).format(v=v), *[_success(by[p]) if p in by else "–" for p in policies],
+        rows.append([point_name(sc, v), *[_success(by[p]) if p in by else "–" for p in policies],
                      _num(learned["shielded_fraction"], 2) if learned else "–"])
     return _table(["condition", *[label(p) for p in policies], "shielded steps (learned)"], rows)
 
