@@ -54,8 +54,8 @@ def commands_block(main: dict, tests: dict | None) -> str:
         f"`bash scripts/main-job.sh` | {_minutes(main['wall_seconds']['total'])} |",
         f"| all tests | `bash scripts/test-all.sh` | {test_time} |",
         "| the complete study: every block, 5 training seeds, every scenario | `bash scripts/reproduce.sh` | "
-        + (_minutes(reproduce['wall_seconds']['total']) if (reproduce := _bundle("reproduce.json")) else
-           "not yet measured at this version") + " |",
+        + (f"{_minutes(reproduce['wall_seconds']['total'])} (every block's tables: [docs/study.md](docs/study.md))"
+           if (reproduce := _bundle("reproduce.json")) else "not yet measured at this version") + " |",
     ])
 
 
@@ -337,7 +337,10 @@ def distillation_block(d: dict) -> str:
         f"`{d['command']}` on {d['provenance']['date'][:10]}: {m['cpu']}, {m['cores']} cores. The expert "
         f"`{s['expert']}`; {s['seeds']} training seeds, each distilled (train/distill.py's defaults) and then "
         f"fine-tuned with PPO for {s['fine_tune_steps']:,} env steps at a learning rate of "
-        f"{s['fine_tune_learning_rate']:g}; {s['held_out_seeds']} held-out seeds from {s['held_out_seed_base']}, "
+        f"{s['fine_tune_learning_rate']:g}"
+        + (f" with a behaviour-cloning term of weight {s['fine_tune_bc_weight']:g} halving every "
+           f"{s['fine_tune_bc_half_life']:,.0f} env steps" if s.get("fine_tune_bc_weight") else " (PPO alone)")
+        + f"; {s['held_out_seeds']} held-out seeds from {s['held_out_seed_base']}, "
         f"{s['gait_steps']} gait steps. The IQM over the training seeds with its 95 % stratified-bootstrap "
         "interval; a decision is one call for one observation; the fine-tuned policies' training time includes "
         "their distillation.", "", *rows, "", "Every seed:", "", *seeds])

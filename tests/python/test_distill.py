@@ -82,3 +82,45 @@ def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_p
     rows = data["rows"]
     assert rows[2]["train_seconds"] > rows[1]["train_seconds"] > 0 and rows[0]["train_seconds"] is None
     assert json.loads((tmp_path / "d.json").read_text())["study"] == "distillation"
+
+
+def test_the_behaviour_cloning_term_halves_and_takes_only_valid_shapes(tmp_path: Path) -> None:
+    from thruster_biped.train.behaviour_cloning import BehaviourCloning
+
+    bc = BehaviourCloning(tmp_path / "d.npz", weight=4.0, half_life=1000)
+    assert bc.weight_at(0) == 4.0 and bc.weight_at(1000) == 2.0 and bc.weight_at(3000) == 0.5
+    for weight, half_life in ((-1.0, 1000), (float("nan"), 1000), (1.0, 0), (1.0, float("inf"))):
+        with pytest.raises(ValueError):
+            BehaviourCloning(tmp_path / "d.npz", weight=weight, half_life=half_life)
+    for argv in (["--bc-weight", "2"],  # a weight without the term's data
+                 ["--bc-data", "d.npz"],  # labels of absolute inputs for residual actions
+                 ["--bc-data", "d.npz", "--no-residual-actions", "--algo", "sac"],
+                 ["--bc-data", "d.npz", "--no-residual-actions", "--bc-half-life", "-5"]):
+        with pytest.raises(SystemExit):
+            training.parse_args(argv)
+    args = training.parse_args(["--bc-data", "d.npz", "--no-residual-actions"])
+    assert (args.bc_weight, args.bc_half_life) == (1.0, 50_000)
+
+
+def test_fine_tuning_with_the_behaviour_cloning_term_stays_near_the_expert(tmp_path: Path) -> None:
+    """Fine-tuning at a learning rate far too large for PPO alone: with the term, the policy stays
+    closer to the expert's labels on the expert's states; either checkpoint is a plain PPO model."""
+    from thruster_biped.train.behaviour_cloning import data_path, load_data
+
+    final = distill.main(["--expert", "nmpc-full-impact", "--out", str(tmp_path / "distill"), "--num-envs", "8",
+                          "--expert-steps", "1024", "--rounds", "0", "--epochs", "20", "--max-gait-steps", "3"])
+    obs, labels, meta = load_data(data_path(final))
+    assert meta["expert"] == "nmpc-full-impact" and obs.shape == (1024, 18) and labels.shape == (1024, 3)
+
+    def fine_tune(name: str, *flags: str) -> float:
+        tuned = training.train(training.parse_args([
+            "--resume", str(final), "--no-residual-actions", "--freeze-normalization", "--timesteps", "1024",
+            "--num-envs", "8", "--n-steps", "64", "--out", str(tmp_path / name), "--no-progress-bar",
+            "--max-gait-steps", "3", "--learning-rate", "3e-3", *flags]))
+        policy = benchmark.LearnedPolicy(tuned)
+        actions, _ = policy.predict(obs)
+        return float(np.mean((actions - labels) ** 2))
+
+    plain = fine_tune("plain")
+    cloned = fine_tune("cloned", "--bc-data", str(data_path(final)), "--bc-weight", "100")
+    assert cloned < 0.5 * plain, f"action MSE to the labels: PPO alone {plain:.2e}, with the term {cloned:.2e}"

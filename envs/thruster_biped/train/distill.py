@@ -2,7 +2,8 @@
 then DAgger (the learner drives, the expert labels every state it visits, the data aggregates).
 
     python train/distill.py --expert nmpc-full-impact --out runs/distill
-    python train/train.py --resume runs/distill/final_model.zip --no-residual-actions --timesteps 200000 \\
+    python train/train.py --resume runs/distill/final_model.zip --no-residual-actions --freeze-normalization \\
+        --bc-data runs/distill/final_model_bc_data.npz --learning-rate 3e-5 --timesteps 200000 \\
         --out runs/distill-ppo          # fine-tuning with PPO, from the distilled weights and statistics
 
 The expert is any NMPC baseline of the registry or the shorthand (``nmpc-full-impact``,
@@ -23,9 +24,10 @@ critic that knows the distilled policy's returns. The Gaussian's log standard de
 ``--log-std`` at the end: a small initial action noise, so that fine-tuning starts near the
 expert.
 
-Writes ``final_model.zip``, ``final_model_vecnormalize.pkl``, ``run.json`` (train.py's record and
-``distill``: the expert, each round's samples, losses and time, the label time, the wall time and
-this command's arguments).
+Writes ``final_model.zip``, ``final_model_vecnormalize.pkl``, ``final_model_bc_data.npz`` (every
+labelled state, for the fine-tuning's behaviour-cloning term: train.py ``--bc-data``), ``run.json``
+(train.py's record and ``distill``: the expert, each round's samples, losses and time, the label
+time, the wall time and this command's arguments).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ import numpy as np
 
 from thruster_biped import NmpcOptions, NmpcPolicy
 from thruster_biped.train import training
+from thruster_biped.train.behaviour_cloning import data_path, mean_action, save_data
 from thruster_biped.train.policy_spec import parse_policy
 
 
@@ -111,12 +114,6 @@ class Dataset:
         return np.concatenate(self.obs), np.concatenate(self.labels)
 
 
-def _mean_action(policy: Any, obs: Any) -> Any:
-    """The Gaussian's mean (PPO's deterministic action before clipping) of normalised observations."""
-    latent_pi, _ = policy.mlp_extractor(policy.extract_features(obs, policy.pi_features_extractor))
-    return policy.action_net(latent_pi)
-
-
 def _value(policy: Any, obs: Any) -> Any:
     _, latent_vf = policy.mlp_extractor(policy.extract_features(obs, policy.vf_features_extractor))
     return policy.value_net(latent_vf).squeeze(-1)
@@ -153,7 +150,7 @@ def fit(model: Any, normalize: Any, data: Dataset, returns: tuple[np.ndarray, np
 
     policy = model.policy
     obs, labels = data.arrays()
-    action_mse = _regress(lambda x: _mean_action(policy, x),
+    action_mse = _regress(lambda x: mean_action(policy, x),
                           [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()],
                           torch.as_tensor(normalize(obs)), torch.as_tensor(labels), args, rng)
     value_mse = float("nan")
@@ -218,7 +215,7 @@ def distill(args: argparse.Namespace) -> Path:
             data.add(obs, labels)
             if learner_drives:
                 with torch.no_grad():
-                    action = _mean_action(model.policy, torch.as_tensor(env.normalize_obs(obs))).numpy()
+                    action = mean_action(model.policy, torch.as_tensor(env.normalize_obs(obs))).numpy()
                 action = np.clip(action, low, high)
                 visited.append(obs)
             else:
@@ -249,6 +246,7 @@ def distill(args: argparse.Namespace) -> Path:
     final = args.out / "final_model.zip"
     model.save(final)
     env.save(str(training.vecnormalize_path(final)))
+    save_data(data_path(final), *data.arrays(), expert=args.expert)
     record = training.run_record(targs)
     record.update(train_seconds=elapsed, total_timesteps=0,
                   distill=dict(expert=args.expert, rounds=rounds, label_seconds=label_seconds, seconds=elapsed,

@@ -1,7 +1,9 @@
 """The expert, its distilled networks and their PPO fine-tunings side by side: each training seed
 distilled from the NMPC (train/distill.py), then fine-tuned with PPO from the distilled weights and
-frozen statistics (train/train.py ``--resume --freeze-normalization``), every policy benchmarked on
-the same held-out seeds, with the time each took to train.
+frozen statistics (train/train.py ``--resume --freeze-normalization``), by PPO alone or, with
+``--fine-tune-bc-weight``, with a decaying behaviour-cloning term on the distillation's labelled
+states (train.py ``--bc-data``), every policy benchmarked on the same held-out seeds, with the time
+each took to train.
 
     python train/distill_study.py --seeds 3 --json results/distillation.json
 
@@ -21,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from thruster_biped.train import benchmark, bundle, distill, training
+from thruster_biped.train.behaviour_cloning import data_path
 
 #: What each row records of train/benchmark.py's result.
 FIELDS = ("success_rate", "mean_invariance", "speed", "speed_error", "cost_of_transport", "min_friction_margin",
@@ -36,6 +39,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--fine-tune-steps", type=int, default=50_000, help="PPO env steps of each fine-tuning (default: 50000)")
     p.add_argument("--fine-tune-learning-rate", type=float, default=3e-5,
                    help="PPO's learning rate in the fine-tuning (default: 3e-5)")
+    p.add_argument("--fine-tune-bc-weight", type=float, default=0.0,
+                   help="the fine-tuning's behaviour-cloning term at the start, on the distillation's labelled states "
+                        "(train.py --bc-weight; 0: PPO alone) (default: 0)")
+    p.add_argument("--fine-tune-bc-half-life", type=float, default=50_000,
+                   help="env steps over which that term halves (train.py --bc-half-life) (default: 50000)")
     p.add_argument("--held-out-seeds", type=int, default=50,
                    help=f"held-out seeds from {benchmark.HELD_OUT_SEED_BASE} (default: 50)")
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps per episode (default: 20)")
@@ -46,6 +54,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.seeds < 1 or args.held_out_seeds < 1 or args.fine_tune_steps < 1:
         p.error("--seeds, --held-out-seeds and --fine-tune-steps must be at least 1")
+    if args.fine_tune_bc_weight < 0 or args.fine_tune_bc_half_life <= 0:
+        p.error("--fine-tune-bc-weight must be non-negative and --fine-tune-bc-half-life positive")
     return args
 
 
@@ -86,13 +96,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             record = bundle.read(out / "distilled" / "run.json")
             rows.append(_row(str(distilled), "distilled", seed, record["distill"]["seconds"], args))
             print(f"-- seed {seed}: fine-tuning with PPO, {args.fine_tune_steps} env steps", flush=True)
+            bc = (["--bc-data", str(data_path(distilled)), "--bc-weight", str(args.fine_tune_bc_weight),
+                   "--bc-half-life", str(args.fine_tune_bc_half_life)] if args.fine_tune_bc_weight > 0 else [])
             tuned = training.train(training.parse_args([
                 "--resume", str(distilled), "--no-residual-actions", "--freeze-normalization", "--seed", str(seed),
                 "--action-mode", record["action_mode"], "--thrusters", record["thrusters"],
                 "--thrust-phases", record["thrust_phases"], *[a for item in record["env_overrides"] for a in ("--env", item)],
                 "--learning-rate", str(args.fine_tune_learning_rate), "--timesteps", str(args.fine_tune_steps),
                 "--max-gait-steps", str(record["max_gait_steps"]), "--reset-noise-scale", str(record["reset_noise_scale"]),
-                "--out", str(out / "fine-tuned"), "--no-progress-bar"]))
+                "--out", str(out / "fine-tuned"), "--no-progress-bar", *bc]))
             seconds = record["distill"]["seconds"] + bundle.read(out / "fine-tuned" / "run.json")["train_seconds"]
             rows.append(_row(str(tuned), "fine-tuned", seed, seconds, args))
             for r in rows[-2:]:
@@ -103,7 +115,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     command = "python train/distill_study.py " + " ".join(argv if argv is not None else sys.argv[1:])
     data = dict(study="distillation", command=command.strip(), provenance=bundle.provenance(),
                 settings=dict(expert=args.expert, seeds=args.seeds, fine_tune_steps=args.fine_tune_steps,
-                              fine_tune_learning_rate=args.fine_tune_learning_rate, held_out_seeds=args.held_out_seeds,
+                              fine_tune_learning_rate=args.fine_tune_learning_rate,
+                              fine_tune_bc_weight=args.fine_tune_bc_weight, fine_tune_bc_half_life=args.fine_tune_bc_half_life,
+                              held_out_seeds=args.held_out_seeds,
                               held_out_seed_base=benchmark.HELD_OUT_SEED_BASE, gait_steps=args.gait_steps, distill_args=args.distill_args,
                               bootstrap_reps=args.bootstrap_reps),
                 wall_seconds=dict(total=time.perf_counter() - started), rows=rows,

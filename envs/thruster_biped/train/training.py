@@ -12,6 +12,8 @@ rebuilt from this call's arguments, so pass the same channel flags as the run re
     python train/train.py --action-mode thrust --scenario robust --out runs/thrust_robust
     python train/train.py --action-mode thrust --thrusters pair --thrust-phases gait --scenario hard-pushes --out runs/gait
     python train/train.py --resume runs/full/final_model.zip --timesteps 100000 --out runs/full2
+    python train/train.py --resume runs/distill/final_model.zip --no-residual-actions --freeze-normalization \
+        --bc-data runs/distill/final_model_bc_data.npz --learning-rate 3e-5 --out runs/distill-ppo
 
 Outputs in ``--out``: ``final_model.zip`` and ``final_model_vecnormalize.pkl``,
 ``checkpoints/<algo>_<steps>_steps.zip`` with ``<algo>_vecnormalize_<steps>_steps.pkl`` and their
@@ -40,6 +42,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 import thruster_biped
 from thruster_biped.sb3 import GroupedVecEnv, ThrusterBipedVecEnv
 
+from thruster_biped.train.behaviour_cloning import BehaviourCloning, BehaviourCloningPPO
 from thruster_biped.train.scenarios import TRAINING, TRAINING_GROUPS
 
 ALGORITHMS = {"ppo": PPO, "sac": SAC}
@@ -101,6 +104,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--freeze-normalization", action="store_true",
                    help="keep the VecNormalize statistics of --resume as they are (the observations' and the "
                         "returns'), as fine-tuning a distilled network needs: its inputs are defined by them")
+    p.add_argument("--bc-data", type=Path, default=None, metavar="NPZ",
+                   help="PPO: add a decaying behaviour-cloning term to the loss, on these labelled states of an expert "
+                        "(train/distill.py's final_model_bc_data.npz; thruster_biped.train.behaviour_cloning); the "
+                        "labels are absolute inputs, so with --no-residual-actions (default: none)")
+    p.add_argument("--bc-weight", type=float, default=None,
+                   help=f"with --bc-data: the term's weight at the start (default: {BehaviourCloning.weight:g})")
+    p.add_argument("--bc-half-life", type=float, default=None,
+                   help=f"with --bc-data: env steps over which the term's weight halves (default: "
+                        f"{BehaviourCloning.half_life:g})")
     p.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch's intra-op threads (default: 1: the network is small, and more threads contend with the "
@@ -113,6 +125,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.freeze_normalization and args.resume is None:
         p.error("--freeze-normalization keeps the statistics of --resume: give --resume")
+    if args.bc_data is None and (args.bc_weight is not None or args.bc_half_life is not None):
+        p.error("--bc-weight and --bc-half-life shape the term of --bc-data: give --bc-data")
+    if args.bc_data is not None:
+        if args.algo != "ppo":
+            p.error(f"--bc-data adds its term to PPO's loss: --algo ppo, got {args.algo}")
+        if args.residual_actions:
+            p.error("--bc-data's labels are absolute inputs: give --no-residual-actions")
+        args.bc_weight = BehaviourCloning.weight if args.bc_weight is None else args.bc_weight
+        args.bc_half_life = BehaviourCloning.half_life if args.bc_half_life is None else args.bc_half_life
+        try:
+            BehaviourCloning(args.bc_data, args.bc_weight, args.bc_half_life)
+        except ValueError as e:
+            p.error(str(e))
     if args.learning_rate is None and args.resume is None:
         args.learning_rate = 3e-4
     for key, value in ALGORITHM_DEFAULTS[args.algo].items():
@@ -232,7 +257,7 @@ def train(args: argparse.Namespace) -> Path:
 
     torch.set_num_threads(args.torch_threads)
     args.out.mkdir(parents=True, exist_ok=True)
-    algo = ALGORITHMS[args.algo]
+    algo = BehaviourCloningPPO if args.bc_data is not None else ALGORITHMS[args.algo]
     venv = VecMonitor(make_env(args))
     tensorboard = str(args.out / "tb") if importlib.util.find_spec("tensorboard") else None
     if args.resume:
@@ -253,6 +278,8 @@ def train(args: argparse.Namespace) -> Path:
         if log_std_init is not None:
             kwargs["policy_kwargs"] = dict(log_std_init=log_std_init)
         model = algo("MlpPolicy", env, **kwargs)
+    if args.bc_data is not None:
+        model.set_behaviour_cloning(BehaviourCloning(args.bc_data, args.bc_weight, args.bc_half_life))
     checkpoints = TimedCheckpoints(
         save_freq=max(args.checkpoint_every // args.num_envs, 1),
         save_path=str(args.out / "checkpoints"),
