@@ -57,7 +57,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="env steps the expert drives (behaviour cloning's data) (default: 16384)")
     p.add_argument("--rounds", type=int, default=4, help="DAgger rounds after behaviour cloning (default: 4)")
     p.add_argument("--round-steps", type=int, default=16_384, help="env steps the learner drives per round (default: 16384)")
-    p.add_argument("--epochs", type=int, default=30, help="passes over the aggregated data per round (default: 30)")
+    p.add_argument("--epochs", type=int, default=60, help="passes over the aggregated data per round (default: 60)")
     p.add_argument("--batch-size", type=int, default=256, help="minibatch of the fit (default: 256)")
     p.add_argument("--learning-rate", type=float, default=1e-3, help="Adam's learning rate of the fit (default: 1e-3)")
     p.add_argument("--log-std", type=float, default=-2.5,
