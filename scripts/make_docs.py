@@ -279,6 +279,9 @@ def study_page(rep: dict) -> str:
         + ", ".join(f"{_study_label(p)} {v:g} N s" for p, v in gait_pushes.items()) + ".",
         "On the nominal gait:", _nominal_table(gait),
         "## 5. Distillation",
+        "With train/distill.py's defaults at the study's commit (in the bundle); "
+        "[training.md](training.md#distillation-from-the-nmpc-then-fine-tuning) has the distillation study of the "
+        "current defaults.",
         distillation_block(res["distillation/results.json"]),
     ]) + "\n"
 
