@@ -5,7 +5,7 @@ recipe is judged by the time a user waits for a policy that walks well, not by e
     python train/curves.py --seeds 3 --timesteps 600000 --json results/learning-curves.json
 
 Each recipe trains ``--seeds`` seeds one after another (each with the whole machine: the vector
-env's threads and one torch thread), checkpointing every ``--checkpoint-every`` env steps with the
+env's threads and the learner's one intra-op thread, torch's or XLA's), checkpointing every ``--checkpoint-every`` env steps with the
 wall time at which the checkpoint was taken (train.py's ``checkpoints/times.json``). Afterwards
 every checkpoint is evaluated on ``--eval-seeds`` validation seeds (from 20000: never the
 benchmark's held-out seeds, 10000 on), and each seed's final model on ``--held-out-seeds`` of the
@@ -32,6 +32,7 @@ from thruster_biped.train.benchmark import HELD_OUT_SEED_BASE
 RECIPES: dict[str, tuple[str, ...]] = {
     "previous": ("--num-envs", "16", "--n-steps", "256", "--batch-size", "256"),
     "shipped": (),
+    "jax": ("--backend", "jax"),
 }
 #: Validation seeds of the curves (the selection's, train/select_policy.py), apart from the benchmark's.
 VALIDATION_SEED_BASE = 20_000
@@ -40,7 +41,8 @@ VALIDATION_SEED_BASE = 20_000
 def recipe_label(flags: tuple[str, ...]) -> str:
     """A recipe's rollout and update sizes, read from train.py's arguments."""
     a = training.parse_args(list(flags))
-    return (f"{a.num_envs} envs x {a.n_steps} steps, minibatch {a.batch_size}, {a.n_epochs} epochs, "
+    learner = "" if a.backend == "torch" else f"on {a.backend}: "
+    return (f"{learner}{a.num_envs} envs x {a.n_steps} steps, minibatch {a.batch_size}, {a.n_epochs} epochs, "
             f"lr {a.learning_rate:g}")
 
 

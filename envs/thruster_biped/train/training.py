@@ -54,6 +54,10 @@ ALGORITHM_DEFAULTS = {"ppo": dict(num_envs=64, batch_size=512), "sac": dict(num_
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=sorted(ALGORITHMS), default="ppo", help="learning algorithm (default: ppo)")
+    p.add_argument("--backend", choices=["torch", "jax"], default="torch",
+                   help="PPO's learner: SB3's own (torch) or SB3's JAX version, sbx, whose update XLA compiles (jax: "
+                        "pip install \"thruster_biped[jax]\"; thruster_biped.train.jax_backend); both write SB3 PPO "
+                        "checkpoints (default: torch)")
     p.add_argument("--timesteps", type=int, default=200_000, help="environment steps to train for (default: 200000)")
     p.add_argument("--num-envs", type=int, default=None,
                    help="sub-environments of the native vector env (default: 64 for PPO, 16 for SAC)")
@@ -127,6 +131,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--freeze-normalization keeps the statistics of --resume: give --resume")
     if args.bc_data is None and (args.bc_weight is not None or args.bc_half_life is not None):
         p.error("--bc-weight and --bc-half-life shape the term of --bc-data: give --bc-data")
+    if args.backend == "jax":
+        if args.algo != "ppo":
+            p.error(f"--backend jax trains PPO: --algo ppo, got {args.algo}")
+        if args.bc_data is not None:
+            p.error("--bc-data adds its term to torch PPO's loss: --backend torch")
     if args.bc_data is not None:
         if args.algo != "ppo":
             p.error(f"--bc-data adds its term to PPO's loss: --algo ppo, got {args.algo}")
@@ -258,6 +267,10 @@ def train(args: argparse.Namespace) -> Path:
     torch.set_num_threads(args.torch_threads)
     args.out.mkdir(parents=True, exist_ok=True)
     algo = BehaviourCloningPPO if args.bc_data is not None else ALGORITHMS[args.algo]
+    if args.backend == "jax":
+        from thruster_biped.train.jax_backend import JaxPPO
+
+        algo = JaxPPO
     venv = VecMonitor(make_env(args))
     tensorboard = str(args.out / "tb") if importlib.util.find_spec("tensorboard") else None
     if args.resume:
