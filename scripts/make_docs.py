@@ -34,6 +34,7 @@ from typing import Callable
 
 from thruster_biped.train import bundle, report, select_policy
 from thruster_biped.train import curves as learning_curves
+from thruster_biped.train.behaviour_cloning import BehaviourCloning
 from thruster_biped.train.policy_spec import BASELINES, short_name
 from thruster_biped.train.sweep.report import plot_summary
 
@@ -321,6 +322,18 @@ def _interval(v: dict, digits: int) -> str:
     return f"{v['iqm']:.{digits}f} [{v['low']:.{digits}f}, {v['high']:.{digits}f}]"
 
 
+def _fine_tuning_term(s: dict) -> str:
+    """The fine-tuning's behaviour-cloning term of a distillation bundle's settings (``fine_tune_bc``,
+    train.py's --bc options; bundles before it had ``fine_tune_bc_weight`` and ``..._half_life``)."""
+    if s.get("fine_tune_bc"):
+        bc = BehaviourCloning.parse(f"data,{s['fine_tune_bc']}")
+    elif s.get("fine_tune_bc_weight"):
+        bc = BehaviourCloning(Path("data"), s["fine_tune_bc_weight"], s["fine_tune_bc_half_life"])
+    else:
+        return " (PPO alone)"
+    return f" with a behaviour-cloning term of weight {bc.weight:g} halving every {bc.half_life:,.0f} env steps"
+
+
 def distillation_block(d: dict) -> str:
     """The expert, the distilled and the fine-tuned policies: the IQM over training seeds with its
     interval, then every seed."""
@@ -343,8 +356,7 @@ def distillation_block(d: dict) -> str:
         f"`{s['expert']}`; {s['seeds']} training seeds, each distilled (train/distill.py's defaults) and then "
         f"fine-tuned with PPO for {s['fine_tune_steps']:,} env steps at a learning rate of "
         f"{s['fine_tune_learning_rate']:g}"
-        + (f" with a behaviour-cloning term of weight {s['fine_tune_bc_weight']:g} halving every "
-           f"{s['fine_tune_bc_half_life']:,.0f} env steps" if s.get("fine_tune_bc_weight") else " (PPO alone)")
+        + _fine_tuning_term(s)
         + f"; {s['held_out_seeds']} held-out seeds from {s['held_out_seed_base']}, "
         f"{s['gait_steps']} gait steps. The IQM over the training seeds with its 95 % stratified-bootstrap "
         "interval; a decision is one call for one observation; the fine-tuned policies' training time includes "

@@ -11,6 +11,7 @@ import pytest
 
 from thruster_biped import NmpcPolicy, ThrusterBipedVectorEnv
 from thruster_biped.train import benchmark, distill, training
+from thruster_biped.train.behaviour_cloning import BehaviourCloning
 
 
 def test_discounted_returns_stop_at_episode_ends_and_bootstrap_the_rest() -> None:
@@ -85,21 +86,24 @@ def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_p
 
 
 def test_the_behaviour_cloning_term_halves_and_takes_only_valid_shapes(tmp_path: Path) -> None:
-    from thruster_biped.train.behaviour_cloning import BehaviourCloning
-
     bc = BehaviourCloning(tmp_path / "d.npz", weight=4.0, half_life=1000)
     assert bc.weight_at(0) == 4.0 and bc.weight_at(1000) == 2.0 and bc.weight_at(3000) == 0.5
     for weight, half_life in ((-1.0, 1000), (float("nan"), 1000), (1.0, 0), (1.0, float("inf"))):
         with pytest.raises(ValueError):
             BehaviourCloning(tmp_path / "d.npz", weight=weight, half_life=half_life)
-    for argv in (["--bc-weight", "2"],  # a weight without the term's data
-                 ["--bc-data", "d.npz"],  # labels of absolute inputs for residual actions
-                 ["--bc-data", "d.npz", "--no-residual-actions", "--algo", "sac"],
-                 ["--bc-data", "d.npz", "--no-residual-actions", "--bc-half-life", "-5"]):
+    for argv in (["--bc", "d.npz"],  # labels of absolute inputs for residual actions
+                 ["--bc", "d.npz", "--no-residual-actions", "--algo", "sac"],
+                 ["--bc", "d.npz,half_life=-5", "--no-residual-actions"],
+                 ["--bc", "d.npz,weight=2,weight=3", "--no-residual-actions"],
+                 ["--bc", "d.npz,wieght=2", "--no-residual-actions"],
+                 ["--bc", "d.npz,weight=much", "--no-residual-actions"],
+                 ["--bc", ",weight=2", "--no-residual-actions"]):
         with pytest.raises(SystemExit):
             training.parse_args(argv)
-    args = training.parse_args(["--bc-data", "d.npz", "--no-residual-actions"])
-    assert (args.bc_weight, args.bc_half_life) == (1.0, 50_000)
+    assert training.parse_args(["--bc", "d.npz", "--no-residual-actions"]).bc == BehaviourCloning(Path("d.npz"))
+    bc = training.parse_args(["--bc", "d.npz,half_life=2e4,weight=10", "--no-residual-actions"]).bc
+    assert (bc.data, bc.weight, bc.half_life) == (Path("d.npz"), 10.0, 20_000)
+    assert BehaviourCloning.parse(str(bc)) == bc  # run.json records the form that parses back
 
 
 def test_fine_tuning_with_the_behaviour_cloning_term_stays_near_the_expert(tmp_path: Path) -> None:
@@ -122,5 +126,5 @@ def test_fine_tuning_with_the_behaviour_cloning_term_stays_near_the_expert(tmp_p
         return float(np.mean((actions - labels) ** 2))
 
     plain = fine_tune("plain")
-    cloned = fine_tune("cloned", "--bc-data", str(data_path(final)), "--bc-weight", "100")
+    cloned = fine_tune("cloned", "--bc", f"{data_path(final)},weight=100")
     assert cloned < 0.5 * plain, f"action MSE to the labels: PPO alone {plain:.2e}, with the term {cloned:.2e}"

@@ -61,7 +61,7 @@ def test_a_seed_gives_the_same_jax_network_bit_for_bit(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("flags, message", [
     (["--algo", "sac"], "--backend jax trains PPO"),
-    (["--no-residual-actions", "--bc-data", "missing.npz"], "--backend torch"),
+    (["--no-residual-actions", "--bc", "missing.npz"], "--backend torch"),
 ])
 def test_jax_backend_rejects_what_it_cannot_train(flags: list[str], message: str,
                                                   capsys: pytest.CaptureFixture[str]) -> None:

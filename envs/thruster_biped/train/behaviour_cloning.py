@@ -1,5 +1,5 @@
 """Behaviour cloning shared by the distillation (train/distill.py) and the fine-tuning after it
-(train/train.py ``--bc-data``): the expert's labelled states, saved beside a distilled model, and
+(train/train.py ``--bc``): the expert's labelled states, saved beside a distilled model, and
 PPO with a decaying behaviour-cloning term in its loss (as DAPG's augmented policy gradient:
 reinforcement learning that starts at the expert and is kept near it while the critic and the
 advantages are still poor, then let go).
@@ -64,6 +64,27 @@ class BehaviourCloning:
             raise ValueError(f"the behaviour-cloning weight must be finite and non-negative, got {self.weight}")
         if not (self.half_life > 0 and np.isfinite(self.half_life)):
             raise ValueError(f"the behaviour-cloning half-life must be positive [env steps], got {self.half_life}")
+
+    @classmethod
+    def parse(cls, spec: str) -> BehaviourCloning:
+        """From the command line's ``DATA[,weight=W][,half_life=STEPS]`` (train.py ``--bc``)."""
+        data, *items = spec.split(",")
+        if not data:
+            raise ValueError(f"--bc starts with the labelled states' file: DATA[,weight=W][,half_life=STEPS], got {spec!r}")
+        options: dict[str, float] = {}
+        for item in items:
+            key, sep, value = item.partition("=")
+            if not sep or key not in ("weight", "half_life") or key in options:
+                raise ValueError(f"--bc takes weight=W and half_life=STEPS after the file, each once, got {item!r}")
+            try:
+                options[key] = float(value)
+            except ValueError:
+                raise ValueError(f"--bc's {key} must be a number, got {value!r}") from None
+        return cls(Path(data), **options)
+
+    def __str__(self) -> str:
+        """The command line's form, which :meth:`parse` reads back."""
+        return f"{self.data},weight={self.weight:g},half_life={self.half_life:g}"
 
     def weight_at(self, steps: int) -> float:
         """The weight ``steps`` env steps into the fine-tuning."""

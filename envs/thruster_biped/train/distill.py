@@ -3,7 +3,7 @@ then DAgger (the learner drives, the expert labels every state it visits, the da
 
     python train/distill.py --expert nmpc-full-impact --out runs/distill
     python train/train.py --resume runs/distill/final_model.zip --no-residual-actions --freeze-normalization \\
-        --bc-data runs/distill/final_model_bc_data.npz --learning-rate 3e-5 --timesteps 200000 \\
+        --bc runs/distill/final_model_bc_data.npz,weight=10 --learning-rate 3e-5 --timesteps 200000 \\
         --out runs/distill-ppo          # fine-tuning with PPO, from the distilled weights and statistics
 
 The expert is any NMPC baseline of the registry or the shorthand (``nmpc-full-impact``,
@@ -25,7 +25,7 @@ critic that knows the distilled policy's returns. The Gaussian's log standard de
 expert.
 
 Writes ``final_model.zip``, ``final_model_vecnormalize.pkl``, ``final_model_bc_data.npz`` (every
-labelled state, for the fine-tuning's behaviour-cloning term: train.py ``--bc-data``), ``run.json``
+labelled state, for the fine-tuning's behaviour-cloning term: train.py ``--bc``), ``run.json``
 (train.py's record and ``distill``: the expert, each round's samples, losses and time, the label
 time, the wall time and this command's arguments).
 """

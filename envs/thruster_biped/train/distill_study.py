@@ -1,8 +1,8 @@
 """The expert, its distilled networks and their PPO fine-tunings side by side: each training seed
 distilled from the NMPC (train/distill.py), then fine-tuned with PPO from the distilled weights and
 frozen statistics (train/train.py ``--resume --freeze-normalization``), by PPO alone or, with
-``--fine-tune-bc-weight``, with a decaying behaviour-cloning term on the distillation's labelled
-states (train.py ``--bc-data``), every policy benchmarked on the same held-out seeds, with the time
+``--fine-tune-bc``, with a decaying behaviour-cloning term on the distillation's labelled
+states (train.py ``--bc``), every policy benchmarked on the same held-out seeds, with the time
 each took to train.
 
     python train/distill_study.py --seeds 3 --json results/distillation.json
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from thruster_biped.train import benchmark, bundle, distill, training
-from thruster_biped.train.behaviour_cloning import data_path
+from thruster_biped.train.behaviour_cloning import BehaviourCloning, data_path
 
 #: What each row records of train/benchmark.py's result.
 FIELDS = ("success_rate", "mean_invariance", "speed", "speed_error", "cost_of_transport", "min_friction_margin",
@@ -39,11 +39,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--fine-tune-steps", type=int, default=50_000, help="PPO env steps of each fine-tuning (default: 50000)")
     p.add_argument("--fine-tune-learning-rate", type=float, default=3e-5,
                    help="PPO's learning rate in the fine-tuning (default: 3e-5)")
-    p.add_argument("--fine-tune-bc-weight", type=float, default=0.0,
-                   help="the fine-tuning's behaviour-cloning term at the start, on the distillation's labelled states "
-                        "(train.py --bc-weight; 0: PPO alone) (default: 0)")
-    p.add_argument("--fine-tune-bc-half-life", type=float, default=50_000,
-                   help="env steps over which that term halves (train.py --bc-half-life) (default: 50000)")
+    p.add_argument("--fine-tune-bc", default=None, metavar="weight=W[,half_life=STEPS]",
+                   help="a behaviour-cloning term in the fine-tuning, on the distillation's labelled states: train.py's "
+                        "--bc with each distilled model's data (default: none, PPO alone)")
     p.add_argument("--held-out-seeds", type=int, default=50,
                    help=f"held-out seeds from {benchmark.HELD_OUT_SEED_BASE} (default: 50)")
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps per episode (default: 20)")
@@ -54,8 +52,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.seeds < 1 or args.held_out_seeds < 1 or args.fine_tune_steps < 1:
         p.error("--seeds, --held-out-seeds and --fine-tune-steps must be at least 1")
-    if args.fine_tune_bc_weight < 0 or args.fine_tune_bc_half_life <= 0:
-        p.error("--fine-tune-bc-weight must be non-negative and --fine-tune-bc-half-life positive")
+    if args.fine_tune_bc is not None:
+        try:  # the term's options, checked before any training
+            BehaviourCloning.parse(f"data,{args.fine_tune_bc}")
+        except ValueError as e:
+            p.error(f"--fine-tune-bc: {e}")
     return args
 
 
@@ -96,8 +97,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             record = bundle.read(out / "distilled" / "run.json")
             rows.append(_row(str(distilled), "distilled", seed, record["distill"]["seconds"], args))
             print(f"-- seed {seed}: fine-tuning with PPO, {args.fine_tune_steps} env steps", flush=True)
-            bc = (["--bc-data", str(data_path(distilled)), "--bc-weight", str(args.fine_tune_bc_weight),
-                   "--bc-half-life", str(args.fine_tune_bc_half_life)] if args.fine_tune_bc_weight > 0 else [])
+            bc = [] if args.fine_tune_bc is None else ["--bc", f"{data_path(distilled)},{args.fine_tune_bc}"]
             tuned = training.train(training.parse_args([
                 "--resume", str(distilled), "--no-residual-actions", "--freeze-normalization", "--seed", str(seed),
                 "--action-mode", record["action_mode"], "--thrusters", record["thrusters"],
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     data = dict(study="distillation", command=command.strip(), provenance=bundle.provenance(),
                 settings=dict(expert=args.expert, seeds=args.seeds, fine_tune_steps=args.fine_tune_steps,
                               fine_tune_learning_rate=args.fine_tune_learning_rate,
-                              fine_tune_bc_weight=args.fine_tune_bc_weight, fine_tune_bc_half_life=args.fine_tune_bc_half_life,
+                              fine_tune_bc=args.fine_tune_bc,
                               held_out_seeds=args.held_out_seeds,
                               held_out_seed_base=benchmark.HELD_OUT_SEED_BASE, gait_steps=args.gait_steps, distill_args=args.distill_args,
                               bootstrap_reps=args.bootstrap_reps),

@@ -13,7 +13,7 @@ rebuilt from this call's arguments, so pass the same channel flags as the run re
     python train/train.py --action-mode thrust --thrusters pair --thrust-phases gait --scenario hard-pushes --out runs/gait
     python train/train.py --resume runs/full/final_model.zip --timesteps 100000 --out runs/full2
     python train/train.py --resume runs/distill/final_model.zip --no-residual-actions --freeze-normalization \
-        --bc-data runs/distill/final_model_bc_data.npz --learning-rate 3e-5 --out runs/distill-ppo
+        --bc runs/distill/final_model_bc_data.npz,weight=10 --learning-rate 3e-5 --out runs/distill-ppo
 
 Outputs in ``--out``: ``final_model.zip`` and ``final_model_vecnormalize.pkl``,
 ``checkpoints/<algo>_<steps>_steps.zip`` with ``<algo>_vecnormalize_<steps>_steps.pkl`` and their
@@ -49,6 +49,13 @@ ALGORITHMS = {"ppo": PPO, "sac": SAC}
 #: The defaults that depend on the algorithm: PPO's fast recipe (docs/benchmarks.md, "Time to a
 #: policy that walks"); SAC's take one gradient step per vector step, so fewer envs.
 ALGORITHM_DEFAULTS = {"ppo": dict(num_envs=64, batch_size=512), "sac": dict(num_envs=16, batch_size=256)}
+
+
+def _behaviour_cloning(spec: str) -> BehaviourCloning:
+    try:
+        return BehaviourCloning.parse(spec)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -108,15 +115,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--freeze-normalization", action="store_true",
                    help="keep the VecNormalize statistics of --resume as they are (the observations' and the "
                         "returns'), as fine-tuning a distilled network needs: its inputs are defined by them")
-    p.add_argument("--bc-data", type=Path, default=None, metavar="NPZ",
-                   help="PPO: add a decaying behaviour-cloning term to the loss, on these labelled states of an expert "
-                        "(train/distill.py's final_model_bc_data.npz; thruster_biped.train.behaviour_cloning); the "
-                        "labels are absolute inputs, so with --no-residual-actions (default: none)")
-    p.add_argument("--bc-weight", type=float, default=None,
-                   help=f"with --bc-data: the term's weight at the start (default: {BehaviourCloning.weight:g})")
-    p.add_argument("--bc-half-life", type=float, default=None,
-                   help=f"with --bc-data: env steps over which the term's weight halves (default: "
-                        f"{BehaviourCloning.half_life:g})")
+    p.add_argument("--bc", type=_behaviour_cloning, default=None, metavar="DATA[,weight=W][,half_life=STEPS]",
+                   help="PPO: add a decaying behaviour-cloning term to the loss, on the expert's labelled states in DATA "
+                        "(train/distill.py's final_model_bc_data.npz; thruster_biped.train.behaviour_cloning), of weight "
+                        f"W at the start (default {BehaviourCloning.weight:g}) halving every STEPS env steps (default "
+                        f"{BehaviourCloning.half_life:g}); the labels are absolute inputs, so with --no-residual-actions "
+                        "(default: none)")
     p.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch's intra-op threads (default: 1: the network is small, and more threads contend with the "
@@ -129,24 +133,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.freeze_normalization and args.resume is None:
         p.error("--freeze-normalization keeps the statistics of --resume: give --resume")
-    if args.bc_data is None and (args.bc_weight is not None or args.bc_half_life is not None):
-        p.error("--bc-weight and --bc-half-life shape the term of --bc-data: give --bc-data")
     if args.backend == "jax":
         if args.algo != "ppo":
             p.error(f"--backend jax trains PPO: --algo ppo, got {args.algo}")
-        if args.bc_data is not None:
-            p.error("--bc-data adds its term to torch PPO's loss: --backend torch")
-    if args.bc_data is not None:
+        if args.bc is not None:
+            p.error("--bc adds its term to torch PPO's loss: --backend torch")
+    if args.bc is not None:
         if args.algo != "ppo":
-            p.error(f"--bc-data adds its term to PPO's loss: --algo ppo, got {args.algo}")
+            p.error(f"--bc adds its term to PPO's loss: --algo ppo, got {args.algo}")
         if args.residual_actions:
-            p.error("--bc-data's labels are absolute inputs: give --no-residual-actions")
-        args.bc_weight = BehaviourCloning.weight if args.bc_weight is None else args.bc_weight
-        args.bc_half_life = BehaviourCloning.half_life if args.bc_half_life is None else args.bc_half_life
-        try:
-            BehaviourCloning(args.bc_data, args.bc_weight, args.bc_half_life)
-        except ValueError as e:
-            p.error(str(e))
+            p.error("--bc's labels are absolute inputs: give --no-residual-actions")
     if args.learning_rate is None and args.resume is None:
         args.learning_rate = 3e-4
     for key, value in ALGORITHM_DEFAULTS[args.algo].items():
@@ -243,7 +239,7 @@ def env_groups(args: argparse.Namespace) -> list[dict[str, Any]]:
 def run_record(args: argparse.Namespace) -> dict[str, Any]:
     """``run.json``'s record of a run: its arguments and env keywords (and groups), from which
     train/benchmark.py rebuilds the policy's env."""
-    record: dict[str, Any] = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    record: dict[str, Any] = {k: str(v) if isinstance(v, (Path, BehaviourCloning)) else v for k, v in vars(args).items()}
     record["env_kwargs"] = env_kwargs(args)
     if args.scenario in TRAINING_GROUPS:
         record["env_groups"] = env_groups(args)
@@ -266,7 +262,7 @@ def train(args: argparse.Namespace) -> Path:
 
     torch.set_num_threads(args.torch_threads)
     args.out.mkdir(parents=True, exist_ok=True)
-    algo = BehaviourCloningPPO if args.bc_data is not None else ALGORITHMS[args.algo]
+    algo = BehaviourCloningPPO if args.bc is not None else ALGORITHMS[args.algo]
     if args.backend == "jax":
         from thruster_biped.train.jax_backend import JaxPPO
 
@@ -291,8 +287,8 @@ def train(args: argparse.Namespace) -> Path:
         if log_std_init is not None:
             kwargs["policy_kwargs"] = dict(log_std_init=log_std_init)
         model = algo("MlpPolicy", env, **kwargs)
-    if args.bc_data is not None:
-        model.set_behaviour_cloning(BehaviourCloning(args.bc_data, args.bc_weight, args.bc_half_life))
+    if args.bc is not None:
+        model.set_behaviour_cloning(args.bc)
     checkpoints = TimedCheckpoints(
         save_freq=max(args.checkpoint_every // args.num_envs, 1),
         save_path=str(args.out / "checkpoints"),
