@@ -39,11 +39,11 @@ VALIDATION_SEED_BASE = 20_000
 
 
 def recipe_label(flags: tuple[str, ...]) -> str:
-    """A recipe's rollout and update sizes, read from train.py's arguments."""
+    """A recipe's rollout and update sizes and its learner, read from train.py's arguments."""
     a = training.parse_args(list(flags))
-    learner = "" if a.backend == "torch" else f"on {a.backend}: "
-    return (f"{learner}{a.num_envs} envs x {a.n_steps} steps, minibatch {a.batch_size}, {a.n_epochs} epochs, "
-            f"lr {a.learning_rate:g}")
+    learner = "" if a.backend == "torch" else ", on JAX (sbx)"
+    return (f"{a.num_envs} envs x {a.n_steps} steps, minibatch {a.batch_size}, {a.n_epochs} epochs, "
+            f"lr {a.learning_rate:g}{learner}")
 
 
 def iqm(values: list[float]) -> float:
