@@ -360,7 +360,27 @@ def distillation_block(d: dict) -> str:
         + f"; {s['held_out_seeds']} held-out seeds from {s['held_out_seed_base']}, "
         f"{s['gait_steps']} gait steps. The IQM over the training seeds with its 95 % stratified-bootstrap "
         "interval; a decision is one call for one observation; the fine-tuned policies' training time includes "
-        "their distillation.", "", *rows, "", "Every seed:", "", *seeds])
+        "their distillation.", "", *rows, "", "Every seed:", "", *seeds, *_distillation_scenarios(d)])
+
+
+def _distillation_scenarios(d: dict) -> list[str]:
+    """Every policy's success under the study's robustness scenarios (none in bundles without them)."""
+    policies = [r for r in d["rows"] if r.get("scenarios")]
+    if not policies:
+        return []
+    points = [(p["scenario"], p["value"]) for p in policies[0]["scenarios"]]
+    lines = ["", f"Success under the robustness scenarios ({{doc}}`scenarios`), on the same {d['settings']['held_out_seeds']} "
+             "held-out seeds:", "", "| condition | " + " | ".join(r["policy"] for r in policies) + " |",
+             "| --- |" + " --- |" * len(policies)]
+    for i, (name, value) in enumerate(points):
+        label = name if name in ("nominal", "mismatch", "delay", "noise") else f"{name} {value:g}"
+        cells = []
+        for r in policies:
+            p = r["scenarios"][i]
+            unbuilt = p["failures"].get("controller_unavailable", 0) == d["settings"]["held_out_seeds"]
+            cells.append("cannot be built" if unbuilt else f"{p['success_rate']:.2f}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def benchmark_blocks(speed: dict, profile: dict, curves: dict) -> dict[str, str]:

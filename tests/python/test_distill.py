@@ -69,7 +69,8 @@ def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_p
     from thruster_biped.train import distill_study
 
     data = distill_study.main(["--seeds", "2", "--fine-tune-steps", "512", "--held-out-seeds", "2", "--gait-steps", "2",
-                               "--bootstrap-reps", "200", "--json", str(tmp_path / "d.json"), "--distill-args",
+                               "--bootstrap-reps", "200", "--json", str(tmp_path / "d.json"),
+                               "--scenarios", "delay", "friction=0.24", "--distill-args",
                                "--num-envs 8 --expert-steps 512 --rounds 1 --round-steps 512 --epochs 2 --max-gait-steps 3"])
     assert [r["role"] for r in data["rows"]] == ["expert", "distilled", "fine-tuned", "distilled", "fine-tuned"]
     assert [r["policy"] for r in data["rows"]][:3] == ["nmpc-full-impact", "distilled seed 0", "fine-tuned seed 0"]
@@ -83,6 +84,19 @@ def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_p
     rows = data["rows"]
     assert rows[2]["train_seconds"] > rows[1]["train_seconds"] > 0 and rows[0]["train_seconds"] is None
     assert json.loads((tmp_path / "d.json").read_text())["study"] == "distillation"
+    # Every policy under every scenario point named, on the same held-out seeds; the across-impact
+    # NMPC cannot be built for the lower friction and says so.
+    for r in rows:
+        assert [(p["scenario"], p["value"]) for p in r["scenarios"]] == [("delay", 0.0), ("friction", 0.24)]
+        assert all(0.0 <= p["success_rate"] <= 1.0 for p in r["scenarios"])
+    assert rows[0]["scenarios"][1]["failures"] == {"controller_unavailable": 2}
+
+
+def test_distillation_collects_its_states_under_a_training_scenario(tmp_path: Path) -> None:
+    a = distill.expert_train_args(distill.parse_args(["--scenario", "mismatch", "--out", str(tmp_path)]))
+    assert training.env_kwargs(a)["randomize_masses"] == 0.2
+    with pytest.raises(SystemExit):  # groups of envs: one NMPC expert cannot label them as one batch
+        distill.parse_args(["--scenario", "robust-gait-strong-pushes"])
 
 
 def test_the_behaviour_cloning_term_halves_and_takes_only_valid_shapes(tmp_path: Path) -> None:

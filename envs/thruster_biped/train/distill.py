@@ -44,6 +44,7 @@ from thruster_biped import NmpcOptions, NmpcPolicy
 from thruster_biped.train import training
 from thruster_biped.train.behaviour_cloning import data_path, mean_action, save_data
 from thruster_biped.train.policy_spec import parse_policy
+from thruster_biped.train.scenarios import TRAINING, TRAINING_GROUPS
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -67,6 +68,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    "(default: train/train.py's)")
     p.add_argument("--reset-noise-scale", type=float, default=None, help="relative noise on the initial joint velocities "
                    "(default: train/train.py's)")
+    p.add_argument("--scenario", choices=[s for s in TRAINING if s not in TRAINING_GROUPS], default="nominal",
+                   help="the conditions the states are collected under, train.py's --scenario (the expert labels each "
+                        "state on its own model, as it decides when it drives) (default: nominal)")
     p.add_argument("--label-tolerance", type=float, default=1e-6, help="NmpcPolicy.label's tolerance (default: 1e-6)")
     p.add_argument("--torch-threads", type=int, default=None, help="torch's intra-op threads (default: train/train.py's)")
     args = p.parse_args(argv)
@@ -88,7 +92,7 @@ def expert_train_args(args: argparse.Namespace) -> argparse.Namespace:
     env = dict(spec.env_kwargs)
     flags = ["--algo", "ppo", "--action-mode", env.pop("action_mode", "thrust"), "--no-residual-actions",
              "--thrusters", str(env.pop("thrusters", "paper")), "--thrust-phases", env.pop("thrust_phases", "window"),
-             "--seed", str(args.seed), "--num-envs", str(args.num_envs), "--out", str(args.out)]
+             "--seed", str(args.seed), "--num-envs", str(args.num_envs), "--out", str(args.out), "--scenario", args.scenario]
     for flag, value in (("--max-gait-steps", args.max_gait_steps), ("--reset-noise-scale", args.reset_noise_scale),
                         ("--torch-threads", args.torch_threads)):
         if value is not None:

@@ -3,7 +3,9 @@ distilled from the NMPC (train/distill.py), then fine-tuned with PPO from the di
 frozen statistics (train/train.py ``--resume --freeze-normalization``), by PPO alone or, with
 ``--fine-tune-bc``, with a decaying behaviour-cloning term on the distillation's labelled
 states (train.py ``--bc``), every policy benchmarked on the same held-out seeds, with the time
-each took to train.
+each took to train; with ``--scenarios``, also every policy's success under the robustness
+scenarios named (train/benchmark.py's ``--scenario`` names and ``NAME=VALUE`` points) on the same
+held-out seeds.
 
     python train/distill_study.py --seeds 3 --json results/distillation.json
 
@@ -46,10 +48,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help=f"held-out seeds from {benchmark.HELD_OUT_SEED_BASE} (default: 50)")
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps per episode (default: 20)")
     p.add_argument("--bootstrap-reps", type=int, default=10_000, help="bootstrap resamples of the intervals (default: 10000)")
+    p.add_argument("--scenarios", nargs="*", default=[], metavar="SCENARIO",
+                   help="robustness scenarios every policy is also evaluated under, by train/benchmark.py's --scenario "
+                        "names (NAME=VALUE for one point of a sweep) (default: none)")
     p.add_argument("--distill-args", default="", metavar="'ARGS'",
                    help="more train/distill.py options, as one string (e.g. '--rounds 1 --expert-steps 2048')")
     p.add_argument("--json", type=Path, default=None, help="also write the results bundle to this file")
     args = p.parse_args(argv)
+    args.scenario_points = benchmark.scenario_points(args.scenarios) if args.scenarios else []
     if args.seeds < 1 or args.held_out_seeds < 1 or args.fine_tune_steps < 1:
         p.error("--seeds, --held-out-seeds and --fine-tune-steps must be at least 1")
     if args.fine_tune_bc is not None:
@@ -62,7 +68,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def _row(policy: str, role: str, seed: int | None, seconds: float | None, args: argparse.Namespace) -> dict[str, Any]:
     r = benchmark.evaluate(policy, args.held_out_seeds, args.gait_steps)
-    return dict(role=role, seed=seed, train_seconds=seconds, **{f: getattr(r, f) for f in FIELDS})
+    under = [benchmark.evaluate(policy, args.held_out_seeds, args.gait_steps, env_kwargs=point.env_kwargs,
+                                time_single_call=False, scenario=sc.name, value=point.value)
+             for sc in args.scenario_points for point in sc.points]
+    scenarios = [dict(scenario=u.scenario, value=u.value, success_rate=u.success_rate, failures=u.failures) for u in under]
+    return dict(role=role, seed=seed, train_seconds=seconds, **{f: getattr(r, f) for f in FIELDS}, scenarios=scenarios)
 
 
 def summarize(rows: list[dict[str, Any]], reps: int) -> list[dict[str, Any]]:
@@ -119,7 +129,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                               fine_tune_bc=args.fine_tune_bc,
                               held_out_seeds=args.held_out_seeds,
                               held_out_seed_base=benchmark.HELD_OUT_SEED_BASE, gait_steps=args.gait_steps, distill_args=args.distill_args,
-                              bootstrap_reps=args.bootstrap_reps),
+                              bootstrap_reps=args.bootstrap_reps, scenarios=args.scenarios),
                 wall_seconds=dict(total=time.perf_counter() - started), rows=rows,
                 summary=summarize(rows, args.bootstrap_reps))
     if args.json:
