@@ -15,7 +15,8 @@
 #     policies and the pair robot's full NMPC with its stance guard.
 #  5. Distillation: the NMPC that plans across the impact distilled into PPO's network
 #     (train/distill.py), $SWEEP_SEEDS seeds, each then fine-tuned with PPO; the expert, the
-#     distilled and the fine-tuned policies on the held-out seeds (train/distill_study.py).
+#     distilled and the fine-tuned policies on the held-out seeds, nominal and under the
+#     robustness scenarios (train/distill_study.py).
 # Writes runs/reproduce/ and its bundle runs/reproduce/results.json (train/bundle.py collect).
 #   TIMESTEPS=600000 SEEDS=50 SWEEP_SEEDS=5 ROBUST_SEEDS=40 PAIR_SEEDS=5 GAIT_SEEDS=5 bash scripts/reproduce.sh
 set -euo pipefail
@@ -111,7 +112,8 @@ done
     --policies "${gait_policies[@]}" "nmpc-full:$pair_gait" "$OUT/full/final_model.zip" nmpc-full nmpc default
 block 5 "distillation from the across-impact NMPC, $SWEEP_SEEDS training seeds, then PPO fine-tuning"
 mkdir -p "$OUT/distillation"
-"$PYTHON" train/distill_study.py --seeds "$SWEEP_SEEDS" --held-out-seeds "$SEEDS" --json "$OUT/distillation/results.json"
+"$PYTHON" train/distill_study.py --seeds "$SWEEP_SEEDS" --held-out-seeds "$SEEDS" --scenarios pushes mismatch friction delay noise \
+    --json "$OUT/distillation/results.json"
 "$PYTHON" train/bundle.py collect "$OUT" --study reproduce --command "bash scripts/reproduce.sh" --started "$started" \
     --blocks "$OUT/blocks.tsv" --settings "timesteps=$TIMESTEPS" "held_out_seeds=$SEEDS" "robust_seeds=$ROBUST_SEEDS" \
     "sweep_seeds=$SWEEP_SEEDS" "pair_seeds=$PAIR_SEEDS" "gait_seeds=$GAIT_SEEDS"
