@@ -326,7 +326,7 @@ def _fine_tuning_term(s: dict) -> str:
     """The fine-tuning's behaviour-cloning term of a distillation bundle's settings (``fine_tune_bc``,
     train.py's --bc options; bundles before it had ``fine_tune_bc_weight`` and ``..._half_life``)."""
     if s.get("fine_tune_bc"):
-        bc = BehaviourCloning.parse(f"data,{s['fine_tune_bc']}")
+        bc = BehaviourCloning(Path("data"), **BehaviourCloning.parse_options(s["fine_tune_bc"]))
     elif s.get("fine_tune_bc_weight"):
         bc = BehaviourCloning(Path("data"), s["fine_tune_bc_weight"], s["fine_tune_bc_half_life"])
     else:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from thruster_biped import NmpcPolicy, ThrusterBipedVectorEnv
-from thruster_biped.train import benchmark, distill, training
+from thruster_biped.train import benchmark, distill, distill_study, training
 from thruster_biped.train.behaviour_cloning import BehaviourCloning
 
 
@@ -66,8 +66,6 @@ def test_distillation_imitates_the_expert_and_writes_a_checkpoint_train_py_resum
 
 
 def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_path: Path) -> None:
-    from thruster_biped.train import distill_study
-
     data = distill_study.main(["--seeds", "2", "--fine-tune-steps", "512", "--held-out-seeds", "2", "--gait-steps", "2",
                                "--bootstrap-reps", "200", "--json", str(tmp_path / "d.json"),
                                "--scenarios", "delay", "friction=0.24", "--distill-args",
@@ -118,6 +116,13 @@ def test_the_behaviour_cloning_term_halves_and_takes_only_valid_shapes(tmp_path:
     bc = training.parse_args(["--bc", "d.npz,half_life=2e4,weight=10", "--no-residual-actions"]).bc
     assert (bc.data, bc.weight, bc.half_life) == (Path("d.npz"), 10.0, 20_000)
     assert BehaviourCloning.parse(str(bc)) == bc  # run.json records the form that parses back
+    assert BehaviourCloning.parse_options("half_life=100") == {"half_life": 100.0}
+    assert BehaviourCloning.parse_options("") == {}
+    for text in ("weight=-1", "weight=1,weight=2", "halflife=3"):
+        with pytest.raises(ValueError):
+            BehaviourCloning.parse_options(text)
+    with pytest.raises(SystemExit):
+        distill_study.parse_args(["--fine-tune-bc", "weight=-1"])
 
 
 def test_fine_tuning_with_the_behaviour_cloning_term_stays_near_the_expert(tmp_path: Path) -> None:

@@ -68,19 +68,27 @@ class BehaviourCloning:
     @classmethod
     def parse(cls, spec: str) -> BehaviourCloning:
         """From the command line's ``DATA[,weight=W][,half_life=STEPS]`` (train.py ``--bc``)."""
-        data, *items = spec.split(",")
+        data, _, options = spec.partition(",")
         if not data:
             raise ValueError(f"--bc starts with the labelled states' file: DATA[,weight=W][,half_life=STEPS], got {spec!r}")
+        return cls(Path(data), **cls.parse_options(options))
+
+    @classmethod
+    def parse_options(cls, text: str) -> dict[str, float]:
+        """``weight=W,half_life=STEPS`` (each optional, in any order; empty: the defaults) as the
+        keywords of this class, checked (distill_study.py's ``--fine-tune-bc``, whose data is each
+        distilled model's)."""
         options: dict[str, float] = {}
-        for item in items:
+        for item in text.split(",") if text else []:
             key, sep, value = item.partition("=")
             if not sep or key not in ("weight", "half_life") or key in options:
-                raise ValueError(f"--bc takes weight=W and half_life=STEPS after the file, each once, got {item!r}")
+                raise ValueError(f"the behaviour-cloning term takes weight=W and half_life=STEPS, each once, got {item!r}")
             try:
                 options[key] = float(value)
             except ValueError:
-                raise ValueError(f"--bc's {key} must be a number, got {value!r}") from None
-        return cls(Path(data), **options)
+                raise ValueError(f"the behaviour-cloning {key} must be a number, got {value!r}") from None
+        cls(Path(), **options)  # the values' checks
+        return options
 
     def __str__(self) -> str:
         """The command line's form, which :meth:`parse` reads back."""

@@ -5,12 +5,12 @@ recipe is judged by the time a user waits for a policy that walks well, not by e
     python train/curves.py --seeds 3 --timesteps 600000 --json results/learning-curves.json
 
 Each recipe trains ``--seeds`` seeds one after another (each with the whole machine: the vector
-env's threads and the learner's one intra-op thread, torch's or XLA's), checkpointing every ``--checkpoint-every`` env steps with the
-wall time at which the checkpoint was taken (train.py's ``checkpoints/times.json``). Afterwards
-every checkpoint is evaluated on ``--eval-seeds`` validation seeds (from 20000: never the
-benchmark's held-out seeds, 10000 on), and each seed's final model on ``--held-out-seeds`` of the
-benchmark's seeds. The bundle holds every point; scripts/make_docs.py turns the committed one into
-docs/benchmarks.md's table and docs/figures/learning_curves.png.
+env's threads and the learner's one intra-op thread, torch's or XLA's), checkpointing every
+``--checkpoint-every`` env steps with the wall time at which the checkpoint was taken (train.py's
+``checkpoints/times.json``). Afterwards every checkpoint is evaluated on ``--eval-seeds`` validation
+seeds (from 20000: never the benchmark's held-out seeds, 10000 on), and each seed's final model on
+``--held-out-seeds`` of the benchmark's seeds. The bundle holds every point; scripts/make_docs.py
+turns the committed one into docs/benchmarks.md's table and docs/figures/learning_curves.png.
 """
 
 from __future__ import annotations

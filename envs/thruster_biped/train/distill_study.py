@@ -60,7 +60,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--seeds, --held-out-seeds and --fine-tune-steps must be at least 1")
     if args.fine_tune_bc is not None:
         try:  # the term's options, checked before any training
-            BehaviourCloning.parse(f"data,{args.fine_tune_bc}")
+            BehaviourCloning.parse_options(args.fine_tune_bc)
         except ValueError as e:
             p.error(f"--fine-tune-bc: {e}")
     return args
