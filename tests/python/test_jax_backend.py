@@ -1,6 +1,6 @@
-"""train.py's --backend jax (sbx's PPO, thruster_biped.train.jax_backend): its checkpoints are SB3
-PPO checkpoints that act as the JAX model does, it resumes from and into torch, and a seed gives
-the same network bit for bit."""
+"""train.py's --backend jax (sbx's PPO, thruster_biped.train.jax_backend): its compiled rollouts and
+update are sbx's algorithm, its checkpoints are SB3 PPO checkpoints that act as the JAX model does,
+it resumes from and into torch, and a seed gives the same network bit for bit."""
 
 from __future__ import annotations
 
@@ -11,9 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sbx  # noqa: F401
+import jax
+import sbx
+from sbx.common.on_policy_algorithm import OnPolicyAlgorithmJax
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
 from thruster_biped.sb3 import ThrusterBipedVecEnv
 from thruster_biped.train import benchmark
+from thruster_biped.train import jax_backend
 from thruster_biped.train import training as train
 from thruster_biped.train.jax_backend import JaxPPO
 
@@ -22,6 +27,40 @@ SMALL = ["--timesteps", "1024", "--num-envs", "4", "--n-steps", "64", "--batch-s
 
 def _train(out: Path, *flags: str) -> Path:
     return train.train(train.parse_args([*SMALL, "--backend", "jax", "--out", str(out), *flags]))
+
+
+class SbxLoops(JaxPPO):
+    """JaxPPO with sbx's own rollout collection and update: one call from Python per step and per minibatch."""
+
+    collect_rollouts = OnPolicyAlgorithmJax.collect_rollouts
+    train = sbx.PPO.train
+
+
+def _learn(algo: type[JaxPPO], batch_size: int) -> tuple[JaxPPO, VecNormalize]:
+    # max_episode_steps=5: truncations in every rollout, whose rewards are bootstrapped with a value.
+    env = VecNormalize(VecMonitor(ThrusterBipedVecEnv(num_envs=8, seed=0, max_episode_steps=5)))
+    model = algo("MlpPolicy", env, n_steps=32, batch_size=batch_size, n_epochs=3, seed=0,
+                 policy_kwargs=dict(log_std_init=-1.0))
+    model.learn(8 * 32 * 3)
+    return model, env
+
+
+@pytest.mark.parametrize("batch_size", [128, 96])  # 96 does not divide the rollout: sbx's update
+@pytest.mark.filterwarnings("ignore:You have specified a mini-batch size of 96")
+def test_the_compiled_rollouts_and_update_are_sbx_s_ppo(batch_size: int) -> None:
+    compiled_before = jax_backend._update._cache_size()
+    fast, fast_env = _learn(JaxPPO, batch_size)
+    reference, reference_env = _learn(SbxLoops, batch_size)
+    # The same minibatches in the same order, the same exploration noise: the same network, to
+    # float rounding (XLA fuses the one compiled step differently from sbx's separate calls).
+    for mine, theirs in zip(jax.tree.leaves(jax.device_get(fast._params())),
+                            jax.tree.leaves(jax.device_get(reference._params()))):
+        np.testing.assert_allclose(mine, theirs, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fast_env.obs_rms.mean, reference_env.obs_rms.mean, rtol=0, atol=1e-6)
+    assert fast.num_timesteps == reference.num_timesteps == 8 * 32 * 3
+    assert fast.ep_info_buffer and len(fast.ep_info_buffer) == len(reference.ep_info_buffer)
+    # Three updates, one compilation (the parameters start with the types the update returns).
+    assert jax_backend._update._cache_size() - compiled_before == (1 if batch_size == 128 else 0)
 
 
 def test_a_jax_checkpoint_is_an_sb3_ppo_that_acts_as_the_jax_model(tmp_path: Path) -> None:
