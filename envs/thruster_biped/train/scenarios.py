@@ -76,6 +76,9 @@ TRAINING: dict[str, dict[str, Any]] = {
     "nominal": {},
     "mismatch": _MISMATCH,
     "pushes": {"push_probability": 1.0, "push_impulse": 0.03},
+    # The noise scenario's sensing: a distillation whose student reads noisy observations while
+    # its expert labels the simulator's state (train/distill.py --scenario noise).
+    "noise": dict(SCENARIOS["noise"].points[0].env_kwargs),
     # The paper's robot's robust policy: the mismatch scenario's plants and pushes of up to 0.03 N s.
     "robust": {**_MISMATCH, "push_probability": 1.0, "push_impulse": 0.03},
     # The gait-thrust policy's: pushes of up to twice the window-only full NMPC's 90 % level.
