@@ -36,6 +36,7 @@ from thruster_biped.train import bundle, report, select_policy
 from thruster_biped.train import curves as learning_curves
 from thruster_biped.train.behaviour_cloning import BehaviourCloning
 from thruster_biped.train.policy_spec import BASELINES, short_name
+from thruster_biped.train.scenarios import SCENARIOS
 from thruster_biped.train.sweep.report import plot_summary
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -373,7 +374,7 @@ def _distillation_scenarios(d: dict) -> list[str]:
              "held-out seeds:", "", "| condition | " + " | ".join(r["policy"] for r in policies) + " |",
              "| --- |" + " --- |" * len(policies)]
     for i, (name, value) in enumerate(points):
-        label = name if name in ("nominal", "mismatch", "delay", "noise") else f"{name} {value:g}"
+        label = name if not SCENARIOS[name].axis else f"{name} {value:g}"  # a sweep's point names its value
         cells = []
         for r in policies:
             p = r["scenarios"][i]
