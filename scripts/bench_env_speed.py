@@ -21,6 +21,10 @@ for ThrusterBiped, both through the public `step` (observation, reward and info 
   slows down and stalls within a few gait steps, like an untrained policy's (its single supports
   last longer, so this workload is heavier per step).
 
+With residual actions (``action_mode="full", residual=Residual()``, the shipped training
+recipe's action map) the default law's root finding runs inside the step, once a window: *walking*
+is zero corrections (the default law itself) and *random* corrections uniform in [-0.1, 0.1].
+
 Hopper-v5 takes uniform random actions in its action space. Episodes that end are reset inside
 the timed loop (the vector env autoresets). Needs `gymnasium[mujoco]` for Hopper.
 """
@@ -147,6 +151,28 @@ def vector_env_random(num_envs: int, **kwargs):
     return run
 
 
+#: The shipped training recipe's action map: corrections around the default thrust law (whose root
+#: finding runs once a window, timed here) and the built-in hip torques.
+RESIDUAL_KWARGS = {"action_mode": "full", "residual": thruster_biped.Residual()}
+
+
+def vector_env_residual(num_envs: int, spread: float):
+    """The vector env with residual actions: corrections uniform in [-spread, spread] (0: the
+    default law itself, which walks; 0.1: about an untrained policy's exploration)."""
+    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs, **RESIDUAL_KWARGS)
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    shape = (num_envs, envs.single_action_space.shape[0])
+    actions = [(spread * rng.uniform(-1, 1, shape)).astype(np.float32) for _ in range(64)]
+
+    def run(n: int) -> int:
+        for k in range(n):
+            envs.step(actions[k % 64])
+        return n * num_envs
+
+    return run
+
+
 def thruster_action(rng, env):
     return np.array([-0.1 + 0.2 * rng.uniform(-1, 1)], np.float32)
 
@@ -176,6 +202,12 @@ def main() -> None:
             f"ThrusterBiped-v0, native vector env, {n} envs",
             timed(vector_env_walking(n), args.seconds, args.repeats),
             timed(vector_env_random(n), args.seconds, args.repeats),
+        ))
+    for n in (64, 256):
+        rows.append((
+            f'ThrusterBiped-v0 action_mode="full", residual=Residual(), native vector env, {n} envs',
+            timed(vector_env_residual(n, 0.0), args.seconds, args.repeats),
+            timed(vector_env_residual(n, 0.1), args.seconds, args.repeats),
         ))
     if args.gait:
         for n in (64, 256):

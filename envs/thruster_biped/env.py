@@ -468,6 +468,13 @@ class ThrusterBipedEnv(gym.Env[np.ndarray, np.ndarray]):
       shorthand). ``max_thrust`` with a list of ``thrusters``, refused before, is the range of each
       listed thruster that gives no ``max_thrust`` of its own (a list that gives them all is
       unchanged).
+      Then the default thrust law's root finding stops once its estimate settles (docs/MODEL.md
+      §10) rather than once its bracket is 1e-4 wide, and its Illinois step halves an end's
+      error only when the other end was replaced twice in a row: four trial windows a window
+      instead of about nine. The level it finds moves by less than 1e-4 of the maximum thrust,
+      so residual actions, whose reference it is, and the NMPCs, which start from its level at
+      the nominal start, change in the last digits; every episode without residual actions is
+      bit for bit the same (tests/python/test_behaviour_hash.py).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 50}

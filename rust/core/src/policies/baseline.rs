@@ -39,9 +39,9 @@ impl ThrustLaw for ConstantThrust {
 /// range is used; a trial window that fails (slip, lift-off) counts as "too much thrust".
 #[derive(Clone, Debug)]
 pub struct VelocityRecoveryThrust {
-    /// Bracket width at which the root finding stops (fraction of the maximum) (default: 1e-4).
+    /// Step or bracket width at which the root finding stops (fraction of the maximum) (default: 1e-4).
     pub tolerance: f64,
-    /// Most bisection/regula-falsi iterations (default: 40).
+    /// Most trial windows after the two ends of the range (default: 40).
     pub max_iterations: u32,
     /// The level chosen for the current window, keyed by (gait step, window start time).
     chosen: Option<(u32, u64, f64)>,
@@ -81,7 +81,11 @@ impl VelocityRecoveryThrust {
         Ok(if error.is_nan() { f64::NEG_INFINITY } else { error })
     }
 
-    /// The thrust level for a window starting at `state`.
+    /// The thrust level for a window starting at `state`: the Illinois variant of regula falsi on
+    /// the bracket `[0, 1]`, bisection while an end is a failed trial. It stops when the next
+    /// estimate is within `tolerance` of the last level tried (the error is close to linear in the
+    /// level, so that estimate is far closer to the root than `tolerance`) or when the bracket is
+    /// narrower than `tolerance`.
     pub fn level(&self, sys: &Biped, state: &BipedState) -> Result<f64, BipedError> {
         let e0 = Self::window_error(sys, state, 0.0)?;
         if e0 >= 0.0 {
@@ -92,29 +96,37 @@ impl VelocityRecoveryThrust {
             return Ok(1.0);
         }
         let (mut a, mut ea, mut b, mut eb) = (0.0, e0, 1.0, e1);
+        let mut last_tried = f64::NAN;
+        // Which end the last trial replaced: Illinois halves the other end's error when the same end
+        // is replaced twice in a row, so that a curved error cannot hold one end still.
+        let mut last_replaced_upper = None;
         for _ in 0..self.max_iterations {
             if b - a <= self.tolerance {
                 break;
             }
-            // Regula falsi while both ends are finite, bisection otherwise.
-            let mut s = if ea.is_finite() && eb.is_finite() { (a * eb - b * ea) / (eb - ea) } else { 0.5 * (a + b) };
+            let finite_ends = ea.is_finite() && eb.is_finite();
+            let mut s = if finite_ends { (a * eb - b * ea) / (eb - ea) } else { 0.5 * (a + b) };
+            if finite_ends && (s - last_tried).abs() <= self.tolerance && s >= a && s <= b {
+                return Ok(s);
+            }
             if !(s > a + 0.1 * self.tolerance && s < b - 0.1 * self.tolerance) {
                 s = 0.5 * (a + b);
             }
             let e = Self::window_error(sys, state, s)?;
-            if e > 0.0 {
-                b = s;
-                eb = e;
-                if ea.is_finite() {
+            last_tried = s;
+            let upper = e > 0.0;
+            if upper {
+                (b, eb) = (s, e);
+                if last_replaced_upper == Some(true) && ea.is_finite() {
                     ea *= 0.5;
                 }
             } else {
-                a = s;
-                ea = e;
-                if eb.is_finite() {
+                (a, ea) = (s, e);
+                if last_replaced_upper == Some(false) && eb.is_finite() {
                     eb *= 0.5;
                 }
             }
+            last_replaced_upper = Some(upper);
         }
         Ok(0.5 * (a + b))
     }
