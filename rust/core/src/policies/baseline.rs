@@ -152,3 +152,46 @@ impl ThrustLaw for VelocityRecoveryThrust {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::start::{perturbed_start, seeded_rng};
+
+    /// The level's window-end error root by bisection alone, to `width`.
+    fn bisected_root(sys: &Biped, state: &BipedState, width: f64) -> f64 {
+        let (mut a, mut b) = (0.0, 1.0);
+        while b - a > width {
+            let s = 0.5 * (a + b);
+            if VelocityRecoveryThrust::window_error(sys, state, s).unwrap() > 0.0 {
+                b = s;
+            } else {
+                a = s;
+            }
+        }
+        0.5 * (a + b)
+    }
+
+    #[test]
+    fn the_level_is_the_window_end_velocity_root_to_the_tolerance() {
+        let sys = Biped::default();
+        let law = VelocityRecoveryThrust::default();
+        let mut rng = seeded_rng(7);
+        let mut interior = 0;
+        for k in 0..12 {
+            let start = if k == 0 { sys.nominal_start() } else { perturbed_start(&sys, &mut rng, 0.1).unwrap() };
+            let e0 = VelocityRecoveryThrust::window_error(&sys, &start, 0.0).unwrap();
+            let e1 = VelocityRecoveryThrust::window_error(&sys, &start, 1.0).unwrap();
+            let level = law.level(&sys, &start).unwrap();
+            if e0 >= 0.0 || e1 <= 0.0 {
+                // No root inside the range: the nearest end.
+                assert_eq!(level, if e0 >= 0.0 { 0.0 } else { 1.0 }, "start {k}");
+                continue;
+            }
+            let root = bisected_root(&sys, &start, 1e-9);
+            assert!((level - root).abs() <= law.tolerance, "start {k}: level {level}, root {root}");
+            interior += 1;
+        }
+        assert!(interior >= 6, "only {interior} of 12 starts have a level inside the range");
+    }
+}
