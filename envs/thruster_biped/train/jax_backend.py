@@ -79,6 +79,9 @@ class JaxPPO(sbx.PPO):
         # update compiles once rather than again at its second call.
         p = self.policy
         p.actor_state, p.vf_state = jax.tree.map(_strongly_typed, (p.actor_state, p.vf_state))
+        # The networks' functions are fixed for the model's life, so the vector step's compiled call
+        # takes only the parameters: a TrainState's optimiser state would be flattened every call.
+        self._act_step = jax.jit(partial(_act, p.actor_state.apply_fn, p.vf_state.apply_fn))
 
     def collect_rollouts(self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer,
                          n_rollout_steps: int) -> bool:
@@ -94,8 +97,8 @@ class JaxPPO(sbx.PPO):
         low, high = self.action_space.low, self.action_space.high
         n_steps = 0
         while n_steps < n_rollout_steps:
-            actions, log_probs, values, policy.key, policy.noise_key = _act(
-                policy.actor_state, policy.vf_state, policy.prepare_obs(self._last_obs)[0], policy.key)
+            actions, log_probs, values, policy.key, policy.noise_key = self._act_step(
+                policy.actor_state.params, policy.vf_state.params, policy.prepare_obs(self._last_obs)[0], policy.key)
             actions, log_probs, values = np.array(actions), np.array(log_probs), np.array(values)
             new_obs, rewards, dones, infos = env.step(np.clip(actions, low, high))
             self.num_timesteps += env.num_envs
@@ -212,14 +215,15 @@ def _strongly_typed(x: Any) -> Any:
     return jnp.asarray(x, dtype=jnp.result_type(x)) if isinstance(x, (jax.Array, float, int)) else x
 
 
-@jax.jit
-def _act(actor_state: Any, vf_state: Any, observations: jax.Array, key: jax.Array) -> tuple[jax.Array, ...]:
+def _act(actor_apply: Any, vf_apply: Any, actor_params: Any, vf_params: Any, observations: jax.Array,
+         key: jax.Array) -> tuple[jax.Array, ...]:
     """A vector step's sampled actions, their log-probabilities and the values, with the policy's
-    next key and the noise key used (sbx's ``reset_noise`` then ``predict_all``)."""
+    next key and the noise key used (sbx's ``reset_noise`` then ``predict_all``); compiled per model
+    with its networks' functions bound (``JaxPPO._act_step``)."""
     key, noise_key = jax.random.split(key, 2)
-    dist = actor_state.apply_fn(actor_state.params, observations)
+    dist = actor_apply(actor_params, observations)
     actions = dist.sample(seed=noise_key)
-    values = vf_state.apply_fn(vf_state.params, observations).flatten()
+    values = vf_apply(vf_params, observations).flatten()
     return actions, dist.log_prob(actions), values, key, noise_key
 
 
