@@ -21,7 +21,7 @@ for ThrusterBiped, both through the public `step` (observation, reward and info 
   slows down and stalls within a few gait steps, like an untrained policy's (its single supports
   last longer, so this workload is heavier per step).
 
-With residual actions (``action_mode="full", residual=Residual()``, the shipped training
+With residual actions (``action_mode="full", residual=Residual()``, the paper-channel training
 recipe's action map) the default law's root finding runs inside the step, once a window: *walking*
 is zero corrections (the default law itself) and *random* corrections uniform in [-0.1, 0.1].
 
@@ -136,12 +136,13 @@ def vector_env_walking(num_envs: int, **kwargs):
     return run
 
 
-def vector_env_random(num_envs: int, **kwargs):
+def vector_env_random(num_envs: int, center: float = -0.1, spread: float = 0.2, **kwargs):
+    """The vector env under open-loop actions uniform in [center - spread, center + spread]."""
     envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs, **kwargs)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = (num_envs, envs.single_action_space.shape[0])
-    actions = [(-0.1 + 0.2 * rng.uniform(-1, 1, shape)).astype(np.float32) for _ in range(64)]
+    actions = [(center + spread * rng.uniform(-1, 1, shape)).astype(np.float32) for _ in range(64)]
 
     def run(n: int) -> int:
         for k in range(n):
@@ -151,26 +152,9 @@ def vector_env_random(num_envs: int, **kwargs):
     return run
 
 
-#: The shipped training recipe's action map: corrections around the default thrust law (whose root
-#: finding runs once a window, timed here) and the built-in hip torques.
+#: The paper-channel training recipe's action map: corrections around the default thrust law
+#: (whose root finding runs once a window, timed here) and the built-in hip torques.
 RESIDUAL_KWARGS = {"action_mode": "full", "residual": thruster_biped.Residual()}
-
-
-def vector_env_residual(num_envs: int, spread: float):
-    """The vector env with residual actions: corrections uniform in [-spread, spread] (0: the
-    default law itself, which walks; 0.1: about an untrained policy's exploration)."""
-    envs = gym.make_vec(thruster_biped.ENV_ID, num_envs=num_envs, **RESIDUAL_KWARGS)
-    envs.reset(seed=0)
-    rng = np.random.default_rng(0)
-    shape = (num_envs, envs.single_action_space.shape[0])
-    actions = [(spread * rng.uniform(-1, 1, shape)).astype(np.float32) for _ in range(64)]
-
-    def run(n: int) -> int:
-        for k in range(n):
-            envs.step(actions[k % 64])
-        return n * num_envs
-
-    return run
 
 
 def thruster_action(rng, env):
@@ -206,8 +190,9 @@ def main() -> None:
     for n in (64, 256):
         rows.append((
             f'ThrusterBiped-v0 action_mode="full", residual=Residual(), native vector env, {n} envs',
-            timed(vector_env_residual(n, 0.0), args.seconds, args.repeats),
-            timed(vector_env_residual(n, 0.1), args.seconds, args.repeats),
+            # Zero corrections: the default law itself, which walks; 0.1: about an untrained policy's.
+            timed(vector_env_random(n, 0.0, 0.0, **RESIDUAL_KWARGS), args.seconds, args.repeats),
+            timed(vector_env_random(n, 0.0, 0.1, **RESIDUAL_KWARGS), args.seconds, args.repeats),
         ))
     if args.gait:
         for n in (64, 256):
