@@ -65,7 +65,11 @@ def test_distillation_imitates_the_expert_and_writes_a_checkpoint_train_py_resum
         training.parse_args(["--freeze-normalization"])  # nothing to keep without --resume
 
 
-def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_path: Path) -> None:
+def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    fine_tunings: list = []
+    train = training.train
+    monkeypatch.setattr(training, "train", lambda a: fine_tunings.append(a) or train(a))
     data = distill_study.main(["--seeds", "2", "--fine-tune-steps", "512", "--held-out-seeds", "2", "--gait-steps", "2",
                                "--bootstrap-reps", "200", "--json", str(tmp_path / "d.json"),
                                "--scenarios", "delay", "friction=0.24", "--distill-args",
@@ -74,6 +78,11 @@ def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_p
     assert [r["policy"] for r in data["rows"]][:3] == ["nmpc-full-impact", "distilled seed 0", "fine-tuned seed 0"]
     summary = {s["role"]: s for s in data["summary"]}
     assert summary["expert"]["seeds"] == 1 and summary["distilled"]["seeds"] == 2
+    # Each seed fine-tuned under the default scenario with the default term, on its own labels.
+    assert [(a.scenario, a.bc.weight, a.bc.half_life, a.freeze_normalization) for a in fine_tunings] == \
+        [("mismatch", 10.0, 1e6, True)] * 2
+    assert len({a.bc.data for a in fine_tunings}) == 2
+    assert data["settings"]["fine_tune_scenario"] == "mismatch"
     for s in summary.values():
         for key in distill_study.SUMMARISED:
             v = s[key]
@@ -123,6 +132,8 @@ def test_the_behaviour_cloning_term_halves_and_takes_only_valid_shapes(tmp_path:
             BehaviourCloning.parse_options(text)
     with pytest.raises(SystemExit):
         distill_study.parse_args(["--fine-tune-bc", "weight=-1"])
+    assert distill_study.parse_args(["--fine-tune-bc", "none"]).fine_tune_bc is None  # PPO alone
+    assert distill_study.parse_args([]).fine_tune_bc == distill_study.FINE_TUNE_BC
 
 
 def test_fine_tuning_with_the_behaviour_cloning_term_stays_near_the_expert(tmp_path: Path) -> None:

@@ -1,11 +1,15 @@
 """The expert, its distilled networks and their PPO fine-tunings side by side: each training seed
 distilled from the NMPC (train/distill.py), then fine-tuned with PPO from the distilled weights and
-frozen statistics (train/train.py ``--resume --freeze-normalization``), by PPO alone or, with
-``--fine-tune-bc``, with a decaying behaviour-cloning term on the distillation's labelled
-states (train.py ``--bc``), every policy benchmarked on the same held-out seeds, with the time
-each took to train; with ``--scenarios``, also every policy's success under the robustness
-scenarios named (train/benchmark.py's ``--scenario`` names and ``NAME=VALUE`` points) on the same
-held-out seeds.
+frozen statistics (train/train.py ``--resume --freeze-normalization``), every policy benchmarked on
+the same held-out seeds, with the time each took to train; with ``--scenarios``, also every
+policy's success under the robustness scenarios named (train/benchmark.py's ``--scenario`` names
+and ``NAME=VALUE`` points) on the same held-out seeds.
+
+The fine-tuning (its defaults, chosen by measurement: docs/training.md) trains under the mismatch
+scenario's plants, which the expert's labels never saw, with a behaviour-cloning term on the
+distillation's labelled states (train.py ``--bc``) that holds the policy near its expert on the
+nominal gait: PPO alone, whose gradient at the distilled network's precision is mostly noise,
+undoes much of the distillation in its first update. ``--fine-tune-bc none`` fine-tunes by PPO alone.
 
     python train/distill_study.py --seeds 3 --json results/distillation.json
 
@@ -26,10 +30,15 @@ import numpy as np
 
 from thruster_biped.train import benchmark, bundle, distill, training
 from thruster_biped.train.behaviour_cloning import BehaviourCloning, data_path
+from thruster_biped.train.scenarios import TRAINING
 
 #: What each row records of train/benchmark.py's result.
 FIELDS = ("success_rate", "mean_invariance", "speed", "speed_error", "cost_of_transport", "min_friction_margin",
           "latency_single_ms", "shielded_fraction")
+#: The fine-tuning's defaults (docs/training.md, "Distillation"): the mismatch scenario's plants,
+#: and a behaviour-cloning term of weight 10 that barely decays over the fine-tuning's steps.
+FINE_TUNE_SCENARIO = "mismatch"
+FINE_TUNE_BC = "weight=10,half_life=1000000"
 #: The summarised fields (IQM and interval over training seeds).
 SUMMARISED = ("mean_invariance", "speed", "cost_of_transport", "latency_single_ms")
 
@@ -38,12 +47,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--expert", default="nmpc-full-impact", help="the NMPC distilled (default: nmpc-full-impact)")
     p.add_argument("--seeds", type=int, default=3, help="training seeds, from 0 (default: 3)")
-    p.add_argument("--fine-tune-steps", type=int, default=50_000, help="PPO env steps of each fine-tuning (default: 50000)")
+    p.add_argument("--fine-tune-steps", type=int, default=200_000, help="PPO env steps of each fine-tuning (default: 200000)")
     p.add_argument("--fine-tune-learning-rate", type=float, default=3e-5,
                    help="PPO's learning rate in the fine-tuning (default: 3e-5)")
-    p.add_argument("--fine-tune-bc", default=None, metavar="weight=W[,half_life=STEPS]",
-                   help="a behaviour-cloning term in the fine-tuning, on the distillation's labelled states: train.py's "
-                        "--bc with each distilled model's data (default: none, PPO alone)")
+    p.add_argument("--fine-tune-scenario", choices=list(TRAINING), default=FINE_TUNE_SCENARIO,
+                   help=f"the conditions the fine-tuning trains under: train.py's --scenario (default: {FINE_TUNE_SCENARIO})")
+    p.add_argument("--fine-tune-bc", default=FINE_TUNE_BC, metavar="weight=W[,half_life=STEPS] | none",
+                   help="the behaviour-cloning term in the fine-tuning, on the distillation's labelled states: train.py's "
+                        f"--bc with each distilled model's data; none: PPO alone (default: {FINE_TUNE_BC})")
     p.add_argument("--held-out-seeds", type=int, default=50,
                    help=f"held-out seeds from {benchmark.HELD_OUT_SEED_BASE} (default: 50)")
     p.add_argument("--gait-steps", type=int, default=20, help="gait steps per episode (default: 20)")
@@ -58,6 +69,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args.scenario_points = benchmark.scenario_points(args.scenarios) if args.scenarios else []
     if args.seeds < 1 or args.held_out_seeds < 1 or args.fine_tune_steps < 1:
         p.error("--seeds, --held-out-seeds and --fine-tune-steps must be at least 1")
+    if args.fine_tune_bc == "none":
+        args.fine_tune_bc = None
     if args.fine_tune_bc is not None:
         try:  # the term's options, checked before any training
             BehaviourCloning.parse_options(args.fine_tune_bc)
@@ -112,6 +125,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "--resume", str(distilled), "--no-residual-actions", "--freeze-normalization", "--seed", str(seed),
                 "--action-mode", record["action_mode"], "--thrusters", record["thrusters"],
                 "--thrust-phases", record["thrust_phases"], *[a for item in record["env_overrides"] for a in ("--env", item)],
+                "--scenario", args.fine_tune_scenario,
                 "--learning-rate", str(args.fine_tune_learning_rate), "--timesteps", str(args.fine_tune_steps),
                 "--max-gait-steps", str(record["max_gait_steps"]), "--reset-noise-scale", str(record["reset_noise_scale"]),
                 "--out", str(out / "fine-tuned"), "--no-progress-bar", *bc]))
@@ -126,6 +140,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     data = dict(study="distillation", command=command.strip(), provenance=bundle.provenance(),
                 settings=dict(expert=args.expert, seeds=args.seeds, fine_tune_steps=args.fine_tune_steps,
                               fine_tune_learning_rate=args.fine_tune_learning_rate,
+                              fine_tune_scenario=args.fine_tune_scenario,
                               fine_tune_bc=args.fine_tune_bc,
                               held_out_seeds=args.held_out_seeds,
                               held_out_seed_base=benchmark.HELD_OUT_SEED_BASE, gait_steps=args.gait_steps, distill_args=args.distill_args,
