@@ -111,8 +111,28 @@ def distillation_sentence(d: dict) -> str:
             f"{expert['mean_invariance']['iqm']:.4f}; the worst seed walks {student['worst_success']:.0%} of the held-out "
             f"seeds, and it decides {expert['latency_single_ms']['iqm'] / student['latency_single_ms']['iqm']:.0f}x faster "
             f"than the expert; "
-            f"PPO fine-tuning from it ends at {tuned['mean_invariance']['iqm']:.4f} "
-            f"([docs/training.md](docs/training.md), `{d['command']}`).")
+            + _fine_tuning_clause(d, tuned)
+            + f" ([docs/training.md](docs/training.md), `{d['command']}`).")
+
+
+def _fine_tuning_clause(d: dict, tuned: dict) -> str:
+    """The README's words on the fine-tuned policies: their nominal error and, where the study ran
+    them, their success under mismatch and sensor noise against the distilled networks' and the expert's."""
+    scenario = d["settings"].get("fine_tune_scenario", "nominal")
+    under = "" if scenario == "nominal" else f" under `{scenario}`"
+    text = f"PPO fine-tuning{under} ends at {tuned['mean_invariance']['iqm']:.4f}"
+
+    def success(role: str, name: str) -> float | None:
+        rates = [p["success_rate"] for r in d["rows"] if r["role"] == role for p in r.get("scenarios", [])
+                 if p["scenario"] == name]
+        return sum(rates) / len(rates) if rates else None
+
+    parts = []
+    for name, what in (("mismatch", "on mismatched plants"), ("noise", "under sensor noise")):
+        rates = [success(role, name) for role in ("fine-tuned", "distilled", "expert")]
+        if None not in rates:
+            parts.append(f"{rates[0]:.0%} {what} (distilled {rates[1]:.0%}, expert {rates[2]:.0%})")
+    return text + (f" and walks {' and '.join(parts)}, means over seeds" if parts else "")
 
 
 def readme_blocks(main: dict, distillation: dict) -> dict[str, str]:
@@ -335,6 +355,12 @@ def _fine_tuning_term(s: dict) -> str:
     return f" with a behaviour-cloning term of weight {bc.weight:g} halving every {bc.half_life:,.0f} env steps"
 
 
+def _fine_tuning_scenario(s: dict) -> str:
+    """The conditions the fine-tuning trained under (bundles before ``fine_tune_scenario``: nominal)."""
+    name = s.get("fine_tune_scenario", "nominal")
+    return "" if name == "nominal" else f" under train.py's `{name}` scenario"
+
+
 def distillation_block(d: dict) -> str:
     """The expert, the distilled and the fine-tuned policies: the IQM over training seeds with its
     interval, then every seed."""
@@ -355,7 +381,7 @@ def distillation_block(d: dict) -> str:
     return "\n".join([
         f"`{d['command']}` on {d['provenance']['date'][:10]}: {m['cpu']}, {m['cores']} cores. The expert "
         f"`{s['expert']}`; {s['seeds']} training seeds, each distilled (train/distill.py's defaults) and then "
-        f"fine-tuned with PPO for {s['fine_tune_steps']:,} env steps at a learning rate of "
+        f"fine-tuned with PPO for {s['fine_tune_steps']:,} env steps{_fine_tuning_scenario(s)} at a learning rate of "
         f"{s['fine_tune_learning_rate']:g}"
         + _fine_tuning_term(s)
         + f"; {s['held_out_seeds']} held-out seeds from {s['held_out_seed_base']}, "
