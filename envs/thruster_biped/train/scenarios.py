@@ -83,6 +83,9 @@ TRAINING: dict[str, dict[str, Any]] = {
     "robust": {**_MISMATCH, "push_probability": 1.0, "push_impulse": 0.03},
     # The gait-thrust policy's: pushes of up to twice the window-only full NMPC's 90 % level.
     "hard-pushes": {"push_probability": 1.0, "push_impulse": 0.04},
+    # The pair robot's gait-thrust network, distilled and fine-tuned: pushes of up to 0.10 N s,
+    # within the benchmark's strong pushes (docs/notebook.md, "The pair robot's gait thrust").
+    "strong-pushes": {"push_probability": 1.0, "push_impulse": 0.10},
     # The pair robot's robust policy: the mismatch scenario's plants, pushes of up to 0.06 N s in
     # every env, and groups of envs (TRAINING_GROUPS) with pushes of up to 0.12 N s, a ground of
     # friction 0.26 that the controllers know, and single-support torque limits of 0.8 and 0.7 N m.
