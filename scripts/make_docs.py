@@ -11,7 +11,8 @@ by hand and the env's documentation has one source:
   ``docs/figures/learning_curves.png``);
 - docs/MODEL.md's measured tables, from ``results/numerical_ends.json`` and
   ``results/nmpc_label_gap.json``;
-- docs/training.md's distillation table, from ``results/distillation.json``;
+- docs/training.md's distillation tables, from ``results/distillation.json`` and
+  ``results/pair-distillation.json``;
 - docs/study.md, whole, from ``results/reproduce.json`` (every block of the complete study), once
   that bundle is committed;
 - docs/environment.md, whole, from the docstring of ``thruster_biped.env.ThrusterBipedEnv``
@@ -380,7 +381,9 @@ def distillation_block(d: dict) -> str:
                      f"{r['cost_of_transport']:.2f} | {r['min_friction_margin']:.3f} | {seconds} |")
     return "\n".join([
         f"`{d['command']}` on {d['provenance']['date'][:10]}: {m['cpu']}, {m['cores']} cores. The expert "
-        f"`{s['expert']}`; {s['seeds']} training seeds, each distilled (train/distill.py's defaults) and then "
+        f"`{s['expert']}`; {s['seeds']} training seeds, each distilled (train/distill.py's defaults"
+        + (f", with `{s['distill_args']}`" if s.get("distill_args") else "")
+        + ") and then "
         f"fine-tuned with PPO for {s['fine_tune_steps']:,} env steps{_fine_tuning_scenario(s)} at a learning rate of "
         f"{s['fine_tune_learning_rate']:g}"
         + _fine_tuning_term(s)
@@ -388,6 +391,15 @@ def distillation_block(d: dict) -> str:
         f"{s['gait_steps']} gait steps. The IQM over the training seeds with its 95 % stratified-bootstrap "
         "interval; a decision is one call for one observation; the fine-tuned policies' training time includes "
         "their distillation.", "", *rows, "", "Every seed:", "", *seeds, *_distillation_scenarios(d)])
+
+
+def training_blocks(distillation: dict) -> dict[str, str]:
+    """docs/training.md's distillation studies: the paper's robot's, and the pair robot's gait thrust
+    where its bundle is committed."""
+    blocks = {"distillation": distillation_block(distillation)}
+    if (pair := _bundle("pair-distillation.json")):
+        blocks["pair-distillation"] = distillation_block(pair)
+    return blocks
 
 
 def _distillation_scenarios(d: dict) -> list[str]:
@@ -493,8 +505,7 @@ def outputs() -> dict[Path, Callable[[str], str]]:
         ROOT / "docs" / "results.md": lambda text: results_page(main),
         ROOT / "docs" / "benchmarks.md": lambda text: fill(text, benchmark_blocks(speed, profile, curves), ROOT / "docs" / "benchmarks.md"),
         ROOT / "docs" / "environment.md": lambda text: environment_page(),
-        ROOT / "docs" / "training.md": lambda text: fill(text, {"distillation": distillation_block(distillation)},
-                                                         ROOT / "docs" / "training.md"),
+        ROOT / "docs" / "training.md": lambda text: fill(text, training_blocks(distillation), ROOT / "docs" / "training.md"),
         **({ROOT / "docs" / "study.md": lambda text: study_page(reproduce)} if (reproduce := _bundle("reproduce.json"))
            else {}),
     }

@@ -9,7 +9,8 @@ The fine-tuning (its defaults, chosen by measurement: docs/training.md) trains u
 scenario's plants, which the expert's labels never saw, with a behaviour-cloning term on the
 distillation's labelled states (train.py ``--bc``) that holds the policy near its expert on the
 nominal gait: PPO alone, whose gradient at the distilled network's precision is mostly noise,
-undoes much of the distillation in its first update. ``--fine-tune-bc none`` fine-tunes by PPO alone.
+undoes much of the distillation in its first update. ``--fine-tune-bc none`` fine-tunes by PPO
+alone.
 
     python train/distill_study.py --seeds 3 --json results/distillation.json
 

@@ -94,8 +94,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="training conditions (train/scenarios.py's TRAINING): nominal; mismatch (plant masses, lengths, "
                         "friction and thrust limit drawn per episode); pushes (a push of up to 0.03 N s each single "
                         "support); noise (the noise scenario's sensor noise); robust (mismatch and pushes); hard-pushes "
-                        "(pushes of up to 0.04 N s); strong-pushes (pushes of up to 0.10 N s); robust-gait-strong-pushes (the pair robot's: mismatch, pushes of up "
-                        "to 0.06 N s and, in groups of envs, up to 0.12 N s, a ground of friction 0.26 and "
+                        "(pushes of up to 0.04 N s); strong-pushes (pushes of up to 0.10 N s); robust-gait-strong-pushes "
+                        "(the pair robot's: mismatch, pushes of up to 0.06 N s and, in groups of envs, up to 0.12 N s, "
+                        "a ground of friction 0.26 and "
                         "single-support torque limits) (default: nominal)")
     p.add_argument("--env", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="any other env keyword, VALUE as JSON (e.g. --env invariance_weight=100 --env push_probability=1); repeatable")
