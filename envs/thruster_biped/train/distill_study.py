@@ -21,6 +21,7 @@ every seed) is generated into docs/training.md by scripts/make_docs.py from the 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import tempfile
 import time
@@ -137,7 +138,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                       f"{r['speed']:.3f} m/s, CoT {r['cost_of_transport']:.2f}, {r['train_seconds']:.0f} s", flush=True)
     for r in rows:  # the temporary checkpoints' paths mean nothing once they are gone
         r["policy"] = args.expert if r["role"] == "expert" else f"{r['role']} seed {r['seed']}"
-    command = "python train/distill_study.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python train/distill_study.py " + shlex.join(argv if argv is not None else sys.argv[1:])
     data = dict(study="distillation", command=command.strip(), provenance=bundle.provenance(),
                 settings=dict(expert=args.expert, seeds=args.seeds, fine_tune_steps=args.fine_tune_steps,
                               fine_tune_learning_rate=args.fine_tune_learning_rate,
