@@ -362,6 +362,12 @@ def _fine_tuning_scenario(s: dict) -> str:
     return "" if name == "nominal" else f" under train.py's `{name}` scenario"
 
 
+def _fine_tuning_env(s: dict) -> str:
+    """The env keywords of the fine-tuning alone (``fine_tune_env``, train.py's --env items)."""
+    items = s.get("fine_tune_env") or []
+    return f" with the env's {', '.join(f'`{item}`' for item in items)}" if items else ""
+
+
 def distillation_block(d: dict) -> str:
     """The expert, the distilled and the fine-tuned policies: the IQM over training seeds with its
     interval, then every seed."""
@@ -384,7 +390,7 @@ def distillation_block(d: dict) -> str:
         f"`{s['expert']}`; {s['seeds']} training seeds, each distilled (train/distill.py's defaults"
         + (f", with `{s['distill_args']}`" if s.get("distill_args") else "")
         + ") and then "
-        f"fine-tuned with PPO for {s['fine_tune_steps']:,} env steps{_fine_tuning_scenario(s)} at a learning rate of "
+        f"fine-tuned with PPO for {s['fine_tune_steps']:,} env steps{_fine_tuning_scenario(s)}{_fine_tuning_env(s)} at a learning rate of "
         f"{s['fine_tune_learning_rate']:g}"
         + _fine_tuning_term(s)
         + f"; {s['held_out_seeds']} held-out seeds from {s['held_out_seed_base']}, "

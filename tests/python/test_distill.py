@@ -72,6 +72,7 @@ def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_p
     monkeypatch.setattr(training, "train", lambda a: fine_tunings.append(a) or train(a))
     data = distill_study.main(["--seeds", "2", "--fine-tune-steps", "512", "--held-out-seeds", "2", "--gait-steps", "2",
                                "--bootstrap-reps", "200", "--json", str(tmp_path / "d.json"),
+                               "--fine-tune-env", "thrust_weight=0.4", "--fine-tune-env", "speed_weight=200",
                                "--scenarios", "delay", "friction=0.24", "--distill-args",
                                "--num-envs 8 --expert-steps 512 --rounds 1 --round-steps 512 --epochs 2 --max-gait-steps 3"])
     assert [r["role"] for r in data["rows"]] == ["expert", "distilled", "fine-tuned", "distilled", "fine-tuned"]
@@ -83,6 +84,10 @@ def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_p
         [("mismatch", 10.0, 1e6, True)] * 2
     assert len({a.bc.data for a in fine_tunings}) == 2
     assert data["settings"]["fine_tune_scenario"] == "mismatch"
+    # The fine-tuning's own env keywords reach its env, and only its.
+    assert all(training.env_kwargs(a)["thrust_weight"] == 0.4 and training.env_kwargs(a)["speed_weight"] == 200
+               for a in fine_tunings)
+    assert data["settings"]["fine_tune_env"] == ["thrust_weight=0.4", "speed_weight=200"]
     for s in summary.values():
         for key in distill_study.SUMMARISED:
             v = s[key]
@@ -134,6 +139,8 @@ def test_the_behaviour_cloning_term_halves_and_takes_only_valid_shapes(tmp_path:
         distill_study.parse_args(["--fine-tune-bc", "weight=-1"])
     assert distill_study.parse_args(["--fine-tune-bc", "none"]).fine_tune_bc is None  # PPO alone
     assert distill_study.parse_args([]).fine_tune_bc == distill_study.FINE_TUNE_BC
+    with pytest.raises(SystemExit):
+        distill_study.parse_args(["--fine-tune-env", "thrust_weight"])
 
 
 def test_fine_tuning_with_the_behaviour_cloning_term_stays_near_the_expert(tmp_path: Path) -> None:

@@ -54,6 +54,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="PPO's learning rate in the fine-tuning (default: 3e-5)")
     p.add_argument("--fine-tune-scenario", choices=list(TRAINING), default=FINE_TUNE_SCENARIO,
                    help=f"the conditions the fine-tuning trains under: train.py's --scenario (default: {FINE_TUNE_SCENARIO})")
+    p.add_argument("--fine-tune-env", action="append", default=[], metavar="KEY=VALUE",
+                   help="an env keyword of the fine-tuning only, as train.py's --env (repeatable; e.g. the reward's "
+                        "thrust_weight=0.4); the benchmark reads only the channels from a run (default: none)")
     p.add_argument("--fine-tune-bc", default=FINE_TUNE_BC, metavar="weight=W[,half_life=STEPS] | none",
                    help="the behaviour-cloning term in the fine-tuning, on the distillation's labelled states: train.py's "
                         f"--bc with each distilled model's data; none: PPO alone (default: {FINE_TUNE_BC})")
@@ -71,6 +74,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args.scenario_points = benchmark.scenario_points(args.scenarios) if args.scenarios else []
     if args.seeds < 1 or args.held_out_seeds < 1 or args.fine_tune_steps < 1:
         p.error("--seeds, --held-out-seeds and --fine-tune-steps must be at least 1")
+    for item in args.fine_tune_env:
+        if "=" not in item:
+            p.error(f"--fine-tune-env expects KEY=VALUE, got {item!r}")
     if args.fine_tune_bc == "none":
         args.fine_tune_bc = None
     if args.fine_tune_bc is not None:
@@ -127,7 +133,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "--resume", str(distilled), "--no-residual-actions", "--freeze-normalization", "--seed", str(seed),
                 "--action-mode", record["action_mode"], "--thrusters", record["thrusters"],
                 "--thrust-phases", record["thrust_phases"], *[a for item in record["env_overrides"] for a in ("--env", item)],
-                "--scenario", args.fine_tune_scenario,
+                *[a for item in args.fine_tune_env for a in ("--env", item)], "--scenario", args.fine_tune_scenario,
                 "--learning-rate", str(args.fine_tune_learning_rate), "--timesteps", str(args.fine_tune_steps),
                 "--max-gait-steps", str(record["max_gait_steps"]), "--reset-noise-scale", str(record["reset_noise_scale"]),
                 "--out", str(out / "fine-tuned"), "--no-progress-bar", *bc]))
@@ -142,7 +148,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     data = dict(study="distillation", command=command.strip(), provenance=bundle.provenance(),
                 settings=dict(expert=args.expert, seeds=args.seeds, fine_tune_steps=args.fine_tune_steps,
                               fine_tune_learning_rate=args.fine_tune_learning_rate,
-                              fine_tune_scenario=args.fine_tune_scenario,
+                              fine_tune_scenario=args.fine_tune_scenario, fine_tune_env=args.fine_tune_env,
                               fine_tune_bc=args.fine_tune_bc,
                               held_out_seeds=args.held_out_seeds,
                               held_out_seed_base=benchmark.HELD_OUT_SEED_BASE, gait_steps=args.gait_steps, distill_args=args.distill_args,
