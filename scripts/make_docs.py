@@ -11,8 +11,8 @@ by hand and the env's documentation has one source:
   ``docs/figures/learning_curves.png``);
 - docs/MODEL.md's measured tables, from ``results/numerical_ends.json`` and
   ``results/nmpc_label_gap.json``;
-- docs/training.md's distillation tables, from ``results/distillation.json`` and
-  ``results/pair-distillation.json``;
+- docs/training.md's distillation tables, from ``results/distillation.json``,
+  ``results/pair-distillation.json`` and ``results/pair-distillation-thrust-weight.json``;
 - docs/study.md, whole, from ``results/reproduce.json`` (every block of the complete study), once
   that bundle is committed;
 - docs/environment.md, whole, from the docstring of ``thruster_biped.env.ThrusterBipedEnv``
@@ -399,12 +399,18 @@ def distillation_block(d: dict) -> str:
         "their distillation.", "", *rows, "", "Every seed:", "", *seeds, *_distillation_scenarios(d)])
 
 
+#: The pair robot's distillation studies in docs/training.md: block name -> bundle in results/.
+PAIR_DISTILLATIONS = {"pair-distillation": "pair-distillation.json",
+                      "pair-distillation-thrust-weight": "pair-distillation-thrust-weight.json"}
+
+
 def training_blocks(distillation: dict) -> dict[str, str]:
-    """docs/training.md's distillation studies: the paper's robot's, and the pair robot's gait thrust
-    where its bundle is committed."""
+    """docs/training.md's distillation studies: the paper's robot's, and the pair robot's gait
+    thrust (each of its recipes whose bundle is committed)."""
     blocks = {"distillation": distillation_block(distillation)}
-    if (pair := _bundle("pair-distillation.json")):
-        blocks["pair-distillation"] = distillation_block(pair)
+    for name, file in PAIR_DISTILLATIONS.items():
+        if (pair := _bundle(file)):
+            blocks[name] = distillation_block(pair)
     return blocks
 
 
