@@ -84,7 +84,7 @@ def test_the_distillation_study_benchmarks_expert_distilled_and_fine_tuned(tmp_p
         [("mismatch", 10.0, 1e6, True)] * 2
     assert len({a.bc.data for a in fine_tunings}) == 2
     assert data["settings"]["fine_tune_scenario"] == "mismatch"
-    # The fine-tuning's own env keywords reach its env, and only its.
+    # The fine-tuning's own env keywords reach each fine-tuning's env.
     assert all(training.env_kwargs(a)["thrust_weight"] == 0.4 and training.env_kwargs(a)["speed_weight"] == 200
                for a in fine_tunings)
     assert data["settings"]["fine_tune_env"] == ["thrust_weight=0.4", "speed_weight=200"]
