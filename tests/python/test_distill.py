@@ -139,8 +139,9 @@ def test_the_behaviour_cloning_term_halves_and_takes_only_valid_shapes(tmp_path:
         distill_study.parse_args(["--fine-tune-bc", "weight=-1"])
     assert distill_study.parse_args(["--fine-tune-bc", "none"]).fine_tune_bc is None  # PPO alone
     assert distill_study.parse_args([]).fine_tune_bc == distill_study.FINE_TUNE_BC
-    with pytest.raises(SystemExit):
-        distill_study.parse_args(["--fine-tune-env", "thrust_weight"])
+    for item in ("thrust_weight", "thrust_weigth=0.4"):
+        with pytest.raises(SystemExit):
+            distill_study.parse_args(["--fine-tune-env", item])
 
 
 def test_fine_tuning_with_the_behaviour_cloning_term_stays_near_the_expert(tmp_path: Path) -> None:

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from thruster_biped.env import valid_keywords
 from thruster_biped.train import benchmark, bundle, distill, training
 from thruster_biped.train.behaviour_cloning import BehaviourCloning, data_path
 from thruster_biped.train.scenarios import TRAINING
@@ -74,9 +75,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args.scenario_points = benchmark.scenario_points(args.scenarios) if args.scenarios else []
     if args.seeds < 1 or args.held_out_seeds < 1 or args.fine_tune_steps < 1:
         p.error("--seeds, --held-out-seeds and --fine-tune-steps must be at least 1")
-    for item in args.fine_tune_env:
-        if "=" not in item:
-            p.error(f"--fine-tune-env expects KEY=VALUE, got {item!r}")
+    for item in args.fine_tune_env:  # refused now, not after the first distillation
+        try:
+            key, _ = training.env_override(item)
+        except ValueError as e:
+            p.error(f"--fine-tune-env {e}")
+        if key not in valid_keywords():
+            p.error(f"--fine-tune-env: {key!r} is not an env keyword; valid ones: {', '.join(valid_keywords())}")
     if args.fine_tune_bc == "none":
         args.fine_tune_bc = None
     if args.fine_tune_bc is not None:

@@ -222,14 +222,24 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         raise SystemExit(f"--no-residual-actions takes no other --residual-* option, got {sorted(residual) or ['shield']}")
     kwargs["residual"] = thruster_biped.Residual(**residual).as_dict() if args.residual_actions else None
     for item in args.env_overrides:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--env expects KEY=VALUE, got {item!r}")
         try:
-            kwargs[key] = json.loads(value)
-        except json.JSONDecodeError:
-            kwargs[key] = value  # a bare string, e.g. --env action_mode=full
+            key, value = env_override(item)
+        except ValueError as e:
+            raise SystemExit(f"--env {e}") from None
+        kwargs[key] = value
     return kwargs
+
+
+def env_override(item: str) -> tuple[str, Any]:
+    """An ``--env KEY=VALUE`` item: the keyword and its value (JSON, else the bare string, e.g.
+    ``action_mode=full``); ``ValueError`` without ``=``. The env checks the keyword itself."""
+    key, sep, value = item.partition("=")
+    if not sep:
+        raise ValueError(f"expects KEY=VALUE, got {item!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
 
 
 def env_groups(args: argparse.Namespace) -> list[dict[str, Any]]:
